@@ -1,0 +1,3 @@
+# BRS gate results for one /tracks frame; header stamp = that frame's stamp.
+std_msgs/Header header
+BrsGate[] results

@@ -1,0 +1,4 @@
+# One perception frame: the ego vehicle and every tracked surrounding vehicle.
+std_msgs/Header header
+ObjectTrack ego
+ObjectTrack[] objects

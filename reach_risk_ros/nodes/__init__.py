@@ -1,0 +1,1 @@
+"""Thin rclpy nodes: convert messages, call the core, convert back, publish."""
