@@ -1,0 +1,88 @@
+# reach_risk_ros: `make test` and `make demo` set up what is missing, then run.
+#
+# Setup is incremental (stamp files under .venv/.stamps): a second run with nothing changed
+# reinstalls nothing. Needs python3.11 (with venv and headers), cmake and g++ on the machine.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := test
+
+PYTHON ?= python3.11
+VENV := $(CURDIR)/.venv
+VPY := $(VENV)/bin/python
+STAMPS := $(VENV)/.stamps
+MSG_BUILD := $(CURDIR)/build/reach_risk_msgs
+MSG_SOURCES := msg_defs/CMakeLists.txt msg_defs/package.xml $(wildcard msg_defs/msg/*.msg)
+PKG_SOURCES := setup.py setup.cfg package.xml
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+export AMENT_PREFIX_PATH := $(VENV)
+
+.PHONY: test demo setup lint pytest check-tools clean distclean
+
+## test: set up, lint (ruff everywhere, mypy on core/), run pytest
+test: setup lint pytest
+
+## setup: .venv with pinned requirements, reach_risk_msgs built into it, the package installed
+setup: check-tools $(STAMPS)/package
+
+check-tools:
+	@command -v $(PYTHON) >/dev/null 2>&1 || { \
+	  echo "make: error: '$(PYTHON)' not found. Install Python 3.11 with venv and headers" \
+	       "(Debian/Ubuntu: sudo apt install python3.11 python3.11-venv python3.11-dev)," \
+	       "or run 'make PYTHON=/path/to/python3.11'." >&2; exit 1; }
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' || { \
+	  echo "make: error: '$(PYTHON)' is Python $$($(PYTHON) -c 'import sys; print(sys.version.split()[0])')," \
+	       "not 3.11 (the ros-jazzy wheels are built for 3.11). Install python3.11 or set PYTHON=." >&2; exit 1; }
+	@$(PYTHON) -c 'import sysconfig, os, sys; sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' || { \
+	  echo "make: error: Python 3.11 headers (Python.h) not found; the message build needs them" \
+	       "(Debian/Ubuntu: sudo apt install python3.11-dev)." >&2; exit 1; }
+	@command -v cmake >/dev/null 2>&1 || { \
+	  echo "make: error: 'cmake' not found; it builds reach_risk_msgs (Debian/Ubuntu: sudo apt install cmake)." >&2; exit 1; }
+	@command -v g++ >/dev/null 2>&1 || { \
+	  echo "make: error: 'g++' not found; it compiles the message type support (Debian/Ubuntu: sudo apt install g++)." >&2; exit 1; }
+
+$(VPY):
+	@echo ">>> creating $(VENV)"
+	$(PYTHON) -m venv $(VENV)
+	touch $(VENV)/COLCON_IGNORE
+
+$(STAMPS)/requirements: requirements.txt constraints.txt | $(VPY)
+	@echo ">>> installing pinned requirements into $(VENV)"
+	$(VPY) -m pip install --quiet -r requirements.txt -c constraints.txt
+	@mkdir -p $(STAMPS) && touch $@
+
+$(STAMPS)/messages: $(MSG_SOURCES) $(STAMPS)/requirements
+	@echo ">>> building reach_risk_msgs into $(VENV)"
+	rm -rf $(MSG_BUILD) && mkdir -p $(MSG_BUILD) && touch $(CURDIR)/build/COLCON_IGNORE
+	PATH="$(VENV)/bin:$$PATH" cmake -S msg_defs -B $(MSG_BUILD) -DCMAKE_BUILD_TYPE=Release \
+	  -DCMAKE_INSTALL_PREFIX=$(VENV) -DCMAKE_PREFIX_PATH=$(VENV) \
+	  -DPython3_EXECUTABLE=$(VPY) -DBUILD_TESTING=OFF > $(MSG_BUILD)/configure.log 2>&1 \
+	  || { tail -40 $(MSG_BUILD)/configure.log; echo "make: error: cmake configure of msg_defs failed (log: $(MSG_BUILD)/configure.log)" >&2; exit 1; }
+	PATH="$(VENV)/bin:$$PATH" cmake --build $(MSG_BUILD) -j2 > $(MSG_BUILD)/build.log 2>&1 \
+	  || { tail -40 $(MSG_BUILD)/build.log; echo "make: error: building msg_defs failed (log: $(MSG_BUILD)/build.log)" >&2; exit 1; }
+	cmake --install $(MSG_BUILD) > $(MSG_BUILD)/install.log 2>&1
+	$(VPY) -c 'import reach_risk_msgs.msg'
+	@mkdir -p $(STAMPS) && touch $@
+
+$(STAMPS)/package: $(PKG_SOURCES) $(STAMPS)/messages
+	@echo ">>> installing reach_risk_ros (editable) into $(VENV)"
+	$(VPY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	@mkdir -p $(STAMPS) && touch $@
+
+## lint: ruff on everything, mypy (strict) on the ROS-free core
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy reach_risk_ros/core
+
+pytest: setup
+	$(VPY) -m pytest -q
+
+## demo: set up, start the nodes, replay bags/cutin_30_25, print the timeline, write the figure
+demo: setup
+	$(VENV)/bin/reach-risk demo --out demo_out
+
+clean:
+	rm -rf build install log .pytest_cache .mypy_cache .ruff_cache demo_out
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,79 @@
+"""The ``reach_risk_msgs`` definitions as text, and a rosbags typestore built from them.
+
+Bags are read and written with rosbags (pure Python, no rclpy), so the typestore is generated
+from the same ``.msg`` text that ``msg_defs/`` compiles for rclpy; the round-trip tests check
+that both encodings are byte-compatible.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from reach_risk_ros.core.errors import ReachRiskError
+
+MSG_PACKAGE = "reach_risk_msgs"
+
+#: Message names in dependency order (a message's field types precede it).
+MESSAGE_NAMES: tuple[str, ...] = (
+    "ObjectTrack",
+    "ObjectTrackArray",
+    "RoadGeometry",
+    "ManeuverAccel",
+    "AccelPrediction",
+    "AccelPredictionArray",
+    "BrsGate",
+    "BrsGateArray",
+    "CollisionRisk",
+    "CollisionRiskArray",
+)
+
+
+class MessageDefinitionError(ReachRiskError):
+    """The ``.msg`` files of reach_risk_msgs cannot be found or parsed."""
+
+
+def _candidate_dirs() -> list[Path]:
+    repo = Path(__file__).resolve().parents[2] / "msg_defs" / "msg"
+    dirs = [repo]
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            dirs.append(Path(prefix) / "share" / MSG_PACKAGE / "msg")
+    dirs.append(Path(sys.prefix) / "share" / MSG_PACKAGE / "msg")
+    return dirs
+
+
+def msg_dir() -> Path:
+    """Directory holding ``ObjectTrack.msg`` etc.: the source tree, else an installed share."""
+    for directory in _candidate_dirs():
+        if (directory / "ObjectTrack.msg").is_file():
+            return directory
+    searched = ", ".join(str(d) for d in _candidate_dirs())
+    raise MessageDefinitionError(
+        f"reach_risk_msgs .msg files not found (searched {searched}); run `make setup` "
+        "or source a workspace that has reach_risk_msgs installed"
+    )
+
+
+def message_definitions() -> dict[str, str]:
+    """Full type name (``reach_risk_msgs/msg/ObjectTrack``) -> ``.msg`` text."""
+    directory = msg_dir()
+    return {
+        f"{MSG_PACKAGE}/msg/{name}": (directory / f"{name}.msg").read_text(encoding="utf-8")
+        for name in MESSAGE_NAMES
+    }
+
+
+def build_typestore() -> Typestore:
+    """rosbags typestore: ROS 2 Jazzy's standard types plus every reach_risk_msgs type."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for typename, text in message_definitions().items():
+        try:
+            store.register(get_types_from_msg(text, typename))
+        except Exception as err:  # rosbags raises several parser error types
+            raise MessageDefinitionError(f"cannot parse {typename}: {err}") from err
+    return store

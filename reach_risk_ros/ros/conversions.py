@@ -1,0 +1,270 @@
+"""Message <-> core conversions: the only module that reads or writes message fields.
+
+Every ``*_from_msg`` returns a frozen ``reach_risk_ros.core.types`` value; every ``*_to_msg``
+builds a fresh message. Header stamps travel as integer nanoseconds (``stamp_ns``) so that the
+core never sees ROS time types and outputs carry their input's stamp exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from reach_risk_msgs import msg as rr
+from std_msgs.msg import Header
+
+from reach_risk_ros.core.types import (
+    AccelPrediction,
+    EgoPlan,
+    Frame,
+    GateFrame,
+    GateResult,
+    GateStatus,
+    Maneuver,
+    ManeuverAccel,
+    PlanPose,
+    PredictionFrame,
+    RiskFrame,
+    RiskResult,
+    RiskStatus,
+    RoadGeometry,
+    Track,
+)
+
+_NS_PER_S = 1_000_000_000
+
+
+def _floats(values: Iterable[float]) -> tuple[float, ...]:
+    return tuple(float(v) for v in values)
+
+
+# --- time and header --------------------------------------------------------------------------
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """``builtin_interfaces/Time`` -> integer nanoseconds."""
+    return int(stamp.sec) * _NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_stamp(stamp_ns: int) -> Time:
+    """Integer nanoseconds (>= 0) -> ``builtin_interfaces/Time``."""
+    sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def make_header(stamp_ns: int, frame_id: str) -> Header:
+    """``std_msgs/Header`` with the given stamp [ns] and frame id."""
+    return Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame_id)
+
+
+# --- tracks -----------------------------------------------------------------------------------
+
+
+def track_from_msg(msg: rr.ObjectTrack) -> Track:
+    """``ObjectTrack`` -> ``Track`` (float32 sizes widened to float)."""
+    return Track(
+        id=int(msg.id), x=float(msg.x), y=float(msg.y), vx=float(msg.vx), vy=float(msg.vy),
+        ax=float(msg.ax), ay=float(msg.ay), length=float(msg.length), width=float(msg.width),
+        lane_id=int(msg.lane_id),
+    )
+
+
+def track_to_msg(track: Track) -> rr.ObjectTrack:
+    """``Track`` -> ``ObjectTrack`` (sizes stored as float32)."""
+    return rr.ObjectTrack(
+        id=track.id, x=track.x, y=track.y, vx=track.vx, vy=track.vy, ax=track.ax, ay=track.ay,
+        length=track.length, width=track.width, lane_id=track.lane_id,
+    )
+
+
+def frame_from_msg(msg: rr.ObjectTrackArray) -> Frame:
+    """``ObjectTrackArray`` -> ``Frame``."""
+    return Frame(
+        stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=str(msg.header.frame_id),
+        ego=track_from_msg(msg.ego), objects=tuple(track_from_msg(o) for o in msg.objects),
+    )
+
+
+def frame_to_msg(frame: Frame) -> rr.ObjectTrackArray:
+    """``Frame`` -> ``ObjectTrackArray``."""
+    return rr.ObjectTrackArray(
+        header=make_header(frame.stamp_ns, frame.frame_id), ego=track_to_msg(frame.ego),
+        objects=[track_to_msg(o) for o in frame.objects],
+    )
+
+
+# --- road and ego plan ------------------------------------------------------------------------
+
+
+def road_from_msg(msg: rr.RoadGeometry) -> RoadGeometry:
+    """``RoadGeometry`` message -> core ``RoadGeometry``."""
+    return RoadGeometry(
+        stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=str(msg.header.frame_id),
+        lane_markings=_floats(msg.lane_markings), speed_limit_mps=float(msg.speed_limit),
+    )
+
+
+def road_to_msg(road: RoadGeometry) -> rr.RoadGeometry:
+    """Core ``RoadGeometry`` -> ``RoadGeometry`` message."""
+    return rr.RoadGeometry(
+        header=make_header(road.stamp_ns, road.frame_id),
+        lane_markings=list(road.lane_markings), speed_limit=road.speed_limit_mps,
+    )
+
+
+def ego_plan_from_msg(msg: Path) -> EgoPlan:
+    """``nav_msgs/Path`` -> ``EgoPlan``: each pose's own stamp and its (x, y) position."""
+    poses = tuple(
+        PlanPose(
+            stamp_ns=stamp_to_ns(p.header.stamp),
+            x=float(p.pose.position.x), y=float(p.pose.position.y),
+        )
+        for p in msg.poses
+    )
+    return EgoPlan(stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=str(msg.header.frame_id),
+                   poses=poses)
+
+
+def ego_plan_to_msg(plan: EgoPlan) -> Path:
+    """``EgoPlan`` -> ``nav_msgs/Path`` (orientation left as identity)."""
+    msg = Path(header=make_header(plan.stamp_ns, plan.frame_id))
+    for pose in plan.poses:
+        stamped = PoseStamped(header=make_header(pose.stamp_ns, plan.frame_id))
+        stamped.pose.position.x = pose.x
+        stamped.pose.position.y = pose.y
+        stamped.pose.orientation.w = 1.0
+        msg.poses.append(stamped)
+    return msg
+
+
+# --- predictions ------------------------------------------------------------------------------
+
+
+def maneuver_accel_from_msg(msg: rr.ManeuverAccel) -> ManeuverAccel:
+    """``ManeuverAccel`` message -> core ``ManeuverAccel``."""
+    return ManeuverAccel(
+        maneuver=Maneuver(int(msg.maneuver)), probability=_floats(msg.probability),
+        mu_ax=_floats(msg.mu_ax), mu_ay=_floats(msg.mu_ay), sigma_ax=_floats(msg.sigma_ax),
+        sigma_ay=_floats(msg.sigma_ay), rho=_floats(msg.rho),
+    )
+
+
+def maneuver_accel_to_msg(mode: ManeuverAccel) -> rr.ManeuverAccel:
+    """Core ``ManeuverAccel`` -> ``ManeuverAccel`` message."""
+    return rr.ManeuverAccel(
+        maneuver=int(mode.maneuver), probability=list(mode.probability), mu_ax=list(mode.mu_ax),
+        mu_ay=list(mode.mu_ay), sigma_ax=list(mode.sigma_ax), sigma_ay=list(mode.sigma_ay),
+        rho=list(mode.rho),
+    )
+
+
+def prediction_from_msg(msg: rr.AccelPrediction) -> AccelPrediction:
+    """``AccelPrediction`` message -> core ``AccelPrediction``."""
+    return AccelPrediction(
+        object_id=int(msg.object_id), dt_s=float(msg.dt),
+        modes=tuple(maneuver_accel_from_msg(m) for m in msg.modes),
+    )
+
+
+def prediction_to_msg(prediction: AccelPrediction) -> rr.AccelPrediction:
+    """Core ``AccelPrediction`` -> ``AccelPrediction`` message."""
+    return rr.AccelPrediction(
+        object_id=prediction.object_id, dt=prediction.dt_s,
+        modes=[maneuver_accel_to_msg(m) for m in prediction.modes],
+    )
+
+
+def prediction_frame_from_msg(msg: rr.AccelPredictionArray) -> PredictionFrame:
+    """``AccelPredictionArray`` -> ``PredictionFrame``."""
+    return PredictionFrame(
+        stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=str(msg.header.frame_id),
+        predictions=tuple(prediction_from_msg(p) for p in msg.predictions),
+    )
+
+
+def prediction_frame_to_msg(frame: PredictionFrame) -> rr.AccelPredictionArray:
+    """``PredictionFrame`` -> ``AccelPredictionArray``."""
+    return rr.AccelPredictionArray(
+        header=make_header(frame.stamp_ns, frame.frame_id),
+        predictions=[prediction_to_msg(p) for p in frame.predictions],
+    )
+
+
+# --- BRS gate ---------------------------------------------------------------------------------
+
+
+def gate_result_from_msg(msg: rr.BrsGate) -> GateResult:
+    """``BrsGate`` -> ``GateResult``."""
+    return GateResult(
+        object_id=int(msg.object_id), value=float(msg.value),
+        verified_safe=bool(msg.verified_safe), status=GateStatus(int(msg.status)),
+        relative_state=_floats(msg.relative_state),
+    )
+
+
+def gate_result_to_msg(result: GateResult) -> rr.BrsGate:
+    """``GateResult`` -> ``BrsGate``."""
+    return rr.BrsGate(
+        object_id=result.object_id, value=result.value, verified_safe=result.verified_safe,
+        status=int(result.status), relative_state=list(result.relative_state),
+    )
+
+
+def gate_frame_from_msg(msg: rr.BrsGateArray) -> GateFrame:
+    """``BrsGateArray`` -> ``GateFrame``."""
+    return GateFrame(
+        stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=str(msg.header.frame_id),
+        results=tuple(gate_result_from_msg(r) for r in msg.results),
+    )
+
+
+def gate_frame_to_msg(frame: GateFrame) -> rr.BrsGateArray:
+    """``GateFrame`` -> ``BrsGateArray``."""
+    return rr.BrsGateArray(
+        header=make_header(frame.stamp_ns, frame.frame_id),
+        results=[gate_result_to_msg(r) for r in frame.results],
+    )
+
+
+# --- collision risk ---------------------------------------------------------------------------
+
+
+def risk_result_from_msg(msg: rr.CollisionRisk) -> RiskResult:
+    """``CollisionRisk`` -> ``RiskResult``."""
+    return RiskResult(
+        object_id=int(msg.object_id), collision_probability=float(msg.collision_probability),
+        step_probabilities=_floats(msg.step_probabilities), alert=bool(msg.alert),
+        status=RiskStatus(int(msg.status)), method=str(msg.method), belief=_floats(msg.belief),
+        brs_value=float(msg.brs_value),
+        probability_outside_grid=float(msg.probability_outside_grid), detail=str(msg.detail),
+    )
+
+
+def risk_result_to_msg(risk: RiskResult) -> rr.CollisionRisk:
+    """``RiskResult`` -> ``CollisionRisk``."""
+    return rr.CollisionRisk(
+        object_id=risk.object_id, collision_probability=risk.collision_probability,
+        step_probabilities=list(risk.step_probabilities), alert=risk.alert,
+        status=int(risk.status), method=risk.method, belief=list(risk.belief),
+        brs_value=risk.brs_value, probability_outside_grid=risk.probability_outside_grid,
+        detail=risk.detail,
+    )
+
+
+def risk_frame_from_msg(msg: rr.CollisionRiskArray) -> RiskFrame:
+    """``CollisionRiskArray`` -> ``RiskFrame`` (``alert`` and the maximum are derived)."""
+    return RiskFrame(
+        stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=str(msg.header.frame_id),
+        risks=tuple(risk_result_from_msg(r) for r in msg.risks),
+    )
+
+
+def risk_frame_to_msg(frame: RiskFrame) -> rr.CollisionRiskArray:
+    """``RiskFrame`` -> ``CollisionRiskArray`` with ``alert`` and the maximum filled in."""
+    return rr.CollisionRiskArray(
+        header=make_header(frame.stamp_ns, frame.frame_id), alert=frame.alert,
+        max_collision_probability=frame.max_collision_probability,
+        risks=[risk_result_to_msg(r) for r in frame.risks],
+    )

@@ -1,0 +1,34 @@
+"""ament_python package definition of reach_risk_ros (built by colcon or pip)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "reach_risk_ros"
+
+# Console scripts: the three nodes (what `ros2 run reach_risk_ros <node>` executes in a full ROS
+# install, from lib/reach_risk_ros/) and the one CLI, `reach-risk`.
+CONSOLE_SCRIPTS = [
+    "reach-risk = reach_risk_ros.cli:main",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={PACKAGE: ["py.typed", "data/**/*"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="reach_risk_ros maintainers",
+    maintainer_email="maintainers@reach-risk.invalid",
+    description="Reachability-based confidence-aware collision-risk monitoring for highways.",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)
