@@ -1,0 +1,1 @@
+"""Benchmarks behind `reach-risk bench AREA` (one module per area)."""
