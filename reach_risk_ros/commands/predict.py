@@ -1,0 +1,193 @@
+"""``reach-risk predict train | evaluate``: the acceleration predictor and its baselines.
+
+Training and evaluation data are highD-format recordings (``XX_tracks.csv`` ...): real highD
+or the project's traffic simulator (``reach-risk simulate traffic``). The shipped checkpoints
+in ``reach_risk_ros/data/models`` were trained on simulated recordings; see
+``docs/predict/README.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+DEFAULT_MODELS_DIR = Path(__file__).resolve().parents[1] / "data" / "models"
+KIND_CHOICES = ("tlstma", "slstma", "tlstm", "slstm", "ca", "cv")
+
+
+def register(subparsers: Any) -> None:
+    """Add ``predict`` with ``train`` and ``evaluate``."""
+    parser = subparsers.add_parser("predict", help="acceleration predictor: train, evaluate")
+    sub = parser.add_subparsers(dest="predict_command", metavar="PREDICT_COMMAND", required=True)
+
+    train = sub.add_parser("train", help="train T-LSTMa and the baselines, write checkpoints")
+    train.add_argument("--data", type=Path, required=True, help="directory of highD recordings")
+    train.add_argument("--out", type=Path, default=DEFAULT_MODELS_DIR, help="checkpoint dir")
+    train.add_argument("--models", default=",".join(KIND_CHOICES), help="comma-separated kinds")
+    train.add_argument("--val-fraction", type=float, default=0.2, help="recordings for val")
+    train.add_argument("--test-fraction", type=float, default=0.0, help="recordings for test")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--time-budget-min", type=float, default=50.0, help="for all models")
+    train.add_argument("--max-epochs", type=int, default=40)
+    train.add_argument("--patience", type=int, default=5)
+    train.add_argument("--batch-size", type=int, default=128)
+    train.add_argument("--max-samples-per-recording", type=int, default=None)
+    train.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    train.add_argument("--device", default="cpu")
+    train.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    train.add_argument("--json", action="store_true", help="print one JSON object")
+    train.set_defaults(func=_train)
+
+    ev = sub.add_parser("evaluate", help="metrics table (paper Tables 2 and 3) on recordings")
+    ev.add_argument("--data", type=Path, required=True, help="directory of highD recordings")
+    ev.add_argument("--models-dir", type=Path, default=DEFAULT_MODELS_DIR)
+    ev.add_argument("--models", default=",".join(KIND_CHOICES), help="comma-separated kinds")
+    ev.add_argument("--recordings", default="", help="comma-separated ids (default: all)")
+    ev.add_argument(
+        "--natural", action="store_true", help="all samples instead of maneuver-balanced"
+    )
+    ev.add_argument("--max-samples-per-recording", type=int, default=None)
+    ev.add_argument("--seed", type=int, default=0, help="seed of the balanced subsampling")
+    ev.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    ev.add_argument("--device", default="cpu")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.set_defaults(func=_evaluate)
+
+
+def _kinds(text: str) -> tuple[str, ...]:
+    from reach_risk_ros.core.predict.errors import PredictError
+
+    kinds = tuple(k.strip() for k in text.split(",") if k.strip())
+    bad = [k for k in kinds if k not in KIND_CHOICES]
+    if bad or not kinds:
+        raise PredictError(f"--models: unknown kinds {bad}; choose from {list(KIND_CHOICES)}")
+    return kinds
+
+
+def _clean(value: Any) -> Any:
+    """NaN -> None so that the JSON is standard."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    return value
+
+
+def _train(args: argparse.Namespace) -> int:
+    import torch
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.predict.config import PredictorConfig
+    from reach_risk_ros.core.predict.dataset import (
+        build_samples,
+        find_recording_ids,
+        split_recordings,
+    )
+    from reach_risk_ros.core.predict.pipeline import TrainJob, display_name, train_all
+    from reach_risk_ros.core.predict.train import TrainSettings
+
+    torch.set_num_threads(max(args.threads, 1))
+    kinds = _kinds(args.models)
+    config = PredictorConfig()
+    ids = find_recording_ids(args.data)
+    train_ids, val_ids, test_ids = split_recordings(
+        ids, args.val_fraction, args.test_fraction, args.seed
+    )
+    common = {"balance": True, "max_samples_per_recording": args.max_samples_per_recording}
+    train = build_samples(args.data, train_ids, config, seed=args.seed, **common)
+    val = build_samples(args.data, val_ids, config, seed=args.seed + 1, **common)
+    test = (
+        build_samples(args.data, test_ids, config, seed=args.seed + 2, **common)
+        if test_ids
+        else None
+    )
+    if not args.json:
+        print(f"train recordings {train_ids}: {train.counts()}")
+        print(f"val recordings {val_ids}: {val.counts()}")
+        if test is not None:
+            print(f"test recordings {test_ids}: {test.counts()}")
+    job = TrainJob(
+        kinds=kinds,
+        out_dir=args.out,
+        settings=TrainSettings(
+            batch_size=args.batch_size,
+            max_epochs=args.max_epochs,
+            patience=args.patience,
+            seed=args.seed,
+            device=args.device,
+            show_progress=not args.no_progress,
+        ),
+        time_budget_s=60.0 * args.time_budget_min,
+        data_description=f"highD-format recordings {ids} in {args.data}",
+    )
+    summaries = train_all(job, config, train, val, test)
+    split = "test" if test is not None else "val"
+    models = {display_name(k): s["metrics"][split] for k, s in summaries.items()}
+    if args.json:
+        print_json(
+            _clean(
+                {
+                    "models": models,
+                    "split": split,
+                    "checkpoints": {display_name(k): s["path"] for k, s in summaries.items()},
+                }
+            )
+        )
+    else:
+        for kind, s in summaries.items():
+            m = s["metrics"][split]
+            print(
+                f"{display_name(kind):8s} {split} 2 s: ADE {m['ade_m_2s_overall']:.3f} m  "
+                f"FDE {m['fde_m_2s_overall']:.3f} m  NLL {m['nll_2s_overall']:.3f}  -> {s['path']}"
+            )
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import torch
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+    from reach_risk_ros.core.predict.dataset import build_samples, find_recording_ids
+    from reach_risk_ros.core.predict.pipeline import (
+        default_model_paths,
+        evaluate_models,
+        format_tables,
+    )
+
+    torch.set_num_threads(max(args.threads, 1))
+    kinds = _kinds(args.models)
+    paths = default_model_paths(args.models_dir, kinds)
+    config = load_checkpoint(paths[kinds[0]], device=args.device).config
+    ids = (
+        [int(r) for r in args.recordings.split(",") if r.strip()]
+        if args.recordings
+        else find_recording_ids(args.data)
+    )
+    samples = build_samples(
+        args.data,
+        ids,
+        config,
+        balance=not args.natural,
+        seed=args.seed,
+        max_samples_per_recording=args.max_samples_per_recording,
+    )
+    results = evaluate_models(paths, samples, device=args.device)
+    if args.json:
+        print_json(
+            _clean(
+                {
+                    "models": results,
+                    "samples": samples.counts(),
+                    "recordings": ids,
+                    "balanced": not args.natural,
+                }
+            )
+        )
+    else:
+        print(format_tables(results, config, samples.counts()))
+    return 0

@@ -1,0 +1,236 @@
+"""Train every predictor and compare them: the work behind ``reach-risk predict``.
+
+:func:`train_all` builds the balanced samples of the training and validation recordings,
+trains stage 1 once (shared by T-LSTMa and T-LSTM), the motion networks of the four learned
+models and fits the CV / CA sigmas, and writes one checkpoint per model (``<kind>.pt``).
+:func:`evaluate_models` loads checkpoints and computes :mod:`metrics` on a sample set;
+:func:`format_tables` prints them in the layout of the paper's Tables 2 and 3.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from reach_risk_ros.core.predict.checkpoint import build_model, load_checkpoint, save_checkpoint
+from reach_risk_ros.core.predict.config import PredictorConfig
+from reach_risk_ros.core.predict.dataset import SampleSet
+from reach_risk_ros.core.predict.errors import PredictError
+from reach_risk_ros.core.predict.kinematic import KINEMATIC_KINDS, KinematicPredictor
+from reach_risk_ros.core.predict.metrics import HORIZONS_S, evaluate_output, metric_key
+from reach_risk_ros.core.predict.models import (
+    MODEL_SPECS,
+    ManeuverNet,
+    Predictor,
+    PredictorOutput,
+)
+from reach_risk_ros.core.predict.train import (
+    TensorSamples,
+    TrainSettings,
+    fit_kinematic,
+    sample_summary,
+    train_maneuver_net,
+    train_motion,
+)
+
+ALL_KINDS = ("tlstma", "slstma", "tlstm", "slstm", "ca", "cv")
+DEFAULT_NODE_KIND = "tlstma"
+
+
+def display_name(kind: str) -> str:
+    """Paper name of a model kind (T-LSTMa, ..., CV, CA)."""
+    if kind in MODEL_SPECS:
+        return MODEL_SPECS[kind].display_name
+    if kind in KINEMATIC_KINDS:
+        return KINEMATIC_KINDS[kind]
+    raise PredictError(f"unknown model kind {kind!r}")
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    """What :func:`train_all` trains and where it writes."""
+
+    kinds: tuple[str, ...]
+    out_dir: Path
+    settings: TrainSettings
+    time_budget_s: float
+    data_description: str
+
+
+def _predict(model: torch.nn.Module, samples: TensorSamples, chunk: int = 2048) -> PredictorOutput:
+    """Model output on all samples (concatenated chunks) under inference mode."""
+    outs = []
+    with torch.inference_mode():
+        for part in samples.chunks(chunk):
+            outs.append(model(part.batch))
+    fields = ("log_maneuver", "mu_pos", "sigma_pos", "rho_pos")
+    return PredictorOutput(**{f: torch.cat([getattr(o, f) for o in outs]) for f in fields})
+
+
+def model_metrics(kind: str, model: torch.nn.Module, samples: TensorSamples) -> dict[str, float]:
+    """Every metric of ``model`` on ``samples``."""
+    config: PredictorConfig = model.config  # type: ignore[assignment]
+    output = _predict(model, samples)
+    return evaluate_output(
+        output, samples.future, samples.label, config, predicts_maneuvers=kind in MODEL_SPECS
+    )
+
+
+def train_all(
+    job: TrainJob,
+    config: PredictorConfig,
+    train: SampleSet,
+    val: SampleSet,
+    test: SampleSet | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Train ``job.kinds`` and write their checkpoints; returns kind -> summary.
+
+    The time budget is shared: stage 1 gets one ninth, each learned motion network two ninths
+    of what is left when it starts (scaled to the number of learned models).
+    """
+    start = time.monotonic()
+    device = job.settings.device
+    train_t = TensorSamples.from_samples(train, device)
+    val_t = TensorSamples.from_samples(val, device)
+    test_t = TensorSamples.from_samples(test, device) if test is not None and test.size else None
+    learned = [k for k in job.kinds if k in MODEL_SPECS]
+    unknown = [k for k in job.kinds if k not in MODEL_SPECS and k not in KINEMATIC_KINDS]
+    if unknown:
+        raise PredictError(f"unknown model kinds {unknown}")
+    shares = {"stage1": 1.0 if any(MODEL_SPECS[k].two_stage for k in learned) else 0.0}
+    shares.update(dict.fromkeys(learned, 2.0))
+    data_info = {
+        "data": job.data_description,
+        "train": sample_summary(train),
+        "val": sample_summary(val),
+        "test": sample_summary(test) if test_t is not None and test is not None else None,
+    }
+    summaries: dict[str, dict[str, Any]] = {}
+    stage1: ManeuverNet | None = None
+    stage1_report: dict[str, object] | None = None
+
+    def budget(share_key: str) -> float:
+        remaining = job.time_budget_s - (time.monotonic() - start)
+        left = sum(v for k, v in shares.items() if k not in summaries)
+        return max(remaining * shares[share_key] / max(left, 1e-9), 1.0)
+
+    if shares["stage1"] > 0:
+        torch.manual_seed(job.settings.seed)
+        stage1 = ManeuverNet(config).to(device)
+        settings = replace(job.settings, time_budget_s=budget("stage1"))
+        stage1_report = train_maneuver_net(stage1, train_t, val_t, settings).as_dict()
+        shares["stage1"] = 0.0
+    for kind in job.kinds:
+        torch.manual_seed(job.settings.seed)
+        model = build_model(kind, config).to(device)
+        info: dict[str, Any] = dict(data_info)
+        if isinstance(model, Predictor):
+            if model.maneuver_net is not None:
+                if stage1 is None:
+                    raise PredictError("stage 1 was not trained")
+                model.maneuver_net.load_state_dict(stage1.state_dict())
+                info["stage1_training"] = stage1_report
+            settings = replace(job.settings, time_budget_s=budget(kind))
+            info["training"] = train_motion(model, train_t, val_t, settings).as_dict()
+        elif isinstance(model, KinematicPredictor):
+            info["training"] = fit_kinematic(model, train_t).as_dict()
+        else:
+            raise PredictError(f"unexpected model type for {kind!r}")
+        model.eval()
+        metrics = {"val": model_metrics(kind, model, val_t)}
+        if test_t is not None:
+            metrics["test"] = model_metrics(kind, model, test_t)
+        info["settings"] = dict(job.settings.__dict__)
+        path = job.out_dir / f"{kind}.pt"
+        save_checkpoint(path, kind, model, config, metrics=metrics, info=info)
+        summaries[kind] = {"path": str(path), "metrics": metrics, "info": info}
+    return summaries
+
+
+def evaluate_models(
+    model_paths: dict[str, Path], samples: SampleSet, device: str = "cpu"
+) -> dict[str, dict[str, float]]:
+    """Display name -> metrics of each checkpoint on ``samples``."""
+    if samples.size == 0:
+        raise PredictError("no samples to evaluate on")
+    tensors = TensorSamples.from_samples(samples, device)
+    results: dict[str, dict[str, float]] = {}
+    for kind, path in model_paths.items():
+        loaded = load_checkpoint(path, device=device, kind=kind)
+        results[display_name(kind)] = model_metrics(kind, loaded.model, tensors)
+    return results
+
+
+def _cell(value: float, metric: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    return f"{value:.2f}"
+
+
+INDICATORS = (
+    ("rmse_m", "RMSE (m)"),
+    ("ade_m", "ADE (m)"),
+    ("fde_m", "FDE (m)"),
+    ("nll", "NLL"),
+    ("lc_f1_pct", "LC-F1 (%)"),
+)
+GROUP_TITLES = (
+    ("keep", "Lane-keeping"),
+    ("left", "Turning-left"),
+    ("right", "Turning-right"),
+    ("overall", "Overall"),
+)
+
+
+def format_tables(
+    results: dict[str, dict[str, float]], config: PredictorConfig, counts: dict[str, int]
+) -> str:
+    """Markdown: Table 2 (2 s, per maneuver and overall) and Table 3 (1 s and 3 s, overall)."""
+    names = list(results)
+    header = "| | Indicator | " + " | ".join(names) + " |\n"
+    rule = "|---|---|" + "---:|" * len(names) + "\n"
+
+    def end_time(h: float) -> str:
+        return f"{config.horizon_step_count(h) * config.step_dt_s:.1f}"
+
+    lines = [
+        f"Samples: {counts}. Steps of {config.step_dt_s} s; horizon H uses "
+        f"ceil(H / {config.step_dt_s}) steps.\n\n",
+        f"**Table 2: horizon 2 s (steps to {end_time(2.0)} s)**\n\n",
+        header,
+        rule,
+    ]
+    for group, title in GROUP_TITLES:
+        for metric, label in INDICATORS:
+            vals = [
+                _cell(results[n].get(metric_key(metric, 2.0, group), math.nan), metric)
+                for n in names
+            ]
+            lines.append(f"| {title} | {label} | " + " | ".join(vals) + " |\n")
+    others = [h for h in HORIZONS_S if h != 2.0]
+    lines += [
+        "\n**Table 3: other horizons, overall ("
+        + ", ".join(f"{h:g} s: steps to {end_time(h)} s" for h in others)
+        + ")**\n\n",
+        header,
+        rule,
+    ]
+    for h in others:
+        for metric, label in INDICATORS:
+            vals = [
+                _cell(results[n].get(metric_key(metric, h, "overall"), math.nan), metric)
+                for n in names
+            ]
+            lines.append(f"| {h:g} s | {label} | " + " | ".join(vals) + " |\n")
+    return "".join(lines)
+
+
+def default_model_paths(models_dir: Path, kinds: Sequence[str] = ALL_KINDS) -> dict[str, Path]:
+    """kind -> ``models_dir/<kind>.pt``."""
+    return {k: models_dir / f"{k}.pt" for k in kinds}
