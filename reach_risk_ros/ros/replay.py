@@ -1,0 +1,254 @@
+"""Feed a rosbag2 (MCAP) bag through the running nodes, with ``/clock``, optionally in lockstep.
+
+Order of publication within one bag time stamp: ``/clock`` first, then ``/road`` (latched),
+``/ego_plan``, other inputs, and ``/tracks`` last, so that a node has the plan of a frame when
+that frame's tracks arrive. Timing:
+
+- ``rate`` R > 0: bag time runs R times faster than the wall clock (1.0 = as recorded);
+- ``lockstep``: each ``/tracks`` frame waits until ``/collision_risk`` with that frame's stamp
+  arrives (or ``frame_timeout_s`` passes: counted in ``dropped``), so results do not depend on
+  the machine's speed and the replay runs as fast as the pipeline allows.
+
+Recording (``record``): ``/collision_risk``, ``/brs_gate`` and ``/predictions`` are re-encoded by
+rosbags and written, sorted by (stamp, topic), with the message's header stamp as the bag time,
+so that two replays of one bag give identical recordings when the pipeline is deterministic.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from reach_risk_msgs.msg import AccelPredictionArray, BrsGateArray, CollisionRiskArray
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosgraph_msgs.msg import Clock
+
+from reach_risk_ros.core.errors import ReachRiskError
+from reach_risk_ros.core.msgdefs import build_typestore
+from reach_risk_ros.core.types import Frame, RiskFrame
+from reach_risk_ros.ros import conversions as conv
+from reach_risk_ros.ros.bag_bridge import encode_for_bag, message_class
+from reach_risk_ros.ros.qos import qos_for
+
+INPUT_TOPICS = ("/road", "/ego_plan", "/tracks")
+RECORD_TOPICS: dict[str, Any] = {
+    "/collision_risk": CollisionRiskArray,
+    "/brs_gate": BrsGateArray,
+    "/predictions": AccelPredictionArray,
+}
+_TOPIC_ORDER = {"/clock": 0, "/road": 1, "/ego_plan": 2, "/tracks": 9}
+
+
+class ReplayError(ReachRiskError):
+    """The bag cannot be read, or the nodes did not appear in time."""
+
+
+@dataclass
+class ReplayResult:
+    """What a replay did and saw: counts plus every input frame and every risk frame."""
+
+    frames: int = 0
+    alerts: int = 0
+    dropped: int = 0
+    input_frames: list[Frame] = field(default_factory=list)
+    risk_frames: list[RiskFrame] = field(default_factory=list)
+    recorded_messages: int = 0
+
+
+@dataclass(frozen=True)
+class ReplayOptions:
+    """How to replay (see the module docstring)."""
+
+    rate: float = 1.0
+    lockstep: bool = False
+    record: Path | None = None
+    topics: tuple[str, ...] = INPUT_TOPICS
+    wait_for_subscribers: int = 1
+    connect_timeout_s: float = 30.0
+    frame_timeout_s: float = 5.0
+    drain_s: float = 1.0
+    node_name: str = "reach_risk_replay"
+
+
+def _bag_messages(bag: Path, topics: tuple[str, ...]) -> tuple[list[tuple[int, str, str, bytes]],
+                                                              dict[str, str]]:
+    """All (timestamp ns, topic, msgtype, raw) of ``topics``, sorted for publication."""
+    if not (bag / "metadata.yaml").is_file():
+        raise ReplayError(f"{bag}: not a rosbag2 directory (no metadata.yaml); convert highD "
+                          "files with `reach-risk convert-highd` or pass a bag directory")
+    try:
+        with Reader(bag) as reader:
+            connections = [c for c in reader.connections if c.topic in topics]
+            types = {c.topic: c.msgtype for c in connections}
+            rows = [(ts, con.topic, con.msgtype, bytes(raw))
+                    for con, ts, raw in reader.messages(connections=connections)]
+    except ReplayError:
+        raise
+    except Exception as err:  # rosbags raises several reader errors
+        raise ReplayError(f"{bag}: cannot read bag: {err}") from err
+    if "/tracks" not in types:
+        raise ReplayError(f"{bag}: has no /tracks topic (topics: {sorted(types)})")
+    rows.sort(key=lambda r: (r[0], _TOPIC_ORDER.get(r[1], 5), r[1]))
+    return rows, types
+
+
+def _group_by_stamp(rows: list[tuple[int, str, str, bytes]]) -> Iterator[
+        tuple[int, list[tuple[str, str, bytes]]]]:
+    current: list[tuple[str, str, bytes]] = []
+    stamp: int | None = None
+    for ts, topic, msgtype, raw in rows:
+        if stamp is not None and ts != stamp:
+            yield stamp, current
+            current = []
+        stamp = ts
+        current.append((topic, msgtype, raw))
+    if stamp is not None:
+        yield stamp, current
+
+
+def replay_bag(bag: Path, options: ReplayOptions = ReplayOptions(),
+               on_frame: Callable[[int, int], None] | None = None) -> ReplayResult:
+    """Publish ``bag`` to the running nodes; returns what was published and received.
+
+    ``on_frame(index, total)`` is called after each /tracks frame (progress bars).
+    """
+    if options.rate <= 0 and not options.lockstep:
+        raise ReplayError(f"--rate must be > 0 (got {options.rate})")
+    rows, types = _bag_messages(Path(bag), options.topics)
+    total_frames = sum(1 for r in rows if r[1] == "/tracks")
+    typestore = build_typestore() if options.record else None
+
+    context = Context()
+    rclpy.init(context=context)
+    node = Node(options.node_name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    result = ReplayResult()
+    recorded: list[tuple[int, str, str, bytes]] = []
+    risk_stamps: set[int] = set()
+
+    def on_risk(msg: CollisionRiskArray) -> None:
+        frame = conv.risk_frame_from_msg(msg)
+        risk_stamps.add(frame.stamp_ns)
+        result.risk_frames.append(frame)
+        result.alerts += int(frame.alert)
+        if typestore is not None:
+            msgtype, data = encode_for_bag(msg, typestore)
+            recorded.append((frame.stamp_ns, "/collision_risk", msgtype, data))
+
+    def recorder(topic: str) -> Callable[[Any], None]:
+        def record(msg: Any) -> None:
+            if typestore is None:
+                return
+            msgtype, data = encode_for_bag(msg, typestore)
+            recorded.append((conv.stamp_to_ns(msg.header.stamp), topic, msgtype, data))
+        return record
+
+    try:
+        node.create_subscription(CollisionRiskArray, "/collision_risk", on_risk,
+                                 qos_for("/collision_risk"))
+        if options.record:
+            for topic, msg_type in RECORD_TOPICS.items():
+                if topic != "/collision_risk":
+                    node.create_subscription(msg_type, topic, recorder(topic), qos_for(topic))
+        publishers = {topic: node.create_publisher(message_class(t), topic, qos_for(topic))
+                      for topic, t in types.items()}
+        clock_pub = node.create_publisher(Clock, "/clock", qos_for("/clock"))
+        _wait_for_nodes(node, executor, publishers["/tracks"], options)
+
+        wall_start = time.monotonic()
+        first_stamp: int | None = None
+        for stamp, messages in _group_by_stamp(rows):
+            first_stamp = stamp if first_stamp is None else first_stamp
+            if not options.lockstep:
+                due = wall_start + (stamp - first_stamp) / 1e9 / options.rate
+                while (left := due - time.monotonic()) > 0:
+                    executor.spin_once(timeout_sec=min(left, 0.05))
+            clock_pub.publish(Clock(clock=conv.ns_to_stamp(stamp)))
+            for topic, msgtype, raw in messages:
+                publishers[topic].publish(raw)
+                if topic == "/tracks":
+                    frame = conv.frame_from_msg(deserialize_message(raw, message_class(msgtype)))
+                    result.input_frames.append(frame)
+                    result.frames += 1
+                    if options.lockstep:
+                        _wait_for_stamp(executor, risk_stamps, frame.stamp_ns, result, options)
+                    if on_frame is not None:
+                        on_frame(result.frames, total_frames)
+            executor.spin_once(timeout_sec=0)
+        if not options.lockstep:
+            _drain(executor, risk_stamps, result, options)
+        if options.record:
+            _write_recording(options.record, recorded, typestore)
+            result.recorded_messages = len(recorded)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return result
+
+
+def _wait_for_nodes(node: Node, executor: SingleThreadedExecutor, tracks_pub: Any,
+                    options: ReplayOptions) -> None:
+    deadline = time.monotonic() + options.connect_timeout_s
+    while time.monotonic() < deadline:
+        enough_subscribers = tracks_pub.get_subscription_count() >= options.wait_for_subscribers
+        risk_ready = (not options.lockstep) or node.count_publishers("/collision_risk") >= 1
+        if enough_subscribers and risk_ready:
+            # Discovery is symmetric but not simultaneous: give the readers a moment to match.
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+            return
+        executor.spin_once(timeout_sec=0.1)
+    raise ReplayError(
+        f"nodes not found within {options.connect_timeout_s:.0f} s: /tracks has "
+        f"{tracks_pub.get_subscription_count()} subscribers (want "
+        f"{options.wait_for_subscribers}), /collision_risk has "
+        f"{node.count_publishers('/collision_risk')} publishers; start them with "
+        "`reach-risk run` (same ROS_DOMAIN_ID)"
+    )
+
+
+def _wait_for_stamp(executor: SingleThreadedExecutor, risk_stamps: set[int], stamp_ns: int,
+                    result: ReplayResult, options: ReplayOptions) -> None:
+    deadline = time.monotonic() + options.frame_timeout_s
+    while stamp_ns not in risk_stamps:
+        if time.monotonic() > deadline:
+            result.dropped += 1
+            return
+        executor.spin_once(timeout_sec=0.01)
+
+
+def _drain(executor: SingleThreadedExecutor, risk_stamps: set[int], result: ReplayResult,
+           options: ReplayOptions) -> None:
+    wanted = {f.stamp_ns for f in result.input_frames}
+    deadline = time.monotonic() + options.drain_s
+    while time.monotonic() < deadline and not wanted <= risk_stamps:
+        executor.spin_once(timeout_sec=0.02)
+    result.dropped = len(wanted - risk_stamps)
+
+
+def _write_recording(path: Path, recorded: list[tuple[int, str, str, bytes]],
+                     typestore: Any) -> None:
+    if path.exists():
+        raise ReplayError(f"{path}: exists; rosbag2 bags are written to a new directory")
+    order = {topic: i for i, topic in enumerate(RECORD_TOPICS)}
+    recorded.sort(key=lambda r: (r[0], order[r[1]], r[3]))
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    with writer:
+        connections = {}
+        for topic in RECORD_TOPICS:
+            msgtype = next((r[2] for r in recorded if r[1] == topic), None)
+            if msgtype is not None:
+                connections[topic] = writer.add_connection(topic, msgtype, typestore=typestore)
+        for stamp, topic, _, data in recorded:
+            writer.write(connections[topic], stamp, data)
