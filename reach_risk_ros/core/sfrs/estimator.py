@@ -1,0 +1,93 @@
+"""One SFRS risk estimate: input probabilities, propagation and P_col for one vehicle."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+
+from reach_risk_ros.core.sfrs.collision import (
+    collision_probability,
+    occupancy_masks,
+    step_collision_probabilities,
+)
+from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.grid import SfrsGrid
+from reach_risk_ros.core.sfrs.hsrs import gamma_matrix, hsrs_input_probabilities
+from reach_risk_ros.core.sfrs.inputs import (
+    mixture_input_probabilities,
+    mixture_mean,
+    mode_cell_probabilities,
+    normalised_input_table,
+)
+from reach_risk_ros.core.sfrs.propagate import Propagation, SparsePropagator, initial_distribution
+
+
+@dataclass(frozen=True)
+class SfrsEstimate:
+    """SFRS of one vehicle and its collision risk with the ego.
+
+    ``positions``: [steps, nx, ny] position marginals p(k), k = 1..steps;
+    ``step_probabilities``: sum over H(k) per step; ``left_grid``: total mass that left the grid.
+    """
+
+    positions: torch.Tensor
+    step_probabilities: tuple[float, ...]
+    collision_probability: float
+    left_grid: float
+
+
+class SfrsEstimator:
+    """Builds SFRSs on one grid (tables precomputed once; torch on ``device``)."""
+
+    def __init__(self, settings: SfrsSettings, device: str | torch.device = "cpu") -> None:
+        self.settings = settings
+        self.grid = SfrsGrid(settings.grid, settings.constraints, device)
+        self.propagator = SparsePropagator(self.grid)
+        self.gamma = gamma_matrix(self.grid, settings.hsrs)
+
+    @property
+    def steps(self) -> int:
+        """Number of SFRS steps."""
+        return self.grid.steps
+
+    def psrs_tables(
+        self, params: torch.Tensor, betas: Sequence[float], belief: torch.Tensor
+    ) -> torch.Tensor:
+        """Eq. (u) tables [steps, nw, nu] from a prediction ([6, modes, >= steps]) and belief."""
+        params = params[:, :, : self.steps]
+        cells = mode_cell_probabilities(params, self.grid, betas)
+        ptilde = mixture_input_probabilities(params, cells, belief)
+        mean_ax, mean_ay = mixture_mean(params)
+        return normalised_input_table(self.grid, ptilde, mean_ax, mean_ay)
+
+    def hsrs_tables(self, ax_mps2: float, ay_mps2: float) -> torch.Tensor:
+        """HSRS tables [steps, nw, nu] from the measured acceleration."""
+        pi = hsrs_input_probabilities(self.grid, self.gamma, ax_mps2, ay_mps2, self.steps)
+        zero = torch.zeros(self.steps, dtype=torch.float64, device=self.grid.device)
+        return normalised_input_table(self.grid, pi, zero, zero)
+
+    def propagate(self, vx_mps: float, vy_mps: float, tables: torch.Tensor) -> Propagation:
+        """Propagate a vehicle at the SFRS origin with velocity (vx, vy); OutOfGridError."""
+        start = initial_distribution(self.grid, self.grid.initial_state(vx_mps, vy_mps))
+        return self.propagator.propagate(start, tables)
+
+    def estimate(
+        self,
+        vx_mps: float,
+        vy_mps: float,
+        tables: torch.Tensor,
+        ego_positions: Sequence[tuple[float, float]],
+    ) -> SfrsEstimate:
+        """SFRS and P_col; ``ego_positions``: ego (x, y) [m] at steps 1..steps, SFRS frame."""
+        with torch.inference_mode():
+            result = self.propagate(vx_mps, vy_mps, tables)
+            masks = occupancy_masks(self.grid, ego_positions)
+            steps = step_collision_probabilities(result.positions, masks)
+            return SfrsEstimate(
+                positions=result.positions,
+                step_probabilities=tuple(float(v) for v in steps),
+                collision_probability=collision_probability(steps),
+                left_grid=float(result.left_grid.sum()),
+            )

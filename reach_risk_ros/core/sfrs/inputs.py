@@ -1,0 +1,127 @@
+"""Input probabilities of the prediction-based SFRS (eqs. u, u-assist, u-betas-assist).
+
+``mode_cell_probabilities``: exact cell integrals of each maneuver's bivariate normal with its
+sigmas scaled by each beta, [steps, modes, betas, nu]. ``mixture_input_probabilities``: the
+sum over maneuvers (weights lambda_m^k) and betas (belief b(beta)), [steps, nu]
+(eq. u-betas-assist, state independent). ``normalised_input_table``: eq. (u), the mixture
+restricted to the inputs admissible in each velocity pair and renormalised, [nw, nu].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+
+from reach_risk_ros.core.sfrs.bvn import rectangle_probabilities
+from reach_risk_ros.core.sfrs.errors import PredictionError
+from reach_risk_ros.core.sfrs.grid import SfrsGrid
+from reach_risk_ros.core.types import AccelPrediction
+
+_FIELDS = ("probability", "mu_ax", "mu_ay", "sigma_ax", "sigma_ay", "rho")
+
+
+def prediction_tensor(
+    prediction: AccelPrediction, steps: int, dt_s: float, device: torch.device
+) -> torch.Tensor:
+    """Validated prediction parameters as a tensor [6, modes, steps] (order of ``_FIELDS``).
+
+    Maneuver probabilities are renormalised per step. Raises PredictionError when the
+    prediction has no modes, a different dt, fewer than ``steps`` steps, non-finite values,
+    a negative sigma, |rho| > 1 or a step whose maneuver probabilities sum to 0.
+    """
+    if not prediction.modes:
+        raise PredictionError(f"prediction for object {prediction.object_id} has no modes")
+    if not math.isclose(prediction.dt_s, dt_s, rel_tol=1e-6, abs_tol=1e-9):
+        raise PredictionError(
+            f"prediction dt {prediction.dt_s} s differs from the SFRS step {dt_s} s"
+        )
+    rows = []
+    for mode in prediction.modes:
+        values = [getattr(mode, f) for f in _FIELDS]
+        if any(len(v) < steps for v in values):
+            raise PredictionError(
+                f"prediction for object {prediction.object_id} has fewer than {steps} steps"
+            )
+        rows.append([list(v[:steps]) for v in values])
+    t = torch.tensor(rows, dtype=torch.float64, device=device).permute(1, 0, 2).contiguous()
+    if not bool(torch.isfinite(t).all()):
+        raise PredictionError(f"prediction for object {prediction.object_id} is not finite")
+    if bool((t[0] < 0).any()) or bool((t[3:5] < 0).any()):
+        raise PredictionError("negative maneuver probability or sigma in prediction")
+    if bool((t[5].abs() > 1.0).any()):
+        raise PredictionError("correlation |rho| > 1 in prediction")
+    total = t[0].sum(dim=0)
+    if bool((total <= 0).any()):
+        raise PredictionError("maneuver probabilities of a step sum to 0")
+    t[0] = t[0] / total
+    return t
+
+
+def mode_cell_probabilities(
+    params: torch.Tensor, grid: SfrsGrid, betas: Sequence[float]
+) -> torch.Tensor:
+    """Cell integrals of f_m^k(a1, a2, beta) (eq. PDF-beta) over every input cell.
+
+    ``params``: [6, modes, steps] from ``prediction_tensor``; returns [steps, modes, nbeta, nu].
+    """
+    beta = torch.tensor(list(betas), dtype=torch.float64, device=params.device)
+    mu_x = params[1].T[:, :, None].expand(-1, -1, len(beta))
+    mu_y = params[2].T[:, :, None].expand(-1, -1, len(beta))
+    s_x = params[3].T[:, :, None] * beta
+    s_y = params[4].T[:, :, None] * beta
+    rho = params[5].T[:, :, None].expand(-1, -1, len(beta))
+    cells = rectangle_probabilities(
+        grid.edges_ax, grid.edges_ay, mu_x=mu_x, mu_y=mu_y, sigma_x=s_x, sigma_y=s_y, rho=rho
+    )
+    return cells.reshape(*cells.shape[:3], grid.nu)
+
+
+def mixture_input_probabilities(
+    params: torch.Tensor, cells: torch.Tensor, belief: torch.Tensor
+) -> torch.Tensor:
+    """Eq. u-betas-assist: sum_m sum_beta lambda_m^k b(beta) P_cell, [steps, nu].
+
+    ``cells``: [steps, modes, nbeta, nu]; ``belief``: [nbeta] summing to 1.
+    """
+    lam = params[0].T  # [steps, modes]
+    return torch.einsum("sm,b,smbu->su", lam, belief, cells)
+
+
+def mixture_mean(params: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mixture mean acceleration per step (ax, ay), each [steps]."""
+    lam = params[0]
+    return (lam * params[1]).sum(0), (lam * params[2]).sum(0)
+
+
+def normalised_input_table(
+    grid: SfrsGrid,
+    ptilde: torch.Tensor,
+    mean_ax: torch.Tensor,
+    mean_ay: torch.Tensor,
+) -> torch.Tensor:
+    """Eq. (u): p_i^u = ptilde^u / sum over admissible u of ptilde^u, per velocity pair.
+
+    ``ptilde``: [steps, nu] (state independent), ``mean_ax``, ``mean_ay``: [steps] mixture
+    means; returns [steps, nw, nu], rows summing to 1 over the admissible inputs. A velocity
+    pair whose admissible inputs all have probability 0 (only for a degenerate or very narrow
+    prediction) takes the admissible input nearest to the mixture mean (in units of the input
+    steps), the beta -> 0 limit of the paper.
+    """
+    adm = grid.admissible_f64  # [nw, nu]
+    total = ptilde @ adm.T  # [steps, nw]
+    inv = torch.where(total > 0, 1.0 / torch.where(total > 0, total, 1.0), 0.0)
+    table = adm * ptilde[:, None, :] * inv[:, :, None]
+    empty = (total <= 0).nonzero()
+    if len(empty):
+        c = grid.config
+        k, w = empty[:, 0], empty[:, 1]
+        dist = ((grid.input_ax_t[None, :] - mean_ax[k, None]) / c.ax_mps2.step) ** 2 + (
+            (grid.input_ay_t[None, :] - mean_ay[k, None]) / c.ay_mps2.step
+        ) ** 2
+        dist = torch.where(grid.admissible[w], dist, math.inf)
+        nearest = dist.argmin(dim=1)
+        table[k, w] = 0.0
+        table[k, w, nearest] = 1.0
+    return table

@@ -1,0 +1,265 @@
+"""SFRS propagation p(k+1) = Phi(k) p(k) (eqs. phi_u, phi_dy, transition-t), twice.
+
+``propagate_dense``: the paper's formulation over the whole grid. Phi(k) = sum_u Phi^u(k)
+with Phi^u_ji = p_i^u(k) when input u takes state i to j (eq. phi_u), applied input by input to
+the full probability vector [n_states]; successor states are computed from the metric state
+values (x, y, vx, vy). The reference for tests and the benchmark baseline.
+
+``propagate_sparse``: the fast path. Only states with probability are stored; the successor of
+state i under input u is ``i + offset[w(i), u]`` (the linear index is affine in the component
+indices and every displacement depends only on the velocity pair w and u), duplicates are
+summed with a bincount over the bounding index range (positions are padded so that no bounds
+test is needed; the padding collects what leaves the grid). With ``full_final=False`` the last step
+computes only the position marginal, using the input table collapsed onto the few distinct
+position displacements of each velocity pair (what P_col, accuracy and markers need).
+
+Both return the probability that leaves the grid at every step; it is never dropped silently.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from reach_risk_ros.core.sfrs.grid import SfrsGrid, SnappedState
+
+
+@dataclass(frozen=True)
+class SparseDistribution:
+    """Probability over grid states: linear indices [S] (int64, ascending) and masses [S]."""
+
+    index: torch.Tensor
+    prob: torch.Tensor
+
+    def to_dense(self, n_states: int) -> torch.Tensor:
+        """The full probability vector [n_states]."""
+        dense = torch.zeros(n_states, dtype=torch.float64, device=self.prob.device)
+        dense[self.index] = self.prob
+        return dense
+
+
+@dataclass(frozen=True)
+class Propagation:
+    """Result of a propagation over ``steps`` steps.
+
+    ``positions``: [steps, nx, ny] position marginal after each step k = 1..steps;
+    ``left_grid``: [steps] mass that left the grid during each step;
+    ``states``: the full distributions after each step (the last one only with full_final).
+    """
+
+    positions: torch.Tensor
+    left_grid: torch.Tensor
+    states: tuple[SparseDistribution, ...]
+
+
+def initial_distribution(grid: SfrsGrid, state: SnappedState) -> SparseDistribution:
+    """Sparse distribution of a snapped initial state."""
+    index = torch.tensor(state.indices, dtype=torch.int64, device=grid.device)
+    prob = torch.tensor(state.weights, dtype=torch.float64, device=grid.device)
+    order = torch.argsort(index)
+    return SparseDistribution(index[order], prob[order])
+
+
+class SparsePropagator:
+    """Precomputed successor offsets of a grid; ``propagate`` runs the fast path.
+
+    Internally states live on a position grid padded by the largest displacement on every
+    side, so a successor index is always ``index + offset[w, u]`` with no bounds test; mass
+    that lands in the padding has left the grid and is summed after the aggregation. Input
+    tables must be zero where the next velocity leaves the velocity axes (``split_table``).
+    """
+
+    def __init__(self, grid: SfrsGrid) -> None:
+        self.grid = grid
+        g = grid
+        w = torch.arange(g.nw, device=g.device)
+        ivx_w, ivy_w = w // g.nvy, w % g.nvy
+        dx = g.disp_x[ivx_w]  # [nw, nu]
+        dy = g.disp_y[ivy_w]
+        self.pad_x = int(dx.abs().max())
+        self.pad_y = int(dy.abs().max())
+        self.nxp = g.nx + 2 * self.pad_x
+        self.nyp = g.ny + 2 * self.pad_y
+        self.offset = (dx * self.nyp + dy) * g.nw + g.shift_vx * g.nvy + g.shift_vy  # [nw, nu]
+        self.velocity_inside = g.velocity_inside
+        # distinct position displacements of each (w, u): code = (dx - dx_min) * n_dy + dy - dy_min
+        dx_min, dy_min = int(dx.min()), int(dy.min())
+        n_dy = int(dy.max()) - dy_min + 1
+        self.n_disp = (int(dx.max()) - dx_min + 1) * n_dy
+        self.disp_code = (dx - dx_min) * n_dy + (dy - dy_min)  # [nw, nu]
+        codes = torch.arange(self.n_disp, device=g.device)
+        self.code_offset = (codes // n_dy + dx_min) * self.nyp + (codes % n_dy + dy_min)
+        inside = torch.zeros(self.nxp, self.nyp, dtype=torch.bool, device=g.device)
+        inside[self.pad_x : self.pad_x + g.nx, self.pad_y : self.pad_y + g.ny] = True
+        self.position_inside = inside.flatten()  # [nxp * nyp]
+
+    # ------------------------------------------------------------------ index spaces
+    def to_padded(self, index: torch.Tensor) -> torch.Tensor:
+        """Grid linear indices -> padded indices."""
+        g = self.grid
+        w = index % g.nw
+        pos = index // g.nw
+        ix, iy = pos // g.ny, pos % g.ny
+        return ((ix + self.pad_x) * self.nyp + iy + self.pad_y) * g.nw + w
+
+    def to_grid(self, padded: torch.Tensor) -> torch.Tensor:
+        """Padded indices (inside the grid) -> grid linear indices."""
+        g = self.grid
+        w = padded % g.nw
+        pos = padded // g.nw
+        ix, iy = pos // self.nyp - self.pad_x, pos % self.nyp - self.pad_y
+        return (ix * g.ny + iy) * g.nw + w
+
+    def split_table(self, table: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(table restricted to next velocities on the grid, mass leaving the axes per w).
+
+        ``table``: [..., nw, nu]; returns ([..., nw, nu], [..., nw]).
+        """
+        if self.grid.admissible_keeps_velocity:
+            return table, torch.zeros(table.shape[:-1], dtype=table.dtype, device=table.device)
+        inside = table * self.velocity_inside
+        return inside, (table - inside).sum(dim=-1)
+
+    # ------------------------------------------------------------------ steps
+    def step_padded(
+        self,
+        index: torch.Tensor,
+        prob: torch.Tensor,
+        table: torch.Tensor,
+        leave_velocity: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One step on padded indices; returns (next index, next prob, mass leaving the grid)."""
+        g = self.grid
+        w = index % g.nw
+        q = (prob[:, None] * table[w]).flatten()
+        target = (index[:, None] + self.offset[w]).flatten()
+        left = (prob * leave_velocity[w]).sum()
+        lo = int(target.min())
+        summed = torch.bincount(target - lo, weights=q)
+        local = summed.nonzero().flatten()
+        nxt = local + lo
+        mass = summed[local]
+        inside = self.position_inside[nxt // g.nw]
+        left = left + mass[~inside].sum()
+        return nxt[inside], mass[inside], left
+
+    def final_positions_padded(
+        self,
+        index: torch.Tensor,
+        prob: torch.Tensor,
+        table: torch.Tensor,
+        leave_velocity: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Position marginal [nx, ny] after one more step, and the mass leaving the grid."""
+        g = self.grid
+        w = index % g.nw
+        collapsed = torch.zeros(g.nw, self.n_disp, dtype=torch.float64, device=g.device)
+        collapsed.scatter_add_(1, self.disp_code, table)
+        q = (prob[:, None] * collapsed[w]).flatten()
+        target = ((index // g.nw)[:, None] + self.code_offset[None, :]).flatten()
+        pos = torch.bincount(target, weights=q, minlength=self.nxp * self.nyp)
+        left = (prob * leave_velocity[w]).sum() + pos[~self.position_inside].sum()
+        pos = pos.reshape(self.nxp, self.nyp)
+        return pos[self.pad_x : self.pad_x + g.nx, self.pad_y : self.pad_y + g.ny], left
+
+    def positions_padded(self, index: torch.Tensor, prob: torch.Tensor) -> torch.Tensor:
+        """Position marginal [nx, ny] of a distribution on padded indices."""
+        g = self.grid
+        pos = torch.bincount(index // g.nw, weights=prob, minlength=self.nxp * self.nyp)
+        pos = pos.reshape(self.nxp, self.nyp)
+        return pos[self.pad_x : self.pad_x + g.nx, self.pad_y : self.pad_y + g.ny]
+
+    def step(
+        self, dist: SparseDistribution, table: torch.Tensor
+    ) -> tuple[SparseDistribution, torch.Tensor]:
+        """One step with the normalised input table [nw, nu]; returns (next, left-grid mass)."""
+        inside, leave = self.split_table(table)
+        idx, prob, left = self.step_padded(self.to_padded(dist.index), dist.prob, inside, leave)
+        return SparseDistribution(self.to_grid(idx), prob), left
+
+    def propagate(
+        self,
+        start: SparseDistribution,
+        tables: torch.Tensor,
+        full_final: bool = False,
+        keep_states: bool = False,
+    ) -> Propagation:
+        """Propagate over ``tables.shape[0]`` steps; ``tables``: [steps, nw, nu] (eq. u rows).
+
+        ``keep_states``: also return the full sparse distribution after every step (tests);
+        ``full_final``: propagate the full state at the last step too (implies keep_states).
+        """
+        keep_states = keep_states or full_final
+        steps = tables.shape[0]
+        inside_tables, leave = self.split_table(tables)
+        positions = []
+        left = []
+        states: list[SparseDistribution] = []
+        index, prob = self.to_padded(start.index), start.prob
+        for k in range(steps):
+            if k == steps - 1 and not full_final:
+                pos, lost = self.final_positions_padded(index, prob, inside_tables[k], leave[k])
+                positions.append(pos)
+                left.append(lost)
+                break
+            index, prob, lost = self.step_padded(index, prob, inside_tables[k], leave[k])
+            if keep_states:
+                states.append(SparseDistribution(self.to_grid(index), prob))
+            positions.append(self.positions_padded(index, prob))
+            left.append(lost)
+        return Propagation(torch.stack(positions), torch.stack(left), tuple(states))
+
+
+def propagate_dense(
+    grid: SfrsGrid, p0: torch.Tensor, tables: torch.Tensor
+) -> tuple[list[torch.Tensor], torch.Tensor]:
+    """Reference: p(k+1) = sum_u Phi^u(k) p(k) over the full grid (eqs. phi_u, transition-t).
+
+    ``p0``: [n_states]; ``tables``: [steps, nw, nu] (p_i^u(k) per velocity pair); returns the
+    probability vectors after each step and the mass leaving the grid per step [steps].
+    Successors are computed from the metric values with the snapping rule of DESIGN.md.
+    """
+    g = grid
+    c = g.config
+    dev = g.device
+    f64 = torch.float64
+    # metric axis values shaped to broadcast over [nx, ny, nvx, nvy]
+    x = (c.x_m.min + torch.arange(g.nx, device=dev, dtype=f64) * c.x_m.step).view(-1, 1, 1, 1)
+    y = (c.y_m.min + torch.arange(g.ny, device=dev, dtype=f64) * c.y_m.step).view(1, -1, 1, 1)
+    vx = (c.vx_mps.min + torch.arange(g.nvx, device=dev, dtype=f64) * c.vx_mps.step).view(
+        1, 1, -1, 1
+    )
+    vy = (c.vy_mps.min + torch.arange(g.nvy, device=dev, dtype=f64) * c.vy_mps.step).view(
+        1, 1, 1, -1
+    )
+    dt = c.dt_s
+
+    def snap(value: torch.Tensor, axis_min: float, axis_step: float) -> torch.Tensor:
+        return torch.floor((value - axis_min) / axis_step + 0.5 + 1e-9).to(torch.int64)
+
+    p = p0
+    out: list[torch.Tensor] = []
+    left = torch.zeros(tables.shape[0], dtype=f64, device=dev)
+    for k in range(tables.shape[0]):
+        nxt = torch.zeros_like(p)
+        for u in range(g.nu):
+            ax, ay = float(g.input_ax[u]), float(g.input_ay[u])
+            vxn = vx + ax * dt
+            vyn = vy + ay * dt
+            jx = snap(x + (vx + vxn) * dt / 2.0, c.x_m.min, c.x_m.step)  # [nx, 1, nvx, 1]
+            jy = snap(y + (vy + vyn) * dt / 2.0, c.y_m.min, c.y_m.step)  # [1, ny, 1, nvy]
+            jvx = snap(vxn, c.vx_mps.min, c.vx_mps.step)
+            jvy = snap(vyn, c.vy_mps.min, c.vy_mps.step)
+            inside = (
+                (jx >= 0) & (jx < g.nx) & (jy >= 0) & (jy < g.ny)
+                & (jvx >= 0) & (jvx < g.nvx) & (jvy >= 0) & (jvy < g.nvy)
+            ).flatten()
+            j = (((jx * g.ny + jy) * g.nvx + jvx) * g.nvy + jvy).flatten()
+            column = tables[k][:, u].view(1, 1, g.nvx, g.nvy)  # p_i^u(k), eq. (u)
+            q = (p.view(g.nx, g.ny, g.nvx, g.nvy) * column).flatten()
+            left[k] += (q * ~inside).sum()
+            nxt.index_add_(0, j[inside], q[inside])
+        p = nxt
+        out.append(p)
+    return out, left
