@@ -1,0 +1,59 @@
+"""Test peer for the replay tool: answers every /tracks frame with a /collision_risk.
+
+The answer carries the frame's stamp and one risk per object whose probability is a fixed
+function of the object's position, so that the replay's lockstep, /clock and recording can be
+checked exactly. Not a test module (test_replay.py runs it as a separate process). It also
+counts the /clock messages it saw and reports them in the ``detail`` field.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from reach_risk_msgs.msg import CollisionRisk, CollisionRiskArray, ObjectTrackArray
+from rosgraph_msgs.msg import Clock
+
+from reach_risk_ros.ros.qos import qos_for
+
+
+def main() -> int:
+    rclpy.init(args=sys.argv)
+    node = Node("risk_echo")
+    publisher = node.create_publisher(CollisionRiskArray, "/collision_risk",
+                                      qos_for("/collision_risk"))
+    clocks: list[int] = []
+
+    def on_clock(msg: Clock) -> None:
+        clocks.append(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+    def on_tracks(msg: ObjectTrackArray) -> None:
+        out = CollisionRiskArray(header=msg.header)
+        for obj in msg.objects:
+            probability = min(1.0, abs(obj.x - msg.ego.x) / 100.0)
+            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            clock_ok = bool(clocks) and clocks[-1] == stamp_ns
+            out.risks.append(CollisionRisk(object_id=obj.id, collision_probability=probability,
+                                           alert=probability >= 0.05, status=1, method="echo",
+                                           detail=f"clock_ok={clock_ok}"))
+        out.alert = any(r.alert for r in out.risks)
+        out.max_collision_probability = max((r.collision_probability for r in out.risks),
+                                            default=0.0)
+        publisher.publish(out)
+
+    node.create_subscription(Clock, "/clock", on_clock, qos_for("/clock"))
+    node.create_subscription(ObjectTrackArray, "/tracks", on_tracks, qos_for("/tracks"))
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
