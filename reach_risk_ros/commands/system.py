@@ -1,0 +1,178 @@
+"""``reach-risk run``, ``reach-risk replay BAG`` and ``reach-risk demo``: the system as a whole."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import time
+from pathlib import Path
+from typing import Any
+
+REPO_BAGS = Path(__file__).resolve().parents[2] / "bags"
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``run``, ``replay`` and ``demo`` subcommands."""
+    run = subparsers.add_parser("run", help="start the three nodes with config/reach_risk.yaml")
+    run.add_argument("--params-file", type=Path, default=None,
+                     help="ROS parameter file (default: config/reach_risk.yaml)")
+    run.add_argument("--use-sim-time", action="store_true",
+                     help="nodes follow /clock (what `replay` publishes)")
+    run.add_argument("--log-dir", type=Path, default=None, help="write each node's log here")
+    run.set_defaults(func=_run)
+
+    replay = subparsers.add_parser("replay", help="feed a bag through the running nodes")
+    replay.add_argument("bag", type=Path, help="rosbag2 directory (metadata.yaml + .mcap)")
+    _replay_arguments(replay)
+    replay.add_argument("--json", action="store_true", help="print one JSON object")
+    replay.set_defaults(func=_replay)
+
+    demo = subparsers.add_parser(
+        "demo", help="start the nodes, replay bags/cutin_30_25, print the timeline, plot it")
+    demo.add_argument("--bag", type=Path, default=REPO_BAGS / "cutin_30_25")
+    demo.add_argument("--out", type=Path, default=Path("demo_out"))
+    demo.add_argument("--object-id", type=int, default=None,
+                      help="object to show (default: the one with the highest P_col)")
+    demo.add_argument("--threshold", type=float, default=0.05)
+    demo.set_defaults(func=_demo)
+
+
+def _replay_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rate", type=float, default=1.0, help="bag time / wall time")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="each frame waits for its /collision_risk (deterministic)")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="write /collision_risk, /brs_gate, /predictions to this new bag")
+    parser.add_argument("--connect-timeout", type=float, default=60.0,
+                        help="seconds to wait for the nodes to appear")
+    parser.add_argument("--frame-timeout", type=float, default=5.0,
+                        help="lockstep: seconds to wait for one frame's result")
+    parser.add_argument("--subscribers", type=int, default=3,
+                        help="wait until /tracks has this many subscribers (3 = all nodes)")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from reach_risk_ros.ros.launcher import LaunchError, NodeProcesses
+
+    nodes = NodeProcesses(params_file=args.params_file, use_sim_time=args.use_sim_time,
+                          log_dir=args.log_dir)
+    print("starting: " + ", ".join(nodes.nodes) + " (Ctrl-C stops them)")
+    with nodes:
+        try:
+            while True:
+                nodes.check_alive()
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            print("stopping")
+            return 0
+        except LaunchError as err:
+            print(f"reach-risk run: error: {err}")
+            return 1
+
+
+def _replay_options(args: argparse.Namespace) -> Any:
+    from reach_risk_ros.ros.replay import ReplayOptions
+
+    return ReplayOptions(rate=args.rate, lockstep=args.lockstep, record=args.record,
+                         connect_timeout_s=args.connect_timeout,
+                         frame_timeout_s=args.frame_timeout,
+                         wait_for_subscribers=args.subscribers)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.ros.replay import replay_bag
+
+    with tqdm(desc=f"replay {args.bag.name}", unit="frame", disable=args.json) as bar:
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        result = replay_bag(args.bag, _replay_options(args), on_frame=progress)
+    payload = {"frames": result.frames, "alerts": result.alerts, "dropped": result.dropped}
+    if args.json:
+        print_json(payload)
+    else:
+        print(f"frames {result.frames}  alerts {result.alerts}  dropped {result.dropped}"
+              + (f"  recorded {result.recorded_messages} messages to {args.record}"
+                 if args.record else ""))
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from reach_risk_ros.core.errors import ReachRiskError
+    from reach_risk_ros.core.timeline import (
+        first_time,
+        format_rows,
+        plot_frame_risk,
+        timeline_rows,
+    )
+    from reach_risk_ros.ros.launcher import NodeProcesses, isolated_env
+    from reach_risk_ros.ros.replay import ReplayOptions, replay_bag
+
+    if not (args.bag / "metadata.yaml").is_file():
+        raise ReachRiskError(f"{args.bag}: no bag there; regenerate the bags (bags/README.md)")
+    domain = int(os.environ.get("ROS_DOMAIN_ID", random.Random().randint(120, 200)))
+    env = isolated_env(domain)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    args.out.mkdir(parents=True, exist_ok=True)
+    print(f"demo: starting the three nodes (ROS_DOMAIN_ID={domain}, logs in {args.out}/logs)")
+    started = time.monotonic()
+    with NodeProcesses(use_sim_time=True, env=env, log_dir=args.out / "logs") as nodes, \
+            tqdm(desc=f"replay {args.bag.name} (lockstep)", unit="frame") as bar:
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+            nodes.check_alive()
+
+        result = replay_bag(args.bag, ReplayOptions(lockstep=True, wait_for_subscribers=3,
+                                                    connect_timeout_s=120.0),
+                            on_frame=progress)
+    object_id = args.object_id if args.object_id is not None else _riskiest(result)
+    rows = timeline_rows(result.input_frames, result.risk_frames, object_id)
+    print(format_rows(rows, colour=os.isatty(1)))
+    crash = _crash_time(result, object_id)
+    png = args.out / "frame_risk_cutin.png"
+    plot_frame_risk(rows, png, f"{args.bag.name}: object {object_id}", crash_time_s=crash)
+    blue, red = first_time(rows, "blue"), first_time(rows, "red")
+    print(f"\nframes {result.frames}, dropped {result.dropped}, alerts {result.alerts}; "
+          f"first not verified safe at {_fmt(blue)} s, first alert at {_fmt(red)} s, "
+          f"boxes overlap (crash) at {_fmt(crash)} s"
+          + (f": alert {crash - red:.2f} s before the crash" if crash and red is not None else ""))
+    print(f"figure: {png}   ({time.monotonic() - started:.0f} s)")
+    return 0 if result.dropped == 0 else 1
+
+
+def _fmt(value: float | None) -> str:
+    return "never" if value is None else f"{value:.2f}"
+
+
+def _riskiest(result: Any) -> int:
+    best: dict[int, float] = {}
+    for frame in result.risk_frames:
+        for risk in frame.risks:
+            best[risk.object_id] = max(best.get(risk.object_id, 0.0), risk.collision_probability)
+    if not best:
+        return result.input_frames[0].objects[0].id if result.input_frames else 0
+    return max(best, key=lambda k: best[k])
+
+
+def _crash_time(result: Any, object_id: int) -> float | None:
+    """First time [s] the ego's and the object's boxes overlap in the input frames."""
+    if not result.input_frames:
+        return None
+    t0 = result.input_frames[0].stamp_ns
+    for frame in result.input_frames:
+        for obj in frame.objects:
+            if obj.id != object_id:
+                continue
+            ego = frame.ego
+            if (abs(obj.x - ego.x) < (obj.length + ego.length) / 2
+                    and abs(obj.y - ego.y) < (obj.width + ego.width) / 2):
+                return float((frame.stamp_ns - t0) / 1e9)
+    return None
