@@ -1,0 +1,38 @@
+"""Start the three reach_risk_ros nodes in a full ROS 2 Jazzy install.
+
+    ros2 launch reach_risk_ros reach_risk.launch.py [use_sim_time:=true] [params_file:=...]
+
+The `launch` packages are not available as wheels on the development platform, so this file is
+not run there (`reach-risk run` does the same job); it is installed by setup.py and its node
+list is checked against the launcher's by test/test_launch_file.py.
+"""
+
+from __future__ import annotations
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+NODES = ("brs_gate_node", "predictor_node", "sfrs_node")
+
+
+def generate_launch_description() -> LaunchDescription:
+    """The three nodes with config/reach_risk.yaml, optionally on simulated time."""
+    default_params = os.path.join(
+        get_package_share_directory("reach_risk_ros"), "config", "reach_risk.yaml")
+    params_file = LaunchConfiguration("params_file")
+    use_sim_time = LaunchConfiguration("use_sim_time")
+    actions = [
+        DeclareLaunchArgument("params_file", default_value=default_params,
+                              description="ROS parameter file of the three nodes"),
+        DeclareLaunchArgument("use_sim_time", default_value="false",
+                              description="follow /clock (bag replays)"),
+    ]
+    for name in NODES:
+        actions.append(Node(package="reach_risk_ros", executable=name, name=name, output="screen",
+                            parameters=[params_file, {"use_sim_time": use_sim_time}]))
+    return LaunchDescription(actions)
