@@ -1,0 +1,51 @@
+# BRS settings. A valid ROS 2 parameter file: `brs_gate_node` holds the node's parameters,
+# `brs_compute` the offline HJI solve read by `reach-risk brs compute --config config/brs.yaml`
+# (no node of that name exists; the section is kept here so that one file describes the BRS).
+brs_gate_node:
+  ros__parameters:
+    # Value table (.npz written by `reach-risk brs compute`); empty = the table shipped in the
+    # package (reach_risk_ros/data/brs/). Read-only: restart the node to change it.
+    table_path: ""
+    # Topics
+    tracks_topic: /tracks
+    gate_topic: /brs_gate
+    # Minimum seconds between two warnings about bad tracks
+    warn_throttle_s: 5.0
+
+brs_compute:
+  ros__parameters:
+    # Stored grid (paper section 5.1): [lo, hi, step]; psi in degrees, speeds in m/s
+    grid:
+      x_rel_m: [-10.0, 40.0, 0.5]
+      y_rel_m: [-4.0, 4.0, 0.4]
+      psi_rel_deg: [-45.0, 45.0, 9.0]
+      v_ego_mps: [20.0, 40.0, 1.0]
+      v_sur_mps: [20.0, 40.0, 1.0]
+      # Extra nodes solved beyond each end of an axis and cut off before storing
+      # (order x, y, psi, v_ego, v_sur). 0 = solve on the stored grid only.
+      pad_cells: [0, 0, 0, 0, 0]
+    dynamics:
+      l_r_m: 1.738
+      l_f_m: 1.058
+      vehicle_length_m: 4.0
+      vehicle_width_m: 2.0
+      # saturate | extrapolate (see core/brs/dynamics.py)
+      speed_boundary: saturate
+    # The Appendix's point-mass ranges the input bounds are derived from (core/brs/bounds.py)
+    appendix_ranges:
+      ax_min_mps2: -5.0
+      ax_max_mps2: 3.0
+      ay_max_mps2: 1.5
+      vx_min_mps: 20.0
+      vx_max_mps: 40.0
+      vy_max_mps: 1.5
+    horizon_s: 2.0
+    solver:
+      cfl: 0.75
+      integrator: rk2
+      dtype: float32
+      device: cpu
+      compile: true
+      checkpoint_every_steps: 20
+    # How the table is stored: float16 | float32
+    storage_dtype: float16

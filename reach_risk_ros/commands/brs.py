@@ -1,0 +1,124 @@
+"""``reach-risk brs compute | query | plot``: the offline HJI solve and the value table."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "brs.yaml"
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``brs`` subcommand with its own subcommands."""
+    parser = subparsers.add_parser("brs", help="backward reachable set: compute, query, plot")
+    sub = parser.add_subparsers(dest="brs_command", metavar="BRS_COMMAND", required=True)
+
+    compute = sub.add_parser("compute", help="solve the HJI PDE and write a value table")
+    compute.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="config/brs.yaml")
+    compute.add_argument("--out", type=Path, required=True, help="value table to write (.npz)")
+    compute.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="checkpoint file (default OUT.ckpt); an interrupted run resumes from it",
+    )
+    compute.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
+    compute.add_argument("--json", action="store_true", help="print one JSON object")
+    compute.set_defaults(func=_compute)
+
+    query = sub.add_parser("query", help="look one relative state up in a value table")
+    query.add_argument("x", type=float, help="x_rel [m]")
+    query.add_argument("y", type=float, help="y_rel [m]")
+    query.add_argument("psi_deg", type=float, help="psi_rel [deg]")
+    query.add_argument("v_ego", type=float, help="ego speed [m/s]")
+    query.add_argument("v_sur", type=float, help="surrounding speed [m/s]")
+    query.add_argument("--table", type=Path, default=None, help="default: the shipped table")
+    query.add_argument("--json", action="store_true", help="print one JSON object")
+    query.set_defaults(func=_query)
+
+    plot = sub.add_parser("plot", help="PNG slices of the unsafe area in (x_rel, y_rel)")
+    plot.add_argument("--table", type=Path, default=None, help="default: the shipped table")
+    plot.add_argument("--out", type=Path, required=True, help="PNG to write")
+    plot.add_argument("--v-ego", type=float, default=30.0, help="ego speed [m/s]")
+    plot.add_argument("--v-sur", type=float, default=28.0, help="surrounding speed [m/s]")
+    plot.add_argument(
+        "--psi-deg", type=float, nargs="+", default=[0.0], help="relative headings [deg]"
+    )
+    plot.add_argument("--json", action="store_true", help="print one JSON object")
+    plot.set_defaults(func=_plot)
+
+
+def _compute(args: argparse.Namespace) -> int:
+    import torch
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.brs.compute import compute_table
+    from reach_risk_ros.core.brs.config import load_config
+
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    config = load_config(args.config)
+    checkpoint = args.checkpoint or args.out.with_name(args.out.name + ".ckpt")
+    report = compute_table(config, args.out, checkpoint_path=checkpoint, progress=True)
+    payload = {
+        "seconds": report.seconds,
+        "states": report.states,
+        "computed_states": report.computed_states,
+        "steps": report.steps,
+        "dt_s": report.dt_s,
+        "resumed_from_step": report.resumed_from_step,
+        "table": str(args.out),
+    }
+    if args.json:
+        print_json(payload)
+    else:
+        print(
+            f"wrote {args.out}: {report.states} states, {report.steps} steps of "
+            f"{report.dt_s:.4f} s, {report.seconds:.1f} s"
+        )
+    return 0
+
+
+def _load(table: Path | None) -> Any:
+    from reach_risk_ros.core.brs.table import default_table_path, load_table
+
+    return load_table(table if table is not None else default_table_path())
+
+
+def _query(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.types import GateStatus
+
+    table = _load(args.table)
+    state = np.array([[args.x, args.y, math.radians(args.psi_deg), args.v_ego, args.v_sur]])
+    result = table.lookup(state)
+    value = float(result.values[0])
+    status = GateStatus(int(result.status[0])).name
+    payload = {
+        "value": None if math.isnan(value) else value,
+        "verified_safe": bool(result.verified_safe[0]),
+        "status": status,
+    }
+    if args.json:
+        print_json(payload)
+    else:
+        print(f"V = {value:.4f} m, verified_safe = {payload['verified_safe']}, status = {status}")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.brs.plot import plot_unsafe_slices
+
+    table = _load(args.table)
+    areas = plot_unsafe_slices(table, args.out, args.v_ego, args.v_sur, args.psi_deg)
+    payload = {"png": str(args.out), "unsafe_area_m2": areas}
+    if args.json:
+        print_json(payload)
+    else:
+        print(f"wrote {args.out}; unsafe areas [m^2] per heading: {areas}")
+    return 0

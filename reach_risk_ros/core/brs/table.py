@@ -1,0 +1,221 @@
+"""The cached value table: file format, integrity checks and the multilinear lookup.
+
+File format (``.npz``, zip-deflate compressed, written by ``save_table``), format version 1:
+
+* ``values``: V on the stored grid, shape (n_x, n_y, n_psi, n_ve, n_vs), float16 or float32,
+  metres (signed distance-like; > 0 outside the backward reachable tube);
+* ``metadata``: UTF-8 JSON (uint8 array) with ``format``, ``format_version``,
+  ``package_version``, the config metadata (grid, dynamics, Appendix ranges, derived bounds,
+  horizon, solver settings) and ``solve`` (steps, dt, seconds);
+* ``checksum``: sha256 hex (uint8 array) over the metadata bytes followed by the values bytes.
+
+``load_table`` refuses a missing, truncated or corrupt file, a wrong format version, a checksum
+mismatch, a values array that does not match the metadata's grid, non-finite values, and (with
+``expect``) metadata that differs from what the caller requires, always naming the file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reach_risk_ros import __version__
+from reach_risk_ros.core.brs.errors import ValueTableError
+from reach_risk_ros.core.brs.grid import Grid
+from reach_risk_ros.core.types import GateStatus
+
+FORMAT_NAME = "reach_risk_ros.brs_value_table"
+FORMAT_VERSION = 1
+DOMAIN_TOLERANCE = 1e-9  # relative to one cell: states this close to a face count as inside
+FloatArray = NDArray[np.float64]
+
+
+def default_table_path() -> Path:
+    """The table shipped with the package (reach_risk_ros/data/brs/brs_paper_grid.npz)."""
+    return Path(__file__).resolve().parents[2] / "data" / "brs" / "brs_paper_grid.npz"
+
+
+def _checksum(meta_bytes: bytes, values: NDArray[Any]) -> str:
+    digest = hashlib.sha256()
+    digest.update(meta_bytes)
+    digest.update(np.ascontiguousarray(values).tobytes())
+    return digest.hexdigest()
+
+
+def save_table(path: Path, values: NDArray[Any], metadata: dict[str, Any]) -> None:
+    """Write a table atomically (``path`` gets the ``.npz`` content; a .tmp is renamed)."""
+    meta = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "package_version": __version__,
+        **metadata,
+    }
+    meta_bytes = json.dumps(meta, sort_keys=True).encode()
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("wb") as handle:
+        np.savez_compressed(
+            handle,
+            values=values,
+            metadata=np.frombuffer(meta_bytes, dtype=np.uint8),
+            checksum=np.frombuffer(_checksum(meta_bytes, values).encode(), dtype=np.uint8),
+        )
+    tmp.replace(path)
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _flatten(f"{prefix}.{key}" if prefix else key, item, out)
+    else:
+        out[prefix] = value
+
+
+def _check_expected(path: Path, meta: dict[str, Any], expect: dict[str, Any]) -> None:
+    flat: dict[str, Any] = {}
+    _flatten("", meta, flat)
+    wanted: dict[str, Any] = {}
+    _flatten("", expect, wanted)
+    for key, value in wanted.items():
+        if key not in flat:
+            raise ValueTableError(f"value table {path}: metadata lacks {key!r}")
+        have = flat[key]
+        same = (
+            np.allclose(np.asarray(have, dtype=float), np.asarray(value, dtype=float))
+            if isinstance(value, (int, float, list)) and not isinstance(value, bool)
+            else have == value
+        )
+        if not same:
+            raise ValueTableError(
+                f"value table {path} does not match: {key} is {have!r}, expected {value!r}; "
+                "recompute it with `reach-risk brs compute`"
+            )
+
+
+@dataclass(frozen=True)
+class LookupResult:
+    """Batch lookup: ``values`` (N,) [m] (NaN unless IN_DOMAIN), ``status`` (N,) GateStatus
+    codes, ``verified_safe`` (N,) bool = IN_DOMAIN and value > margin."""
+
+    values: FloatArray
+    status: NDArray[np.uint8]
+    verified_safe: NDArray[np.bool_]
+
+
+class ValueTable:
+    """A loaded value table with vectorised multilinear interpolation."""
+
+    def __init__(self, values: NDArray[Any], grid: Grid, metadata: dict[str, Any], path: str):
+        if values.ndim != 5 or tuple(values.shape) != grid.shape:
+            raise ValueTableError(f"value table {path}: shape {values.shape} != grid {grid.n}")
+        self.grid = grid
+        self.metadata = metadata
+        self.path = path
+        self._flat = np.ascontiguousarray(values, dtype=np.float32).reshape(-1)
+        self._lo = np.asarray(grid.lo, dtype=np.float64)
+        self._inv_step = 1.0 / np.asarray(grid.steps, dtype=np.float64)
+        self._last_cell = np.asarray(grid.n, dtype=np.int64) - 2
+        self._upper = np.asarray(grid.n, dtype=np.float64) - 1.0
+        strides = np.cumprod((1, *grid.n[::-1][:-1]))[::-1].astype(np.int64)
+        self._strides = strides
+        bits = ((np.arange(32)[:, None] >> np.arange(4, -1, -1)[None, :]) & 1).astype(bool)
+        self._corner_bits = bits  # (32, 5)
+        self._corner_offsets = (bits.astype(np.int64) * strides[None, :]).sum(axis=1)  # (32,)
+
+    @property
+    def values(self) -> NDArray[np.float32]:
+        """V on the grid, shape grid.shape (float32 copy-free view)."""
+        return self._flat.reshape(self.grid.shape)
+
+    def interpolate(self, states: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Multilinear V at ``states`` (N, 5) and an (N,) in-domain mask (NaN rows: False).
+
+        Outside the domain the value is extrapolated from the nearest cell (callers must use
+        the mask). Each value is sum_c w_c V[corner c], w_c = prod_i (f_i or 1 - f_i).
+        """
+        u = (states - self._lo) * self._inv_step
+        with np.errstate(invalid="ignore"):
+            inside = ((u >= -DOMAIN_TOLERANCE) & (u <= self._upper + DOMAIN_TOLERANCE)).all(
+                axis=1
+            )
+        u = np.nan_to_num(u, nan=0.0, posinf=0.0, neginf=0.0)
+        cell = np.clip(np.floor(u).astype(np.int64), 0, self._last_cell)
+        frac = np.clip(u - cell, 0.0, 1.0)
+        base = cell @ self._strides
+        corners = self._flat[base[:, None] + self._corner_offsets[None, :]]  # (N, 32)
+        weights = np.where(self._corner_bits[None], frac[:, None, :], 1.0 - frac[:, None, :])
+        value = np.einsum("nc,nc->n", corners, weights.prod(axis=2))
+        return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
+
+    def lookup(self, states: FloatArray, margin_m: float = 0.0) -> LookupResult:
+        """Gate lookup of ``states`` (N, 5): value, status and verified_safe (V > margin)."""
+        states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
+        finite = np.isfinite(states).all(axis=1)
+        value, inside = self.interpolate(states)
+        status = np.where(
+            finite,
+            np.where(inside, GateStatus.IN_DOMAIN, GateStatus.OUT_OF_DOMAIN),
+            GateStatus.INVALID_INPUT,
+        ).astype(np.uint8)
+        ok = status == GateStatus.IN_DOMAIN
+        value = np.where(ok, value, np.nan)
+        return LookupResult(value, status, ok & (np.nan_to_num(value, nan=-1.0) > margin_m))
+
+
+def load_table(path: Path | str, expect: dict[str, Any] | None = None) -> ValueTable:
+    """Load and verify a table (module doc); ``expect``: nested metadata that must match."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueTableError(
+            f"value table {path} not found; compute one with `reach-risk brs compute --config "
+            "config/brs.yaml --out TABLE` or point table_path at an existing table"
+        )
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            missing = {"values", "metadata", "checksum"} - set(archive.files)
+            if missing:
+                raise ValueTableError(f"value table {path} is corrupt: missing {sorted(missing)}")
+            values = archive["values"]
+            meta_bytes = archive["metadata"].tobytes()
+            checksum = archive["checksum"].tobytes().decode()
+    except ValueTableError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as err:
+        raise ValueTableError(
+            f"value table {path} is corrupt or truncated ({err}); recompute or re-install it"
+        ) from err
+    try:
+        meta = json.loads(meta_bytes)
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueTableError(f"value table {path}: metadata is not valid JSON ({err})") from err
+    if meta.get("format") != FORMAT_NAME or meta.get("format_version") != FORMAT_VERSION:
+        raise ValueTableError(
+            f"value table {path}: format {meta.get('format')!r} version "
+            f"{meta.get('format_version')!r}, expected {FORMAT_NAME!r} version {FORMAT_VERSION}"
+        )
+    if _checksum(meta_bytes, values) != checksum:
+        raise ValueTableError(f"value table {path}: checksum mismatch (the file is corrupt)")
+    try:
+        grid = Grid(
+            tuple(float(v) for v in meta["grid"]["lo"]),
+            tuple(float(v) for v in meta["grid"]["hi"]),
+            tuple(int(v) for v in meta["grid"]["n"]),
+        )
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueTableError(f"value table {path}: metadata has no valid grid ({err})") from err
+    if tuple(values.shape) != grid.shape:
+        raise ValueTableError(
+            f"value table {path}: values shape {values.shape} does not match grid {grid.n}"
+        )
+    if not np.isfinite(values).all():
+        raise ValueTableError(f"value table {path}: values contain NaN or inf")
+    if expect:
+        _check_expected(path, meta, expect)
+    return ValueTable(values, grid, meta, str(path))
