@@ -26,6 +26,8 @@ def register(subparsers: Any) -> None:
     areas = parser.add_subparsers(dest="area", metavar="AREA", required=True)
     for area in _areas():
         module = importlib.import_module(f"{bench_pkg.__name__}.{area}")
+        if not (hasattr(module, "run") and hasattr(module, "add_arguments")):
+            continue  # a helper module (e.g. the echo node), not a benchmark
         sub = areas.add_parser(area, help=(module.__doc__ or area).strip().splitlines()[0])
         sub.add_argument("--json", action="store_true", help="print one JSON object")
         module.add_arguments(sub)

@@ -1,0 +1,170 @@
+"""End-to-end latency: /tracks publish -> /collision_risk receive, through the three real nodes.
+
+Synthetic highway traffic (seeded) at 25 Hz with N surrounding vehicles around the ego, some
+close enough that the BRS cannot verify them (so SFRS runs). Reported per N: p50 / p99 latency
+and dropped frames (no /collision_risk for a frame by the end). Baseline in the same run: a
+transport-only echo process that answers /tracks with an empty /collision_risk, i.e. what DDS
+and (de)serialisation alone cost on this machine; ``ratio`` = pipeline p50 / echo p50.
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import subprocess
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from reach_risk_ros.core.types import EgoPlan, Frame, PlanPose, RoadGeometry, Track
+
+LANES_Y = (-3.75, 0.0, 3.75)
+MARKINGS = (-5.625, -1.875, 1.875, 5.625)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``reach-risk bench pipeline``."""
+    parser.add_argument("--vehicles", default="10,30", help="comma-separated vehicle counts")
+    parser.add_argument("--seconds", type=float, default=12.0, help="measured seconds per count")
+    parser.add_argument("--warmup", type=float, default=3.0,
+                        help="seconds before measuring (predictor history fills)")
+    parser.add_argument("--rate-hz", type=float, default=25.0)
+    parser.add_argument("--seed", type=int, default=7)
+
+
+def synthetic_frame(index: int, count: int, rate_hz: float, seed: int) -> tuple[Frame, EgoPlan]:
+    """Frame ``index`` of seeded traffic with ``count`` vehicles, and the ego's CV plan."""
+    t = index / rate_hz
+    stamp_ns = 1_000_000_000 + round(t * 1e9)
+    rng = random.Random(seed * 1000 + count)
+    ego = Track(id=1, x=100.0 + 30.0 * t, y=0.0, vx=30.0, vy=0.0, length=4.0, width=2.0,
+                lane_id=3)
+    objects = []
+    for k in range(count):
+        lane = LANES_Y[k % 3]
+        x0 = rng.uniform(-30.0, 70.0)
+        speed = rng.uniform(24.0, 34.0)
+        drift = rng.choice((0.0, 0.0, 0.3, -0.3))
+        y = float(np.clip(lane + drift * t, -5.5, 5.5))
+        objects.append(Track(id=10 + k, x=100.0 + x0 + speed * t, y=y, vx=speed, vy=drift,
+                             length=4.5, width=2.0, lane_id=2 + k % 3))
+    plan = EgoPlan(stamp_ns=stamp_ns, frame_id="road", poses=tuple(
+        PlanPose(stamp_ns + round(0.4e9 * s), ego.x + 30.0 * 0.4 * s, 0.0) for s in range(6)))
+    return Frame(stamp_ns, "road", ego, tuple(objects)), plan
+
+
+def _measure(executable: list[str] | None, counts: list[int], args: argparse.Namespace,
+             domain: int) -> dict[int, dict[str, float]]:
+    """Start the pipeline (or the echo), stream frames, return latency figures per count."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from reach_risk_msgs.msg import CollisionRiskArray, ObjectTrackArray
+
+    from reach_risk_ros.ros import conversions as conv
+    from reach_risk_ros.ros.launcher import NodeProcesses, isolated_env
+    from reach_risk_ros.ros.qos import qos_for
+
+    env = isolated_env(domain)
+    import os
+
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    echo = None
+    nodes = None
+    if executable is None:
+        nodes = NodeProcesses(env=env)
+        nodes.start()
+        want_subscribers = 3
+    else:
+        echo = subprocess.Popen(executable, env=env)
+        want_subscribers = 1
+    context = Context()
+    rclpy.init(context=context)
+    node = Node("bench_pipeline", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    received: dict[int, float] = {}
+
+    def on_risk(msg: CollisionRiskArray) -> None:
+        received.setdefault(conv.stamp_to_ns(msg.header.stamp), time.perf_counter())
+
+    node.create_subscription(CollisionRiskArray, "/collision_risk", on_risk,
+                             qos_for("/collision_risk"))
+    tracks = node.create_publisher(ObjectTrackArray, "/tracks", qos_for("/tracks"))
+    from nav_msgs.msg import Path as PathMsg
+    from reach_risk_msgs.msg import RoadGeometry as RoadMsg
+
+    plan_pub = node.create_publisher(PathMsg, "/ego_plan", qos_for("/ego_plan"))
+    road_pub = node.create_publisher(RoadMsg, "/road", qos_for("/road"))
+    road_pub.publish(conv.road_to_msg(RoadGeometry(0, "road", MARKINGS, -1.0)))
+    figures: dict[int, dict[str, float]] = {}
+    try:
+        deadline = time.monotonic() + 120.0
+        while tracks.get_subscription_count() < want_subscribers or node.count_publishers(
+                "/collision_risk") < 1:
+            if time.monotonic() > deadline:
+                raise RuntimeError("pipeline nodes did not appear within 120 s")
+            if nodes is not None:
+                nodes.check_alive()
+            executor.spin_once(timeout_sec=0.1)
+        time.sleep(1.0)
+        for count in counts:
+            received.clear()
+            sent: dict[int, float] = {}
+            period = 1.0 / args.rate_hz
+            total = round((args.warmup + args.seconds) * args.rate_hz)
+            warm = round(args.warmup * args.rate_hz)
+            start = time.perf_counter()
+            for index in range(total):
+                due = start + index * period
+                while (left := due - time.perf_counter()) > 0:
+                    executor.spin_once(timeout_sec=min(left, 0.002))
+                frame, plan = synthetic_frame(index, count, args.rate_hz, args.seed)
+                plan_pub.publish(conv.ego_plan_to_msg(plan))
+                msg = conv.frame_to_msg(frame)
+                if index >= warm:
+                    sent[frame.stamp_ns] = time.perf_counter()
+                tracks.publish(msg)
+                executor.spin_once(timeout_sec=0)
+            end = time.perf_counter() + 2.0
+            while time.perf_counter() < end and not set(sent) <= set(received):
+                executor.spin_once(timeout_sec=0.01)
+            latencies = np.array([received[s] - t for s, t in sent.items() if s in received])
+            figures[count] = {
+                "p50_ms": float(np.percentile(latencies, 50) * 1e3) if latencies.size else
+                float("nan"),
+                "p99_ms": float(np.percentile(latencies, 99) * 1e3) if latencies.size else
+                float("nan"),
+                "dropped": float(len(sent) - latencies.size),
+                "frames": float(len(sent)),
+            }
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        if nodes is not None:
+            nodes.stop()
+        if echo is not None:
+            echo.terminate()
+            echo.wait(timeout=10)
+    return figures
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Figures: ``echo_*`` (baseline), ``pipeline_<N>_*`` and ``ratio_<N>``."""
+    counts = [int(c) for c in str(args.vehicles).split(",") if c]
+    domain = random.Random().randint(120, 200)
+    echo_cmd = [sys.executable, "-m", "reach_risk_ros.bench.echo_node"]
+    echo = _measure(echo_cmd, counts[:1], args, domain)[counts[0]]
+    pipeline = _measure(None, counts, args, domain + 1)
+    out: dict[str, Any] = {"echo_p50_ms": echo["p50_ms"], "echo_p99_ms": echo["p99_ms"]}
+    for count, figs in pipeline.items():
+        out[f"pipeline_{count}_p50_ms"] = figs["p50_ms"]
+        out[f"pipeline_{count}_p99_ms"] = figs["p99_ms"]
+        out[f"pipeline_{count}_dropped_frames"] = figs["dropped"]
+        out[f"pipeline_{count}_frames"] = figs["frames"]
+        out[f"ratio_{count}_p50_vs_echo"] = figs["p50_ms"] / echo["p50_ms"]
+    return out
