@@ -12,7 +12,10 @@ Building blocks (sizes from :class:`PredictorConfig`, the paper's section 5.1):
 * :class:`MotionNet` (stage 2, "A" in Fig. 2): target encoder -> FC (32), concatenated with the
   social pooling features and a maneuver one-hot, LSTM decoder (128) over K steps, 5 outputs per
   step and maneuver: (mu_1, mu_2, sigma_1, sigma_2, rho) of accelerations [m/s^2] (acceleration
-  models) or of positions relative to the current one [m] (trajectory models).
+  models) or of positions relative to the current one [m] (trajectory models, as published).
+  Acceleration means have a skip connection from the target's current measured acceleration
+  (our choice, not in the paper: it makes the untrained model the CA baseline, which trains
+  far faster on two CPU cores).
 
 Model kinds (:data:`MODEL_SPECS`):
 
@@ -286,18 +289,27 @@ class Predictor(nn.Module):
             batch.target_pos, batch.target_acc, batch.grid_pos, batch.grid_mask
         )
         log_m = self.maneuver_log_probs(batch.maneuver_features, logits)
-        return self.decode(raw, log_m, batch.velocity)
+        return self.decode(raw, log_m, batch.velocity, batch.target_acc[:, -1, :])
 
     def decode(
-        self, raw: torch.Tensor, log_maneuver: torch.Tensor, velocity: torch.Tensor
+        self,
+        raw: torch.Tensor,
+        log_maneuver: torch.Tensor,
+        velocity: torch.Tensor,
+        current_acc: torch.Tensor,
     ) -> PredictorOutput:
-        """Raw stage-2 outputs (B, M, K, 5) -> distributions (eq. propagate for accelerations)."""
+        """Raw stage-2 outputs (B, M, K, 5) -> distributions (eq. propagate for accelerations).
+
+        ``velocity`` and ``current_acc`` (B, 2) are the target's current measured state.
+        Acceleration models have a skip connection: the network's mean output is added to the
+        current measured acceleration (so an untrained network starts as the CA baseline).
+        """
         cfg = self.config
         log_sigma = raw[..., 2:4].clamp(cfg.min_log_sigma, cfg.max_log_sigma)
         rho = torch.tanh(raw[..., 4]) * 0.99
         if self.spec.outputs_acceleration:
             acc_scale = self.motion_net.acc_scale
-            mu_acc = raw[..., 0:2] * acc_scale
+            mu_acc = raw[..., 0:2] * acc_scale + current_acc[:, None, None, :]
             sigma_acc = torch.exp(log_sigma) * acc_scale
             v0 = velocity.unsqueeze(1).expand(-1, MANEUVERS, -1)
             return PredictorOutput(

@@ -234,7 +234,7 @@ def train_motion(
         raw, logits = net(b.target_pos, b.target_acc, b.grid_pos, b.grid_mask)
         steps = model.config.horizon_steps
         dummy = torch.zeros(b.size, 3, steps, device=raw.device)
-        output = model.decode(raw, dummy, b.velocity)
+        output = model.decode(raw, dummy, b.velocity, b.target_acc[:, -1, :])
         loss = true_mode_loss(output, samples.future, samples.label, use_nll)
         if logits is not None:
             loss = loss + nn.functional.cross_entropy(logits, samples.label)

@@ -1,14 +1,15 @@
-"""A small synthetic highD-format recording with lane changes for the predictor tests.
+"""Fixtures of the predictor tests: one torch thread and toy highD-format recordings.
 
-Vehicles drive in the lower carriageway (drivingDirection 2, +x) on three lanes at 20..35 m/s
-with a smooth acceleration profile; some change lanes with a 4 s cosine lateral profile. Two
-vehicles drive in the upper carriageway (direction 1) so that both directions are exercised.
-Position, velocity and acceleration are consistent analytically (a is the exact derivative).
+The toy traffic: vehicles in the lower carriageway (drivingDirection 2, +x) on three lanes at
+20..35 m/s with a smooth acceleration profile; about 60 % change lanes with a 4 s cosine lateral
+profile. Two vehicles drive in the upper carriageway (direction 1) so that both directions are
+exercised. Position, velocity and acceleration are analytically consistent.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -20,11 +21,6 @@ from reach_risk_ros.core.highd.reader import Recording, format_lane_markings
 UPPER = (8.0, 11.75, 15.5, 19.25)
 LOWER = (21.0, 24.75, 28.5, 32.25)
 FPS = 25.0
-
-
-@pytest.fixture(autouse=True)
-def _one_thread() -> None:
-    torch.set_num_threads(1)
 
 
 def make_toy_recording(recording_id: int, seed: int, vehicles: int = 24) -> Recording:
@@ -107,7 +103,18 @@ def make_toy_recording(recording_id: int, seed: int, vehicles: int = 24) -> Reco
     )
 
 
+@pytest.fixture(autouse=True)
+def _one_thread() -> None:
+    torch.set_num_threads(1)
+
+
 @pytest.fixture(scope="session")
 def toy_recording() -> Recording:
     """One toy recording (id 1, seed 1)."""
     return make_toy_recording(1, seed=1)
+
+
+@pytest.fixture(scope="session")
+def toy_factory() -> Callable[..., Recording]:
+    """``make_toy_recording(recording_id, seed, vehicles=24)``."""
+    return make_toy_recording

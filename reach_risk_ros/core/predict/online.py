@@ -1,0 +1,318 @@
+"""Online prediction for the node: per-vehicle histories, resampling, one batched forward.
+
+:class:`OnlinePredictor` is ROS-free; ``predictor_node`` only converts messages. Behaviour:
+
+* **History.** Every finite vehicle of every frame (the ego included, as a neighbour) is
+  appended to its history at the input rate; histories keep the last
+  ``history_steps * history_dt_s + 0.5`` s. At prediction time each history is resampled at
+  t - 0.2 j s, j = 10..0, by linear interpolation (exact for 25 Hz input, where those instants
+  are input samples), so any input rate >= 5 Hz gives the model the same 5 Hz history as in
+  training. A sample is missing where the two bracketing inputs are more than ``max_gap_s``
+  apart or it lies before the first input (more than ``start_tolerance_s``).
+* **Too little history.** A surrounding vehicle gets a prediction only when all 11 history
+  samples exist (it has been tracked for 2 s); otherwise it is left out of the output (reason
+  ``history``), and the SFRS node treats it as having no fresh prediction (DEGRADED / HSRS
+  fallback). As a neighbour it is used with its missing early samples held at its first one.
+* **Vanishing vehicles.** A vehicle absent from a frame gets no prediction in it; its history
+  is kept for ``forget_after_s`` (so a short dropout is bridged by interpolation when it is
+  shorter than ``max_gap_s``) and erased afterwards.
+* **Time going backwards** (stamp smaller than the last one: a replay restarted): every
+  history is erased before the frame is used (``reset`` in the result). A frame with the same
+  stamp as the last one is not appended again (its predictions are made from the history as is).
+* **No road yet or a vehicle off the lane markings:** no prediction for it (reasons ``no_road``,
+  ``off_road``). Non-finite or non-physical tracks: reason ``invalid``; duplicated ids:
+  ``duplicate_id`` (the first occurrence is used).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from reach_risk_ros.core.predict.config import PredictorConfig
+from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
+from reach_risk_ros.core.predict.features import FeatureBatch, LaneGeometry, Scene, encode_scene
+from reach_risk_ros.core.predict.models import MANEUVERS, Predictor, TensorBatch
+from reach_risk_ros.core.types import (
+    AccelPrediction,
+    Frame,
+    Maneuver,
+    ManeuverAccel,
+    PredictionFrame,
+    RoadGeometry,
+    Track,
+)
+
+
+@dataclass(frozen=True)
+class OnlineSettings:
+    """Online behaviour (module docstring); times in seconds."""
+
+    forget_after_s: float = 1.0
+    max_gap_s: float = 0.5
+    start_tolerance_s: float = 0.02
+    published_steps: int = 5
+
+    def __post_init__(self) -> None:
+        """Reject non-positive times."""
+        if min(self.forget_after_s, self.max_gap_s) <= 0.0 or self.start_tolerance_s < 0.0:
+            raise PredictError("forget_after_s and max_gap_s must be > 0, tolerance >= 0")
+        if self.published_steps < 1:
+            raise PredictError("published_steps must be >= 1")
+
+
+@dataclass
+class OnlineResult:
+    """Predictions of one frame plus why the other vehicles got none (id -> reason)."""
+
+    predictions: PredictionFrame
+    skipped: dict[int, str] = field(default_factory=dict)
+    reset: bool = False
+
+
+class _History:
+    """Time-ordered samples (t [s], x, y, ax, ay) of one vehicle."""
+
+    def __init__(self) -> None:
+        self.samples: deque[tuple[float, float, float, float, float]] = deque()
+
+    def append(self, t_s: float, track: Track, keep_s: float) -> None:
+        if self.samples and t_s <= self.samples[-1][0]:
+            return
+        self.samples.append((t_s, track.x, track.y, track.ax, track.ay))
+        while self.samples and self.samples[0][0] < t_s - keep_s:
+            self.samples.popleft()
+
+    def resample(
+        self, times: NDArray[np.float64], max_gap_s: float, tolerance_s: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """(T, 4) interpolated (x, y, ax, ay) at ``times`` and validity (T,)."""
+        data = np.asarray(self.samples, np.float64)  # (S, 5)
+        t = data[:, 0]
+        q = np.where((times < t[0]) & (times >= t[0] - tolerance_s), t[0], times)
+        values = np.stack([np.interp(q, t, data[:, c]) for c in range(1, 5)], axis=1)
+        idx = np.clip(np.searchsorted(t, q, side="left"), 1, max(t.shape[0] - 1, 1))
+        exact = np.isclose(t[np.minimum(np.searchsorted(t, q), t.shape[0] - 1)], q, atol=1e-9)
+        gap_ok = (t[idx] - t[idx - 1] <= max_gap_s) if t.shape[0] > 1 else np.ones_like(exact)
+        valid = (q >= t[0]) & (q <= t[-1] + 1e-9) & (exact | gap_ok)
+        return values, valid
+
+
+class OnlinePredictor:
+    """Keeps histories and predicts every vehicle of a frame in one batched forward pass."""
+
+    def __init__(
+        self,
+        model: Predictor,
+        settings: OnlineSettings | None = None,
+        device: str = "cpu",
+    ) -> None:
+        if not model.spec.outputs_acceleration:
+            raise CheckpointError(
+                f"model kind {model.spec.kind!r} predicts positions; the node needs an "
+                "acceleration model (tlstma or slstma)"
+            )
+        self.model = model.to(device).eval()
+        self.config: PredictorConfig = model.config
+        self.settings = settings or OnlineSettings(published_steps=self.config.published_steps)
+        if self.settings.published_steps > self.config.horizon_steps:
+            raise PredictError(
+                f"published_steps {self.settings.published_steps} > model horizon "
+                f"{self.config.horizon_steps}"
+            )
+        self.device = device
+        self.lanes: LaneGeometry | None = None
+        self._histories: dict[int, _History] = {}
+        self._last_seen_s: dict[int, float] = {}
+        self._last_stamp_ns: int | None = None
+        history_s = self.config.history_steps * self.config.history_dt_s
+        self._keep_s = history_s + 0.5
+        self._offsets_s = self.config.history_dt_s * (
+            np.arange(self.config.history_points, dtype=np.float64) - self.config.history_steps
+        )
+
+    def set_road(self, road: RoadGeometry) -> None:
+        """Use ``road``'s lane markings from now on (PredictError when they are unusable)."""
+        self.lanes = LaneGeometry(tuple(road.lane_markings))
+
+    def reset(self) -> None:
+        """Forget every history."""
+        self._histories.clear()
+        self._last_seen_s.clear()
+        self._last_stamp_ns = None
+
+    @property
+    def tracked_ids(self) -> tuple[int, ...]:
+        """Ids that currently have a history."""
+        return tuple(sorted(self._histories))
+
+    def update(self, frame: Frame) -> OnlineResult:
+        """Append ``frame`` to the histories and predict its objects (module docstring)."""
+        result_reset, present, skipped = self._observe(frame)
+        object_ids = [o.id for o in frame.objects if o.id in present and o.id not in skipped]
+        object_ids = list(dict.fromkeys(object_ids))
+        if self.lanes is None:
+            skipped.update(dict.fromkeys(object_ids, "no_road"))
+            return OnlineResult(self._empty(frame), skipped, result_reset)
+        targets, batch = self._features(frame, present, object_ids, skipped)
+        if batch is None:
+            return OnlineResult(self._empty(frame), skipped, result_reset)
+        return OnlineResult(self._predict(frame, targets, batch), skipped, result_reset)
+
+    def features(self, frame: Frame) -> tuple[list[int], FeatureBatch | None]:
+        """Append ``frame`` like :meth:`update` and return the model inputs instead."""
+        _, present, skipped = self._observe(frame)
+        object_ids = [o.id for o in frame.objects if o.id in present and o.id not in skipped]
+        return self._features(frame, present, list(dict.fromkeys(object_ids)), skipped)
+
+    def _observe(self, frame: Frame) -> tuple[bool, dict[int, Track], dict[int, str]]:
+        result_reset = False
+        if self._last_stamp_ns is not None and frame.stamp_ns < self._last_stamp_ns:
+            self.reset()
+            result_reset = True
+        t_s = frame.stamp_ns * 1e-9
+        fresh = self._last_stamp_ns is None or frame.stamp_ns > self._last_stamp_ns
+        skipped: dict[int, str] = {}
+        present: dict[int, Track] = {}
+        for index, track in enumerate((frame.ego, *frame.objects)):
+            is_object = index > 0
+            if track.id in present:
+                if is_object:
+                    skipped[track.id] = "duplicate_id"
+                continue
+            if not track.is_physical():
+                if is_object:
+                    skipped[track.id] = "invalid"
+                continue
+            present[track.id] = track
+        if fresh:
+            for tid, track in present.items():
+                self._histories.setdefault(tid, _History()).append(t_s, track, self._keep_s)
+                self._last_seen_s[tid] = t_s
+            self._last_stamp_ns = frame.stamp_ns
+        for tid in [
+            i for i, seen in self._last_seen_s.items() if t_s - seen > self.settings.forget_after_s
+        ]:
+            del self._histories[tid]
+            del self._last_seen_s[tid]
+        return result_reset, present, skipped
+
+    def _predict(self, frame: Frame, targets: list[int], batch: FeatureBatch) -> PredictionFrame:
+        tensors = TensorBatch.from_features(batch, self.device)
+        with torch.inference_mode():
+            out = self.model(tensors)
+        steps = self.settings.published_steps
+        if out.mu_acc is None or out.sigma_acc is None or out.rho_acc is None:
+            raise PredictError("acceleration model returned no accelerations")
+        prob = torch.exp(out.log_maneuver[:, :, :steps]).cpu().numpy().astype(np.float64)
+        mu = out.mu_acc[:, :, :steps].cpu().numpy().astype(np.float64)
+        sigma = out.sigma_acc[:, :, :steps].cpu().numpy().astype(np.float64)
+        rho = out.rho_acc[:, :, :steps].cpu().numpy().astype(np.float64)
+        predictions = []
+        for row, target in enumerate(targets):
+            modes = tuple(
+                ManeuverAccel(
+                    maneuver=Maneuver(m),
+                    probability=tuple(prob[row, m].tolist()),
+                    mu_ax=tuple(mu[row, m, :, 0].tolist()),
+                    mu_ay=tuple(mu[row, m, :, 1].tolist()),
+                    sigma_ax=tuple(sigma[row, m, :, 0].tolist()),
+                    sigma_ay=tuple(sigma[row, m, :, 1].tolist()),
+                    rho=tuple(rho[row, m].tolist()),
+                )
+                for m in range(MANEUVERS)
+            )
+            predictions.append(
+                AccelPrediction(object_id=target, dt_s=self.config.step_dt_s, modes=modes)
+            )
+        return PredictionFrame(frame.stamp_ns, frame.frame_id, tuple(predictions))
+
+    def _features(
+        self,
+        frame: Frame,
+        present: dict[int, Track],
+        object_ids: list[int],
+        skipped: dict[int, str],
+    ) -> tuple[list[int], FeatureBatch | None]:
+        """Targets with full history on the road and their features (None when there are none).
+
+        Adds the reasons of the others to ``skipped``.
+        """
+        if self.lanes is None:
+            raise PredictError("no road geometry")
+        t_s = frame.stamp_ns * 1e-9
+        scene_ids = [i for i in present if i in self._histories]
+        times = t_s + self._offsets_s
+        t_count = self.config.history_points
+        v_count = len(scene_ids)
+        pos = np.zeros((v_count, t_count, 2))
+        acc = np.zeros((v_count, t_count, 2))
+        valid = np.zeros((v_count, t_count), bool)
+        vel = np.zeros((v_count, 2))
+        for k, tid in enumerate(scene_ids):
+            values, ok = self._histories[tid].resample(
+                times, self.settings.max_gap_s, self.settings.start_tolerance_s
+            )
+            track = present[tid]
+            values[-1] = (track.x, track.y, track.ax, track.ay)  # the current frame exactly
+            ok[-1] = True
+            pos[k], acc[k], valid[k] = values[:, 0:2], values[:, 2:4], ok
+            vel[k] = (track.vx, track.vy)
+        slot = {tid: k for k, tid in enumerate(scene_ids)}
+        candidates = []
+        for tid in object_ids:
+            if not bool(valid[slot[tid]].all()):
+                skipped[tid] = "history"
+            else:
+                candidates.append(tid)
+        if not candidates:
+            return [], None
+        target_idx = np.array([slot[t] for t in candidates], np.int64)
+        batch, on_road = encode_scene(
+            Scene(pos, acc, valid, vel), target_idx, self.lanes, self.config
+        )
+        for i in np.flatnonzero(~on_road):
+            skipped[candidates[int(i)]] = "off_road"
+        rows = np.flatnonzero(on_road)
+        if rows.size == 0:
+            return [], None
+        targets = [candidates[int(i)] for i in rows]
+        if rows.size < len(candidates):
+            batch = _take(batch, rows)
+        return targets, batch
+
+    @staticmethod
+    def _empty(frame: Frame) -> PredictionFrame:
+        return PredictionFrame(frame.stamp_ns, frame.frame_id, ())
+
+
+def _take(batch: FeatureBatch, rows: NDArray[np.int64]) -> FeatureBatch:
+    return FeatureBatch(
+        target_pos=batch.target_pos[rows],
+        target_acc=batch.target_acc[rows],
+        maneuver_features=batch.maneuver_features[rows],
+        grid_pos=batch.grid_pos[rows],
+        grid_mask=batch.grid_mask[rows],
+        velocity=batch.velocity[rows],
+    )
+
+
+def finite_prediction(prediction: AccelPrediction) -> bool:
+    """True when every number of ``prediction`` is finite (used by tests and the node)."""
+    for mode in prediction.modes:
+        for seq in (
+            mode.probability,
+            mode.mu_ax,
+            mode.mu_ay,
+            mode.sigma_ax,
+            mode.sigma_ay,
+            mode.rho,
+        ):
+            if not all(math.isfinite(v) for v in seq):
+                return False
+    return True

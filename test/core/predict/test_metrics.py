@@ -1,0 +1,81 @@
+"""Metrics against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from reach_risk_ros.core.predict.config import PredictorConfig
+from reach_risk_ros.core.predict.errors import PredictError
+from reach_risk_ros.core.predict.metrics import evaluate_output, f1_scores, metric_key
+from reach_risk_ros.core.predict.models import PredictorOutput
+
+CFG = PredictorConfig()
+
+
+def test_horizon_steps() -> None:
+    assert [CFG.horizon_step_count(h) for h in (1.0, 2.0, 3.0)] == [3, 5, 8]
+    with pytest.raises(PredictError, match="needs 9 steps"):
+        CFG.horizon_step_count(3.5)
+
+
+def _output(mu: torch.Tensor, probs: list[float], b: int) -> PredictorOutput:
+    k = CFG.horizon_steps
+    log_m = torch.log(torch.tensor(probs)).view(1, 3, 1).expand(b, 3, k)
+    return PredictorOutput(
+        log_maneuver=log_m,
+        mu_pos=mu,
+        sigma_pos=torch.ones(b, 3, k, 2),
+        rho_pos=torch.zeros(b, 3, k),
+    )
+
+
+def test_errors_use_the_most_probable_mode() -> None:
+    b, k = 4, CFG.horizon_steps
+    future = torch.zeros(b, k, 2)
+    mu = torch.zeros(b, 3, k, 2)
+    mu[:, 0, :, 0] = 3.0  # keep mode (weight 0.2) is off by 3 m
+    mu[:, 1, :, 1] = torch.arange(1, k + 1, dtype=torch.float32)  # left mode: error k * 1 m
+    out = _output(mu, [0.2, 0.7, 0.1], b)
+    label = torch.tensor([1, 1, 0, 2])
+    r = evaluate_output(out, future, label, CFG, predicts_maneuvers=True)
+    assert r[metric_key("ade_m", 2.0, "overall")] == pytest.approx(3.0)  # mean of 1..5
+    assert r[metric_key("fde_m", 2.0, "overall")] == pytest.approx(5.0)
+    assert r[metric_key("rmse_m", 2.0, "overall")] == pytest.approx(math.sqrt(11.0))
+    assert r[metric_key("fde_m", 3.0, "overall")] == pytest.approx(8.0)
+    assert r[metric_key("ade_m", 1.0, "left")] == pytest.approx(2.0)
+    # NLL: per step, mixture of three unit Gaussians
+    step = 1
+    dens = sum(
+        w * math.exp(-0.5 * d2) / (2 * math.pi)
+        for w, d2 in ((0.2, 9.0), (0.7, float(step**2)), (0.1, 0.0))
+    )
+    r1 = evaluate_output(out, future, label, CFG, predicts_maneuvers=True, horizons_s=(0.4,))
+    assert r1[metric_key("nll", 0.4, "overall")] == pytest.approx(-math.log(dens), rel=1e-6)
+    # predicted class LEFT everywhere: F1(left) = 2*2/(2*2+2+0), F1(keep) = F1(right) = 0
+    assert r[metric_key("lc_f1_pct", 2.0, "left")] == pytest.approx(100 * 4 / 6)
+    assert r[metric_key("lc_f1_pct", 2.0, "overall")] == pytest.approx(100 * 4 / 18)
+    no_lc = evaluate_output(out, future, label, CFG, predicts_maneuvers=False)
+    assert math.isnan(no_lc[metric_key("lc_f1_pct", 2.0, "overall")])
+
+
+def test_f1_by_hand() -> None:
+    predicted = np.array([0, 0, 1, 2, 2, 1])
+    truth = np.array([0, 1, 1, 2, 0, 1])
+    f1 = f1_scores(predicted, truth)
+    assert f1[0] == pytest.approx(2 * 1 / (2 * 1 + 1 + 1))
+    assert f1[1] == pytest.approx(2 * 2 / (2 * 2 + 0 + 1))
+    assert f1[2] == pytest.approx(2 * 1 / (2 * 1 + 1 + 0))
+
+
+def test_empty_group_is_nan() -> None:
+    b, k = 2, CFG.horizon_steps
+    out = _output(torch.zeros(b, 3, k, 2), [0.8, 0.1, 0.1], b)
+    r = evaluate_output(
+        out, torch.zeros(b, k, 2), torch.tensor([0, 0]), CFG, predicts_maneuvers=True
+    )
+    assert math.isnan(r[metric_key("ade_m", 2.0, "left")])
+    assert r[metric_key("ade_m", 2.0, "keep")] == 0.0
