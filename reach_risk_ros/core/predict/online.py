@@ -20,8 +20,8 @@
   history is erased before the frame is used (``reset`` in the result). A frame with the same
   stamp as the last one is not appended again (its predictions are made from the history as is).
 * **No road yet or a vehicle off the lane markings:** no prediction for it (reasons ``no_road``,
-  ``off_road``). Non-finite or non-physical tracks: reason ``invalid``; duplicated ids:
-  ``duplicate_id`` (the first occurrence is used).
+  ``off_road``). Non-finite or non-physical tracks: reason ``invalid``. An id that occurs more
+  than once in a frame: the first occurrence is used, the id is listed in ``duplicate_ids``.
 """
 
 from __future__ import annotations
@@ -68,11 +68,13 @@ class OnlineSettings:
 
 @dataclass
 class OnlineResult:
-    """Predictions of one frame plus why the other vehicles got none (id -> reason)."""
+    """Predictions of one frame, why the other vehicles got none (id -> reason), whether the
+    histories were reset, and ids that occurred more than once (first occurrence used)."""
 
     predictions: PredictionFrame
     skipped: dict[int, str] = field(default_factory=dict)
     reset: bool = False
+    duplicate_ids: tuple[int, ...] = ()
 
 
 class _History:
@@ -153,24 +155,26 @@ class OnlinePredictor:
 
     def update(self, frame: Frame) -> OnlineResult:
         """Append ``frame`` to the histories and predict its objects (module docstring)."""
-        result_reset, present, skipped = self._observe(frame)
+        result_reset, present, skipped, dups = self._observe(frame)
         object_ids = [o.id for o in frame.objects if o.id in present and o.id not in skipped]
         object_ids = list(dict.fromkeys(object_ids))
         if self.lanes is None:
             skipped.update(dict.fromkeys(object_ids, "no_road"))
-            return OnlineResult(self._empty(frame), skipped, result_reset)
+            return OnlineResult(self._empty(frame), skipped, result_reset, dups)
         targets, batch = self._features(frame, present, object_ids, skipped)
         if batch is None:
-            return OnlineResult(self._empty(frame), skipped, result_reset)
-        return OnlineResult(self._predict(frame, targets, batch), skipped, result_reset)
+            return OnlineResult(self._empty(frame), skipped, result_reset, dups)
+        return OnlineResult(self._predict(frame, targets, batch), skipped, result_reset, dups)
 
     def features(self, frame: Frame) -> tuple[list[int], FeatureBatch | None]:
         """Append ``frame`` like :meth:`update` and return the model inputs instead."""
-        _, present, skipped = self._observe(frame)
+        _, present, skipped, _ = self._observe(frame)
         object_ids = [o.id for o in frame.objects if o.id in present and o.id not in skipped]
         return self._features(frame, present, list(dict.fromkeys(object_ids)), skipped)
 
-    def _observe(self, frame: Frame) -> tuple[bool, dict[int, Track], dict[int, str]]:
+    def _observe(
+        self, frame: Frame
+    ) -> tuple[bool, dict[int, Track], dict[int, str], tuple[int, ...]]:
         result_reset = False
         if self._last_stamp_ns is not None and frame.stamp_ns < self._last_stamp_ns:
             self.reset()
@@ -178,12 +182,13 @@ class OnlinePredictor:
         t_s = frame.stamp_ns * 1e-9
         fresh = self._last_stamp_ns is None or frame.stamp_ns > self._last_stamp_ns
         skipped: dict[int, str] = {}
+        duplicates: set[int] = set()
         present: dict[int, Track] = {}
         for index, track in enumerate((frame.ego, *frame.objects)):
             is_object = index > 0
-            if track.id in present:
+            if track.id in present or track.id in skipped:
                 if is_object:
-                    skipped[track.id] = "duplicate_id"
+                    duplicates.add(track.id)
                 continue
             if not track.is_physical():
                 if is_object:
@@ -200,7 +205,7 @@ class OnlinePredictor:
         ]:
             del self._histories[tid]
             del self._last_seen_s[tid]
-        return result_reset, present, skipped
+        return result_reset, present, skipped, tuple(sorted(duplicates))
 
     def _predict(self, frame: Frame, targets: list[int], batch: FeatureBatch) -> PredictionFrame:
         tensors = TensorBatch.from_features(batch, self.device)

@@ -1,0 +1,188 @@
+"""OnlinePredictor: same features as the dataset, history rules, vanishing, time jumps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from reach_risk_ros.core.highd.reader import Recording
+from reach_risk_ros.core.highd.road_frame import road_frame_tracks, road_lane_markings
+from reach_risk_ros.core.predict.config import PredictorConfig
+from reach_risk_ros.core.predict.dataset import samples_from_recording
+from reach_risk_ros.core.predict.errors import CheckpointError
+from reach_risk_ros.core.predict.models import Predictor
+from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings, finite_prediction
+from reach_risk_ros.core.types import Frame, Maneuver, RoadGeometry, Track
+
+CFG = PredictorConfig()
+LANE_Y = (-3.75, 0.0, 3.75)
+ROAD = RoadGeometry(0, "road", (-5.625, -1.875, 1.875, 5.625))
+FAR_EGO = Track(id=100_000, x=-1e4, y=1e3, vx=30.0, vy=0.0)  # off the road: nobody's neighbour
+
+
+def _model() -> Predictor:
+    torch.manual_seed(0)
+    return Predictor("tlstma", CFG).eval()
+
+
+def _frame(k: int, ids: list[int], rate_hz: float = 25.0, t0_s: float = 0.0) -> Frame:
+    t = t0_s + k / rate_hz
+    objs = tuple(
+        Track(id=i, x=10.0 * i + 30.0 * t, y=LANE_Y[i % 3], vx=30.0, vy=0.0, ax=0.1, ay=0.0)
+        for i in ids
+    )
+    return Frame(stamp_ns=round(t * 1e9), frame_id="road", ego=FAR_EGO, objects=objs)
+
+
+def test_online_features_equal_dataset_features(toy_recording: Recording) -> None:
+    samples = samples_from_recording(toy_recording, CFG, False, np.random.default_rng(0))
+    assert samples is not None
+    tracks = [t for t in road_frame_tracks(toy_recording).values() if t.driving_direction == 2]
+    markings = road_lane_markings(toy_recording, 2)
+    direction2_ids = [t.track_id for t in tracks]
+    in_dir2 = np.isin(samples.track_id, direction2_ids)
+    frame_of_interest = int(np.bincount(samples.frame[in_dir2]).argmax())  # busiest frame
+    online = OnlinePredictor(_model())
+    online.set_road(RoadGeometry(0, "road", markings))
+    first = min(int(t.frame[0]) for t in tracks)
+    targets: list[int] = []
+    batch = None
+    for f in range(first, frame_of_interest + 1):
+        objs = []
+        for tr in tracks:
+            if tr.frame[0] <= f <= tr.frame[-1]:
+                r = f - int(tr.frame[0])
+                objs.append(
+                    Track(tr.track_id, tr.x[r], tr.y[r], tr.vx[r], tr.vy[r], tr.ax[r], tr.ay[r])
+                )
+        frame = Frame(round(f / 25.0 * 1e9), "road", FAR_EGO, tuple(objs))
+        targets, batch = online.features(frame)
+    assert batch is not None
+    direction2 = np.isin(samples.track_id, [t.track_id for t in tracks])
+    rows = np.flatnonzero((samples.frame == frame_of_interest) & direction2)
+    assert rows.size >= 2
+    for row in rows:
+        i = targets.index(int(samples.track_id[row]))
+        for name in ("target_pos", "target_acc", "maneuver_features", "grid_pos", "velocity"):
+            np.testing.assert_allclose(
+                getattr(batch, name)[i], getattr(samples.features, name)[row], atol=2e-3
+            )
+        assert (batch.grid_mask[i] == samples.features.grid_mask[row]).all()
+
+
+def test_history_requirement_then_predictions() -> None:
+    online = OnlinePredictor(_model())
+    online.set_road(ROAD)
+    ids = [1, 2, 3, 4]
+    for k in range(50):  # 0 .. 1.96 s: less than 2 s of history
+        result = online.update(_frame(k, ids))
+        assert result.predictions.predictions == ()
+        assert result.skipped == dict.fromkeys(ids, "history")
+    result = online.update(_frame(50, ids))  # t = 2.0 s: full history
+    preds = result.predictions.predictions
+    assert [p.object_id for p in preds] == ids
+    assert result.predictions.stamp_ns == round(2.0 * 1e9)
+    for p in preds:
+        assert finite_prediction(p)
+        assert p.dt_s == pytest.approx(0.4)
+        assert [m.maneuver for m in p.modes] == [Maneuver.KEEP, Maneuver.LEFT, Maneuver.RIGHT]
+        assert all(m.steps == CFG.published_steps for m in p.modes)
+        total = np.sum([m.probability for m in p.modes], axis=0)
+        np.testing.assert_allclose(total, 1.0, atol=1e-6)
+        assert all(min(m.sigma_ax) > 0 for m in p.modes)
+
+
+def test_batched_online_equals_single_vehicle_forward() -> None:
+    model = _model()
+    online = OnlinePredictor(model)
+    online.set_road(ROAD)
+    ids = list(range(1, 17))
+    for k in range(51):
+        result = online.update(_frame(k, ids))
+    _, batch = online.features(_frame(51, ids))
+    assert batch is not None
+    from reach_risk_ros.core.predict.models import TensorBatch
+
+    tb = TensorBatch.from_features(batch)
+    with torch.inference_mode():
+        full = model(tb)
+        for i in (0, 7, 15):
+            one = model(tb.index(torch.tensor([i])))
+            assert one.mu_acc is not None
+            assert full.mu_acc is not None
+            torch.testing.assert_close(one.mu_acc[0], full.mu_acc[i], atol=1e-5, rtol=1e-5)
+    assert len(result.predictions.predictions) == 16
+
+
+def test_lower_input_rate_gives_the_same_history() -> None:
+    """10 Hz input: the 5 Hz history samples are input samples, features equal the 25 Hz ones."""
+    fast, slow = OnlinePredictor(_model()), OnlinePredictor(_model())
+    fast.set_road(ROAD)
+    slow.set_road(ROAD)
+    for k in range(51):
+        fast.features(_frame(k, [1, 2]))
+    for k in range(21):
+        slow.features(_frame(k, [1, 2], rate_hz=10.0))
+    _, a = fast.features(_frame(51, [1, 2]))  # t = 2.04 s
+    _, b = slow.features(_frame(k, [1, 2], rate_hz=10.0, t0_s=0.04))
+    assert a is not None
+    assert b is not None
+    np.testing.assert_allclose(a.target_pos, b.target_pos, atol=1e-4)
+
+
+def test_vanishing_vehicle_is_forgotten_and_needs_new_history() -> None:
+    online = OnlinePredictor(_model(), OnlineSettings(forget_after_s=1.0, max_gap_s=0.5))
+    online.set_road(ROAD)
+    for k in range(60):
+        online.update(_frame(k, [1, 2]))
+    for k in range(60, 70):  # vehicle 2 absent for 0.4 s: kept, bridged
+        result = online.update(_frame(k, [1]))
+        assert [p.object_id for p in result.predictions.predictions] == [1]
+    assert 2 in online.tracked_ids
+    result = online.update(_frame(70, [1, 2]))
+    assert [p.object_id for p in result.predictions.predictions] == [1, 2]
+    for k in range(71, 110):  # absent for 1.56 s > forget_after_s: erased
+        online.update(_frame(k, [1]))
+    assert 2 not in online.tracked_ids
+    result = online.update(_frame(110, [1, 2]))
+    assert result.skipped == {2: "history"}
+
+
+def test_time_going_backwards_resets() -> None:
+    online = OnlinePredictor(_model())
+    online.set_road(ROAD)
+    for k in range(60):
+        online.update(_frame(k, [1, 2]))
+    result = online.update(_frame(5, [1, 2]))  # replay restarted
+    assert result.reset
+    assert result.predictions.predictions == ()
+    assert result.skipped == {1: "history", 2: "history"}
+    again = online.update(_frame(5, [1, 2]))  # same stamp: not appended twice
+    assert not again.reset
+
+
+def test_no_road_invalid_and_duplicate_tracks() -> None:
+    online = OnlinePredictor(_model())
+    frame = _frame(0, [1])
+    bad = Track(id=9, x=math.nan, y=0.0, vx=30.0, vy=0.0)
+    dup = frame.objects[0]
+    frame = Frame(frame.stamp_ns, "road", FAR_EGO, (*frame.objects, bad, dup))
+    result = online.update(frame)
+    assert result.skipped == {1: "no_road", 9: "invalid"}
+    assert result.duplicate_ids == (1,)
+    online.set_road(ROAD)
+    for k in range(1, 51):
+        online.update(_frame(k, [1]))
+    again = Frame(_frame(51, [1]).stamp_ns, "road", FAR_EGO, (*_frame(51, [1]).objects, bad, dup))
+    result = online.update(again)
+    assert result.skipped == {9: "invalid"}
+    assert result.duplicate_ids == (1,)
+    assert [p.object_id for p in result.predictions.predictions] == [1]
+
+
+def test_trajectory_model_is_rejected() -> None:
+    with pytest.raises(CheckpointError, match="needs an acceleration model"):
+        OnlinePredictor(Predictor("tlstm", CFG))
