@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -128,6 +129,11 @@ class ValueTable:
         bits = ((np.arange(32)[:, None] >> np.arange(4, -1, -1)[None, :]) & 1).astype(bool)
         self._corner_bits = bits  # (32, 5)
         self._corner_offsets = (bits.astype(np.int64) * strides[None, :]).sum(axis=1)  # (32,)
+        self._lo_list = [float(v) for v in self._lo]
+        self._inv_list = [float(v) for v in self._inv_step]
+        self._upper_list = [float(v) for v in self._upper]
+        self._last_list = [int(v) for v in self._last_cell]
+        self._stride_list = [int(v) for v in strides]
 
     @property
     def values(self) -> NDArray[np.float32]:
@@ -135,38 +141,76 @@ class ValueTable:
         return self._flat.reshape(self.grid.shape)
 
     def interpolate(self, states: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """Multilinear V at ``states`` (N, 5) and an (N,) in-domain mask (NaN rows: False).
+        """Multilinear V at ``states`` (N, 5) and an (N,) in-domain mask (non-finite: False).
 
         Outside the domain the value is extrapolated from the nearest cell (callers must use
-        the mask). Each value is sum_c w_c V[corner c], w_c = prod_i (f_i or 1 - f_i).
+        the mask). Each value is sum_c w_c V[corner c] with w_c = prod_i (f_i or 1 - f_i); the
+        weights are built as successive outer products (axis 0 is the most significant bit of
+        the corner index, as in ``_corner_offsets``).
         """
+        states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
         u = (states - self._lo) * self._inv_step
-        with np.errstate(invalid="ignore"):
-            inside = ((u >= -DOMAIN_TOLERANCE) & (u <= self._upper + DOMAIN_TOLERANCE)).all(
-                axis=1
-            )
-        u = np.nan_to_num(u, nan=0.0, posinf=0.0, neginf=0.0)
-        cell = np.clip(np.floor(u).astype(np.int64), 0, self._last_cell)
-        frac = np.clip(u - cell, 0.0, 1.0)
-        base = cell @ self._strides
-        corners = self._flat[base[:, None] + self._corner_offsets[None, :]]  # (N, 32)
-        weights = np.where(self._corner_bits[None], frac[:, None, :], 1.0 - frac[:, None, :])
-        value = np.einsum("nc,nc->n", corners, weights.prod(axis=2))
+        inside = ((u >= -DOMAIN_TOLERANCE) & (u <= self._upper + DOMAIN_TOLERANCE)).all(axis=1)
+        if not inside.all():
+            u = np.where(np.isfinite(u), u, 0.0)
+        cell = u.astype(np.int64)  # truncation; equals floor wherever the state is inside
+        np.clip(cell, 0, self._last_cell, out=cell)
+        frac = u - cell
+        np.clip(frac, 0.0, 1.0, out=frac)
+        pairs = np.stack((1.0 - frac, frac), axis=2)  # (N, 5, 2)
+        n = states.shape[0]
+        weights = pairs[:, 0]
+        for axis in range(1, 5):
+            weights = (weights[:, :, None] * pairs[:, axis, None, :]).reshape(n, -1)
+        corners = self._flat[(cell @ self._strides)[:, None] + self._corner_offsets]  # (N, 32)
+        value = (corners * weights).sum(axis=1)
         return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
+
+    def lookup_one(
+        self, state: tuple[float, ...] | list[float], margin_m: float = 0.0
+    ) -> tuple[float, int, bool]:
+        """Fast path for one state (5 floats): (value [m] or NaN, GateStatus code, V > margin).
+
+        Same arithmetic as ``lookup`` in plain Python floats plus one numpy gather.
+        """
+        base = 0
+        fracs = []
+        for i in range(5):
+            coordinate = float(state[i])
+            if not math.isfinite(coordinate):
+                return math.nan, int(GateStatus.INVALID_INPUT), False
+            u = (coordinate - self._lo_list[i]) * self._inv_list[i]
+            if u < -DOMAIN_TOLERANCE or u > self._upper_list[i] + DOMAIN_TOLERANCE:
+                for rest in state[i + 1 :]:
+                    if not math.isfinite(float(rest)):
+                        return math.nan, int(GateStatus.INVALID_INPUT), False
+                return math.nan, int(GateStatus.OUT_OF_DOMAIN), False
+            k = min(max(int(u), 0), self._last_list[i])
+            fracs.append(min(max(u - k, 0.0), 1.0))
+            base += k * self._stride_list[i]
+        weights = [1.0]
+        for f in reversed(fracs):  # axis 0 last: most significant bit
+            g = 1.0 - f
+            weights = [w * g for w in weights] + [w * f for w in weights]
+        corners = self._flat[self._corner_offsets + base].tolist()
+        value = math.fsum(c * w for c, w in zip(corners, weights, strict=True))
+        return value, int(GateStatus.IN_DOMAIN), value > margin_m
 
     def lookup(self, states: FloatArray, margin_m: float = 0.0) -> LookupResult:
         """Gate lookup of ``states`` (N, 5): value, status and verified_safe (V > margin)."""
         states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
-        finite = np.isfinite(states).all(axis=1)
         value, inside = self.interpolate(states)
+        if inside.all():
+            status = np.zeros(states.shape[0], dtype=np.uint8)
+            return LookupResult(value, status, value > margin_m)
+        finite = np.isfinite(states).all(axis=1)
         status = np.where(
             finite,
             np.where(inside, GateStatus.IN_DOMAIN, GateStatus.OUT_OF_DOMAIN),
             GateStatus.INVALID_INPUT,
         ).astype(np.uint8)
-        ok = status == GateStatus.IN_DOMAIN
-        value = np.where(ok, value, np.nan)
-        return LookupResult(value, status, ok & (np.nan_to_num(value, nan=-1.0) > margin_m))
+        value = np.where(inside, value, np.nan)
+        return LookupResult(value, status, inside & (np.nan_to_num(value, nan=-1.0) > margin_m))
 
 
 def load_table(path: Path | str, expect: dict[str, Any] | None = None) -> ValueTable:

@@ -1,0 +1,120 @@
+"""BRS gate node: /tracks (ObjectTrackArray) -> /brs_gate (BrsGateArray).
+
+For every object of a frame it looks the relative state up in the cached value table
+(``reach_risk_ros.core.brs``) and publishes one BrsGate per object, in input order, with the
+input's header stamp. A missing or corrupt table stops the node at start (exit code 1, the
+message names the file and the fix); a bad track is reported as INVALID_INPUT and logged
+(throttled), and the node goes on.
+
+Parameters (config/brs.yaml, section brs_gate_node):
+  table_path (string, read-only): value table; empty = the table shipped with the package
+  tracks_topic, gate_topic (string, read-only): topic names
+  margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0, the paper's)
+  relative_frame (string, read-only): ego_body | road (core/brs/relative.py)
+  warn_throttle_s (double): minimum seconds between two bad-input warnings
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from reach_risk_msgs.msg import BrsGateArray, ObjectTrackArray
+
+from reach_risk_ros.core.brs.errors import BrsError
+from reach_risk_ros.core.brs.relative import FRAMES, gate_frame
+from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
+from reach_risk_ros.core.types import GateStatus
+from reach_risk_ros.ros.conversions import frame_from_msg, gate_frame_to_msg
+from reach_risk_ros.ros.qos import qos_for
+
+
+class BrsGateNode(Node):
+    """Thin node: parameters -> value table -> subscription and publisher."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("brs_gate_node", **kwargs)
+        read_only = {"read_only": True}
+        table_path = self._declare(
+            "table_path", "", "value table (.npz); empty = the shipped table", **read_only
+        )
+        tracks_topic = self._declare("tracks_topic", "/tracks", "input topic", **read_only)
+        gate_topic = self._declare("gate_topic", "/brs_gate", "output topic", **read_only)
+        self._margin_m = float(
+            self._declare(
+                "margin_m", 0.0, "verified safe needs V > margin_m [m]",
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)],
+                **read_only,
+            )
+        )
+        self._relative_frame = str(
+            self._declare(
+                "relative_frame", "ego_body", f"relative-state frame, one of {FRAMES}",
+                **read_only,
+            )
+        )
+        if self._relative_frame not in FRAMES:
+            raise BrsError(f"relative_frame must be one of {FRAMES}, got {self._relative_frame}")
+        self._throttle_s = float(
+            self._declare(
+                "warn_throttle_s", 5.0, "minimum seconds between bad-input warnings",
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)],
+            )
+        )
+        path = str(table_path) or str(default_table_path())
+        self.table: ValueTable = load_table(path)
+        self.get_logger().info(
+            f"value table {path}: grid {self.table.grid.n}, horizon "
+            f"{self.table.metadata.get('horizon_s')} s"
+        )
+        self._publisher = self.create_publisher(
+            BrsGateArray, str(gate_topic), qos_for("/brs_gate")
+        )
+        self._subscription = self.create_subscription(
+            ObjectTrackArray, str(tracks_topic), self._on_tracks, qos_for("/tracks")
+        )
+
+    def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
+        value = self.declare_parameter(
+            name, default, ParameterDescriptor(description=description, **descriptor)
+        )
+        return value.value
+
+    def _on_tracks(self, msg: ObjectTrackArray) -> None:
+        frame = frame_from_msg(msg)
+        result = gate_frame(self.table, frame, self._margin_m, self._relative_frame)
+        bad = [r.object_id for r in result.results if r.status == GateStatus.INVALID_INPUT]
+        if bad:
+            self.get_logger().warning(
+                f"INVALID_INPUT for objects {bad} (non-finite or non-physical track or ego)",
+                throttle_duration_sec=self._throttle_s,
+            )
+        self._publisher.publish(gate_frame_to_msg(result))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``brs_gate_node``; returns 1 when the table cannot be loaded."""
+    rclpy.init(args=args)
+    node: BrsGateNode | None = None
+    code = 0
+    try:
+        node = BrsGateNode()
+        rclpy.spin(node)
+    except BrsError as err:
+        print(f"brs_gate_node: fatal: {err}", file=sys.stderr)
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,164 @@
+"""Value-table file format, integrity checks and the multilinear lookup."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.interpolate import RegularGridInterpolator
+
+from reach_risk_ros.core.brs.errors import ValueTableError
+from reach_risk_ros.core.brs.grid import Grid
+from reach_risk_ros.core.brs.table import ValueTable, load_table, save_table
+from reach_risk_ros.core.types import GateStatus
+
+GRID = Grid.from_steps((-10.0, -4.0, -0.4, 20.0, 20.0), (40.0, 4.0, 0.4, 40.0, 40.0),
+                       (5.0, 2.0, 0.2, 5.0, 5.0))
+META = {"grid": GRID.as_dict(), "horizon_s": 2.0, "solver": {"cfl": 0.75}}
+
+
+def _values(seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).normal(size=GRID.shape).astype(np.float32)
+
+
+@pytest.fixture
+def table_file(tmp_path: Path) -> Path:
+    path = tmp_path / "table.npz"
+    save_table(path, _values(), META)
+    return path
+
+
+def test_write_then_read_round_trip(table_file: Path) -> None:
+    table = load_table(table_file, expect={"horizon_s": 2.0, "grid": GRID.as_dict()})
+    np.testing.assert_array_equal(table.values, _values())
+    assert table.metadata["format_version"] == 1
+    assert table.metadata["package_version"]
+    assert table.metadata["solver"] == {"cfl": 0.75}
+
+
+def test_missing_table_names_file_and_fix(tmp_path: Path) -> None:
+    with pytest.raises(ValueTableError, match=r"nothere\.npz not found; compute one"):
+        load_table(tmp_path / "nothere.npz")
+
+
+def test_truncated_table_is_refused(table_file: Path) -> None:
+    data = table_file.read_bytes()
+    table_file.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueTableError, match=r"table\.npz is corrupt or truncated"):
+        load_table(table_file)
+
+
+def test_bit_flip_is_caught_by_checksum(tmp_path: Path) -> None:
+    path = tmp_path / "flip.npz"
+    values = _values()
+    # a table whose stored checksum does not match its content
+    np.savez_compressed(
+        path,
+        values=values,
+        metadata=np.frombuffer(
+            json.dumps({"format": "reach_risk_ros.brs_value_table", "format_version": 1,
+                        "grid": GRID.as_dict()}).encode(), dtype=np.uint8),
+        checksum=np.frombuffer(("0" * 64).encode(), dtype=np.uint8),
+    )
+    with pytest.raises(ValueTableError, match=r"flip\.npz: checksum mismatch"):
+        load_table(path)
+
+
+def test_corrupted_values_after_save_fail_checksum(tmp_path: Path, table_file: Path) -> None:
+    with np.load(table_file) as archive:
+        parts = {k: archive[k] for k in archive.files}
+    parts["values"] = parts["values"].copy()
+    parts["values"][1, 1, 1, 1, 1] += 1.0
+    bad = tmp_path / "bad.npz"
+    np.savez_compressed(bad, **parts)
+    with pytest.raises(ValueTableError, match=r"bad\.npz: checksum mismatch"):
+        load_table(bad)
+
+
+def test_mismatched_metadata_is_refused(table_file: Path) -> None:
+    with pytest.raises(ValueTableError, match=r"does not match: horizon_s is 2\.0, expected 3\.0"):
+        load_table(table_file, expect={"horizon_s": 3.0})
+
+
+def test_wrong_format_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "other.npz"
+    np.savez(path, values=_values(), metadata=np.frombuffer(b"{}", dtype=np.uint8),
+             checksum=np.frombuffer(b"0", dtype=np.uint8))
+    with pytest.raises(ValueTableError, match=r"other\.npz: format None"):
+        load_table(path)
+
+
+def test_non_npz_file_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "junk.npz"
+    path.write_text("not a table")
+    with pytest.raises(ValueTableError, match=r"junk\.npz is corrupt or truncated"):
+        load_table(path)
+
+
+def test_multilinear_lookup_matches_scipy_reference() -> None:
+    values = _values(1)
+    table = ValueTable(values, GRID, {}, "<memory>")
+    rng = np.random.default_rng(2)
+    lo, hi = np.array(GRID.lo), np.array(GRID.hi)
+    states = lo + rng.uniform(size=(500, 5)) * (hi - lo)
+    states[:5] = lo  # corners and faces are inside
+    states[5:10] = hi
+    reference = RegularGridInterpolator(
+        [GRID.axis(i) for i in range(5)], values.astype(np.float64), method="linear"
+    )(states)
+    result = table.lookup(states)
+    assert np.all(result.status == GateStatus.IN_DOMAIN)
+    np.testing.assert_allclose(result.values, reference, rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(result.verified_safe, reference > 0)
+    # at nodes the lookup returns the stored value exactly
+    node = np.array([[GRID.axis(i)[2] for i in range(5)]])
+    assert table.lookup(node).values[0] == pytest.approx(float(values[2, 2, 2, 2, 2]), abs=1e-6)
+
+
+def test_outside_domain_and_non_finite_states() -> None:
+    table = ValueTable(np.ones(GRID.shape, dtype=np.float32), GRID, {}, "<memory>")
+    states = np.array(
+        [
+            [0.0, 0.0, 0.0, 30.0, 30.0],  # inside: V = 1 > 0, safe
+            [41.0, 0.0, 0.0, 30.0, 30.0],  # beyond x
+            [0.0, 0.0, 0.0, 19.9, 30.0],  # below v_ego
+            [0.0, 0.0, math.radians(30.0), 30.0, 30.0],  # beyond psi
+            [math.nan, 0.0, 0.0, 30.0, 30.0],
+            [0.0, math.inf, 0.0, 30.0, 30.0],
+        ]
+    )
+    result = table.lookup(states)
+    assert list(result.status) == [
+        GateStatus.IN_DOMAIN,
+        GateStatus.OUT_OF_DOMAIN,
+        GateStatus.OUT_OF_DOMAIN,
+        GateStatus.OUT_OF_DOMAIN,
+        GateStatus.INVALID_INPUT,
+        GateStatus.INVALID_INPUT,
+    ]
+    assert list(result.verified_safe) == [True, False, False, False, False, False]
+    assert result.values[0] == pytest.approx(1.0)
+    assert np.isnan(result.values[1:]).all()
+    # a margin makes the gate stricter
+    assert not table.lookup(states[:1], margin_m=1.5).verified_safe[0]
+
+
+def test_single_query_fast_path_agrees_with_batch() -> None:
+    table = ValueTable(_values(3), GRID, {}, "<memory>")
+    rng = np.random.default_rng(4)
+    lo, hi = np.array(GRID.lo), np.array(GRID.hi)
+    states = lo - 0.1 * (hi - lo) + rng.uniform(size=(300, 5)) * 1.2 * (hi - lo)
+    states[::17, 2] = math.nan
+    batch = table.lookup(states, margin_m=0.1)
+    assert (batch.status == GateStatus.OUT_OF_DOMAIN).any()
+    for row, state in enumerate(states):
+        value, status, safe = table.lookup_one(list(state), margin_m=0.1)
+        assert status == batch.status[row]
+        assert safe == batch.verified_safe[row]
+        if status == GateStatus.IN_DOMAIN:
+            assert value == pytest.approx(batch.values[row], abs=1e-9)
+        else:
+            assert math.isnan(value)
