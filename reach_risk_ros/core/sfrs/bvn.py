@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 _TWO_PI = 2.0 * math.pi
+_CLAMP = 40.0
 
 
 @lru_cache(maxsize=8)
@@ -144,6 +145,9 @@ def standardized_edges(
 ) -> torch.Tensor:
     """(edges - mean) / sigma with the sigma = 0 limit: +inf above the mean, -inf at or below.
 
+    Finite values are clamped to +-40 (Phi(-40) underflows to 0 in float64, so the clamp is
+    exact) to keep a tiny positive sigma from producing overflowing exponents.
+
     ``edges``: [E]; ``mean``, ``sigma``: [...]; returns [..., E]. With sigma = 0 the whole mass
     sits in the cell [lo, hi) that contains the mean.
     """
@@ -151,7 +155,8 @@ def standardized_edges(
     s = sigma.unsqueeze(-1)
     safe = torch.where(s > 0, s, torch.ones_like(s))
     limit = torch.where(diff > 0, math.inf, -math.inf).to(diff.dtype)
-    return torch.where(s > 0, diff / safe, limit)
+    scaled = (diff / safe).clamp(-_CLAMP, _CLAMP)
+    return torch.where(torch.isfinite(diff), torch.where(s > 0, scaled, limit), diff)
 
 
 def rectangle_probabilities(

@@ -1,0 +1,387 @@
+"""ROS-free risk monitor: what ``sfrs_node`` does per object, fed with core types.
+
+Per /tracks frame and per surrounding vehicle, in input order (DESIGN.md section 1):
+
+* track or ego not finite / not physical -> INVALID_INPUT, probability 0, no SFRS;
+* the BRS gate of the same frame says verified safe (IN_DOMAIN, V > 0) -> SAFE_BY_BRS,
+  probability 0, no SFRS;
+* velocity outside the SFRS velocity axes -> OUT_OF_GRID, probability 0, no SFRS;
+* a prediction for the vehicle no older than ``prediction_max_age_s`` (and not from the
+  future) and method psrs* -> the PSRS with that vehicle's belief, ESTIMATED;
+* otherwise the HSRS: ESTIMATED when the method is hsrs, DEGRADED (fallback) when not.
+
+The probabilities reported with INVALID_INPUT and OUT_OF_GRID are not estimates: the status
+says so and ``detail`` gives the reason. Ego positions at steps k = 1..steps come from the
+/ego_plan (linear interpolation in time) when a plan no older than ``plan_max_age_s`` covers the
+horizon; otherwise from a constant-velocity extrapolation of the ego track, said in ``detail``.
+
+Frames wait for their own /predictions and /brs_gate (same stamp) when ``wait_for_inputs``:
+a frame is processed as soon as both arrived, or when a newer /tracks frame arrives, or on
+``flush``; so a replay gives the same output whatever the message interleaving.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import torch
+
+from reach_risk_ros.core.sfrs.belief import BeliefTracker
+from reach_risk_ros.core.sfrs.config import METHODS, SfrsSettings
+from reach_risk_ros.core.sfrs.errors import OutOfGridError, PredictionError, SfrsConfigError
+from reach_risk_ros.core.sfrs.estimator import SfrsEstimate, SfrsEstimator
+from reach_risk_ros.core.sfrs.inputs import prediction_tensor
+from reach_risk_ros.core.types import (
+    EgoPlan,
+    Frame,
+    GateFrame,
+    GateResult,
+    GateStatus,
+    PredictionFrame,
+    RiskFrame,
+    RiskResult,
+    RiskStatus,
+    Track,
+)
+
+_NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """Node-level settings of the monitor (config/sfrs.yaml ``sfrs_node``)."""
+
+    method: str = "psrs-5beta"
+    alert_threshold: float = 0.05
+    prediction_max_age_s: float = 0.6
+    plan_max_age_s: float = 1.0
+    marker_min_probability: float = 0.01
+    wait_for_inputs: bool = True
+    forget_after_s: float = 5.0
+
+    def validate(self) -> None:
+        """Raise SfrsConfigError on invalid values."""
+        if self.method not in METHODS:
+            raise SfrsConfigError(f"method {self.method!r} is not one of {METHODS}")
+        if not 0.0 < self.alert_threshold <= 1.0:
+            raise SfrsConfigError("alert_threshold must lie in (0, 1]")
+        if self.prediction_max_age_s < 0 or self.plan_max_age_s < 0:
+            raise SfrsConfigError("prediction_max_age_s and plan_max_age_s must be >= 0")
+
+
+@dataclass(frozen=True)
+class RiskCell:
+    """One SFRS position cell above the marker threshold: step k, road-frame centre, mass."""
+
+    object_id: int
+    step: int
+    x_m: float
+    y_m: float
+    probability: float
+
+
+@dataclass(frozen=True)
+class MonitorOutput:
+    """Result of one frame: the risks, the marker cells and per-frame statistics."""
+
+    risks: RiskFrame
+    cells: tuple[RiskCell, ...]
+    compute_ms: float
+    status_counts: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class _FrameContext:
+    frame: Frame
+    ego_ok: bool
+    ego_road: Sequence[tuple[float, float]]
+    ego_note: str
+    gates: dict[int, GateResult]
+
+
+@dataclass
+class _Pending:
+    frame: Frame
+    has_prediction: bool = False
+    has_gate: bool = False
+
+
+class RiskMonitor:
+    """Keeps predictions, gates, the plan and per-vehicle beliefs; turns frames into risks."""
+
+    def __init__(
+        self,
+        settings: SfrsSettings,
+        config: MonitorConfig | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        self.config = config or MonitorConfig()
+        self.config.validate()
+        self.settings = settings
+        self.estimator = SfrsEstimator(settings, device)
+        self.grid = self.estimator.grid
+        self.betas = settings.betas_for(self.config.method)
+        self._predictions: dict[int, tuple[int, torch.Tensor]] = {}
+        self._prediction_errors: dict[int, str] = {}
+        self._prediction_stamps: set[int] = set()
+        self._gates: dict[int, GateFrame] = {}
+        self._plan: EgoPlan | None = None
+        self._beliefs: dict[int, BeliefTracker] = {}
+        self._last_seen: dict[int, int] = {}
+        self._pending: list[_Pending] = []
+        self.frames_processed = 0
+
+    # ------------------------------------------------------------------ inputs
+    def add_plan(self, plan: EgoPlan) -> None:
+        """Store the latest ego plan."""
+        self._plan = plan
+
+    def add_predictions(self, frame: PredictionFrame) -> list[MonitorOutput]:
+        """Store predictions (validated); returns the frames that became ready."""
+        for prediction in frame.predictions:
+            try:
+                params = prediction_tensor(
+                    prediction, self.grid.steps, self.grid.dt_s, self.grid.device
+                )
+            except PredictionError as err:
+                self._prediction_errors[prediction.object_id] = str(err)
+                self._predictions.pop(prediction.object_id, None)
+                continue
+            self._prediction_errors.pop(prediction.object_id, None)
+            self._predictions[prediction.object_id] = (frame.stamp_ns, params)
+            tracker = self._beliefs.get(prediction.object_id)
+            if tracker is not None:
+                tracker.add_prediction(frame.stamp_ns, params)
+        self._prediction_stamps.add(frame.stamp_ns)
+        for p in self._pending:
+            if p.frame.stamp_ns == frame.stamp_ns:
+                p.has_prediction = True
+        return self._process_ready()
+
+    def add_gate(self, frame: GateFrame) -> list[MonitorOutput]:
+        """Store a gate frame; returns the frames that became ready."""
+        self._gates[frame.stamp_ns] = frame
+        for stamp in [s for s in self._gates if s < frame.stamp_ns - 10 * _NS]:
+            del self._gates[stamp]
+        for p in self._pending:
+            if p.frame.stamp_ns == frame.stamp_ns:
+                p.has_gate = True
+        return self._process_ready()
+
+    def add_tracks(self, frame: Frame) -> list[MonitorOutput]:
+        """Feed a /tracks frame; returns the outputs of every frame ready now (oldest first)."""
+        for track in frame.objects:
+            if not track.is_finite():
+                continue
+            self._last_seen[track.id] = frame.stamp_ns
+            tracker = self._beliefs.get(track.id)
+            if tracker is None and self.betas:
+                tracker = BeliefTracker(self.grid, self.betas, self.settings.belief)
+                self._beliefs[track.id] = tracker
+            if tracker is not None:
+                tracker.observe(frame.stamp_ns, track.vx, track.vy)
+        forget_ns = round(self.config.forget_after_s * _NS)
+        for oid in [o for o, t in self._last_seen.items() if t < frame.stamp_ns - forget_ns]:
+            self._last_seen.pop(oid)
+            self._beliefs.pop(oid, None)
+            self._predictions.pop(oid, None)
+        outputs = [self._process(p.frame) for p in self._pending]  # older frames: wait no more
+        self._pending = []
+        pending = _Pending(
+            frame,
+            has_prediction=frame.stamp_ns in self._prediction_stamps,
+            has_gate=frame.stamp_ns in self._gates,
+        )
+        if self.config.wait_for_inputs and not self._ready(pending):
+            self._pending.append(pending)
+        else:
+            outputs.append(self._process(frame))
+        return outputs
+
+    def flush(self) -> list[MonitorOutput]:
+        """Process every waiting frame with what has arrived."""
+        outputs = [self._process(p.frame) for p in self._pending]
+        self._pending = []
+        return outputs
+
+    def belief_of(self, object_id: int) -> tuple[float, ...]:
+        """Current belief of a vehicle (empty when none is kept)."""
+        tracker = self._beliefs.get(object_id)
+        return tuple(float(b) for b in tracker.belief) if tracker else ()
+
+    # ------------------------------------------------------------------ processing
+    def _ready(self, pending: _Pending) -> bool:
+        needs_prediction = self.config.method != "hsrs"
+        return pending.has_gate and (pending.has_prediction or not needs_prediction)
+
+    def _process_ready(self) -> list[MonitorOutput]:
+        ready = [p for p in self._pending if self._ready(p)]
+        self._pending = [p for p in self._pending if not self._ready(p)]
+        return [self._process(p.frame) for p in ready]
+
+    def ego_positions(self, frame: Frame) -> tuple[list[tuple[float, float]], str]:
+        """Ego (x, y) [m, road frame] at steps 1..steps and a note on where they came from."""
+        dt_ns = round(self.grid.dt_s * _NS)
+        times = [frame.stamp_ns + k * dt_ns for k in range(1, self.grid.steps + 1)]
+        plan = self._plan
+        max_age_ns = round(self.config.plan_max_age_s * _NS)
+        usable = plan is not None and len(plan.poses) >= 2
+        if plan is not None and usable and frame.stamp_ns - plan.stamp_ns <= max_age_ns:
+            stamps = [p.stamp_ns for p in plan.poses]
+            if stamps[0] <= frame.stamp_ns + dt_ns and stamps[-1] >= times[-1]:
+                positions = []
+                for t in times:
+                    j = max(1, min(len(stamps) - 1, _bisect(stamps, t)))
+                    a, b = plan.poses[j - 1], plan.poses[j]
+                    span = b.stamp_ns - a.stamp_ns
+                    s = (t - a.stamp_ns) / span if span > 0 else 0.0
+                    positions.append((a.x + s * (b.x - a.x), a.y + s * (b.y - a.y)))
+                if all(math.isfinite(c) for xy in positions for c in xy):
+                    return positions, "ego: /ego_plan"
+            note = "ego: /ego_plan does not cover the horizon, constant-velocity extrapolation"
+        elif plan is None:
+            note = "ego: no /ego_plan, constant-velocity extrapolation"
+        else:
+            note = "ego: /ego_plan stale or too short, constant-velocity extrapolation"
+        ego = frame.ego
+        return [(ego.x + ego.vx * k * self.grid.dt_s, ego.y + ego.vy * k * self.grid.dt_s)
+                for k in range(1, self.grid.steps + 1)], note
+
+    def _process(self, frame: Frame) -> MonitorOutput:
+        start = time.perf_counter()
+        self.frames_processed += 1
+        gate_frame = self._gates.get(frame.stamp_ns)
+        gates = {g.object_id: g for g in gate_frame.results} if gate_frame else {}
+        ego_ok = frame.ego.is_physical()
+        ego_road, ego_note = self.ego_positions(frame) if ego_ok else ([], "")
+        context = _FrameContext(frame, ego_ok, ego_road, ego_note, gates)
+        risks: list[RiskResult] = []
+        cells: list[RiskCell] = []
+        for track in frame.objects:
+            risk, estimate = self._object_risk(context, track)
+            risks.append(risk)
+            if estimate is not None:
+                cells.extend(self._cells(track, estimate))
+        counts = Counter(r.status.name for r in risks)
+        return MonitorOutput(
+            RiskFrame(frame.stamp_ns, frame.frame_id, tuple(risks)),
+            tuple(cells),
+            (time.perf_counter() - start) * 1e3,
+            dict(counts),
+        )
+
+    def _object_risk(
+        self, context: _FrameContext, track: Track
+    ) -> tuple[RiskResult, SfrsEstimate | None]:
+        frame, ego_ok, ego_road, ego_note = (
+            context.frame, context.ego_ok, context.ego_road, context.ego_note
+        )
+        method = self.config.method
+        if not ego_ok or not track.is_physical():
+            what = "ego" if not ego_ok else f"object {track.id}"
+            return self._fixed(track.id, RiskStatus.INVALID_INPUT, method,
+                               f"{what} track is not finite or not physical"), None
+        gate = context.gates.get(track.id)
+        brs_value = math.nan
+        if gate is not None:
+            brs_value = gate.value
+            if gate.verified_safe and gate.status == GateStatus.IN_DOMAIN:
+                return self._fixed(track.id, RiskStatus.SAFE_BY_BRS, method,
+                                   "verified safe by the BRS value function", brs_value), None
+        belief: tuple[float, ...] = ()
+        stored = self._predictions.get(track.id)
+        max_age_ns = round(self.config.prediction_max_age_s * _NS)
+        fresh = (
+            stored is not None and 0 <= frame.stamp_ns - stored[0] <= max_age_ns
+        )
+        if method != "hsrs" and fresh and stored is not None:
+            tracker = self._beliefs.get(track.id)
+            belief_t = (
+                tracker.belief if tracker is not None
+                else torch.full((len(self.betas),), 1.0 / len(self.betas), dtype=torch.float64)
+            )
+            tables = self.estimator.psrs_tables(stored[1], self.betas, belief_t)
+            status, used, belief = RiskStatus.ESTIMATED, method, tuple(float(b) for b in belief_t)
+            detail = ego_note
+        else:
+            tables = self.estimator.hsrs_tables(track.ax if math.isfinite(track.ax) else 0.0,
+                                                track.ay if math.isfinite(track.ay) else 0.0)
+            used = "hsrs"
+            if method == "hsrs":
+                status, detail = RiskStatus.ESTIMATED, ego_note
+            else:
+                why = self._prediction_errors.get(track.id) or (
+                    "no prediction" if stored is None else "prediction too old")
+                status, detail = RiskStatus.DEGRADED, f"HSRS fallback: {why}; {ego_note}"
+        ego_rel = [(x - track.x, y - track.y) for x, y in ego_road]
+        try:
+            estimate = self.estimator.estimate(track.vx, track.vy, tables, ego_rel)
+        except OutOfGridError as err:
+            return self._fixed(track.id, RiskStatus.OUT_OF_GRID, used, str(err), brs_value), None
+        p = estimate.collision_probability
+        return RiskResult(
+            object_id=track.id,
+            collision_probability=p,
+            step_probabilities=estimate.step_probabilities,
+            alert=p >= self.config.alert_threshold,
+            status=status,
+            method=used,
+            belief=belief,
+            brs_value=brs_value,
+            probability_outside_grid=estimate.left_grid,
+            detail=detail,
+        ), estimate
+
+    def _fixed(
+        self, object_id: int, status: RiskStatus, method: str, detail: str,
+        brs_value: float = math.nan,
+    ) -> RiskResult:
+        return RiskResult(
+            object_id=object_id,
+            collision_probability=0.0,
+            step_probabilities=(),
+            alert=False,
+            status=status,
+            method=method,
+            belief=(),
+            brs_value=brs_value,
+            detail=detail,
+        )
+
+    def _cells(self, track: Track, estimate: SfrsEstimate) -> list[RiskCell]:
+        positions = estimate.positions
+        hits = (positions > self.config.marker_min_probability).nonzero().tolist()
+        return [
+            RiskCell(
+                object_id=track.id,
+                step=k + 1,
+                x_m=track.x + float(self.grid.x_values[ix]),
+                y_m=track.y + float(self.grid.y_values[iy]),
+                probability=float(positions[k, ix, iy]),
+            )
+            for k, ix, iy in hits
+        ]
+
+
+def _bisect(stamps: Sequence[int], t: int) -> int:
+    lo, hi = 0, len(stamps)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if stamps[mid] < t:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+def monitor_config_from(settings: SfrsSettings, **overrides: object) -> MonitorConfig:
+    """MonitorConfig from the ``sfrs_node`` section of the settings, with overrides."""
+    node = dict(settings.node)
+    node.update(overrides)
+    names = MonitorConfig.__dataclass_fields__
+    values = {k: v for k, v in node.items() if k in names}
+    return MonitorConfig(**values)  # type: ignore[arg-type]

@@ -1,0 +1,130 @@
+"""Input probabilities: eqs. (u), (u-assist), (u-betas-assist) and prediction validation."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from reach_risk_ros.core.sfrs.bvn import rectangle_probabilities
+from reach_risk_ros.core.sfrs.errors import PredictionError
+from reach_risk_ros.core.sfrs.grid import SfrsGrid
+from reach_risk_ros.core.sfrs.inputs import (
+    mixture_input_probabilities,
+    mixture_mean,
+    mode_cell_probabilities,
+    normalised_input_table,
+    prediction_tensor,
+)
+from reach_risk_ros.core.types import Maneuver
+
+from .conftest import make_prediction
+
+BETAS = (1 / 3, 0.5, 1.0, 2.0, 3.0)
+
+
+def test_mixture_is_the_weighted_sum_of_cell_integrals(paper_grid: SfrsGrid) -> None:
+    pred = make_prediction()
+    params = prediction_tensor(pred, 5, 0.4, paper_grid.device)
+    cells = mode_cell_probabilities(params, paper_grid, BETAS)
+    belief = torch.tensor([0.1, 0.2, 0.3, 0.25, 0.15], dtype=torch.float64)
+    ptilde = mixture_input_probabilities(params, cells, belief)
+    assert ptilde.shape == (5, 63)
+    # step 2 by hand: sum_m sum_beta lambda_m b(beta) int f_m(beta)
+    want = torch.zeros(63, dtype=torch.float64)
+    for mode in pred.modes:
+        for b, beta in zip(belief, BETAS, strict=True):
+            f = lambda v: torch.tensor(v, dtype=torch.float64)  # noqa: E731
+            rect = rectangle_probabilities(
+                paper_grid.edges_ax, paper_grid.edges_ay, mu_x=f(mode.mu_ax[2]),
+                mu_y=f(mode.mu_ay[2]), sigma_x=f(mode.sigma_ax[2] * beta),
+                sigma_y=f(mode.sigma_ay[2] * beta), rho=f(mode.rho[2]),
+            )
+            want += mode.probability[2] * b * rect.flatten()
+    torch.testing.assert_close(ptilde[2], want, rtol=0, atol=1e-15)
+    assert float(ptilde.sum(dim=1).sub(1).abs().max()) < 1e-13
+
+
+def test_table_is_normalised_over_admissible_inputs(paper_grid: SfrsGrid) -> None:
+    params = prediction_tensor(make_prediction(), 5, 0.4, paper_grid.device)
+    ptilde = mixture_input_probabilities(
+        params, mode_cell_probabilities(params, paper_grid, (1.0,)),
+        torch.ones(1, dtype=torch.float64),
+    )
+    mean_ax, mean_ay = mixture_mean(params)
+    table = normalised_input_table(paper_grid, ptilde, mean_ax, mean_ay)
+    assert table.shape == (5, paper_grid.nw, 63)
+    torch.testing.assert_close(table.sum(dim=2), torch.ones(5, paper_grid.nw,
+                                                              dtype=torch.float64))
+    assert float(table[:, ~paper_grid.admissible].abs().max()) == 0.0
+    # eq. (u): ratio of two admissible inputs equals the ratio of their ptilde
+    w, u1, u2 = 700, 30, 31
+    assert bool(paper_grid.admissible[w, u1] and paper_grid.admissible[w, u2])
+    assert float(table[0, w, u1] / table[0, w, u2]) == pytest.approx(
+        float(ptilde[0, u1] / ptilde[0, u2]), rel=1e-12)
+
+
+def test_small_beta_concentrates_on_the_nearest_input(paper_grid: SfrsGrid) -> None:
+    pred = make_prediction(modes=((Maneuver.KEEP, 1.0, 0.9, -0.6, 0.5, 0.3, 0.4),))
+    params = prediction_tensor(pred, 5, 0.4, paper_grid.device)
+    cells = mode_cell_probabilities(params, paper_grid, (0.01, 100.0))
+    nearest = 6 * paper_grid.nay + 2  # ax = 1, ay = -0.5
+    assert (paper_grid.input_ax[nearest], paper_grid.input_ay[nearest]) == (1.0, -0.5)
+    assert float(cells[0, 0, 0, nearest]) == pytest.approx(1.0, abs=1e-12)
+    # a huge beta spreads the mass onto the open outermost cells
+    assert float(cells[0, 0, 1, nearest]) < 0.01
+
+
+def test_degenerate_prediction_with_inadmissible_mean_takes_nearest_admissible(
+    paper_grid: SfrsGrid,
+) -> None:
+    pred = make_prediction(modes=((Maneuver.KEEP, 1.0, 3.0, 0.0, 0.0, 0.0, 0.0),))
+    params = prediction_tensor(pred, 5, 0.4, paper_grid.device)
+    ptilde = mixture_input_probabilities(
+        params, mode_cell_probabilities(params, paper_grid, (1.0,)),
+        torch.ones(1, dtype=torch.float64))
+    table = normalised_input_table(paper_grid, ptilde, *mixture_mean(params))
+    w40 = (paper_grid.nvx - 1) * paper_grid.nvy + 12  # vx = 40: 3 m/s^2 is not admissible
+    u = int(table[0, w40].argmax())
+    assert float(table[0, w40, u]) == 1.0
+    assert (paper_grid.input_ax[u], paper_grid.input_ay[u]) == (0.0, 0.0)  # v' stays on grid
+    w30 = 25 * paper_grid.nvy + 12
+    u30 = int(table[0, w30].argmax())
+    assert (paper_grid.input_ax[u30], float(table[0, w30, u30])) == (3.0, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"sigma_ax": (-1.0,) * 5}, "negative"),
+        ({"rho": (1.5,) * 5}, "rho"),
+        ({"mu_ax": (math.nan,) * 5}, "not finite"),
+        ({"probability": (0.0,) * 5}, "sum to 0"),
+        ({"mu_ay": (0.0,) * 3}, "fewer than 5 steps"),
+    ],
+)
+def test_malformed_predictions_are_rejected(
+    paper_grid: SfrsGrid, change: dict[str, tuple[float, ...]], message: str
+) -> None:
+    pred = make_prediction(modes=((Maneuver.KEEP, 1.0, 0.0, 0.0, 1.0, 0.5, 0.0),))
+    bad = dataclasses.replace(pred, modes=(dataclasses.replace(pred.modes[0], **change),))
+    with pytest.raises(PredictionError, match=message):
+        prediction_tensor(bad, 5, 0.4, paper_grid.device)
+
+
+def test_prediction_dt_and_modes_are_checked(paper_grid: SfrsGrid) -> None:
+    with pytest.raises(PredictionError, match="differs from the SFRS step"):
+        prediction_tensor(make_prediction(dt_s=0.2), 5, 0.4, paper_grid.device)
+    with pytest.raises(PredictionError, match="no modes"):
+        prediction_tensor(make_prediction(modes=()), 5, 0.4, paper_grid.device)
+
+
+def test_maneuver_probabilities_are_renormalised(paper_grid: SfrsGrid) -> None:
+    pred = make_prediction(modes=(
+        (Maneuver.KEEP, 2.0, 0.0, 0.0, 1.0, 0.5, 0.0),
+        (Maneuver.LEFT, 2.0, 0.0, 0.5, 1.0, 0.5, 0.0),
+    ))
+    params = prediction_tensor(pred, 5, 0.4, paper_grid.device)
+    torch.testing.assert_close(params[0], torch.full((2, 5), 0.5, dtype=torch.float64))

@@ -1,0 +1,155 @@
+"""Sparse propagation against the dense Phi(k) p(k) reference; determinism; mass bookkeeping."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from reach_risk_ros.core.sfrs.grid import SfrsGrid
+from reach_risk_ros.core.sfrs.inputs import (
+    mixture_input_probabilities,
+    mixture_mean,
+    mode_cell_probabilities,
+    normalised_input_table,
+    prediction_tensor,
+)
+from reach_risk_ros.core.sfrs.propagate import (
+    SparsePropagator,
+    initial_distribution,
+    propagate_dense,
+)
+from reach_risk_ros.core.types import AccelPrediction, Maneuver, ManeuverAccel
+
+from .conftest import make_prediction
+
+
+def _tables(grid: SfrsGrid, pred: AccelPrediction, betas: tuple[float, ...],
+            belief: torch.Tensor) -> torch.Tensor:
+    params = prediction_tensor(pred, grid.steps, grid.dt_s, grid.device)
+    ptilde = mixture_input_probabilities(params, mode_cell_probabilities(params, grid, betas),
+                                         belief)
+    return normalised_input_table(grid, ptilde, *mixture_mean(params))
+
+
+def _check_against_dense(grid: SfrsGrid, tables: torch.Tensor, vx: float, vy: float) -> None:
+    prop = SparsePropagator(grid)
+    start = initial_distribution(grid, grid.initial_state(vx, vy))
+    full = prop.propagate(start, tables, full_final=True)
+    fast = prop.propagate(start, tables)
+    dense, left = propagate_dense(grid, start.to_dense(grid.n_states), tables)
+    for k in range(grid.steps):
+        diff = (full.states[k].to_dense(grid.n_states) - dense[k]).abs().max()
+        assert float(diff) <= 1e-12
+        marg = dense[k].reshape(grid.nx, grid.ny, -1).sum(-1)
+        assert float((fast.positions[k] - marg).abs().max()) <= 1e-12
+    torch.testing.assert_close(full.left_grid, left, rtol=0, atol=1e-12)
+    torch.testing.assert_close(fast.left_grid, left, rtol=0, atol=1e-12)
+    # mass conservation: what stays plus what left is 1
+    kept = fast.positions.sum(dim=(1, 2))
+    assert float((kept + torch.cumsum(fast.left_grid, 0) - 1).abs().max()) <= 1e-12
+
+
+def test_sparse_equals_dense_on_the_paper_grid(paper_grid: SfrsGrid) -> None:
+    betas = (1 / 3, 0.5, 1.0, 2.0, 3.0)
+    belief = torch.tensor([0.3, 0.1, 0.2, 0.25, 0.15], dtype=torch.float64)
+    # lateral drift near the edge of the lateral range: some mass leaves the grid
+    pred = make_prediction(modes=((Maneuver.LEFT, 0.8, 0.5, 1.2, 1.2, 0.6, 0.3),
+                                  (Maneuver.KEEP, 0.2, -1.0, 0.0, 1.5, 0.4, -0.5)))
+    tables = _tables(paper_grid, pred, betas, belief)
+    _check_against_dense(paper_grid, tables, 33.3, 2.1)
+
+
+@st.composite
+def predictions(draw: st.DrawFn, steps: int = 3) -> AccelPrediction:
+    n_modes = draw(st.integers(1, 3))
+    modes = []
+    for m in range(n_modes):
+        def floats(lo: float, hi: float) -> tuple[float, ...]:
+            return tuple(draw(st.lists(st.floats(lo, hi), min_size=steps, max_size=steps)))
+        modes.append(ManeuverAccel(
+            Maneuver(m), floats(0.05, 1.0), floats(-6.0, 4.0), floats(-2.0, 2.0),
+            floats(0.0, 3.0), floats(0.0, 1.5), floats(-0.99, 0.99)))
+    return AccelPrediction(1, 0.4, tuple(modes))
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    pred=predictions(),
+    vx=st.floats(20.0, 30.0),
+    vy=st.floats(-1.1, 1.1),
+    belief=st.lists(st.floats(0.01, 1.0), min_size=3, max_size=3),
+)
+def test_sparse_equals_dense_on_random_predictions(
+    coarse_grid: SfrsGrid, pred: AccelPrediction, vx: float, vy: float, belief: list[float]
+) -> None:
+    b = torch.tensor(belief, dtype=torch.float64)
+    tables = _tables(coarse_grid, pred, (0.5, 1.0, 2.0), b / b.sum())
+    assert float((tables.sum(dim=2) - 1).abs().max()) <= 1e-12
+    _check_against_dense(coarse_grid, tables, vx, vy)
+
+
+def _deterministic_path(
+    grid: SfrsGrid, vx: float, vy: float, accels: list[tuple[float, float]]
+) -> list[tuple[float, float, float, float]]:
+    """DESIGN.md equations: v' = v + a dt; p' = p + (v + v') dt / 2 snapped to the grid."""
+    x = y = 0.0
+    out = []
+    dt = grid.dt_s
+    for ax, ay in accels:
+        vxn, vyn = vx + ax * dt, vy + ay * dt
+        x = math.floor((x + (vx + vxn) * dt / 2 + 4.0) / 2.0 + 0.5) * 2.0 - 4.0
+        y = math.floor((y + (vy + vyn) * dt / 2 + 4.0) / 1.0 + 0.5) * 1.0 - 4.0
+        vx, vy = vxn, vyn
+        out.append((x, y, vx, vy))
+    return out
+
+
+@pytest.mark.parametrize(
+    ("vx", "vy", "accels"),
+    [
+        (30.0, 0.1, [(1.0, 0.5), (0.0, 1.0), (-2.0, 1.5), (-5.0, 0.0), (2.0, -1.5)]),
+        (20.4, -1.3, [(3.0, -1.0), (3.0, 0.5), (1.0, 0.0), (-1.0, 0.5), (0.0, 1.5)]),
+        (39.6, 0.9, [(0.0, 0.0)] * 5),
+    ],
+)
+def test_zero_variance_reproduces_the_deterministic_equations(
+    paper_grid: SfrsGrid, vx: float, vy: float, accels: list[tuple[float, float]]
+) -> None:
+    steps = len(accels)
+    pred = AccelPrediction(7, 0.4, (ManeuverAccel(
+        Maneuver.KEEP, (1.0,) * steps, tuple(a for a, _ in accels), tuple(b for _, b in accels),
+        (0.0,) * steps, (0.0,) * steps, (0.0,) * steps),))
+    tables = _tables(paper_grid, pred, (1.0,), torch.ones(1, dtype=torch.float64))
+    prop = SparsePropagator(paper_grid)
+    start = initial_distribution(paper_grid, paper_grid.initial_state(vx, vy))
+    result = prop.propagate(start, tables, full_final=True)
+    for k, (x, y, vxk, vyk) in enumerate(_deterministic_path(paper_grid, vx, vy, accels)):
+        dist = result.states[k]
+        assert dist.index.numel() == 1
+        assert float(dist.prob[0]) == 1.0
+        ix, iy, ivx, ivy = (int(v) for v in paper_grid.decompose(dist.index))
+        assert paper_grid.x_values[ix] == pytest.approx(x, abs=1e-9)
+        assert paper_grid.y_values[iy] == pytest.approx(y, abs=1e-9)
+        assert paper_grid.vx_values[ivx] == pytest.approx(vxk, abs=1e-9)
+        assert paper_grid.vy_values[ivy] == pytest.approx(vyk, abs=1e-9)
+    assert float(result.left_grid.sum()) == 0.0
+
+
+def test_mass_leaving_sideways_is_reported(paper_grid: SfrsGrid) -> None:
+    steps = 5
+    pred = AccelPrediction(7, 0.4, (ManeuverAccel(
+        Maneuver.LEFT, (1.0,) * steps, (0.0,) * steps, (1.5,) * steps, (0.0,) * steps,
+        (0.0,) * steps, (0.0,) * steps),))
+    tables = _tables(paper_grid, pred, (1.0,), torch.ones(1, dtype=torch.float64))
+    prop = SparsePropagator(paper_grid)
+    start = initial_distribution(paper_grid, paper_grid.initial_state(36.0, 2.1))
+    result = prop.propagate(start, tables)
+    path = _deterministic_path(paper_grid, 36.0, 2.1, [(0.0, 1.5), (0.0, 1.5), (0.0, 0.0),
+                                                       (0.0, 0.0), (0.0, 0.0)])
+    first_out = next(k for k, (_, y, _, _) in enumerate(path) if y > 4.0)
+    assert float(result.left_grid[first_out]) == 1.0
+    assert float(result.positions[first_out:].sum()) == 0.0
