@@ -1,0 +1,176 @@
+"""Predictor node: /tracks + /road -> /predictions (AccelPredictionArray).
+
+Per /tracks message it appends every vehicle to its history, predicts all surrounding vehicles
+with enough history in one batched forward pass of the acceleration model (T-LSTMa by default)
+under ``torch.inference_mode()``, and publishes one AccelPrediction per predicted vehicle (in
+input order, ``dt`` = 0.4 s, three ManeuverAccel modes keep / left / right with
+``published_steps`` entries each) with the input's header stamp. The history rules (too little
+history, vanishing vehicles, time going backwards) are those of
+:class:`reach_risk_ros.core.predict.online.OnlinePredictor`; vehicles without a prediction are
+left out of the message and logged (throttled) with the reason. /road is transient local; until
+it arrives the node publishes empty prediction arrays (still one per /tracks message).
+
+A missing or incompatible checkpoint stops the node at start (exit code 1, the message names
+the file and the fix).
+
+Parameters (config/predictor.yaml, section predictor_node):
+  model_path (string, read-only): checkpoint; empty = the T-LSTMa shipped with the package
+  tracks_topic, road_topic, predictions_topic (string, read-only): topic names
+  published_steps (int, read-only): steps of 0.4 s per mode (default 5 = 2 s, the SFRS horizon)
+  forget_after_s (double, read-only): history of a vanished vehicle is kept this long [s]
+  max_gap_s (double, read-only): longest input gap bridged by interpolation [s]
+  device (string, read-only): torch device, "cpu" by default
+  torch_threads (int, read-only): torch CPU threads (1 keeps the node on one core)
+  warn_throttle_s (double): minimum seconds between two warnings
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import rclpy
+import torch
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from reach_risk_msgs.msg import AccelPredictionArray, ObjectTrackArray, RoadGeometry
+
+from reach_risk_ros.core.errors import ReachRiskError
+from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
+from reach_risk_ros.core.predict.models import Predictor
+from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
+from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
+from reach_risk_ros.ros.qos import qos_for
+
+DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "data" / "models" / "tlstma.pt"
+
+
+class PredictorNode(Node):
+    """Thin node: parameters -> checkpoint -> OnlinePredictor -> subscriptions and publisher."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("predictor_node", **kwargs)
+        ro = {"read_only": True}
+        model_path = self._declare(
+            "model_path", "", "checkpoint (.pt); empty = the shipped T-LSTMa", **ro
+        )
+        tracks_topic = self._declare("tracks_topic", "/tracks", "input topic", **ro)
+        road_topic = self._declare("road_topic", "/road", "road geometry topic (latched)", **ro)
+        out_topic = self._declare("predictions_topic", "/predictions", "output topic", **ro)
+        steps = int(
+            self._declare(
+                "published_steps", 5, "steps of 0.4 s per mode",
+                integer_range=[IntegerRange(from_value=1, to_value=8, step=1)], **ro,
+            )
+        )  # fmt: skip
+        seconds = [FloatingPointRange(from_value=0.01, to_value=60.0)]
+        forget_s = float(
+            self._declare(
+                "forget_after_s", 1.0, "keep a vanished vehicle's history [s]",
+                floating_point_range=seconds, **ro,
+            )
+        )  # fmt: skip
+        gap_s = float(
+            self._declare(
+                "max_gap_s", 0.5, "longest input gap bridged by interpolation [s]",
+                floating_point_range=seconds, **ro,
+            )
+        )  # fmt: skip
+        device = str(self._declare("device", "cpu", "torch device", **ro))
+        threads = int(
+            self._declare(
+                "torch_threads", 1, "torch CPU threads",
+                integer_range=[IntegerRange(from_value=1, to_value=64, step=1)], **ro,
+            )
+        )  # fmt: skip
+        self._throttle_s = float(
+            self._declare(
+                "warn_throttle_s", 5.0, "minimum seconds between warnings",
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)],
+            )
+        )  # fmt: skip
+        torch.set_num_threads(threads)
+        path = Path(str(model_path) or str(DEFAULT_MODEL))
+        loaded = load_checkpoint(path, device=device)
+        if not isinstance(loaded.model, Predictor):
+            raise CheckpointError(
+                f"{path} holds a {loaded.kind!r} kinematic model; the node needs tlstma or slstma"
+            )
+        try:
+            settings = OnlineSettings(
+                forget_after_s=forget_s, max_gap_s=gap_s, published_steps=steps
+            )
+            self.predictor = OnlinePredictor(loaded.model, settings, device=device)
+        except PredictError as err:
+            raise CheckpointError(f"{path}: {err}") from err
+        self.get_logger().info(
+            f"model {path}: {loaded.model.spec.display_name}, {steps} steps of "
+            f"{loaded.config.step_dt_s} s, trained on {loaded.info.get('data', 'unknown data')}"
+        )
+        self._publisher = self.create_publisher(
+            AccelPredictionArray, str(out_topic), qos_for("/predictions")
+        )
+        self._road_sub = self.create_subscription(
+            RoadGeometry, str(road_topic), self._on_road, qos_for("/road")
+        )
+        self._tracks_sub = self.create_subscription(
+            ObjectTrackArray, str(tracks_topic), self._on_tracks, qos_for("/tracks")
+        )
+
+    def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
+        value = self.declare_parameter(
+            name, default, ParameterDescriptor(description=description, **descriptor)
+        )
+        return value.value
+
+    def _on_road(self, msg: RoadGeometry) -> None:
+        try:
+            self.predictor.set_road(road_from_msg(msg))
+        except PredictError as err:
+            self.get_logger().error(f"unusable /road message ignored: {err}")
+            return
+        self.get_logger().info(f"road: {len(msg.lane_markings)} lane markings")
+
+    def _on_tracks(self, msg: ObjectTrackArray) -> None:
+        result = self.predictor.update(frame_from_msg(msg))
+        if result.reset:
+            self.get_logger().warning("time went backwards (replay restarted?): histories reset")
+        reasons = sorted(set(result.skipped.values()) - {"history"})
+        if reasons:
+            detail = {r: [i for i, why in result.skipped.items() if why == r] for r in reasons}
+            self.get_logger().warning(
+                f"no prediction for {detail}", throttle_duration_sec=self._throttle_s
+            )
+        if result.duplicate_ids:
+            self.get_logger().warning(
+                f"duplicate object ids {list(result.duplicate_ids)}: first occurrence used",
+                throttle_duration_sec=self._throttle_s,
+            )
+        self._publisher.publish(prediction_frame_to_msg(result.predictions))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``predictor_node``; returns 1 when the checkpoint cannot be used."""
+    rclpy.init(args=args)
+    node: PredictorNode | None = None
+    code = 0
+    try:
+        node = PredictorNode()
+        rclpy.spin(node)
+    except ReachRiskError as err:
+        print(f"predictor_node: fatal: {err}", file=sys.stderr)
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,147 @@
+"""The predictor node over real DDS: /road (latched) + /tracks -> /predictions with the input's
+stamp; no prediction before 2 s of history; reset when time goes backwards; a missing or
+incompatible checkpoint stops the node at start naming the file."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+rclpy = pytest.importorskip("rclpy")
+reach_risk_msgs = pytest.importorskip("reach_risk_msgs")
+
+from reach_risk_msgs.msg import (  # noqa: E402
+    AccelPredictionArray,
+    ObjectTrack,
+    ObjectTrackArray,
+    RoadGeometry,
+)
+
+from reach_risk_ros.core.predict.checkpoint import save_checkpoint  # noqa: E402
+from reach_risk_ros.core.predict.config import PredictorConfig  # noqa: E402
+from reach_risk_ros.core.predict.models import Predictor  # noqa: E402
+from reach_risk_ros.ros.qos import qos_for  # noqa: E402
+
+WAIT_S = 30.0  # guards against a hang only
+
+
+def _checkpoint(path: Path, kind: str = "tlstma") -> Path:
+    torch.manual_seed(0)
+    save_checkpoint(path, kind, Predictor(kind, PredictorConfig()), PredictorConfig())
+    return path
+
+
+def _start(model: str, env: dict[str, str]) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "reach_risk_ros.nodes.predictor_node", "--ros-args",
+         "-p", f"model_path:={model}"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def _tracks(k: int) -> ObjectTrackArray:
+    """Frame k at 25 Hz: ego in the middle lane, three vehicles at constant speed."""
+    t = k / 25.0
+    msg = ObjectTrackArray()
+    msg.header.frame_id = "road"
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(round(t * 1e9), 1_000_000_000)
+    msg.ego = ObjectTrack(id=100, x=30.0 * t, y=0.0, vx=30.0, length=4.0, width=2.0, lane_id=1)
+    msg.objects = [
+        ObjectTrack(id=i, x=15.0 * i + 28.0 * t, y=(-3.75, 0.0, 3.75)[i % 3], vx=28.0,
+                    length=4.0, width=2.0, lane_id=1)
+        for i in (1, 2, 3)
+    ]  # fmt: skip
+    return msg
+
+
+def test_node_predicts_with_the_input_stamp(
+    tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    process = _start(str(_checkpoint(tmp_path / "m.pt")), ros_env)
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, ros_env[key])
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    received: dict[int, AccelPredictionArray] = {}
+
+    def on_predictions(msg: AccelPredictionArray) -> None:
+        received[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg
+
+    try:
+        node = rclpy.create_node("predictor_test_driver", context=context)
+        road_pub = node.create_publisher(RoadGeometry, "/road", qos_for("/road"))
+        pub = node.create_publisher(ObjectTrackArray, "/tracks", qos_for("/tracks"))
+        node.create_subscription(
+            AccelPredictionArray, "/predictions", on_predictions, qos_for("/predictions")
+        )
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        road = RoadGeometry(lane_markings=[-5.625, -1.875, 1.875, 5.625], speed_limit=-1.0)
+        road.header.frame_id = "road"
+        road_pub.publish(road)  # latched: the node gets it whenever it joins
+
+        def stamp(k: int) -> int:
+            return round(k / 25.0 * 1e9)
+
+        def send_until_answered(msg: ObjectTrackArray, key: int, repeat: bool) -> None:
+            deadline = time.monotonic() + WAIT_S
+            pub.publish(msg)
+            while key not in received:
+                assert process.poll() is None, process.communicate()[1]
+                assert time.monotonic() < deadline, f"no /predictions for stamp {key}"
+                executor.spin_once(timeout_sec=0.1)
+                if repeat:  # same stamp again is not appended twice by the node
+                    pub.publish(msg)
+
+        send_until_answered(_tracks(0), stamp(0), repeat=True)
+        for k in range(1, 51):
+            pub.publish(_tracks(k))
+            executor.spin_once(timeout_sec=0.0)
+        send_until_answered(_tracks(51), stamp(51), repeat=False)
+        for k in range(1, 52):
+            while stamp(k) not in received:
+                executor.spin_once(timeout_sec=0.1)
+        assert all(len(received[stamp(k)].predictions) == 0 for k in range(0, 50))
+        out = received[stamp(51)]
+        assert out.header.frame_id == "road"
+        assert [p.object_id for p in out.predictions] == [1, 2, 3]
+        for p in out.predictions:
+            assert p.dt == pytest.approx(0.4)
+            assert [m.maneuver for m in p.modes] == [0, 1, 2]
+            assert all(len(m.mu_ax) == 5 and len(m.probability) == 5 for m in p.modes)
+            assert sum(m.probability[0] for m in p.modes) == pytest.approx(1.0, abs=1e-6)
+        # time goes backwards (replay restart): histories reset, no predictions
+        back = _tracks(3)
+        back.header.stamp.nanosec += 1  # a new key, earlier than the last stamp
+        received.pop(stamp(3) + 1, None)
+        send_until_answered(back, stamp(3) + 1, repeat=False)
+        assert len(received[stamp(3) + 1].predictions) == 0
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        process.terminate()
+        process.wait(timeout=10)
+
+
+@pytest.mark.parametrize("kind", ["missing", "incompatible", "trajectory"])
+def test_bad_checkpoint_stops_the_node_at_start(
+    kind: str, tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    path = tmp_path / f"{kind}.pt"
+    if kind == "incompatible":
+        path.write_bytes(b"\x80\x04 definitely not a torch checkpoint")
+    elif kind == "trajectory":
+        _checkpoint(path, "tlstm")
+    process = _start(str(path), ros_env)
+    try:
+        _, err = process.communicate(timeout=WAIT_S)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        pytest.fail("the node kept running with a bad checkpoint")
+    assert process.returncode == 1
+    assert str(path) in err
