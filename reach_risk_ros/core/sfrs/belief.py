@@ -21,6 +21,7 @@ from reach_risk_ros.core.sfrs.hsrs import input_cell
 from reach_risk_ros.core.sfrs.inputs import mode_cell_probabilities
 
 _NS = 1_000_000_000
+_SLACK_NS = 1_000_000  # 1 ms of time-stamp jitter
 
 
 def observation_likelihood(
@@ -96,11 +97,15 @@ class BeliefTracker:
             self._predictions.popleft()
         if (
             self._last_update_ns is not None
-            and stamp_ns - self._last_update_ns < self._dt_ns - self._tol_ns
+            and stamp_ns - self._last_update_ns < self._dt_ns - _SLACK_NS
         ):
             return False
         issued = stamp_ns - window * self._dt_ns
-        candidates = [p for p in self._predictions if abs(p[0] - issued) <= self._tol_ns]
+        # a prediction whose k' steps have all been observed by now (no future samples)
+        candidates = [
+            p for p in self._predictions
+            if abs(p[0] - issued) <= self._tol_ns and p[0] <= issued + _SLACK_NS
+        ]
         if not candidates:
             return False
         t_p, params = min(candidates, key=lambda p: abs(p[0] - issued))
