@@ -134,6 +134,14 @@ class TensorBatch:
         return int(self.target_pos.shape[0])
 
 
+def run_decoder(lstm: nn.LSTM, inputs: torch.Tensor, steps: int) -> torch.Tensor:
+    """Decoder hidden states (N, steps, H) for the same input (N, D) at every step (as the
+    decoders of Deo & Trivedi, which are fed the encoding at each step)."""
+    out, _ = lstm(inputs.unsqueeze(1).expand(-1, steps, -1))
+    result: torch.Tensor = out
+    return result
+
+
 class HistoryEncoder(nn.Module):
     """Embedding + LSTM over a history (N, T, D) -> last hidden state (N, encoder_size)."""
 
@@ -199,7 +207,7 @@ class ManeuverNet(nn.Module):
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """(B, T, 23) raw features -> (B, M, K) log P(m)."""
         enc = self.act(self.fc(self.encoder(features / self.feature_scale)))
-        dec, _ = self.decoder(enc.unsqueeze(1).expand(-1, self.steps, -1))
+        dec = run_decoder(self.decoder, enc, self.steps)
         return torch.log_softmax(self.head(dec), dim=-1).transpose(1, 2)
 
 
@@ -257,7 +265,7 @@ class MotionNet(nn.Module):
             [enc.unsqueeze(1).expand(-1, MANEUVERS, -1), eye.expand(b, -1, -1)], dim=-1
         ).reshape(b * MANEUVERS, -1)
         steps = self.config.horizon_steps
-        dec, _ = self.decoder(per_mode.unsqueeze(1).expand(-1, steps, -1))
+        dec = run_decoder(self.decoder, per_mode, steps)
         return self.head(dec).view(b, MANEUVERS, steps, 5), logits
 
 

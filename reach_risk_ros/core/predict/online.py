@@ -27,7 +27,6 @@
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -78,30 +77,45 @@ class OnlineResult:
 
 
 class _History:
-    """Time-ordered samples (t [s], x, y, ax, ay) of one vehicle."""
+    """Time-ordered samples (t [s], x, y, ax, ay) of one vehicle in a growable array."""
 
-    def __init__(self) -> None:
-        self.samples: deque[tuple[float, float, float, float, float]] = deque()
+    def __init__(self, capacity: int = 128) -> None:
+        self.data = np.zeros((capacity, 5), np.float64)
+        self.start = 0
+        self.end = 0
 
     def append(self, t_s: float, track: Track, keep_s: float) -> None:
-        if self.samples and t_s <= self.samples[-1][0]:
+        if self.end > self.start and t_s <= self.data[self.end - 1, 0]:
             return
-        self.samples.append((t_s, track.x, track.y, track.ax, track.ay))
-        while self.samples and self.samples[0][0] < t_s - keep_s:
-            self.samples.popleft()
+        if self.end == self.data.shape[0]:  # compact, grow if still full
+            live = self.data[self.start : self.end].copy()
+            if live.shape[0] * 2 > self.data.shape[0]:
+                self.data = np.zeros((self.data.shape[0] * 2, 5), np.float64)
+            self.data[: live.shape[0]] = live
+            self.start, self.end = 0, live.shape[0]
+        self.data[self.end] = (t_s, track.x, track.y, track.ax, track.ay)
+        self.end += 1
+        times = self.data[self.start : self.end, 0]
+        self.start += int(np.searchsorted(times, t_s - keep_s, side="left"))
 
     def resample(
         self, times: NDArray[np.float64], max_gap_s: float, tolerance_s: float
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-        """(T, 4) interpolated (x, y, ax, ay) at ``times`` and validity (T,)."""
-        data = np.asarray(self.samples, np.float64)  # (S, 5)
+        """(T, 4) linearly interpolated (x, y, ax, ay) at ``times`` and validity (T,)."""
+        data = self.data[self.start : self.end]
         t = data[:, 0]
+        n = t.shape[0]
         q = np.where((times < t[0]) & (times >= t[0] - tolerance_s), t[0], times)
-        values = np.stack([np.interp(q, t, data[:, c]) for c in range(1, 5)], axis=1)
-        idx = np.clip(np.searchsorted(t, q, side="left"), 1, max(t.shape[0] - 1, 1))
-        exact = np.isclose(t[np.minimum(np.searchsorted(t, q), t.shape[0] - 1)], q, atol=1e-9)
-        gap_ok = (t[idx] - t[idx - 1] <= max_gap_s) if t.shape[0] > 1 else np.ones_like(exact)
-        valid = (q >= t[0]) & (q <= t[-1] + 1e-9) & (exact | gap_ok)
+        if n == 1:
+            exact = np.abs(q - t[0]) <= 1e-9
+            return np.repeat(data[:, 1:], q.shape[0], axis=0), exact
+        hi = np.clip(np.searchsorted(t, q, side="left"), 1, n - 1)
+        lo = hi - 1
+        span = t[hi] - t[lo]
+        w = np.clip((q - t[lo]) / span, 0.0, 1.0)[:, None]
+        values = data[lo, 1:] + w * (data[hi, 1:] - data[lo, 1:])
+        exact = (np.abs(t[hi] - q) <= 1e-9) | (np.abs(t[lo] - q) <= 1e-9)
+        valid = (q >= t[0]) & (q <= t[-1] + 1e-9) & (exact | (span <= max_gap_s))
         return values, valid
 
 
