@@ -21,9 +21,13 @@ brs_compute:
       psi_rel_deg: [-45.0, 45.0, 9.0]
       v_ego_mps: [20.0, 40.0, 1.0]
       v_sur_mps: [20.0, 40.0, 1.0]
-      # Extra nodes solved beyond each end of an axis and cut off before storing
-      # (order x, y, psi, v_ego, v_sur). 0 = solve on the stored grid only.
-      pad_cells: [0, 0, 0, 0, 0]
+      # Extra nodes solved below / above each axis and cut off before storing
+      # (order x, y, psi, v_ego, v_sur). The surrounding (the minimiser) must not be stopped by
+      # the speed faces: within 2 s it can brake 10 m/s and speed up 6 m/s, so v_sur is solved
+      # on 10..46 m/s and stored on 20..40. The ego's speed stays saturated at 20..40 (that only
+      # restricts the avoider: conservative). See core/brs/dynamics.py and docs/brs/.
+      pad_cells_below: [0, 0, 0, 0, 10]
+      pad_cells_above: [0, 0, 0, 0, 6]
     dynamics:
       l_r_m: 1.738
       l_f_m: 1.058

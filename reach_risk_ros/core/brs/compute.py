@@ -27,9 +27,9 @@ class ComputeReport:
     resumed_from_step: int
 
 
-def crop_padding(values: NDArray[Any], pad_cells: tuple[int, ...]) -> NDArray[Any]:
+def crop_padding(values: NDArray[Any], pad_cells: tuple[tuple[int, int], ...]) -> NDArray[Any]:
     """The stored region of a solution on the padded compute grid."""
-    index = tuple(slice(p, values.shape[i] - p) for i, p in enumerate(pad_cells))
+    index = tuple(slice(p[0], values.shape[i] - p[1]) for i, p in enumerate(pad_cells))
     return np.ascontiguousarray(values[index])
 
 

@@ -24,7 +24,7 @@ class BrsConfig:
     """Everything that determines a value table (metadata of the table file)."""
 
     grid: Grid  # stored grid, psi in rad
-    pad_cells: tuple[int, ...]
+    pad_cells: tuple[tuple[int, int], ...]  # (below, above) extra nodes per axis
     l_r_m: float
     l_f_m: float
     vehicle_length_m: float
@@ -40,8 +40,8 @@ class BrsConfig:
             raise BrsConfigError(f"speed_boundary must be one of {SPEED_BOUNDARIES}")
         if self.storage_dtype not in STORAGE_DTYPES:
             raise BrsConfigError(f"storage_dtype must be one of {STORAGE_DTYPES}")
-        if len(self.pad_cells) != 5 or min(self.pad_cells) < 0:
-            raise BrsConfigError(f"pad_cells must be 5 integers >= 0, got {self.pad_cells}")
+        if len(self.pad_cells) != 5 or any(min(p) < 0 or len(p) != 2 for p in self.pad_cells):
+            raise BrsConfigError(f"pad_cells must be 5 pairs of ints >= 0, got {self.pad_cells}")
         if not (self.horizon_s > 0 and self.vehicle_length_m > 0 and self.vehicle_width_m > 0):
             raise BrsConfigError("horizon and vehicle size must be > 0")
 
@@ -65,7 +65,7 @@ class BrsConfig:
         return {
             "grid": self.grid.as_dict(),
             "axes": ["x_rel [m]", "y_rel [m]", "psi_rel [rad]", "v_ego [m/s]", "v_sur [m/s]"],
-            "pad_cells": list(self.pad_cells),
+            "pad_cells": [list(p) for p in self.pad_cells],
             "dynamics": {
                 "model": "paper section 4.2: ego bicycle (beta, a_ego), surrounding unicycle",
                 "l_r_m": self.l_r_m,
@@ -101,6 +101,17 @@ def _triple(section: dict[str, Any], key: str) -> tuple[float, float, float]:
     return float(value[0]), float(value[1]), float(value[2])
 
 
+def _pads(grid_raw: dict[str, Any]) -> tuple[tuple[int, int], ...]:
+    """(below, above) padding per axis from ``pad_cells_below`` / ``pad_cells_above``."""
+    below = grid_raw.get("pad_cells_below", [0] * 5)
+    above = grid_raw.get("pad_cells_above", [0] * 5)
+    if not (isinstance(below, list) and isinstance(above, list)):
+        raise BrsConfigError("grid.pad_cells_below / _above must be lists of 5 integers")
+    if len(below) != 5 or len(above) != 5:
+        raise BrsConfigError(f"grid.pad_cells_below / _above need 5 entries: {below}, {above}")
+    return tuple((int(b), int(a)) for b, a in zip(below, above, strict=True))
+
+
 def config_from_dict(raw: dict[str, Any]) -> BrsConfig:
     """Build a ``BrsConfig`` from the ``brs_compute.ros__parameters`` mapping."""
     try:
@@ -117,7 +128,7 @@ def config_from_dict(raw: dict[str, Any]) -> BrsConfig:
         )
         return BrsConfig(
             grid=grid,
-            pad_cells=tuple(int(v) for v in grid_raw.get("pad_cells", [0] * 5)),
+            pad_cells=_pads(grid_raw),
             l_r_m=float(dyn["l_r_m"]),
             l_f_m=float(dyn["l_f_m"]),
             vehicle_length_m=float(dyn["vehicle_length_m"]),

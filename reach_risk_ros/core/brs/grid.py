@@ -76,9 +76,10 @@ class Grid:
         """Plain dict for the table metadata."""
         return {"lo": list(self.lo), "hi": list(self.hi), "n": list(self.n)}
 
-    def pad_axes(self, pad_cells: tuple[int, ...]) -> Grid:
-        """A wider grid with ``pad_cells[i]`` extra nodes on both ends of axis i."""
-        lo = tuple(a - p * h for a, p, h in zip(self.lo, pad_cells, self.steps, strict=True))
-        hi = tuple(b + p * h for b, p, h in zip(self.hi, pad_cells, self.steps, strict=True))
-        n = tuple(k + 2 * p for k, p in zip(self.n, pad_cells, strict=True))
+    def pad_axes(self, pad_cells: tuple[tuple[int, int], ...]) -> Grid:
+        """A wider grid with ``pad_cells[i] = (below, above)`` extra nodes on axis i."""
+        steps = self.steps
+        lo = tuple(a - p[0] * h for a, p, h in zip(self.lo, pad_cells, steps, strict=True))
+        hi = tuple(b + p[1] * h for b, p, h in zip(self.hi, pad_cells, steps, strict=True))
+        n = tuple(k + p[0] + p[1] for k, p in zip(self.n, pad_cells, strict=True))
         return Grid(lo, hi, n)
