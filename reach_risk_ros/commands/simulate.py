@@ -30,6 +30,7 @@ def register(subparsers: Any) -> None:
     cutin.add_argument(
         "--reaction-time", type=float, default=1.0, help="ego perception-reaction time [s]"
     )
+    _bag_arguments(cutin, default_ego=None)
     cutin.add_argument("--json", action="store_true", help="print one JSON object")
     cutin.set_defaults(func=_run_cutin)
 
@@ -49,8 +50,51 @@ def register(subparsers: Any) -> None:
     traffic.add_argument(
         "--plot", type=Path, default=None, help="write kinematics histograms to this PNG"
     )
+    traffic.add_argument(
+        "--road-length", type=float, default=420.0, help="recorded section length [m]"
+    )
+    traffic.add_argument("--flow", type=float, default=1100.0, help="inflow per lane [vehicles/h]")
+    _bag_arguments(traffic, default_ego="auto")
     traffic.add_argument("--json", action="store_true", help="print one JSON object")
     traffic.set_defaults(func=_run_traffic)
+
+
+def _bag_arguments(parser: argparse.ArgumentParser, default_ego: str | None) -> None:
+    group = parser.add_argument_group(
+        "bag", "also convert the written files to a bag (same code as convert-highd)"
+    )
+    group.add_argument("--bag", type=Path, default=None, help="bag directory to write")
+    if default_ego is not None:
+        group.add_argument("--ego", default=default_ego, help="ego track id or 'auto'")
+    group.add_argument("--bag-duration", type=float, default=None, help="bag length [s]")
+    group.add_argument(
+        "--max-distance", type=float, default=None, help="objects within this x distance [m]"
+    )
+    group.add_argument("--force", action="store_true", help="replace an existing bag")
+
+
+def _write_bag(args: argparse.Namespace, ego: int | str) -> dict[str, Any]:
+    """Read the files just written back (as convert-highd would) and convert them."""
+    from reach_risk_ros.core.bagio.highd_bag import ConvertOptions, choose_ego, convert_recording
+    from reach_risk_ros.core.highd.reader import read_recording
+    from reach_risk_ros.core.highd.road_frame import road_frame_tracks
+
+    recording = read_recording(args.out, args.recording)
+    ego_id = choose_ego(road_frame_tracks(recording)) if ego == "auto" else int(ego)
+    result = convert_recording(
+        recording,
+        ego_id,
+        args.bag,
+        ConvertOptions(
+            duration_s=args.bag_duration, max_distance_m=args.max_distance, overwrite=args.force
+        ),
+    )
+    return {
+        "bag": str(args.bag),
+        "bag_messages": result.messages,
+        "bag_ego_id": result.ego_id,
+        "bag_frames": [result.first_frame, result.last_frame],
+    }
 
 
 def _run_cutin(args: argparse.Namespace) -> int:
@@ -76,6 +120,8 @@ def _run_cutin(args: argparse.Namespace) -> int:
         "min_centre_distance_m": round(result.min_centre_distance_m, 3),
         "out": str(args.out),
     }
+    if args.bag is not None:
+        payload.update(_write_bag(args, EGO_ID))
     if args.json:
         print_json(payload)
     else:
@@ -164,6 +210,8 @@ def _run_traffic(args: argparse.Namespace) -> int:
         seed=args.seed,
         recording_id=args.recording,
         measurement_noise=args.noise,
+        section_length_m=args.road_length,
+        flow_per_lane_vph=args.flow,
     )
     result = simulate_traffic(config, progress=not args.json)
     write_recording(args.out, result.recording)
@@ -177,7 +225,10 @@ def _run_traffic(args: argparse.Namespace) -> int:
         "lane_changes": result.lane_changes,
         "lane_changes_per_hour": round(result.lane_changes / hours, 1) if hours > 0 else 0.0,
         "out": str(args.out),
+        "collisions": result.collisions,
     }
+    if args.bag is not None:
+        payload.update(_write_bag(args, args.ego))
     if args.json:
         print_json(payload)
     else:

@@ -15,11 +15,14 @@ from numpy.typing import NDArray
 
 def quintic_lane_change(
     t_s: NDArray[np.float64] | float,
-    start_s: float,
-    duration_s: float,
-    displacement_m: float,
+    start_s: NDArray[np.float64] | float,
+    duration_s: NDArray[np.float64] | float,
+    displacement_m: NDArray[np.float64] | float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Lateral offset [m], speed [m/s] and acceleration [m/s^2] at times ``t_s`` (shape kept).
+    """Lateral offset [m], speed [m/s] and acceleration [m/s^2] at times ``t_s``.
+
+    All arguments broadcast (one lane change per element when arrays are given); a start of
+    -inf means "long finished" (offset = displacement).
 
     Before ``start_s`` everything is 0; after ``start_s + duration_s`` the offset is
     ``displacement_m`` and speed and acceleration are 0.
