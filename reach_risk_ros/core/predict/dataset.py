@@ -15,8 +15,8 @@ travel, and KEEP when the lane does not change in that window. The label is the 
 step of the sample.
 
 Balancing (as the paper, "equal samples for the three maneuver modes"): with ``balance=True``
-each split keeps n = min(count per maneuver) samples of every maneuver, drawn at random with the
-given seed.
+each split (all its recordings together) keeps n = min(count per maneuver) samples of every
+maneuver, drawn at random with the given seed.
 
 Splits are by recording (:func:`split_recordings`), so no vehicle appears in two splits.
 """
@@ -182,6 +182,73 @@ def balance_candidates(labels: NDArray[np.int64], rng: np.random.Generator) -> N
     return np.sort(np.concatenate(picked))
 
 
+@dataclass(frozen=True)
+class _RecordingCandidates:
+    stride: int
+    steps: int
+    per_direction: list[tuple[list[RoadTrack], LaneGeometry]]
+    flat: list[tuple[int, _Candidate]]
+
+    @property
+    def labels(self) -> NDArray[np.int64]:
+        return np.array([c.label for _, c in self.flat], np.int64)
+
+
+def _recording_candidates(recording: Recording, config: PredictorConfig) -> _RecordingCandidates:
+    stride = frames_per_history_step(recording.frame_rate_hz, config)
+    steps = round(config.step_dt_s / config.history_dt_s)
+    history = stride * config.history_steps
+    future = stride * steps * config.horizon_steps
+    all_tracks = road_frame_tracks(recording)
+    per_direction: list[tuple[list[RoadTrack], LaneGeometry]] = []
+    flat: list[tuple[int, _Candidate]] = []
+    for direction in (1, 2):
+        tracks = [t for t in all_tracks.values() if t.driving_direction == direction]
+        if not tracks:
+            continue
+        lanes = LaneGeometry(road_lane_markings(recording, direction))
+        cands = _direction_candidates(tracks, lanes, stride=stride, history=history, future=future)
+        flat.extend((len(per_direction), c) for c in cands)
+        per_direction.append((tracks, lanes))
+    return _RecordingCandidates(stride, steps, per_direction, flat)
+
+
+def _encode_chosen(
+    recording: Recording,
+    config: PredictorConfig,
+    cands: _RecordingCandidates,
+    keep: NDArray[np.int64],
+) -> SampleSet | None:
+    chosen = [cands.flat[int(i)] for i in keep]
+    parts: list[SampleSet] = []
+    for d, (tracks, lanes) in enumerate(cands.per_direction):
+        mine = [c for dd, c in chosen if dd == d]
+        if mine:
+            parts.append(
+                _encode_candidates(
+                    recording, tracks, lanes, mine, config, stride=cands.stride, steps=cands.steps
+                )
+            )
+    return concatenate(parts) if parts else None
+
+
+def _cap(
+    keep: NDArray[np.int64],
+    labels: NDArray[np.int64],
+    limit: int,
+    balance: bool,
+    rng: np.random.Generator,
+) -> NDArray[np.int64]:
+    """At most ``limit`` of ``keep``, keeping the maneuver balance when ``balance``."""
+    if keep.shape[0] <= limit:
+        return keep
+    if balance:
+        per = max(limit // 3, 1)
+        picked = [rng.choice(keep[labels[keep] == m.value], per, replace=False) for m in Maneuver]
+        return np.sort(np.concatenate(picked))
+    return np.sort(rng.choice(keep, limit, replace=False))
+
+
 def samples_from_recording(
     recording: Recording,
     config: PredictorConfig,
@@ -194,48 +261,14 @@ def samples_from_recording(
     ``max_samples`` caps the count after balancing (keeping the balance: each maneuver keeps
     max_samples // 3 when balanced, a random subset otherwise).
     """
-    stride = frames_per_history_step(recording.frame_rate_hz, config)
-    steps_per_output = round(config.step_dt_s / config.history_dt_s)
-    history = stride * config.history_steps
-    future = stride * steps_per_output * config.horizon_steps
-    all_tracks = road_frame_tracks(recording)
-    parts: list[SampleSet] = []
-    per_direction: list[tuple[list[RoadTrack], LaneGeometry, list[_Candidate]]] = []
-    for direction in (1, 2):
-        tracks = [t for t in all_tracks.values() if t.driving_direction == direction]
-        if not tracks:
-            continue
-        lanes = LaneGeometry(road_lane_markings(recording, direction))
-        cands = _direction_candidates(tracks, lanes, stride=stride, history=history, future=future)
-        per_direction.append((tracks, lanes, cands))
-    flat = [(d, c) for d, (_, _, cands) in enumerate(per_direction) for c in cands]
-    if not flat:
+    cands = _recording_candidates(recording, config)
+    if not cands.flat:
         return None
-    labels = np.array([c.label for _, c in flat], np.int64)
+    labels = cands.labels
     keep = balance_candidates(labels, rng) if balance else np.arange(labels.shape[0])
-    if max_samples is not None and keep.shape[0] > max_samples:
-        if balance:
-            per = max(max_samples // 3, 1)
-            keep = np.sort(
-                np.concatenate(
-                    [
-                        rng.choice(keep[labels[keep] == m.value], per, replace=False)
-                        for m in Maneuver
-                    ]
-                )
-            )
-        else:
-            keep = np.sort(rng.choice(keep, max_samples, replace=False))
-    chosen = [flat[int(i)] for i in keep]
-    for d, (tracks, lanes, _) in enumerate(per_direction):
-        mine = [c for dd, c in chosen if dd == d]
-        if mine:
-            parts.append(
-                _encode_candidates(
-                    recording, tracks, lanes, mine, config, stride=stride, steps=steps_per_output
-                )
-            )
-    return concatenate(parts) if parts else None
+    if max_samples is not None:
+        keep = _cap(keep, labels, max_samples, balance, rng)
+    return _encode_chosen(recording, config, cands, keep)
 
 
 def _encode_candidates(
@@ -344,12 +377,32 @@ def build_samples(
     seed: int,
     max_samples_per_recording: int | None = None,
 ) -> SampleSet:
-    """Samples of the given recordings of ``data_dir`` (see the module docstring)."""
+    """Samples of the given recordings of ``data_dir`` (see the module docstring).
+
+    Balancing is over all the given recordings together (a recording may lack a maneuver);
+    ``max_samples_per_recording`` caps the total at that many times the number of recordings.
+    Each recording is read twice (labels first, then features) to keep the memory small.
+    """
     rng = np.random.default_rng(seed)
-    sets: list[SampleSet] = []
+    label_sets = []
     for rid in recording_ids:
+        label_sets.append(_recording_candidates(read_recording(data_dir, int(rid)), config).labels)
+    labels = np.concatenate(label_sets) if label_sets else np.zeros(0, np.int64)
+    if labels.size == 0:
+        raise DatasetError(f"recordings {list(recording_ids)} of {data_dir} gave no samples")
+    keep = balance_candidates(labels, rng) if balance else np.arange(labels.shape[0])
+    if max_samples_per_recording is not None:
+        keep = _cap(keep, labels, max_samples_per_recording * len(label_sets), balance, rng)
+    sets: list[SampleSet] = []
+    offset = 0
+    for rid, part_labels in zip(recording_ids, label_sets, strict=True):
+        n = part_labels.shape[0]
+        mine = keep[(keep >= offset) & (keep < offset + n)] - offset
+        offset += n
+        if mine.size == 0:
+            continue
         rec = read_recording(data_dir, int(rid))
-        part = samples_from_recording(rec, config, balance, rng, max_samples_per_recording)
+        part = _encode_chosen(rec, config, _recording_candidates(rec, config), mine)
         if part is not None:
             sets.append(part)
     if not sets:

@@ -146,4 +146,3 @@ def test_checkpoint_round_trip_and_errors(tmp_path: Path, toy_samples: SampleSet
     torch.save({"format": "something else"}, tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="not a reach_risk_ros predictor checkpoint"):
         load_checkpoint(tmp_path / "other.pt")
-
