@@ -12,6 +12,7 @@ import argparse
 import math
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -28,15 +29,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads for the solve")
 
 
-def _time_per_call(func: object, repeats: int) -> float:
-    call = func  # a zero-argument callable
-    assert callable(call)
+def _time_per_call(call: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """(CPU seconds, wall seconds) per call of ``call``.
+
+    The CPU time of this process is the figure quoted (the machine is shared, and wall time
+    then includes the time other processes held the core); wall time is reported next to it.
+    """
     for _ in range(max(10, repeats // 10)):
         call()
-    start = time.perf_counter()
+    cpu, wall = time.process_time(), time.perf_counter()
     for _ in range(repeats):
         call()
-    return (time.perf_counter() - start) / repeats
+    return (time.process_time() - cpu) / repeats, (time.perf_counter() - wall) / repeats
 
 
 def run(args: argparse.Namespace) -> dict[str, float]:
@@ -58,13 +62,15 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         [grid.axis(i) for i in range(5)], table.values, method="linear"
     )
     figures: dict[str, float] = {}
-    batch_s = _time_per_call(lambda: table.lookup(batch), args.repeats)
+    batch_s, batch_wall = _time_per_call(lambda: table.lookup(batch), args.repeats)
     figures["lookup_batch32_us_per_query"] = batch_s / 32 * 1e6
-    figures["lookup_single_us"] = _time_per_call(lambda: table.lookup_one(one), args.repeats) * 1e6
-    figures["lookup_single_via_batch_path_us"] = (
-        _time_per_call(lambda: table.lookup(one_row), args.repeats) * 1e6
-    )
-    ref_s = _time_per_call(lambda: reference(batch), max(50, args.repeats // 10))
+    figures["lookup_batch32_wall_us_per_query"] = batch_wall / 32 * 1e6
+    one_s, one_wall = _time_per_call(lambda: table.lookup_one(one), args.repeats)
+    figures["lookup_single_us"] = one_s * 1e6
+    figures["lookup_single_wall_us"] = one_wall * 1e6
+    row_s, _ = _time_per_call(lambda: table.lookup(one_row), args.repeats)
+    figures["lookup_single_via_batch_path_us"] = row_s * 1e6
+    ref_s, _ = _time_per_call(lambda: reference(batch), max(50, args.repeats // 10))
     figures["scipy_reference_batch32_us_per_query"] = ref_s / 32 * 1e6
     figures["lookup_batch32_speedup_vs_scipy_ratio"] = ref_s / batch_s
     figures["table_states"] = float(grid.size)
@@ -83,9 +89,10 @@ def run(args: argparse.Namespace) -> dict[str, float]:
             figures["solve_states"] = float(report.computed_states)
             figures["solve_steps"] = float(report.steps)
         small = _small_config()
-        start = time.perf_counter()
+        start = time.process_time()
         report = compute_table(small, Path(tmp) / "small.npz", progress=False)
-        figures["small_grid_solve_s"] = time.perf_counter() - start
+        figures["small_grid_solve_cpu_s"] = time.process_time() - start
+        figures["small_grid_solve_wall_s"] = report.seconds
         figures["small_grid_states"] = float(report.computed_states)
         figures["small_grid_node_steps_per_s"] = report.computed_states * report.steps / max(
             report.seconds, 1e-9

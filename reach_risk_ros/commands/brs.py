@@ -28,6 +28,16 @@ def register(subparsers: Any) -> None:
     compute.add_argument("--json", action="store_true", help="print one JSON object")
     compute.set_defaults(func=_compute)
 
+    study = sub.add_parser(
+        "boundary-study", help="effect of the speed-boundary choice (reduced grid, minutes)"
+    )
+    study.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="config/brs.yaml")
+    study.add_argument("--out", type=Path, required=True, help="folder for PNG and JSON")
+    study.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
+    study.add_argument("--compile", action="store_true", help="torch.compile the time step")
+    study.add_argument("--json", action="store_true", help="print one JSON object")
+    study.set_defaults(func=_boundary_study)
+
     query = sub.add_parser("query", help="look one relative state up in a value table")
     query.add_argument("x", type=float, help="x_rel [m]")
     query.add_argument("y", type=float, help="y_rel [m]")
@@ -46,8 +56,32 @@ def register(subparsers: Any) -> None:
     plot.add_argument(
         "--psi-deg", type=float, nargs="+", default=[0.0], help="relative headings [deg]"
     )
+    plot.add_argument(
+        "--no-frs", action="store_true", help="do not overlay the FRS unsafe area (core/sfrs)"
+    )
     plot.add_argument("--json", action="store_true", help="print one JSON object")
     plot.set_defaults(func=_plot)
+
+
+def _boundary_study(args: argparse.Namespace) -> int:
+    import json
+
+    import torch
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.brs.boundary_study import run_study
+    from reach_risk_ros.core.brs.config import load_config
+
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    figures = run_study(load_config(args.config), args.out, compile_step=args.compile)
+    (args.out / "speed_boundary.json").write_text(json.dumps(figures, indent=1, sort_keys=True))
+    if args.json:
+        print_json(figures)
+    else:
+        for name, row in figures.items():
+            print(name, row)
+    return 0
 
 
 def _compute(args: argparse.Namespace) -> int:
@@ -115,7 +149,9 @@ def _plot(args: argparse.Namespace) -> int:
     from reach_risk_ros.core.brs.plot import plot_unsafe_slices
 
     table = _load(args.table)
-    areas = plot_unsafe_slices(table, args.out, args.v_ego, args.v_sur, args.psi_deg)
+    areas = plot_unsafe_slices(
+        table, args.out, args.v_ego, args.v_sur, args.psi_deg, frs=not args.no_frs
+    )
     payload = {"png": str(args.out), "unsafe_area_m2": areas}
     if args.json:
         print_json(payload)

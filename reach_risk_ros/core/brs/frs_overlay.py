@@ -1,0 +1,50 @@
+"""The FRS unsafe area of the paper's Fig. BRSvsFRS, from the SFRS engine (core/sfrs).
+
+Following the paper (section 5.4): enumerate initial relative positions (x0, y0) of the
+surrounding vehicle w.r.t. the ego, propagate the surrounding's forward reachable set with every
+admissible input (uniform input probabilities, so the support is the reachable set), move the
+ego at constant velocity, and call (x0, y0) FRS-unsafe when the reachable set has positive mass
+in the ego's occupancy H(k) at any step. As in the paper the area is limited to
+|y0| <= 3.75 m and x0 >= 0 (no check behind the ego).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from reach_risk_ros.core.sfrs.collision import occupancy_masks, step_collision_probabilities
+from reach_risk_ros.core.sfrs.config import load_sfrs_settings
+from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
+from reach_risk_ros.core.sfrs.inputs import input_tables
+
+LATERAL_LIMIT_M = 3.75
+
+
+def frs_unsafe_mask(
+    xs: NDArray[np.float64],
+    ys: NDArray[np.float64],
+    v_ego: float,
+    v_sur: float,
+    vy_sur: float = 0.0,
+) -> NDArray[np.bool_]:
+    """Bool [len(xs), len(ys)]: FRS-unsafe initial relative positions (module doc)."""
+    estimator = SfrsEstimator(load_sfrs_settings())
+    grid = estimator.grid
+    steps = estimator.steps
+    dt = estimator.settings.grid.dt_s
+    with torch.inference_mode():
+        uniform = torch.full((steps, grid.nu), 1.0 / grid.nu, dtype=torch.float64)
+        zero = torch.zeros(steps, dtype=torch.float64)
+        tables = input_tables(grid, uniform, zero, zero)
+        positions = estimator.propagate(v_sur, vy_sur, tables).positions  # [steps, nx, ny]
+        unsafe = np.zeros((len(xs), len(ys)), dtype=bool)
+        for i, x0 in enumerate(xs):
+            for j, y0 in enumerate(ys):
+                if x0 < 0.0 or abs(y0) > LATERAL_LIMIT_M:
+                    continue
+                ego = [(-x0 + v_ego * dt * k, -y0) for k in range(1, steps + 1)]
+                masks = occupancy_masks(grid, ego)
+                unsafe[i, j] = bool((step_collision_probabilities(positions, masks) > 0).any())
+    return unsafe
