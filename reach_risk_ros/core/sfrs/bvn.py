@@ -19,10 +19,16 @@ _TWO_PI = 2.0 * math.pi
 _CLAMP = 40.0
 
 
-@lru_cache(maxsize=8)
-def _legendre(points: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+@lru_cache(maxsize=16)
+def _legendre(
+    points: int, dtype: torch.dtype = torch.float64, device: str = "cpu"
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Gauss-Legendre nodes and weights on [-1, 1] as tensors (cached per dtype/device)."""
     nodes, weights = np.polynomial.legendre.leggauss(points)
-    return tuple(float(v) for v in nodes), tuple(float(v) for v in weights)
+    return (
+        torch.tensor(nodes, dtype=dtype, device=device),
+        torch.tensor(weights, dtype=dtype, device=device),
+    )
 
 
 def normal_cdf(x: torch.Tensor) -> torch.Tensor:
@@ -37,9 +43,9 @@ def _upper_orthant_low(h: torch.Tensor, k: torch.Tensor, r: torch.Tensor) -> tor
     6, 12 or 20 nodes for max |r| below 0.3, 0.75 or 0.925 (Genz's choice).
     """
     r_max = float(r.abs().max()) if r.numel() else 0.0
-    nodes, weights = _legendre(6 if r_max < 0.3 else 12 if r_max < 0.75 else 20)
-    node_t = torch.tensor(nodes, dtype=h.dtype, device=h.device)
-    weight_t = torch.tensor(weights, dtype=h.dtype, device=h.device)
+    node_t, weight_t = _legendre(
+        6 if r_max < 0.3 else 12 if r_max < 0.75 else 20, h.dtype, str(h.device)
+    )
     hk = (h * k).unsqueeze(-1)
     hs = ((h * h + k * k) / 2.0).unsqueeze(-1)
     asr = torch.asin(r)
@@ -94,9 +100,7 @@ def _upper_orthant_high(h: torch.Tensor, k: torch.Tensor, r: torch.Tensor) -> to
         )
         val = val - torch.where(hki > -160.0, tail, torch.zeros_like(tail))
         half = (a / 2.0).unsqueeze(-1)
-        nodes, weights = _legendre(20)
-        node_t = torch.tensor(nodes, dtype=h.dtype, device=h.device)
-        weight_t = torch.tensor(weights, dtype=h.dtype, device=h.device)
+        node_t, weight_t = _legendre(20, h.dtype, str(h.device))
         xs = (half * (node_t + 1.0)) ** 2
         rs = torch.sqrt(1.0 - xs)
         bs_, hk_, c_, d_ = (v.unsqueeze(-1) for v in (bs, hki, c, d))
@@ -121,8 +125,12 @@ def bvn_cdf(h: torch.Tensor, k: torch.Tensor, rho: torch.Tensor) -> torch.Tensor
 
     ``h``, ``k`` may be +-inf; shapes broadcast; float64. |rho| <= 1 is the caller's duty.
     """
-    h, k, rho = torch.broadcast_tensors(h, k, rho)  # type: ignore[no-untyped-call]
+    h, k, rho = (
+        t.contiguous() for t in torch.broadcast_tensors(h, k, rho)  # type: ignore[no-untyped-call]
+    )
     finite = torch.isfinite(h) & torch.isfinite(k)
+    if bool(finite.all()):
+        return _upper_orthant(-h, -k, rho).clamp(0.0, 1.0)
     zero = torch.zeros_like(h)
     hf = torch.where(finite, h, zero)
     kf = torch.where(finite, k, zero)
@@ -138,6 +146,27 @@ def bvn_cdf(h: torch.Tensor, k: torch.Tensor, rho: torch.Tensor) -> torch.Tensor
         ),
     )
     return torch.where(finite, inner.clamp(0.0, 1.0), edge)
+
+
+def _grid_cdf_low(hx: torch.Tensor, hy: torch.Tensor, r: torch.Tensor) -> torch.Tensor:
+    """Phi_2(hx_i, hy_j; r) on the outer grid, finite arguments, max |r| < 0.925.
+
+    ``hx``: [B, Ex], ``hy``: [B, Ey], ``r``: [B]; returns [B, Ex, Ey]. The same quadrature as
+    ``_upper_orthant_low`` with the r-only factors computed once per distribution.
+    """
+    r_max = float(r.abs().max()) if r.numel() else 0.0
+    node_t, weight_t = _legendre(
+        6 if r_max < 0.3 else 12 if r_max < 0.75 else 20, hx.dtype, str(hx.device)
+    )
+    asr = torch.asin(r)  # [B]
+    sn = torch.sin(asr[:, None] * (node_t + 1.0) / 2.0)  # [B, n]
+    inv = 1.0 / (1.0 - sn * sn)
+    hk = hx[:, :, None] * hy[:, None, :]  # [B, Ex, Ey]
+    hs = (hx[:, :, None] ** 2 + hy[:, None, :] ** 2) / 2.0
+    arg = (sn[:, None, None, :] * hk[..., None] - hs[..., None]) * inv[:, None, None, :]
+    integral = torch.exp(arg) @ weight_t  # [B, Ex, Ey]
+    product = normal_cdf(hx)[:, :, None] * normal_cdf(hy)[:, None, :]
+    return (integral * (asr / (2.0 * _TWO_PI))[:, None, None] + product).clamp(0.0, 1.0)
 
 
 def standardized_edges(
@@ -186,7 +215,19 @@ def rectangle_probabilities(
     )
     if open_ends and edges_x.numel() > 2 and edges_y.numel() > 2:
         # Phi_2 at -inf is 0, at +inf the marginal Phi: only the interior needs the 2D CDF
-        inner = bvn_cdf(hx[..., 1:-1, None], hy[..., None, 1:-1], r[..., None, None])
+        hx_in, hy_in = hx[..., 1:-1], hy[..., 1:-1]
+        batch = r.shape
+        if (
+            bool(torch.isfinite(hx_in).all() and torch.isfinite(hy_in).all())
+            and r.numel() > 0
+            and float(r.abs().max()) < 0.925
+        ):
+            inner = _grid_cdf_low(
+                hx_in.reshape(-1, hx_in.shape[-1]), hy_in.reshape(-1, hy_in.shape[-1]),
+                r.reshape(-1),
+            ).reshape(*batch, hx_in.shape[-1], hy_in.shape[-1])
+        else:
+            inner = bvn_cdf(hx_in[..., :, None], hy_in[..., None, :], r[..., None, None])
         marg_x = normal_cdf(hx[..., 1:-1])
         marg_y = normal_cdf(hy[..., 1:-1])
         ones = torch.ones_like(marg_x[..., :1])

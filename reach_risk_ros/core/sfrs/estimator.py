@@ -16,10 +16,11 @@ from reach_risk_ros.core.sfrs.config import SfrsSettings
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.hsrs import gamma_matrix, hsrs_input_probabilities
 from reach_risk_ros.core.sfrs.inputs import (
+    InputTables,
+    input_tables,
     mixture_input_probabilities,
     mixture_mean,
     mode_cell_probabilities,
-    normalised_input_table,
 )
 from reach_risk_ros.core.sfrs.propagate import Propagation, SparsePropagator, initial_distribution
 
@@ -54,21 +55,23 @@ class SfrsEstimator:
 
     def psrs_tables(
         self, params: torch.Tensor, betas: Sequence[float], belief: torch.Tensor
-    ) -> torch.Tensor:
-        """Eq. (u) tables [steps, nw, nu] from a prediction ([6, modes, >= steps]) and belief."""
+    ) -> InputTables:
+        """Eq. (u) tables from a prediction ([6, modes, >= steps]) and the belief [nbeta]."""
         params = params[:, :, : self.steps]
         cells = mode_cell_probabilities(params, self.grid, betas)
         ptilde = mixture_input_probabilities(params, cells, belief)
         mean_ax, mean_ay = mixture_mean(params)
-        return normalised_input_table(self.grid, ptilde, mean_ax, mean_ay)
+        return input_tables(self.grid, ptilde, mean_ax, mean_ay)
 
-    def hsrs_tables(self, ax_mps2: float, ay_mps2: float) -> torch.Tensor:
-        """HSRS tables [steps, nw, nu] from the measured acceleration."""
+    def hsrs_tables(self, ax_mps2: float, ay_mps2: float) -> InputTables:
+        """HSRS eq. (u) tables from the measured acceleration."""
         pi = hsrs_input_probabilities(self.grid, self.gamma, ax_mps2, ay_mps2, self.steps)
         zero = torch.zeros(self.steps, dtype=torch.float64, device=self.grid.device)
-        return normalised_input_table(self.grid, pi, zero, zero)
+        return input_tables(self.grid, pi, zero, zero)
 
-    def propagate(self, vx_mps: float, vy_mps: float, tables: torch.Tensor) -> Propagation:
+    def propagate(
+        self, vx_mps: float, vy_mps: float, tables: InputTables | torch.Tensor
+    ) -> Propagation:
         """Propagate a vehicle at the SFRS origin with velocity (vx, vy); OutOfGridError."""
         start = initial_distribution(self.grid, self.grid.initial_state(vx_mps, vy_mps))
         return self.propagator.propagate(start, tables)
@@ -77,7 +80,7 @@ class SfrsEstimator:
         self,
         vx_mps: float,
         vy_mps: float,
-        tables: torch.Tensor,
+        tables: InputTables | torch.Tensor,
         ego_positions: Sequence[tuple[float, float]],
     ) -> SfrsEstimate:
         """SFRS and P_col; ``ego_positions``: ego (x, y) [m] at steps 1..steps, SFRS frame."""

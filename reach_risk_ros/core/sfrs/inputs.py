@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 
@@ -125,3 +126,47 @@ def normalised_input_table(
         table[k, w] = 0.0
         table[k, w, nearest] = 1.0
     return table
+
+
+@dataclass(frozen=True)
+class InputTables:
+    """Eq. (u) in factored form for the fast path, [steps] of them.
+
+    p_i^u(k) = admissible[w, u] * ptilde[k, u] / sum_u' admissible[w, u'] * ptilde[k, u'],
+    evaluated by the propagator only for the velocity pairs w that carry probability. The
+    steps listed in ``explicit`` carry the full table [nw, nu] instead (there a velocity pair
+    has no admissible mass and takes the nearest-input fallback). ``ptilde``: [steps, nu].
+    """
+
+    ptilde: torch.Tensor
+    explicit: dict[int, torch.Tensor]
+    mean_ax: torch.Tensor
+    mean_ay: torch.Tensor
+
+    @property
+    def steps(self) -> int:
+        """Number of steps."""
+        return int(self.ptilde.shape[0])
+
+    def dense(self, grid: SfrsGrid) -> torch.Tensor:
+        """The full tables [steps, nw, nu] (for the dense reference and tests)."""
+        return normalised_input_table(grid, self.ptilde, self.mean_ax, self.mean_ay)
+
+
+def input_tables(
+    grid: SfrsGrid, ptilde: torch.Tensor, mean_ax: torch.Tensor, mean_ay: torch.Tensor
+) -> InputTables:
+    """Factored eq. (u) tables; same values as ``normalised_input_table``, cheaper to build.
+
+    Every velocity pair has at least one admissible input (checked by the grid), so the
+    admissible mass can vanish only where ``ptilde`` has zeros; only then are totals computed.
+    """
+    explicit: dict[int, torch.Tensor] = {}
+    if bool((ptilde <= 0).any()):
+        total = ptilde @ grid.admissible_f64.T  # [steps, nw]
+        bad = (total <= 0).any(dim=1)
+        if bool(bad.any()):
+            full = normalised_input_table(grid, ptilde, mean_ax, mean_ay)
+            for k in bad.nonzero().flatten().tolist():
+                explicit[k] = full[k]
+    return InputTables(ptilde, explicit, mean_ax, mean_ay)

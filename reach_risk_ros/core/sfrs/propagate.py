@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import torch
 
 from reach_risk_ros.core.sfrs.grid import SfrsGrid, SnappedState
+from reach_risk_ros.core.sfrs.inputs import InputTables
 
 
 @dataclass(frozen=True)
@@ -83,13 +84,22 @@ class SparsePropagator:
         self.nyp = g.ny + 2 * self.pad_y
         self.offset = (dx * self.nyp + dy) * g.nw + g.shift_vx * g.nvy + g.shift_vy  # [nw, nu]
         self.velocity_inside = g.velocity_inside
-        # distinct position displacements of each (w, u): code = (dx - dx_min) * n_dy + dy - dy_min
-        dx_min, dy_min = int(dx.min()), int(dy.min())
-        n_dy = int(dy.max()) - dy_min + 1
-        self.n_disp = (int(dx.max()) - dx_min + 1) * n_dy
-        self.disp_code = (dx - dx_min) * n_dy + (dy - dy_min)  # [nw, nu]
-        codes = torch.arange(self.n_disp, device=g.device)
-        self.code_offset = (codes // n_dy + dx_min) * self.nyp + (codes % n_dy + dy_min)
+        # the few distinct position displacements of each velocity pair ("slots"): the last step
+        # needs only the position marginal, so it sums the inputs of a slot first
+        pos_offset = dx * self.nyp + dy  # [nw, nu] offset of the padded position index
+        slots = [torch.unique(row, return_inverse=True) for row in pos_offset]
+        self.n_slots = max(len(values) for values, _ in slots)
+        self.slot_offset = torch.zeros(g.nw, self.n_slots, dtype=torch.int64, device=g.device)
+        slot_of_input = torch.zeros(g.nw, g.nu, dtype=torch.int64, device=g.device)
+        for w_i, (values, inverse) in enumerate(slots):
+            self.slot_offset[w_i, : len(values)] = values
+            slot_of_input[w_i] = inverse
+        #: [nw, n_slots, nu] 1 where input u of pair w has that slot's displacement
+        self.slot_onehot = (
+            slot_of_input[:, None, :] == torch.arange(self.n_slots, device=g.device)[None, :, None]
+        ).to(torch.float64)
+        #: the same restricted to admissible inputs, for the factored eq. (u) rows
+        self.slot_admissible = self.slot_onehot * g.admissible_f64[:, None, :]
         inside = torch.zeros(self.nxp, self.nyp, dtype=torch.bool, device=g.device)
         inside[self.pad_x : self.pad_x + g.nx, self.pad_y : self.pad_y + g.ny] = True
         self.position_inside = inside.flatten()  # [nxp * nyp]
@@ -126,15 +136,14 @@ class SparsePropagator:
         self,
         index: torch.Tensor,
         prob: torch.Tensor,
-        table: torch.Tensor,
-        leave_velocity: torch.Tensor,
+        rows: _Rows,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One step on padded indices; returns (next index, next prob, mass leaving the grid)."""
         g = self.grid
         w = index % g.nw
-        q = (prob[:, None] * table[w]).flatten()
+        q, left = rows.masses(w, prob)
+        q = q.flatten()
         target = (index[:, None] + self.offset[w]).flatten()
-        left = (prob * leave_velocity[w]).sum()
         lo = int(target.min())
         summed = torch.bincount(target - lo, weights=q)
         local = summed.nonzero().flatten()
@@ -148,18 +157,16 @@ class SparsePropagator:
         self,
         index: torch.Tensor,
         prob: torch.Tensor,
-        table: torch.Tensor,
-        leave_velocity: torch.Tensor,
+        rows: _Rows,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Position marginal [nx, ny] after one more step, and the mass leaving the grid."""
         g = self.grid
         w = index % g.nw
-        collapsed = torch.zeros(g.nw, self.n_disp, dtype=torch.float64, device=g.device)
-        collapsed.scatter_add_(1, self.disp_code, table)
+        collapsed = rows.slot_masses(self)  # [nw, n_slots]
         q = (prob[:, None] * collapsed[w]).flatten()
-        target = ((index // g.nw)[:, None] + self.code_offset[None, :]).flatten()
+        target = ((index // g.nw)[:, None] + self.slot_offset[w]).flatten()
         pos = torch.bincount(target, weights=q, minlength=self.nxp * self.nyp)
-        left = (prob * leave_velocity[w]).sum() + pos[~self.position_inside].sum()
+        left = rows.velocity_leaving(w, prob) + pos[~self.position_inside].sum()
         pos = pos.reshape(self.nxp, self.nyp)
         return pos[self.pad_x : self.pad_x + g.nx, self.pad_y : self.pad_y + g.ny], left
 
@@ -170,45 +177,97 @@ class SparsePropagator:
         pos = pos.reshape(self.nxp, self.nyp)
         return pos[self.pad_x : self.pad_x + g.nx, self.pad_y : self.pad_y + g.ny]
 
+    def _rows(self, tables: InputTables | torch.Tensor, k: int) -> _Rows:
+        g = self.grid
+        if isinstance(tables, InputTables):
+            if k not in tables.explicit and g.admissible_keeps_velocity:
+                return _Rows(g, None, tables.ptilde[k], None)
+            table = tables.explicit.get(k)
+            if table is None:
+                table = tables.dense(g)[k]
+        else:
+            table = tables[k]
+        inside, leave = self.split_table(table)
+        return _Rows(g, inside, None, leave)
+
     def step(
         self, dist: SparseDistribution, table: torch.Tensor
     ) -> tuple[SparseDistribution, torch.Tensor]:
         """One step with the normalised input table [nw, nu]; returns (next, left-grid mass)."""
-        inside, leave = self.split_table(table)
-        idx, prob, left = self.step_padded(self.to_padded(dist.index), dist.prob, inside, leave)
+        rows = self._rows(table[None], 0)
+        idx, prob, left = self.step_padded(self.to_padded(dist.index), dist.prob, rows)
         return SparseDistribution(self.to_grid(idx), prob), left
 
     def propagate(
         self,
         start: SparseDistribution,
-        tables: torch.Tensor,
+        tables: InputTables | torch.Tensor,
         full_final: bool = False,
         keep_states: bool = False,
     ) -> Propagation:
-        """Propagate over ``tables.shape[0]`` steps; ``tables``: [steps, nw, nu] (eq. u rows).
+        """Propagate over the steps of ``tables`` (InputTables or eq. (u) rows [steps, nw, nu]).
 
         ``keep_states``: also return the full sparse distribution after every step (tests);
         ``full_final``: propagate the full state at the last step too (implies keep_states).
         """
         keep_states = keep_states or full_final
-        steps = tables.shape[0]
-        inside_tables, leave = self.split_table(tables)
+        steps = tables.steps if isinstance(tables, InputTables) else int(tables.shape[0])
         positions = []
         left = []
         states: list[SparseDistribution] = []
         index, prob = self.to_padded(start.index), start.prob
         for k in range(steps):
+            rows = self._rows(tables, k)
             if k == steps - 1 and not full_final:
-                pos, lost = self.final_positions_padded(index, prob, inside_tables[k], leave[k])
+                pos, lost = self.final_positions_padded(index, prob, rows)
                 positions.append(pos)
                 left.append(lost)
                 break
-            index, prob, lost = self.step_padded(index, prob, inside_tables[k], leave[k])
+            index, prob, lost = self.step_padded(index, prob, rows)
             if keep_states:
                 states.append(SparseDistribution(self.to_grid(index), prob))
             positions.append(self.positions_padded(index, prob))
             left.append(lost)
         return Propagation(torch.stack(positions), torch.stack(left), tuple(states))
+
+
+class _Rows:
+    """The eq. (u) rows of one step: an explicit table or the factored form (ptilde)."""
+
+    def __init__(
+        self,
+        grid: SfrsGrid,
+        table: torch.Tensor | None,
+        ptilde: torch.Tensor | None,
+        leave: torch.Tensor | None,
+    ) -> None:
+        self.grid = grid
+        self.table = table
+        self.ptilde = ptilde
+        self.leave = leave
+
+    def masses(self, w: torch.Tensor, prob: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """prob_s * p^u(w_s) for every state and input [S, nu], and the velocity-leaving mass."""
+        if self.table is not None and self.leave is not None:
+            return prob[:, None] * self.table[w], (prob * self.leave[w]).sum()
+        assert self.ptilde is not None
+        rows = self.grid.admissible_f64[w] * self.ptilde  # eq. (u) numerators
+        q = rows * (prob / rows.sum(dim=1))[:, None]
+        return q, torch.zeros((), dtype=torch.float64, device=prob.device)
+
+    def slot_masses(self, propagator: SparsePropagator) -> torch.Tensor:
+        """Input probability summed per displacement slot of every velocity pair [nw, slots]."""
+        if self.table is not None:
+            return (propagator.slot_onehot * self.table[:, None, :]).sum(dim=-1)
+        assert self.ptilde is not None
+        slots = propagator.slot_admissible @ self.ptilde  # the slots partition the inputs
+        return slots / slots.sum(dim=1, keepdim=True)
+
+    def velocity_leaving(self, w: torch.Tensor, prob: torch.Tensor) -> torch.Tensor:
+        """Mass whose next velocity leaves the axes."""
+        if self.leave is None:
+            return torch.zeros((), dtype=torch.float64, device=prob.device)
+        return (prob * self.leave[w]).sum()
 
 
 def propagate_dense(

@@ -103,3 +103,12 @@ def test_zero_sigma_puts_all_mass_in_the_cell_of_the_mean() -> None:
     marg = torch.special.ndtr(torch.tensor([-0.5, 0.5], dtype=torch.float64))
     torch.testing.assert_close(cells[1], torch.stack([marg[0], marg[1] - marg[0], 1 - marg[1]]),
                                rtol=0, atol=1e-15)
+
+
+def test_high_correlation_rectangles_match_integration() -> None:
+    cells = _cells(0.2, 0.1, 0.9, 0.3, -0.97)  # |rho| >= 0.925: Genz's second branch
+    assert float(cells.sum()) == pytest.approx(1.0, abs=1e-14)
+    c = -0.97 * 0.9 * 0.3
+    pdf = multivariate_normal(mean=[0.2, 0.1], cov=[[0.81, c], [c, 0.09]]).pdf
+    want, _ = integrate.dblquad(lambda y, x: pdf([x, y]), -0.5, 0.5, -0.25, 0.25, epsabs=1e-12)
+    assert float(cells[1, 1]) == pytest.approx(want, abs=1e-9)

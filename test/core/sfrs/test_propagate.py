@@ -153,3 +153,34 @@ def test_mass_leaving_sideways_is_reported(paper_grid: SfrsGrid) -> None:
     first_out = next(k for k, (_, y, _, _) in enumerate(path) if y > 4.0)
     assert float(result.left_grid[first_out]) == 1.0
     assert float(result.positions[first_out:].sum()) == 0.0
+
+
+@pytest.mark.parametrize(
+    "modes",
+    [
+        ((Maneuver.KEEP, 0.6, -0.5, 0.1, 1.0, 0.4, 0.3), (Maneuver.LEFT, 0.4, 0.5, 0.9, 0.8, 0.3,
+                                                           -0.2)),
+        # zero variance, mean 3 m/s^2: inadmissible at high speed -> explicit fallback rows
+        ((Maneuver.KEEP, 1.0, 3.0, 0.0, 0.0, 0.0, 0.0),),
+    ],
+)
+def test_factored_tables_give_the_same_propagation(
+    coarse_settings: object, modes: tuple[tuple[Maneuver, float, float, float, float, float,
+                                                float], ...]
+) -> None:
+    from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
+
+    est = SfrsEstimator(coarse_settings)  # type: ignore[arg-type]
+    grid = est.grid
+    params = prediction_tensor(make_prediction(steps=3, modes=modes), 3, 0.4, grid.device)
+    factored = est.psrs_tables(params, (0.5, 1.0, 2.0),
+                               torch.tensor([0.2, 0.5, 0.3], dtype=torch.float64))
+    full = factored.dense(grid)
+    if modes[0][4] == 0.0:
+        assert factored.explicit  # the fallback was needed somewhere
+    for vx in (20.0, 26.3, 29.6):
+        a = est.propagate(vx, 0.3, factored)
+        b = est.propagate(vx, 0.3, full)
+        torch.testing.assert_close(a.positions, b.positions, rtol=0, atol=1e-13)
+        torch.testing.assert_close(a.left_grid, b.left_grid, rtol=0, atol=1e-13)
+    _check_against_dense(grid, full, 29.6, 0.3)

@@ -1,0 +1,135 @@
+"""SFRS latency: psrs-5beta for 1 and 10 vehicles, 5 steps, vs the dense full-grid propagation.
+
+Timed per vehicle: prediction validation, the exact input-cell integrals for 3 maneuvers x 5
+betas x 5 steps (eq. u-betas-assist), the eq. (u) tables, the sparse propagation and P_col.
+Baseline in the same run: ``propagate_dense`` (the paper's Phi(k) p(k) over all 513162 states)
+on the same tables. Budgets (issue 5): one vehicle <= 5 ms median, ten vehicles <= 40 ms, on
+one core. Predictions are synthetic Gaussians (seeded), not a trained predictor's output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numpy as np
+import torch
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``reach-risk bench sfrs``."""
+    parser.add_argument("--method", default="psrs-5beta",
+                        choices=("hsrs", "psrs", "psrs-3beta", "psrs-5beta"))
+    parser.add_argument("--repeats", type=int, default=60, help="timed repetitions")
+    parser.add_argument("--vehicles", type=int, default=10, help="vehicles of the multi figure")
+    parser.add_argument("--dense-repeats", type=int, default=1, help="dense baseline runs")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 = one core)")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def _predictions(count: int, seed: int) -> list[tuple[object, float, float]]:
+    from reach_risk_ros.core.types import AccelPrediction, Maneuver, ManeuverAccel
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(count):
+        lam = rng.dirichlet([4.0, 1.0, 1.0])
+        modes = []
+        for m, mean_ay in zip(Maneuver, (0.0, 0.8, -0.8), strict=True):
+            modes.append(ManeuverAccel(
+                m,
+                tuple([float(lam[m])] * 5),
+                tuple(float(v) for v in rng.normal(-0.3, 0.5, 5)),
+                tuple(float(mean_ay + v) for v in rng.normal(0.0, 0.2, 5)),
+                tuple(float(v) for v in rng.uniform(0.5, 1.2, 5)),
+                tuple(float(v) for v in rng.uniform(0.2, 0.5, 5)),
+                tuple(float(v) for v in rng.uniform(-0.4, 0.4, 5)),
+            ))
+        out.append((AccelPrediction(i, 0.4, tuple(modes)), float(rng.uniform(24.0, 34.0)),
+                    float(rng.uniform(-0.8, 0.8))))
+    return out
+
+
+def run(args: argparse.Namespace) -> dict[str, float]:
+    """Measure and return the figures (keys carry units)."""
+    from reach_risk_ros.core.sfrs.config import load_sfrs_settings
+    from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
+    from reach_risk_ros.core.sfrs.inputs import prediction_tensor
+    from reach_risk_ros.core.sfrs.propagate import initial_distribution, propagate_dense
+
+    torch.set_num_threads(args.threads)
+    settings = load_sfrs_settings()
+    estimator = SfrsEstimator(settings, args.device)
+    grid = estimator.grid
+    betas = settings.betas_for(args.method)
+    belief = torch.full((max(len(betas), 1),), 1.0 / max(len(betas), 1), dtype=torch.float64,
+                        device=grid.device)
+    cases = _predictions(max(args.vehicles, 1), args.seed)
+    ego = [(-6.0 + 12.5 * k, 3.0) for k in range(1, 6)]
+
+    def one(case: tuple[object, float, float]) -> float:
+        pred, vx, vy = case
+        with torch.inference_mode():
+            if args.method == "hsrs":
+                tables = estimator.hsrs_tables(0.0, 0.0)
+            else:
+                params = prediction_tensor(
+                    pred, grid.steps, grid.dt_s, grid.device  # type: ignore[arg-type]
+                )
+                tables = estimator.psrs_tables(params, betas, belief)
+            return estimator.estimate(vx, vy, tables, ego).collision_probability
+
+    for case in cases[:3]:  # warm-up
+        one(case)
+    single = []
+    for r in range(args.repeats):
+        t0 = time.perf_counter()
+        one(cases[r % len(cases)])
+        single.append((time.perf_counter() - t0) * 1e3)
+    multi = []
+    for _ in range(max(args.repeats // 5, 3)):
+        t0 = time.perf_counter()
+        for case in cases[: args.vehicles]:
+            one(case)
+        multi.append((time.perf_counter() - t0) * 1e3)
+
+    pred, vx, vy = cases[0]
+    with torch.inference_mode():
+        params = prediction_tensor(
+            pred, grid.steps, grid.dt_s, grid.device  # type: ignore[arg-type]
+        )
+        tables = (estimator.psrs_tables(params, betas, belief) if args.method != "hsrs"
+                  else estimator.hsrs_tables(0.0, 0.0))
+        start = initial_distribution(grid, grid.initial_state(vx, vy))
+        sparse_ms = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            sparse = estimator.propagator.propagate(start, tables)
+            sparse_ms.append((time.perf_counter() - t0) * 1e3)
+        dense_ms = []
+        for _ in range(max(args.dense_repeats, 1)):
+            t0 = time.perf_counter()
+            dense, _ = propagate_dense(grid, start.to_dense(grid.n_states), tables.dense(grid))
+            dense_ms.append((time.perf_counter() - t0) * 1e3)
+        full = estimator.propagator.propagate(start, tables, keep_states=True)
+        marginal = dense[-1].reshape(grid.nx, grid.ny, -1).sum(-1)
+        max_diff = float((sparse.positions[-1] - marginal).abs().max())
+    sparse_median = statistics.median(sparse_ms)
+    dense_median = statistics.median(dense_ms)
+    return {
+        "one_vehicle_median_ms": statistics.median(single),
+        "one_vehicle_p90_ms": float(np.percentile(single, 90)),
+        f"vehicles_{args.vehicles}_median_ms": statistics.median(multi),
+        "sparse_propagation_median_ms": sparse_median,
+        "dense_propagation_median_ms": dense_median,
+        "dense_over_sparse_ratio": dense_median / sparse_median,
+        "dense_states": float(grid.n_states),
+        "sparse_states_step4": float(full.states[-1].index.numel()),
+        "sparse_vs_dense_max_abs_diff": max_diff,
+        "one_vehicle_min_ms": min(single),
+        "threads": float(args.threads),
+        "load_average_1min": os.getloadavg()[0],
+    }
