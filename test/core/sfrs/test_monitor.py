@@ -1,0 +1,211 @@
+"""The ROS-free risk monitor behind sfrs_node: statuses, ego source, waiting, beliefs."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.errors import SfrsConfigError
+from reach_risk_ros.core.sfrs.inputs import prediction_tensor
+from reach_risk_ros.core.sfrs.monitor import MonitorConfig, RiskMonitor, monitor_config_from
+from reach_risk_ros.core.types import (
+    EgoPlan,
+    Frame,
+    GateFrame,
+    GateResult,
+    GateStatus,
+    Maneuver,
+    PlanPose,
+    PredictionFrame,
+    RiskStatus,
+    Track,
+)
+
+from .conftest import make_prediction
+
+NS = 1_000_000_000
+EGO = Track(0, x=0.0, y=0.0, vx=30.0, vy=0.0)
+# surrounding 12 m ahead in the right lane, drifting left towards the ego's lane
+CUT_IN = Track(5, x=12.0, y=-3.5, vx=26.0, vy=0.9)
+FAR = Track(6, x=60.0, y=3.5, vx=33.0, vy=0.0)
+CUT_IN_PRED = make_prediction(5, modes=((Maneuver.LEFT, 0.8, 0.0, 0.6, 0.8, 0.4, 0.1),
+                                        (Maneuver.KEEP, 0.2, 0.0, 0.0, 0.8, 0.3, 0.0)))
+FAR_PRED = make_prediction(6, modes=((Maneuver.KEEP, 1.0, 0.0, 0.0, 0.8, 0.3, 0.0),))
+
+
+@pytest.fixture(scope="module")
+def settings() -> SfrsSettings:
+    return SfrsSettings()
+
+
+def _monitor(settings: SfrsSettings, **kw: object) -> RiskMonitor:
+    return RiskMonitor(settings, MonitorConfig(**kw))  # type: ignore[arg-type]
+
+
+def _frame(t_ns: int, *objects: Track, ego: Track = EGO) -> Frame:
+    return Frame(t_ns, "road", ego, objects)
+
+
+def _gate(t_ns: int, *results: GateResult) -> GateFrame:
+    return GateFrame(t_ns, "road", results)
+
+
+def _unsafe(oid: int) -> GateResult:
+    return GateResult(oid, -1.0, False, GateStatus.IN_DOMAIN)
+
+
+def _run(monitor: RiskMonitor, t_ns: int, objects: tuple[Track, ...],
+         preds: tuple[object, ...], gates: tuple[GateResult, ...]) -> list[object]:
+    out = monitor.add_tracks(_frame(t_ns, *objects))
+    out += monitor.add_predictions(PredictionFrame(t_ns, "road", preds))  # type: ignore[arg-type]
+    out += monitor.add_gate(_gate(t_ns, *gates))
+    return out
+
+
+def test_statuses_per_object_in_input_order(settings: SfrsSettings) -> None:
+    monitor = _monitor(settings)
+    safe = GateResult(6, 3.2, True, GateStatus.IN_DOMAIN)
+    bad = Track(7, x=math.nan, y=0.0, vx=30.0, vy=0.0)
+    slow = Track(8, x=20.0, y=3.5, vx=12.0, vy=0.0)
+    outs = _run(monitor, 10 * NS, (CUT_IN, FAR, bad, slow), (CUT_IN_PRED, FAR_PRED),
+                (_unsafe(5), safe))
+    assert len(outs) == 1
+    risks = outs[0].risks  # type: ignore[attr-defined]
+    assert risks.stamp_ns == 10 * NS
+    assert [r.object_id for r in risks.risks] == [5, 6, 7, 8]
+    cut, far, invalid, out_of_grid = risks.risks
+    assert cut.status == RiskStatus.ESTIMATED
+    assert cut.method == "psrs-5beta"
+    assert cut.belief == pytest.approx((0.2,) * 5)
+    assert len(cut.step_probabilities) == 5
+    assert cut.collision_probability == pytest.approx(
+        1 - math.prod(1 - p for p in cut.step_probabilities), abs=1e-12)
+    assert cut.brs_value == -1.0
+    assert far.status == RiskStatus.SAFE_BY_BRS
+    assert (far.collision_probability, far.alert, far.brs_value) == (0.0, False, 3.2)
+    assert invalid.status == RiskStatus.INVALID_INPUT
+    assert out_of_grid.status == RiskStatus.OUT_OF_GRID
+    assert "vx = 12.000" in out_of_grid.detail
+    assert "no /ego_plan" in cut.detail
+
+
+def test_alert_follows_the_threshold(settings: SfrsSettings) -> None:
+    p = _run(_monitor(settings), NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0]
+    prob = p.risks.risks[0].collision_probability  # type: ignore[attr-defined]
+    assert 0.0 < prob < 1.0
+    low = _run(_monitor(settings, alert_threshold=prob * 0.99), NS, (CUT_IN,), (CUT_IN_PRED,),
+               (_unsafe(5),))[0]
+    high = _run(_monitor(settings, alert_threshold=min(prob * 1.01, 1.0)), NS, (CUT_IN,),
+                (CUT_IN_PRED,), (_unsafe(5),))[0]
+    assert low.risks.alert and low.risks.risks[0].alert  # type: ignore[attr-defined]
+    assert not high.risks.alert  # type: ignore[attr-defined]
+
+
+def test_out_of_domain_gate_is_not_called_safe(settings: SfrsSettings) -> None:
+    gate = GateResult(5, 5.0, True, GateStatus.OUT_OF_DOMAIN)
+    out = _run(_monitor(settings), NS, (CUT_IN,), (CUT_IN_PRED,), (gate,))[0]
+    assert out.risks.risks[0].status == RiskStatus.ESTIMATED  # type: ignore[attr-defined]
+
+
+def test_missing_stale_or_invalid_prediction_degrades_to_hsrs(settings: SfrsSettings) -> None:
+    monitor = _monitor(settings, prediction_max_age_s=0.6)
+    out = _run(monitor, NS, (CUT_IN,), (), (_unsafe(5),))[0]
+    risk = out.risks.risks[0]  # type: ignore[attr-defined]
+    assert (risk.status, risk.method, risk.belief) == (RiskStatus.DEGRADED, "hsrs", ())
+    assert "no prediction" in risk.detail
+    monitor.add_predictions(PredictionFrame(2 * NS, "road", (CUT_IN_PRED,)))
+    outs = _run(monitor, 3 * NS, (CUT_IN,), (), (_unsafe(5),))
+    assert "too old" in outs[-1].risks.risks[0].detail  # type: ignore[attr-defined]
+    broken = make_prediction(5, modes=((Maneuver.KEEP, 1.0, 0.0, 0.0, -1.0, 0.3, 0.0),))
+    outs = _run(monitor, 4 * NS, (CUT_IN,), (broken,), (_unsafe(5),))
+    risk = outs[-1].risks.risks[0]  # type: ignore[attr-defined]
+    assert risk.status == RiskStatus.DEGRADED
+    assert "negative" in risk.detail
+    hsrs = _run(_monitor(settings, method="hsrs"), NS, (CUT_IN,), (CUT_IN_PRED,),
+                (_unsafe(5),))[0].risks.risks[0]  # type: ignore[attr-defined]
+    assert (hsrs.status, hsrs.method) == (RiskStatus.ESTIMATED, "hsrs")
+    assert hsrs.collision_probability == pytest.approx(risk.collision_probability, abs=1e-12)
+
+
+def test_plan_or_constant_velocity_ego(settings: SfrsSettings) -> None:
+    monitor = _monitor(settings)
+    # a plan that brakes: positions differ from the constant-velocity extrapolation
+    poses = tuple(PlanPose(NS + round(i * 0.1 * NS), 25.0 * i * 0.1, -0.5 * i * 0.1)
+                  for i in range(0, 31))
+    monitor.add_plan(EgoPlan(NS, "road", poses))
+    out = _run(monitor, NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0]
+    risk = out.risks.risks[0]  # type: ignore[attr-defined]
+    assert risk.detail == "ego: /ego_plan"
+    positions, note = monitor.ego_positions(_frame(NS, CUT_IN))
+    assert note == "ego: /ego_plan"
+    assert positions[0] == pytest.approx((10.0, -0.2))
+    assert positions[4] == pytest.approx((50.0, -1.0))
+    # the same risk computed directly with those ego positions
+    est = monitor.estimator
+    params = prediction_tensor(CUT_IN_PRED, 5, 0.4, est.grid.device)
+    tables = est.psrs_tables(params, settings.betas["psrs-5beta"],
+                             torch.full((5,), 0.2, dtype=torch.float64))
+    direct = est.estimate(CUT_IN.vx, CUT_IN.vy, tables,
+                          [(x - CUT_IN.x, y - CUT_IN.y) for x, y in positions])
+    assert risk.collision_probability == pytest.approx(direct.collision_probability, abs=1e-15)
+    # too short a plan -> constant velocity, said in the detail
+    monitor.add_plan(EgoPlan(NS, "road", poses[:5]))
+    positions, note = monitor.ego_positions(_frame(NS, CUT_IN))
+    assert "does not cover the horizon" in note
+    assert positions[4] == pytest.approx((60.0, 0.0))
+
+
+def test_frames_wait_for_their_prediction_and_gate(settings: SfrsSettings) -> None:
+    monitor = _monitor(settings)
+    assert monitor.add_tracks(_frame(NS, CUT_IN)) == []
+    assert monitor.add_gate(_gate(NS, _unsafe(5))) == []
+    outs = monitor.add_predictions(PredictionFrame(NS, "road", (CUT_IN_PRED,)))
+    assert [o.risks.stamp_ns for o in outs] == [NS]
+    assert outs[0].risks.risks[0].status == RiskStatus.ESTIMATED
+    # a newer /tracks frame releases an incomplete older one
+    assert monitor.add_tracks(_frame(2 * NS, CUT_IN)) == []
+    outs = monitor.add_tracks(_frame(3 * NS, CUT_IN))
+    assert [o.risks.stamp_ns for o in outs] == [2 * NS]
+    assert [o.risks.stamp_ns for o in monitor.flush()] == [3 * NS]
+    immediate = _monitor(settings, wait_for_inputs=False)
+    assert len(immediate.add_tracks(_frame(NS, CUT_IN))) == 1
+
+
+def test_markers_are_the_cells_above_the_threshold(settings: SfrsSettings) -> None:
+    out = _run(_monitor(settings), NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0]
+    cells = out.cells  # type: ignore[attr-defined]
+    assert cells
+    assert all(c.probability > 0.01 and c.object_id == 5 for c in cells)
+    assert {c.step for c in cells} == {1, 2, 3, 4, 5}
+    for k in range(1, 6):
+        assert sum(c.probability for c in cells if c.step == k) <= 1.0 + 1e-12
+    first = max((c for c in cells if c.step == 1), key=lambda c: c.probability)
+    assert first.x_m == pytest.approx(CUT_IN.x + 10.0)  # 26 m/s * 0.4 s = 10.4 m -> 10 m
+    assert out.status_counts == {"ESTIMATED": 1}  # type: ignore[attr-defined]
+
+
+def test_belief_is_updated_per_vehicle_from_the_stream(settings: SfrsSettings) -> None:
+    monitor = _monitor(settings)
+    pred = make_prediction(5, modes=((Maneuver.KEEP, 1.0, 0.0, 0.0, 0.6, 0.3, 0.0),))
+    for i in range(30):  # 10 Hz, constant velocity: the prediction (mean 0) is right
+        t = NS + i * NS // 10
+        track = Track(5, x=12.0 + 26.0 * i * 0.1, y=-3.5, vx=26.0, vy=0.0)
+        _run(monitor, t, (track,), (pred,), (_unsafe(5),))
+    belief = monitor.belief_of(5)
+    assert len(belief) == 5
+    assert belief[0] == max(belief)  # the smallest beta gained
+    assert belief[0] > 0.5
+    assert monitor.belief_of(99) == ()
+
+
+def test_config_validation(settings: SfrsSettings) -> None:
+    with pytest.raises(SfrsConfigError, match="method"):
+        RiskMonitor(settings, MonitorConfig(method="psrs-9beta"))
+    with pytest.raises(SfrsConfigError, match="alert_threshold"):
+        RiskMonitor(settings, MonitorConfig(alert_threshold=0.0))
+    cfg = monitor_config_from(settings, method="hsrs")
+    assert cfg.method == "hsrs"
+    assert cfg.alert_threshold == 0.05
