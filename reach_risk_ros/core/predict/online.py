@@ -228,27 +228,30 @@ class OnlinePredictor:
         steps = self.settings.published_steps
         if out.mu_acc is None or out.sigma_acc is None or out.rho_acc is None:
             raise PredictError("acceleration model returned no accelerations")
-        prob = torch.exp(out.log_maneuver[:, :, :steps]).cpu().numpy().astype(np.float64)
-        mu = out.mu_acc[:, :, :steps].cpu().numpy().astype(np.float64)
-        sigma = out.sigma_acc[:, :, :steps].cpu().numpy().astype(np.float64)
-        rho = out.rho_acc[:, :, :steps].cpu().numpy().astype(np.float64)
-        predictions = []
-        for row, target in enumerate(targets):
-            modes = tuple(
-                ManeuverAccel(
-                    maneuver=Maneuver(m),
-                    probability=tuple(prob[row, m].tolist()),
-                    mu_ax=tuple(mu[row, m, :, 0].tolist()),
-                    mu_ay=tuple(mu[row, m, :, 1].tolist()),
-                    sigma_ax=tuple(sigma[row, m, :, 0].tolist()),
-                    sigma_ay=tuple(sigma[row, m, :, 1].tolist()),
-                    rho=tuple(rho[row, m].tolist()),
-                )
-                for m in range(MANEUVERS)
+        prob = torch.exp(out.log_maneuver[:, :, :steps]).double().tolist()
+        mu = out.mu_acc[:, :, :steps].double().transpose(2, 3).tolist()  # (B, M, 2, steps)
+        sigma = out.sigma_acc[:, :, :steps].double().transpose(2, 3).tolist()
+        rho = out.rho_acc[:, :, :steps].double().tolist()
+        dt = self.config.step_dt_s
+        predictions = [
+            AccelPrediction(
+                object_id=target,
+                dt_s=dt,
+                modes=tuple(
+                    ManeuverAccel(
+                        maneuver=Maneuver(m),
+                        probability=tuple(prob[row][m]),
+                        mu_ax=tuple(mu[row][m][0]),
+                        mu_ay=tuple(mu[row][m][1]),
+                        sigma_ax=tuple(sigma[row][m][0]),
+                        sigma_ay=tuple(sigma[row][m][1]),
+                        rho=tuple(rho[row][m]),
+                    )
+                    for m in range(MANEUVERS)
+                ),
             )
-            predictions.append(
-                AccelPrediction(object_id=target, dt_s=self.config.step_dt_s, modes=modes)
-            )
+            for row, target in enumerate(targets)
+        ]
         return PredictionFrame(frame.stamp_ns, frame.frame_id, tuple(predictions))
 
     def _features(
