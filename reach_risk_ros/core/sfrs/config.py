@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,7 @@ import yaml
 from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[3] / "config" / "sfrs.yaml"
+SHARE_CONFIG_PATH = Path(sys.prefix) / "share" / "reach_risk_ros" / "config" / "sfrs.yaml"
 METHODS = ("hsrs", "psrs", "psrs-3beta", "psrs-5beta")
 
 
@@ -126,7 +128,7 @@ def _axis(raw: dict[str, Any], name: str) -> Axis:
 
 
 def settings_from_dict(raw: dict[str, Any]) -> SfrsSettings:
-    """Build and validate settings from the parsed YAML document."""
+    """Build and validate settings from ``sfrs_node.ros__parameters`` of the YAML document."""
     try:
         g = raw["grid"]
         grid = GridConfig(
@@ -145,7 +147,7 @@ def settings_from_dict(raw: dict[str, Any]) -> SfrsSettings:
             max_steering_angle=bool(c["max_steering_angle"]["enabled"]),
             max_heading_deg=float(c["max_steering_angle"]["max_heading_deg"]),
         )
-        betas = {m: tuple(float(b) for b in raw["betas"][m]) for m in METHODS}
+        betas = {m: tuple(float(b) for b in raw["betas"].get(m, ())) for m in METHODS}
         b = raw["belief"]
         belief = BeliefConfig(
             window_steps=int(b["window_steps"]),
@@ -156,7 +158,8 @@ def settings_from_dict(raw: dict[str, Any]) -> SfrsSettings:
         hsrs = HsrsConfig(**{k: float(h[k]) for k in HsrsConfig.__dataclass_fields__})
     except (KeyError, TypeError, ValueError) as err:
         raise SfrsConfigError(f"SFRS config: missing or malformed entry {err}") from err
-    node = dict(raw.get("sfrs_node", {}).get("ros__parameters", {}))
+    scalars = (bool, int, float, str)
+    node = {k: v for k, v in raw.items() if isinstance(v, scalars)}
     settings = SfrsSettings(grid, constraints, betas, belief, hsrs, node)
     validate_settings(settings)
     return settings
@@ -183,14 +186,24 @@ def validate_settings(settings: SfrsSettings) -> None:
 
 
 def load_sfrs_settings(path: str | Path | None = None) -> SfrsSettings:
-    """Read ``config/sfrs.yaml`` (or ``path``) into validated settings."""
-    file = Path(path) if path else DEFAULT_CONFIG_PATH
+    """Read ``path`` (default: config/sfrs.yaml of the source tree, else of the installed share
+    directory) into validated settings."""
+    if path:
+        file = Path(path)
+    else:
+        file = DEFAULT_CONFIG_PATH if DEFAULT_CONFIG_PATH.is_file() else SHARE_CONFIG_PATH
     try:
         raw = yaml.safe_load(file.read_text())
     except OSError as err:
         raise SfrsConfigError(f"cannot read SFRS config {file}: {err}") from err
     except yaml.YAMLError as err:
         raise SfrsConfigError(f"SFRS config {file} is not valid YAML: {err}") from err
-    if not isinstance(raw, dict):
-        raise SfrsConfigError(f"SFRS config {file}: top level must be a mapping")
-    return settings_from_dict(raw)
+    try:
+        params = raw["sfrs_node"]["ros__parameters"]
+    except (KeyError, TypeError) as err:
+        raise SfrsConfigError(
+            f"SFRS config {file}: expected sfrs_node: ros__parameters: ... at the top"
+        ) from err
+    if not isinstance(params, dict):
+        raise SfrsConfigError(f"SFRS config {file}: ros__parameters must be a mapping")
+    return settings_from_dict(params)

@@ -208,6 +208,11 @@ class RiskMonitor:
         self._pending = []
         return outputs
 
+    @property
+    def has_pending(self) -> bool:
+        """True while a frame waits for its /predictions or /brs_gate."""
+        return bool(self._pending)
+
     def belief_of(self, object_id: int) -> tuple[float, ...]:
         """Current belief of a vehicle (empty when none is kept)."""
         tracker = self._beliefs.get(object_id)

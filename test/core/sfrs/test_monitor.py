@@ -100,7 +100,8 @@ def test_alert_follows_the_threshold(settings: SfrsSettings) -> None:
                (_unsafe(5),))[0]
     high = _run(_monitor(settings, alert_threshold=min(prob * 1.01, 1.0)), NS, (CUT_IN,),
                 (CUT_IN_PRED,), (_unsafe(5),))[0]
-    assert low.risks.alert and low.risks.risks[0].alert  # type: ignore[attr-defined]
+    assert low.risks.alert  # type: ignore[attr-defined]
+    assert low.risks.risks[0].alert  # type: ignore[attr-defined]
     assert not high.risks.alert  # type: ignore[attr-defined]
 
 

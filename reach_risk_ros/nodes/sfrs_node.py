@@ -1,0 +1,245 @@
+"""SFRS node: /tracks, /predictions, /brs_gate, /ego_plan -> /collision_risk and friends.
+
+Per /tracks frame it publishes one CollisionRisk per object, in input order, with the input's
+header stamp (``reach_risk_ros.core.sfrs.monitor.RiskMonitor`` decides SAFE_BY_BRS / ESTIMATED /
+DEGRADED / INVALID_INPUT / OUT_OF_GRID and computes the SFRS; this node only converts and
+publishes). A frame waits for the /predictions and /brs_gate of its own stamp, at most
+``input_wait_s`` of wall-clock time (or until the next /tracks frame), then runs with what came.
+
+Publishes:
+  /collision_risk (CollisionRiskArray), /collision_alert (std_msgs/Bool, any alert),
+  /risk_markers (visualization_msgs/MarkerArray: the SFRS position cells above
+  ``marker_min_probability``, one CUBE per cell and step, namespace ``sfrs/<object id>``, height
+  = step, alpha ~ probability; a DELETEALL first), /diagnostics (1 Hz, counts per status and the
+  compute time).
+
+Parameters (config/sfrs.yaml, section sfrs_node): method (hsrs | psrs | psrs-3beta |
+psrs-5beta), alert_threshold, prediction_max_age_s, plan_max_age_s, marker_min_probability,
+wait_for_inputs, input_wait_s, device, config_file (grid, constraints, betas, HSRS heuristics;
+empty = config/sfrs.yaml of the package), the topic names (read-only), warn_throttle_s.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Path
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from reach_risk_msgs.msg import (
+    AccelPredictionArray,
+    BrsGateArray,
+    CollisionRiskArray,
+    ObjectTrackArray,
+)
+from std_msgs.msg import Bool
+from visualization_msgs.msg import Marker, MarkerArray
+
+from reach_risk_ros.core.errors import ReachRiskError
+from reach_risk_ros.core.sfrs.config import METHODS, load_sfrs_settings
+from reach_risk_ros.core.sfrs.monitor import MonitorConfig, MonitorOutput, RiskMonitor
+from reach_risk_ros.ros.conversions import (
+    ego_plan_from_msg,
+    frame_from_msg,
+    gate_frame_from_msg,
+    make_header,
+    prediction_frame_from_msg,
+    risk_frame_to_msg,
+)
+from reach_risk_ros.ros.qos import qos_for
+
+_DEGRADED = ("DEGRADED", "INVALID_INPUT", "OUT_OF_GRID")
+
+
+class SfrsNode(Node):
+    """Thin node: parameters -> RiskMonitor -> subscriptions and publishers."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sfrs_node", **kwargs)
+        ro = {"read_only": True}
+        unit = [FloatingPointRange(from_value=0.0, to_value=1.0)]
+        seconds = [FloatingPointRange(from_value=0.0, to_value=60.0)]
+        method = str(self._declare("method", "psrs-5beta", f"one of {METHODS}", **ro))
+        threshold = float(self._declare("alert_threshold", 0.05, "alert = P_col >= threshold",
+                                        floating_point_range=unit, **ro))
+        max_pred = float(self._declare("prediction_max_age_s", 0.6,
+                                       "older prediction -> HSRS fallback (DEGRADED)",
+                                       floating_point_range=seconds, **ro))
+        max_plan = float(self._declare("plan_max_age_s", 1.0,
+                                       "older /ego_plan -> constant-velocity ego",
+                                       floating_point_range=seconds, **ro))
+        marker_min = float(self._declare("marker_min_probability", 0.01,
+                                         "marker cells above this probability",
+                                         floating_point_range=unit, **ro))
+        wait = bool(self._declare("wait_for_inputs", True,
+                                  "wait for the frame's own /predictions and /brs_gate", **ro))
+        self._input_wait_s = float(self._declare("input_wait_s", 0.2,
+                                                 "longest wait for them (wall clock) [s]",
+                                                 floating_point_range=seconds, **ro))
+        device = str(self._declare("device", "cpu", "torch device", **ro))
+        config_file = str(self._declare("config_file", "", "grid/constraints YAML", **ro))
+        self._throttle_s = float(self._declare("warn_throttle_s", 5.0,
+                                               "minimum seconds between warnings",
+                                               floating_point_range=[FloatingPointRange(
+                                                   from_value=0.0, to_value=3600.0)]))
+        topics = {
+            name: str(self._declare(f"{name}_topic", f"/{name}", f"topic /{name}", **ro))
+            for name in ("tracks", "predictions", "brs_gate", "ego_plan", "collision_risk",
+                         "collision_alert", "risk_markers")
+        }
+        settings = load_sfrs_settings(config_file or None)
+        config = MonitorConfig(method=method, alert_threshold=threshold,
+                               prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
+                               marker_min_probability=marker_min, wait_for_inputs=wait)
+        self.monitor = RiskMonitor(settings, config, device)
+        self.get_logger().info(
+            f"SFRS {method}: grid {self.monitor.grid.n_states} states x {self.monitor.grid.nu} "
+            f"inputs, {self.monitor.grid.steps} steps of {self.monitor.grid.dt_s} s"
+        )
+        self._risk_pub = self.create_publisher(CollisionRiskArray, topics["collision_risk"],
+                                               qos_for("/collision_risk"))
+        self._alert_pub = self.create_publisher(Bool, topics["collision_alert"],
+                                                qos_for("/collision_alert"))
+        self._marker_pub = self.create_publisher(MarkerArray, topics["risk_markers"],
+                                                 qos_for("/risk_markers"))
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
+                                               qos_for("/diagnostics"))
+        self._pending_since: float | None = None
+        self._last: MonitorOutput | None = None
+        self._errors = 0
+        self._frames = 0
+        self._subs = [
+            self.create_subscription(ObjectTrackArray, topics["tracks"], self._on_tracks,
+                                     qos_for("/tracks")),
+            self.create_subscription(AccelPredictionArray, topics["predictions"],
+                                     self._on_predictions, qos_for("/predictions")),
+            self.create_subscription(BrsGateArray, topics["brs_gate"], self._on_gate,
+                                     qos_for("/brs_gate")),
+            self.create_subscription(Path, topics["ego_plan"], self._on_plan,
+                                     qos_for("/ego_plan")),
+        ]
+        self._wait_timer = self.create_timer(max(self._input_wait_s / 4.0, 0.01), self._on_wait)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+
+    def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
+        value = self.declare_parameter(
+            name, default, ParameterDescriptor(description=description, **descriptor)
+        )
+        return value.value
+
+    # ------------------------------------------------------------------ callbacks
+    def _guarded(self, what: str, call: Any, *args: Any) -> None:
+        try:
+            outputs = call(*args)
+        except (ReachRiskError, ValueError, TypeError) as err:
+            self._errors += 1
+            self.get_logger().warning(f"bad {what} message skipped: {err}",
+                                      throttle_duration_sec=self._throttle_s)
+            return
+        for output in outputs:
+            self._publish(output)
+        self._pending_since = (
+            (self._pending_since or time.monotonic()) if self.monitor.has_pending else None
+        )
+
+    def _on_tracks(self, msg: ObjectTrackArray) -> None:
+        self._guarded("/tracks", lambda m: self.monitor.add_tracks(frame_from_msg(m)), msg)
+
+    def _on_predictions(self, msg: AccelPredictionArray) -> None:
+        self._guarded("/predictions",
+                      lambda m: self.monitor.add_predictions(prediction_frame_from_msg(m)), msg)
+
+    def _on_gate(self, msg: BrsGateArray) -> None:
+        self._guarded("/brs_gate", lambda m: self.monitor.add_gate(gate_frame_from_msg(m)), msg)
+
+    def _on_plan(self, msg: Path) -> None:
+        def add(m: Path) -> list[MonitorOutput]:
+            self.monitor.add_plan(ego_plan_from_msg(m))
+            return []
+        self._guarded("/ego_plan", add, msg)
+
+    def _on_wait(self) -> None:
+        if self._pending_since is not None and (
+            time.monotonic() - self._pending_since >= self._input_wait_s
+        ):
+            self._pending_since = None
+            for output in self.monitor.flush():
+                self._publish(output)
+
+    # ------------------------------------------------------------------ output
+    def _publish(self, output: MonitorOutput) -> None:
+        self._frames += 1
+        self._last = output
+        risks = output.risks
+        self._risk_pub.publish(risk_frame_to_msg(risks))
+        self._alert_pub.publish(Bool(data=risks.alert))
+        self._marker_pub.publish(self._markers(output))
+        bad = {k: v for k, v in output.status_counts.items() if k in _DEGRADED}
+        if bad:
+            self.get_logger().warning(f"frame {risks.stamp_ns}: {bad}",
+                                      throttle_duration_sec=self._throttle_s)
+
+    def _markers(self, output: MonitorOutput) -> MarkerArray:
+        header = make_header(output.risks.stamp_ns, output.risks.frame_id)
+        clear = Marker(header=header, action=Marker.DELETEALL)
+        markers = [clear]
+        for i, cell in enumerate(output.cells):
+            m = Marker(header=header, ns=f"sfrs/{cell.object_id}", id=i, type=Marker.CUBE,
+                       action=Marker.ADD)
+            m.pose.position.x = cell.x_m
+            m.pose.position.y = cell.y_m
+            m.pose.position.z = 0.25 * cell.step
+            m.pose.orientation.w = 1.0
+            g = self.monitor.grid.config
+            m.scale.x, m.scale.y, m.scale.z = g.x_m.step, g.y_m.step, 0.2
+            m.color.r, m.color.g, m.color.b = 1.0, 0.3, 0.0
+            m.color.a = float(min(1.0, 0.2 + cell.probability))
+            markers.append(m)
+        return MarkerArray(markers=markers)
+
+    def _publish_diagnostics(self) -> None:
+        last = self._last
+        counts = last.status_counts if last else {}
+        level = DiagnosticStatus.WARN if any(k in _DEGRADED for k in counts) or self._errors \
+            else DiagnosticStatus.OK
+        values = [KeyValue(key="method", value=self.monitor.config.method),
+                  KeyValue(key="frames", value=str(self._frames)),
+                  KeyValue(key="bad_messages", value=str(self._errors)),
+                  KeyValue(key="last_compute_ms", value=f"{last.compute_ms:.3f}" if last else "")]
+        values += [KeyValue(key=f"status_{k}", value=str(v)) for k, v in sorted(counts.items())]
+        status = DiagnosticStatus(level=level, name="sfrs_node: collision risk",
+                                  hardware_id="reach_risk_ros",
+                                  message="ok" if level == DiagnosticStatus.OK else "degraded",
+                                  values=values)
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``sfrs_node``; returns 1 when the configuration cannot be loaded."""
+    rclpy.init(args=args)
+    node: SfrsNode | None = None
+    code = 0
+    try:
+        node = SfrsNode()
+        rclpy.spin(node)
+    except ReachRiskError as err:
+        print(f"sfrs_node: fatal: {err}", file=sys.stderr)
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
