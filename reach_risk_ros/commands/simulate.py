@@ -187,8 +187,8 @@ def _plot_sweep(results: list[tuple[float, float, bool, float | None]], path: Pa
         origin="lower",
         extent=(speeds[0] - 0.5, speeds[-1] + 0.5, speeds[0] - 0.5, speeds[-1] + 0.5),
     )
-    ax.plot(speeds, [s + 4 for s in speeds], "w--", lw=0.8, label="paper band 4..6")
-    ax.plot(speeds, [s + 6 for s in speeds], "w--", lw=0.8)
+    ax.plot(speeds, [s + 4 for s in speeds], "k--", lw=0.8, label="paper: 4 <= v_e - v_s <= 6")
+    ax.plot(speeds, [s + 6 for s in speeds], "k--", lw=0.8)
     ax.set_xlabel("cut-in vehicle initial speed v_s [m/s]")
     ax.set_ylabel("ego initial speed v_e [m/s]")
     ax.set_title("simulated cut-in: crash time [s] (blank = no crash)")
