@@ -206,4 +206,7 @@ def load_sfrs_settings(path: str | Path | None = None) -> SfrsSettings:
         ) from err
     if not isinstance(params, dict):
         raise SfrsConfigError(f"SFRS config {file}: ros__parameters must be a mapping")
-    return settings_from_dict(params)
+    try:
+        return settings_from_dict(params)
+    except SfrsConfigError as err:
+        raise SfrsConfigError(f"SFRS config {file}: {err} (compare config/sfrs.yaml)") from err

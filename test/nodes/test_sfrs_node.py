@@ -1,0 +1,171 @@
+"""The SFRS node over real DDS (node as a subprocess): one CollisionRisk per object in input
+order with the input stamp, values equal to the core RiskMonitor's, the alert, the markers, and
+the HSRS fallback after the input wait when no prediction and no gate arrive."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+reach_risk_msgs = pytest.importorskip("reach_risk_msgs")
+
+from reach_risk_msgs.msg import (  # noqa: E402
+    AccelPredictionArray,
+    BrsGateArray,
+    CollisionRiskArray,
+    ObjectTrackArray,
+)
+from std_msgs.msg import Bool  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+
+from reach_risk_ros.core.sfrs.config import load_sfrs_settings  # noqa: E402
+from reach_risk_ros.core.sfrs.monitor import MonitorConfig, RiskMonitor  # noqa: E402
+from reach_risk_ros.core.types import (  # noqa: E402
+    Frame,
+    GateFrame,
+    GateResult,
+    GateStatus,
+    Maneuver,
+    PredictionFrame,
+    RiskStatus,
+    Track,
+)
+from reach_risk_ros.ros.conversions import (  # noqa: E402
+    frame_to_msg,
+    gate_frame_to_msg,
+    prediction_frame_to_msg,
+)
+from reach_risk_ros.ros.qos import qos_for  # noqa: E402
+
+from ..core.sfrs.conftest import make_prediction  # noqa: E402
+
+WAIT_S = 30.0  # guards against a hang only
+REPO = Path(__file__).resolve().parents[2]
+NS = 1_000_000_000
+EGO = Track(0, x=0.0, y=0.0, vx=30.0, vy=0.0)
+CUT_IN = Track(5, x=12.0, y=-3.5, vx=26.0, vy=0.9)
+FAR = Track(6, x=60.0, y=3.5, vx=33.0, vy=0.0)
+BAD = Track(7, x=math.nan, y=0.0, vx=30.0, vy=0.0)
+PRED = make_prediction(5, modes=((Maneuver.LEFT, 0.8, 0.0, 0.6, 0.8, 0.4, 0.1),
+                                 (Maneuver.KEEP, 0.2, 0.0, 0.0, 0.8, 0.3, 0.0)))
+GATES = (GateResult(5, -1.0, False, GateStatus.IN_DOMAIN),
+         GateResult(6, 3.2, True, GateStatus.IN_DOMAIN))
+
+
+def _spin_until(executor: object, condition: object, process: subprocess.Popen[str],
+                what: str) -> None:
+    deadline = time.monotonic() + WAIT_S
+    while not condition():  # type: ignore[operator]
+        assert process.poll() is None, process.communicate()[1]
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        executor.spin_once(timeout_sec=0.05)  # type: ignore[attr-defined]
+
+
+def test_node_publishes_the_monitor_risks(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    process = subprocess.Popen(
+        [sys.executable, "-m", "reach_risk_ros.nodes.sfrs_node", "--ros-args",
+         "--params-file", str(REPO / "config" / "sfrs.yaml"), "-p", "alert_threshold:=0.05",
+         "-p", "input_wait_s:=0.2"],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, ros_env[key])
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    risks: list[CollisionRiskArray] = []
+    alerts: list[Bool] = []
+    markers: list[MarkerArray] = []
+    try:
+        node = rclpy.create_node("sfrs_test_driver", context=context)
+        pubs = {
+            "tracks": node.create_publisher(ObjectTrackArray, "/tracks", qos_for("/tracks")),
+            "predictions": node.create_publisher(AccelPredictionArray, "/predictions",
+                                                 qos_for("/predictions")),
+            "gate": node.create_publisher(BrsGateArray, "/brs_gate", qos_for("/brs_gate")),
+        }
+        subs = [
+            node.create_subscription(CollisionRiskArray, "/collision_risk", risks.append,
+                                     qos_for("/collision_risk")),
+            node.create_subscription(Bool, "/collision_alert", alerts.append,
+                                     qos_for("/collision_alert")),
+            node.create_subscription(MarkerArray, "/risk_markers", markers.append,
+                                     qos_for("/risk_markers")),
+        ]
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        _spin_until(executor, lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
+                    and all(s.get_publisher_count() > 0 for s in subs), process, "discovery")
+
+        frame = Frame(10 * NS, "road", EGO, (CUT_IN, FAR, BAD))
+        # tracks first: the frame waits for its own gate and prediction
+        pubs["tracks"].publish(frame_to_msg(frame))
+        pubs["gate"].publish(gate_frame_to_msg(GateFrame(10 * NS, "road", GATES)))
+        pubs["predictions"].publish(
+            prediction_frame_to_msg(PredictionFrame(10 * NS, "road", (PRED,))))
+        _spin_until(executor, lambda: risks and alerts and markers, process, "/collision_risk")
+
+        expected = RiskMonitor(load_sfrs_settings(), MonitorConfig(alert_threshold=0.05))
+        expected.add_tracks(frame)
+        expected.add_gate(GateFrame(10 * NS, "road", GATES))
+        want = expected.add_predictions(PredictionFrame(10 * NS, "road", (PRED,)))[0]
+
+        out = risks[0]
+        assert out.header.stamp.sec == 10
+        assert out.header.stamp.nanosec == 0
+        assert out.header.frame_id == "road"
+        assert [r.object_id for r in out.risks] == [5, 6, 7]
+        assert [r.status for r in out.risks] == [RiskStatus.ESTIMATED, RiskStatus.SAFE_BY_BRS,
+                                                 RiskStatus.INVALID_INPUT]
+        cut = out.risks[0]
+        assert cut.method == "psrs-5beta"
+        assert cut.collision_probability == pytest.approx(
+            want.risks.risks[0].collision_probability, abs=1e-12)
+        assert list(cut.step_probabilities) == pytest.approx(
+            list(want.risks.risks[0].step_probabilities), abs=1e-12)
+        assert cut.collision_probability > 0.0
+        assert out.alert == want.risks.alert
+        assert out.max_collision_probability == pytest.approx(cut.collision_probability)
+        assert alerts[0].data == want.risks.alert
+        cubes = [m for m in markers[0].markers if m.action == Marker.ADD]
+        assert markers[0].markers[0].action == Marker.DELETEALL
+        assert len(cubes) == len(want.cells) > 0
+        assert {m.ns for m in cubes} == {"sfrs/5"}
+
+        # a frame 1.5 s later with no prediction and no gate: released after input_wait_s,
+        # the prediction is too old -> HSRS fallback for both vehicles, nothing SAFE_BY_BRS
+        later = Frame(11 * NS + NS // 2, "road", EGO, (CUT_IN, FAR))
+        pubs["tracks"].publish(frame_to_msg(later))
+        _spin_until(executor, lambda: len(risks) >= 2, process, "the released frame")
+        second = risks[1]
+        assert (second.header.stamp.sec, second.header.stamp.nanosec) == (11, 500_000_000)
+        assert [r.status for r in second.risks] == [RiskStatus.DEGRADED, RiskStatus.DEGRADED]
+        assert [r.method for r in second.risks] == ["hsrs", "hsrs"]
+        assert "too old" in second.risks[0].detail
+        assert "no prediction" in second.risks[1].detail
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        process.terminate()
+        process.wait(timeout=10)
+
+
+def test_bad_config_file_stops_the_node(ros_env: dict[str, str], tmp_path: Path) -> None:
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("sfrs_node:\n  ros__parameters:\n    grid: {}\n")
+    process = subprocess.run(
+        [sys.executable, "-m", "reach_risk_ros.nodes.sfrs_node", "--ros-args",
+         "-p", f"config_file:={broken}"],
+        env=ros_env, capture_output=True, text=True, timeout=WAIT_S, check=False,
+    )
+    assert process.returncode == 1
+    assert "sfrs_node: fatal" in process.stderr
+    assert str(broken) in process.stderr
+    assert "grid.x_m: need min, max, step" in process.stderr
