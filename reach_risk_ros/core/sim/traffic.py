@@ -18,11 +18,13 @@ at the frame rate (25 Hz): x += v dt + a dt^2/2, v += a dt (clamped at 0).
 
 Everything is drawn from one ``numpy.random.Generator(PCG64(seed))`` in a fixed order, so a
 seed gives the same recording byte for byte. Optional measurement noise adds N(0, sigma^2)
-to the written positions only.
+to the written box positions only; laneId, neighbours and headways are derived from the true
+positions first, so noise does not create spurious lane-change labels.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -453,7 +455,6 @@ class _TrafficSim:
         ends = np.r_[starts[1:], veh.shape[0]]
         f = self.fleet
         tracks = []
-        noise = self.c.measurement_noise
         for new_id, (s, e) in enumerate(zip(starts, ends, strict=True), start=1):
             i = int(veh[s])
             fr = frames[s:e]
@@ -461,9 +462,6 @@ class _TrafficSim:
                 raise SimulationError(f"vehicle {i} has a gap in its frames")
             block = data[s:e]
             x, y = block[:, 0].copy(), block[:, 1].copy()
-            if noise:
-                x += self.rng.normal(0.0, self.c.position_noise_m, x.shape)
-                y += self.rng.normal(0.0, self.c.position_noise_m, y.shape)
             tracks.append(
                 SimTrack(
                     track_id=new_id,
@@ -492,6 +490,13 @@ def simulate_traffic(config: TrafficConfig, progress: bool = False) -> TrafficRe
     recording = build_recording(
         config.recording_id, sim.layout, tracks, config.frame_rate_hz, config.speed_limit_mps
     )
+    if config.measurement_noise:  # after laneId and neighbours were derived from the truth
+        noisy = dict(recording.tracks)
+        for column in ("x", "y"):
+            noisy[column] = noisy[column] + sim.rng.normal(
+                0.0, config.position_noise_m, noisy[column].shape
+            )
+        recording = dataclasses.replace(recording, tracks=noisy)
     lane_changes = int(sum(float(m["numLaneChanges"]) for m in recording.tracks_meta.values()))
     return TrafficResult(
         config=config,

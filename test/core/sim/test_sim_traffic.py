@@ -78,6 +78,8 @@ def test_measurement_noise_moves_positions_only(result: TrafficResult) -> None:
     dx = noisy.tracks["x"] - clean.tracks["x"]
     assert 0.03 < float(np.std(dx)) < 0.07
     np.testing.assert_array_equal(noisy.tracks["xVelocity"], clean.tracks["xVelocity"])
+    # lane ids come from the true positions: noise adds no spurious lane changes
+    np.testing.assert_array_equal(noisy.tracks["laneId"], clean.tracks["laneId"])
 
 
 def test_bad_config_is_rejected() -> None:
