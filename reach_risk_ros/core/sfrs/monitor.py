@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -125,7 +125,8 @@ class RiskMonitor:
         self.estimator = SfrsEstimator(settings, device)
         self.grid = self.estimator.grid
         self.betas = settings.betas_for(self.config.method)
-        self._predictions: dict[int, tuple[int, torch.Tensor]] = {}
+        # per object the last few (stamp, params), so a late frame still finds its own
+        self._predictions: dict[int, deque[tuple[int, torch.Tensor]]] = {}
         self._prediction_errors: dict[int, str] = {}
         self._prediction_stamps: set[int] = set()
         self._gates: dict[int, GateFrame] = {}
@@ -152,7 +153,8 @@ class RiskMonitor:
                 self._predictions.pop(prediction.object_id, None)
                 continue
             self._prediction_errors.pop(prediction.object_id, None)
-            self._predictions[prediction.object_id] = (frame.stamp_ns, params)
+            history = self._predictions.setdefault(prediction.object_id, deque(maxlen=8))
+            history.append((frame.stamp_ns, params))
             tracker = self._beliefs.get(prediction.object_id)
             if tracker is not None:
                 tracker.add_prediction(frame.stamp_ns, params)
@@ -298,16 +300,17 @@ class RiskMonitor:
                 return self._fixed(track.id, RiskStatus.SAFE_BY_BRS, method,
                                    "verified safe by the BRS value function", brs_value), None
         belief: tuple[float, ...] = ()
-        stored = self._predictions.get(track.id)
+        history = self._predictions.get(track.id, ())
+        usable = [h for h in history if h[0] <= frame.stamp_ns]
+        stored = max(usable, key=lambda h: h[0]) if usable else None
         max_age_ns = round(self.config.prediction_max_age_s * _NS)
-        fresh = (
-            stored is not None and 0 <= frame.stamp_ns - stored[0] <= max_age_ns
-        )
+        fresh = stored is not None and frame.stamp_ns - stored[0] <= max_age_ns
         if method != "hsrs" and fresh and stored is not None:
             tracker = self._beliefs.get(track.id)
             belief_t = (
                 tracker.belief if tracker is not None
-                else torch.full((len(self.betas),), 1.0 / len(self.betas), dtype=torch.float64)
+                else torch.full((len(self.betas),), 1.0 / len(self.betas), dtype=torch.float64,
+                                device=self.grid.device)
             )
             tables = self.estimator.psrs_tables(stored[1], self.betas, belief_t)
             status, used, belief = RiskStatus.ESTIMATED, method, tuple(float(b) for b in belief_t)
@@ -319,8 +322,14 @@ class RiskMonitor:
             if method == "hsrs":
                 status, detail = RiskStatus.ESTIMATED, ego_note
             else:
-                why = self._prediction_errors.get(track.id) or (
-                    "no prediction" if stored is None else "prediction too old")
+                if track.id in self._prediction_errors:
+                    why = f"invalid prediction ({self._prediction_errors[track.id]})"
+                elif stored is None:
+                    why = "no prediction" + (" at or before this frame" if history else "")
+                else:
+                    age_s = (frame.stamp_ns - stored[0]) / _NS
+                    why = (f"prediction too old ({age_s:.2f} s > "
+                           f"{self.config.prediction_max_age_s:.2f} s)")
                 status, detail = RiskStatus.DEGRADED, f"HSRS fallback: {why}; {ego_note}"
         ego_rel = [(x - track.x, y - track.y) for x, y in ego_road]
         try:

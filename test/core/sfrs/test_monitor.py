@@ -210,3 +210,25 @@ def test_config_validation(settings: SfrsSettings) -> None:
     cfg = monitor_config_from(settings, method="hsrs")
     assert cfg.method == "hsrs"
     assert cfg.alert_threshold == 0.05
+
+
+def test_a_late_frame_uses_its_own_prediction(settings: SfrsSettings) -> None:
+    monitor = _monitor(settings)
+    assert monitor.add_tracks(_frame(NS, CUT_IN)) == []  # waits
+    monitor.add_gate(_gate(NS, _unsafe(5)))
+    newer = make_prediction(5, modes=((Maneuver.RIGHT, 1.0, -3.0, -1.0, 0.5, 0.2, 0.0),))
+    monitor.add_predictions(PredictionFrame(NS + NS // 10, "road", (newer,)))  # not its own
+    late = monitor.flush()[0].risks.risks[0]
+    # nothing at or before the frame: HSRS, said so
+    assert late.status == RiskStatus.DEGRADED
+    assert "no prediction at or before this frame" in late.detail
+    monitor2 = _monitor(settings)
+    monitor2.add_tracks(_frame(NS, CUT_IN))
+    monitor2.add_gate(_gate(NS, _unsafe(5)))
+    monitor2.add_predictions(PredictionFrame(NS - NS // 10, "road", (CUT_IN_PRED,)))
+    monitor2.add_predictions(PredictionFrame(NS + NS // 10, "road", (newer,)))
+    own = monitor2.flush()[0].risks.risks[0]
+    reference = _run(_monitor(settings), NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0]
+    assert own.status == RiskStatus.ESTIMATED
+    assert own.collision_probability == pytest.approx(
+        reference.risks.risks[0].collision_probability, abs=1e-15)  # type: ignore[attr-defined]
