@@ -1,5 +1,8 @@
 """Start the three reach_risk_ros nodes in a full ROS 2 Jazzy install.
 
+Each node loads its own parameter file (config/brs.yaml, predictor.yaml, sfrs.yaml), then the
+system file (config/reach_risk.yaml or params_file:=...), exactly as `reach-risk run` does.
+
     ros2 launch reach_risk_ros reach_risk.launch.py [use_sim_time:=true] [params_file:=...]
 
 The `launch` packages are not available as wheels on the development platform, so this file is
@@ -18,12 +21,15 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 NODES = ("brs_gate_node", "predictor_node", "sfrs_node")
+NODE_PARAM_FILES = {
+    "brs_gate_node": "brs.yaml", "predictor_node": "predictor.yaml", "sfrs_node": "sfrs.yaml",
+}
 
 
 def generate_launch_description() -> LaunchDescription:
     """The three nodes with config/reach_risk.yaml, optionally on simulated time."""
-    default_params = os.path.join(
-        get_package_share_directory("reach_risk_ros"), "config", "reach_risk.yaml")
+    config_dir = os.path.join(get_package_share_directory("reach_risk_ros"), "config")
+    default_params = os.path.join(config_dir, "reach_risk.yaml")
     params_file = LaunchConfiguration("params_file")
     use_sim_time = LaunchConfiguration("use_sim_time")
     actions = [
@@ -34,5 +40,6 @@ def generate_launch_description() -> LaunchDescription:
     ]
     for name in NODES:
         actions.append(Node(package="reach_risk_ros", executable=name, name=name, output="screen",
-                            parameters=[params_file, {"use_sim_time": use_sim_time}]))
+                            parameters=[os.path.join(config_dir, NODE_PARAM_FILES[name]),
+                                        params_file, {"use_sim_time": use_sim_time}]))
     return LaunchDescription(actions)

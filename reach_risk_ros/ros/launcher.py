@@ -23,20 +23,31 @@ from reach_risk_ros.core.errors import ReachRiskError
 
 NODES: tuple[str, ...] = ("brs_gate_node", "predictor_node", "sfrs_node")
 
+#: Each node's own parameter file (every parameter, documented), loaded before the system file.
+NODE_PARAM_FILES = {
+    "brs_gate_node": "brs.yaml", "predictor_node": "predictor.yaml", "sfrs_node": "sfrs.yaml",
+}
+
 
 class LaunchError(ReachRiskError):
     """A node could not be started or died."""
 
 
-def default_params_file() -> Path:
-    """config/reach_risk.yaml of the source tree, else of the installed share directory."""
-    repo = Path(__file__).resolve().parents[2] / "config" / "reach_risk.yaml"
+def config_file(name: str) -> Path:
+    """config/<name> of the source tree, else of the installed share directory."""
+    repo = Path(__file__).resolve().parents[2] / "config" / name
     if repo.is_file():
         return repo
-    share = Path(sys.prefix) / "share" / "reach_risk_ros" / "config" / "reach_risk.yaml"
+    share = Path(sys.prefix) / "share" / "reach_risk_ros" / "config" / name
     if share.is_file():
         return share
-    raise LaunchError(f"parameter file not found: {repo} (nor {share}); pass --params-file")
+    raise LaunchError(f"parameter file not found: {repo} (nor {share}); reinstall the package "
+                      "(make setup) or pass --params-file")
+
+
+def default_params_file() -> Path:
+    """The system parameter file, config/reach_risk.yaml."""
+    return config_file("reach_risk.yaml")
 
 
 @dataclass
@@ -55,8 +66,10 @@ class NodeProcesses:
     def command(self, node: str) -> list[str]:
         """The command line of one node."""
         params = self.params_file or default_params_file()
-        args = [sys.executable, "-m", f"reach_risk_ros.nodes.{node}", "--ros-args",
-                "--params-file", str(params)]
+        args = [sys.executable, "-m", f"reach_risk_ros.nodes.{node}", "--ros-args"]
+        if node in NODE_PARAM_FILES:
+            args += ["--params-file", str(config_file(NODE_PARAM_FILES[node]))]
+        args += ["--params-file", str(params)]
         if self.use_sim_time:
             args += ["-p", "use_sim_time:=true"]
         return args + list(self.extra_args.get(node, ()))
