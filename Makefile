@@ -17,7 +17,7 @@ PKG_SOURCES := setup.py setup.cfg package.xml
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 export AMENT_PREFIX_PATH := $(VENV)
 
-.PHONY: test demo setup lint pytest check-tools clean distclean
+.PHONY: test demo setup lint pytest check-tools clean distclean bags
 
 ## test: set up, lint (ruff everywhere, mypy on core/), run pytest
 test: setup lint pytest
@@ -80,6 +80,10 @@ pytest: setup
 ## demo: set up, start the nodes, replay bags/cutin_30_25, print the timeline, write the figure
 demo: setup
 	$(VENV)/bin/reach-risk demo --out demo_out
+
+## bags: regenerate the regression bags in bags/ byte for byte
+bags: setup
+	REACH_RISK=$(VENV)/bin/reach-risk bags/regenerate.sh
 
 clean:
 	rm -rf build install log .pytest_cache .mypy_cache .ruff_cache demo_out
