@@ -38,6 +38,14 @@ def register(subparsers: Any) -> None:
     study.add_argument("--json", action="store_true", help="print one JSON object")
     study.set_defaults(func=_boundary_study)
 
+    accuracy = sub.add_parser(
+        "accuracy", help="table error on the exact aligned-following slice (y = psi = 0)"
+    )
+    accuracy.add_argument("--table", type=Path, default=None, help="default: the shipped table")
+    accuracy.add_argument("--out", type=Path, default=None, help="PNG of V(x) table vs exact")
+    accuracy.add_argument("--json", action="store_true", help="print one JSON object")
+    accuracy.set_defaults(func=_accuracy)
+
     query = sub.add_parser("query", help="look one relative state up in a value table")
     query.add_argument("x", type=float, help="x_rel [m]")
     query.add_argument("y", type=float, help="y_rel [m]")
@@ -81,6 +89,19 @@ def _boundary_study(args: argparse.Namespace) -> int:
     else:
         for name, row in figures.items():
             print(name, row)
+    return 0
+
+
+def _accuracy(args: argparse.Namespace) -> int:
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.brs.longitudinal import slice_accuracy
+
+    figures = slice_accuracy(_load(args.table), args.out)
+    if args.json:
+        print_json(figures)
+    else:
+        for key, value in figures.items():
+            print(f"{key}: {value:.6g}")
     return 0
 
 

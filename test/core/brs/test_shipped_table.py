@@ -1,0 +1,70 @@
+"""The value table shipped in reach_risk_ros/data/brs/: metadata, symmetry, accuracy against
+an exact slice, and the paper's BRS-inside-FRS check (Fig. BRSvsFRS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reach_risk_ros.core.brs.frs_overlay import frs_unsafe_mask
+from reach_risk_ros.core.brs.longitudinal import slice_accuracy
+from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
+
+
+@pytest.fixture(scope="module")
+def table() -> ValueTable:
+    return load_table(default_table_path())
+
+
+def test_shipped_table_is_the_paper_grid(table: ValueTable) -> None:
+    assert table.grid.n == (101, 21, 11, 21, 21)
+    meta = table.metadata
+    assert meta["horizon_s"] == 2.0
+    assert meta["bounds"]["a_lat_max"] == 1.5
+    assert meta["dynamics"]["speed_boundary"] == "saturate"
+    assert meta["pad_cells"][4] == [10, 6]  # v_sur solved on 10..46 m/s
+    assert meta["solve"]["steps"] > 0
+    assert default_table_path().stat().st_size < 25e6
+
+
+def test_unsafe_area_is_symmetric_at_zero_heading(table: ValueTable) -> None:
+    v = table.values[:, :, 5]  # psi = 0
+    # float16 storage: the spacing of float16 is 0.031 for 32 <= |V| < 64 (largest |V| here)
+    assert float(np.abs(v - v[:, ::-1]).max()) <= 0.07
+    # float32 rounding differs by up to ~2e-3 between mirrored nodes; beyond that the sign agrees
+    clear = (np.abs(v) > 5e-3) & (np.abs(v[:, ::-1]) > 5e-3)
+    assert np.array_equal((v <= 0)[clear], (v[:, ::-1] <= 0)[clear])
+
+
+def test_overlap_is_unsafe_and_far_ahead_is_safe(table: ValueTable) -> None:
+    result = table.lookup(np.array([[0.0, 0.0, 0.0, 30.0, 28.0], [35.0, 0.0, 0.0, 30.0, 28.0]]))
+    assert list(result.verified_safe) == [False, True]
+
+
+def test_brs_unsafe_area_lies_inside_the_frs_unsafe_area(table: ValueTable) -> None:
+    xs = np.arange(0.0, 40.0 + 1e-9, 0.5)
+    ys = np.arange(-3.6, 3.6 + 1e-9, 0.4)
+    frs = frs_unsafe_mask(xs, ys, 30.0, 28.0)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    states = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size), np.full(X.size, 30.0),
+                       np.full(X.size, 28.0)], axis=1)
+    brs = (table.lookup(states).values <= 0).reshape(X.shape)
+    assert brs.sum() > 20
+    assert not (brs & ~frs).any()
+    assert frs.sum() > brs.sum()  # the BRS is the less conservative set
+
+
+def test_accuracy_on_the_exact_aligned_following_slice(table: ValueTable) -> None:
+    figures = slice_accuracy(table)
+    assert figures["slice_nodes"] > 30_000
+    assert figures["mean_abs_error_near_boundary_m"] < MEAN_ERROR_BOUND_M
+    # The Lax-Friedrichs viscosity rounds the value's kinks upwards (optimistic) near the tube's
+    # boundary: a few percent of the slice nodes are called safe although they are not, and
+    # none once V exceeds SAFE_MARGIN_M. These bounds document the shipped table's accuracy.
+    assert figures["false_safe_fraction"] < FALSE_SAFE_FRACTION_BOUND
+    assert figures[f"false_safe_fraction_margin_{SAFE_MARGIN_M:g}m"] == 0.0
+
+
+MEAN_ERROR_BOUND_M = 1.2
+FALSE_SAFE_FRACTION_BOUND = 0.06
+SAFE_MARGIN_M = 2.5
