@@ -27,6 +27,11 @@ sfrs_node:
       ay_mps2: {min: -1.5, max: 1.5, step: 0.5}
       dt_s: 0.4
       steps: 5
+      # nearest (DESIGN.md): each step snaps the position to the nearest cell. With 1 m lateral
+      # cells a mean |vy| below 1.25 m/s then never changes the lateral cell, above it moves a
+      # whole cell per step. split: share the mass between the two neighbouring cells of each
+      # axis with linear weights (the mean position is exact; the mass spreads, about 2x work).
+      position_rounding: nearest
 
     # Input admissibility per state (paper: "maximal acceleration, strict forward motion, and
     # maximal steering angle", Mullakkal-Babu et al. 2020). Each can be switched off.

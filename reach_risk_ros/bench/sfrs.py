@@ -10,6 +10,7 @@ one core. Predictions are synthetic Gaussians (seeded), not a trained predictor'
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import time
@@ -28,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 = one core)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--position-rounding", default=None, choices=("nearest", "split"),
+                        help="override grid.position_rounding of config/sfrs.yaml")
 
 
 def _predictions(count: int, seed: int) -> list[tuple[object, float, float]]:
@@ -62,6 +65,9 @@ def run(args: argparse.Namespace) -> dict[str, float]:
 
     torch.set_num_threads(args.threads)
     settings = load_sfrs_settings()
+    if args.position_rounding is not None:
+        settings = dataclasses.replace(settings, grid=dataclasses.replace(
+            settings.grid, position_rounding=args.position_rounding))
     estimator = SfrsEstimator(settings, args.device)
     grid = estimator.grid
     betas = settings.betas_for(args.method)

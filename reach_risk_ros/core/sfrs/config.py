@@ -15,6 +15,7 @@ from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[3] / "config" / "sfrs.yaml"
 SHARE_CONFIG_PATH = Path(sys.prefix) / "share" / "reach_risk_ros" / "config" / "sfrs.yaml"
 METHODS = ("hsrs", "psrs", "psrs-3beta", "psrs-5beta")
+ROUNDINGS = ("nearest", "split")
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,9 @@ class GridConfig:
     ay_mps2: Axis = Axis(-1.5, 1.5, 0.5)
     dt_s: float = 0.4
     steps: int = 5
+    #: "nearest" (DESIGN.md: snap to the nearest cell) or "split" (share the mass between the
+    #: two neighbouring cells of each axis with linear weights, which keeps the mean position)
+    position_rounding: str = "nearest"
 
 
 @dataclass(frozen=True)
@@ -135,6 +139,7 @@ def settings_from_dict(raw: dict[str, Any]) -> SfrsSettings:
             **{n: _axis(g, n) for n in ("x_m", "y_m", "vx_mps", "vy_mps", "ax_mps2", "ay_mps2")},
             dt_s=float(g["dt_s"]),
             steps=int(g["steps"]),
+            position_rounding=str(g.get("position_rounding", "nearest")),
         )
         c = raw["constraints"]
         constraints = ConstraintConfig(
@@ -170,6 +175,8 @@ def validate_settings(settings: SfrsSettings) -> None:
     g = settings.grid
     if not (g.dt_s > 0 and g.steps >= 1):
         raise SfrsConfigError("grid: dt_s must be > 0 and steps >= 1")
+    if g.position_rounding not in ROUNDINGS:
+        raise SfrsConfigError(f"grid.position_rounding must be one of {ROUNDINGS}")
     for name, m in (("psrs", "psrs"), ("psrs-3beta", "psrs-3beta"), ("psrs-5beta", "psrs-5beta")):
         betas = settings.betas[m]
         if not betas or any(not (b > 0 and math.isfinite(b)) for b in betas):

@@ -90,6 +90,8 @@ class SfrsGrid:
     Tables:
       ``shift_vx[u]``, ``shift_vy[u]``: velocity-cell shifts of input u, [nu];
       ``disp_x[ivx, u]``: x-cell displacement, [nvx, nu]; ``disp_y[ivy, u]``: [nvy, nu];
+      ``frac_x``, ``frac_y``: with ``position_rounding: split`` the share that moves one cell
+      further (the displacement is then the floor), else 0;
       ``admissible[w, u]``: bool, [nvx * nvy, nu] (named constraints, config/sfrs.yaml);
       ``edges_ax`` [nax + 1], ``edges_ay`` [nay + 1]: input cell boundaries (with +-inf).
     """
@@ -127,14 +129,30 @@ class SfrsGrid:
         shift_vy = np.tile(sy, self.nax)
         vx_next = self.vx_values[:, None] + self.input_ax[None, :] * c.dt_s  # [nvx, nu]
         vy_next = self.vy_values[:, None] + self.input_ay[None, :] * c.dt_s  # [nvy, nu]
-        disp_x = snap_half_up((self.vx_values[:, None] + vx_next) * c.dt_s / 2.0 / c.x_m.step)
-        disp_y = snap_half_up((self.vy_values[:, None] + vy_next) * c.dt_s / 2.0 / c.y_m.step)
+        qx = (self.vx_values[:, None] + vx_next) * c.dt_s / 2.0 / c.x_m.step  # in cells
+        qy = (self.vy_values[:, None] + vy_next) * c.dt_s / 2.0 / c.y_m.step
+        if c.position_rounding == "nearest":
+            disp_x, disp_y = snap_half_up(qx), snap_half_up(qy)
+            frac_x, frac_y = np.zeros_like(qx), np.zeros_like(qy)
+        elif c.position_rounding == "split":
+            disp_x = np.floor(qx + _SNAP_EPS).astype(np.int64)
+            disp_y = np.floor(qy + _SNAP_EPS).astype(np.int64)
+            frac_x = np.clip(qx - disp_x, 0.0, 1.0)
+            frac_y = np.clip(qy - disp_y, 0.0, 1.0)
+            frac_x[frac_x < _SNAP_EPS] = 0.0
+            frac_y[frac_y < _SNAP_EPS] = 0.0
+        else:
+            raise SfrsConfigError(f"unknown position_rounding {c.position_rounding!r}")
+        self.split_positions = c.position_rounding == "split"
         self.admissible_np = self._admissibility(vx_next, vy_next, shift_vx, shift_vy)
         dev = self.device
         self.shift_vx = torch.as_tensor(shift_vx, device=dev)
         self.shift_vy = torch.as_tensor(shift_vy, device=dev)
         self.disp_x = torch.as_tensor(disp_x, device=dev)
         self.disp_y = torch.as_tensor(disp_y, device=dev)
+        #: with "split": share of the mass moved one cell further, [nvx, nu] / [nvy, nu]
+        self.frac_x = torch.as_tensor(frac_x, device=dev)
+        self.frac_y = torch.as_tensor(frac_y, device=dev)
         self.admissible = torch.as_tensor(self.admissible_np, device=dev)
         self.admissible_f64 = self.admissible.to(torch.float64)
         ivx_next = np.arange(self.nvx)[:, None, None] + shift_vx[None, None, :]

@@ -78,26 +78,44 @@ class SparsePropagator:
         ivx_w, ivy_w = w // g.nvy, w % g.nvy
         dx = g.disp_x[ivx_w]  # [nw, nu]
         dy = g.disp_y[ivy_w]
+        if g.split_positions:
+            # four (dx, dy) successors per input with bilinear weights, [nw, nu, 4]
+            fx, fy = g.frac_x[ivx_w][..., None], g.frac_y[ivy_w][..., None]
+            bx = torch.tensor([0, 1, 0, 1], device=g.device)
+            by = torch.tensor([0, 0, 1, 1], device=g.device)
+            dx = dx[..., None] + bx
+            dy = dy[..., None] + by
+            weight = torch.where(bx == 1, fx, 1.0 - fx) * torch.where(by == 1, fy, 1.0 - fy)
+            self.combo_weight: torch.Tensor | None = weight
+        else:
+            dx, dy = dx[..., None], dy[..., None]
+            self.combo_weight = None
+            weight = torch.ones(dx.shape, dtype=torch.float64, device=g.device)
         self.pad_x = int(dx.abs().max())
         self.pad_y = int(dy.abs().max())
         self.nxp = g.nx + 2 * self.pad_x
         self.nyp = g.ny + 2 * self.pad_y
-        self.offset = (dx * self.nyp + dy) * g.nw + g.shift_vx * g.nvy + g.shift_vy  # [nw, nu]
+        velocity_shift = (g.shift_vx * g.nvy + g.shift_vy)[None, :, None]
+        offset = (dx * self.nyp + dy) * g.nw + velocity_shift  # [nw, nu, J]
+        self.offset = offset[..., 0] if self.combo_weight is None else offset
         self.velocity_inside = g.velocity_inside
         # the few distinct position displacements of each velocity pair ("slots"): the last step
         # needs only the position marginal, so it sums the inputs of a slot first
-        pos_offset = dx * self.nyp + dy  # [nw, nu] offset of the padded position index
+        pos_offset = (dx * self.nyp + dy).reshape(g.nw, -1)  # [nw, nu * J]
         slots = [torch.unique(row, return_inverse=True) for row in pos_offset]
         self.n_slots = max(len(values) for values, _ in slots)
         self.slot_offset = torch.zeros(g.nw, self.n_slots, dtype=torch.int64, device=g.device)
-        slot_of_input = torch.zeros(g.nw, g.nu, dtype=torch.int64, device=g.device)
+        slot_of = torch.zeros(g.nw, pos_offset.shape[1], dtype=torch.int64, device=g.device)
         for w_i, (values, inverse) in enumerate(slots):
             self.slot_offset[w_i, : len(values)] = values
-            slot_of_input[w_i] = inverse
-        #: [nw, n_slots, nu] 1 where input u of pair w has that slot's displacement
-        self.slot_onehot = (
-            slot_of_input[:, None, :] == torch.arange(self.n_slots, device=g.device)[None, :, None]
-        ).to(torch.float64)
+            slot_of[w_i] = inverse
+        n_combo = weight.shape[-1]
+        u_of = torch.arange(g.nu, device=g.device).repeat_interleave(n_combo)  # [nu * J]
+        #: [nw, n_slots, nu]: share of input u of pair w that lands on that slot's displacement
+        slot_weight = torch.zeros(g.nw, self.n_slots * g.nu, dtype=torch.float64,
+                                  device=g.device)
+        slot_weight.scatter_add_(1, slot_of * g.nu + u_of, weight.reshape(g.nw, -1))
+        self.slot_onehot = slot_weight.reshape(g.nw, self.n_slots, g.nu)
         #: the same restricted to admissible inputs, for the factored eq. (u) rows
         self.slot_admissible = self.slot_onehot * g.admissible_f64[:, None, :]
         inside = torch.zeros(self.nxp, self.nyp, dtype=torch.bool, device=g.device)
@@ -142,8 +160,12 @@ class SparsePropagator:
         g = self.grid
         w = index % g.nw
         q, left = rows.masses(w, prob)
-        q = q.flatten()
-        target = (index[:, None] + self.offset[w]).flatten()
+        if self.combo_weight is None:
+            q = q.flatten()
+            target = (index[:, None] + self.offset[w]).flatten()
+        else:
+            q = (q[:, :, None] * self.combo_weight[w]).flatten()
+            target = (index[:, None, None] + self.offset[w]).flatten()
         lo = int(target.min())
         summed = torch.bincount(target - lo, weights=q)
         local = summed.nonzero().flatten()
@@ -306,19 +328,37 @@ def propagate_dense(
             ax, ay = float(g.input_ax[u]), float(g.input_ay[u])
             vxn = vx + ax * dt
             vyn = vy + ay * dt
-            jx = snap(x + (vx + vxn) * dt / 2.0, c.x_m.min, c.x_m.step)  # [nx, 1, nvx, 1]
-            jy = snap(y + (vy + vyn) * dt / 2.0, c.y_m.min, c.y_m.step)  # [1, ny, 1, nvy]
+            cx = (x + (vx + vxn) * dt / 2.0 - c.x_m.min) / c.x_m.step  # [nx, 1, nvx, 1] cells
+            cy = (y + (vy + vyn) * dt / 2.0 - c.y_m.min) / c.y_m.step  # [1, ny, 1, nvy]
             jvx = snap(vxn, c.vx_mps.min, c.vx_mps.step)
             jvy = snap(vyn, c.vy_mps.min, c.vy_mps.step)
-            inside = (
-                (jx >= 0) & (jx < g.nx) & (jy >= 0) & (jy < g.ny)
-                & (jvx >= 0) & (jvx < g.nvx) & (jvy >= 0) & (jvy < g.nvy)
-            ).flatten()
-            j = (((jx * g.ny + jy) * g.nvx + jvx) * g.nvy + jvy).flatten()
             column = tables[k][:, u].view(1, 1, g.nvx, g.nvy)  # p_i^u(k), eq. (u)
-            q = (p.view(g.nx, g.ny, g.nvx, g.nvy) * column).flatten()
-            left[k] += (q * ~inside).sum()
-            nxt.index_add_(0, j[inside], q[inside])
+            q_u = (p.view(g.nx, g.ny, g.nvx, g.nvy) * column).flatten()
+            if g.split_positions:
+                lx = torch.floor(cx + 1e-9)
+                ly = torch.floor(cy + 1e-9)
+                fx = (cx - lx).clamp(0.0, 1.0)
+                fy = (cy - ly).clamp(0.0, 1.0)
+                fx = torch.where(fx < 1e-9, 0.0, fx)
+                fy = torch.where(fy < 1e-9, 0.0, fy)
+                combos = [
+                    (lx.to(torch.int64) + bx, ly.to(torch.int64) + by,
+                     (fx if bx else 1.0 - fx) * (fy if by else 1.0 - fy))
+                    for bx in (0, 1) for by in (0, 1)
+                ]
+            else:
+                one = torch.ones((), dtype=f64, device=dev)
+                combos = [(torch.floor(cx + 0.5 + 1e-9).to(torch.int64),
+                           torch.floor(cy + 0.5 + 1e-9).to(torch.int64), one)]
+            for jx, jy, share in combos:
+                inside = (
+                    (jx >= 0) & (jx < g.nx) & (jy >= 0) & (jy < g.ny)
+                    & (jvx >= 0) & (jvx < g.nvx) & (jvy >= 0) & (jvy < g.nvy)
+                ).flatten()
+                j = (((jx * g.ny + jy) * g.nvx + jvx) * g.nvy + jvy).flatten()
+                q = q_u * torch.broadcast_to(share, (g.nx, g.ny, g.nvx, g.nvy)).flatten()
+                left[k] += (q * ~inside).sum()
+                nxt.index_add_(0, j[inside], q[inside])
         p = nxt
         out.append(p)
     return out, left

@@ -162,3 +162,22 @@ def test_axis_validation() -> None:
     with pytest.raises(SfrsConfigError, match="multiple of step"):
         Axis(0.0, 1.0, 0.3).validate("x_m")
     assert dataclasses.replace(Axis(0.0, 1.0, 0.25)).size == 5
+
+
+def test_position_rounding_is_validated(tmp_path: object) -> None:
+    from pathlib import Path
+
+    path = Path(str(tmp_path)) / "rounding.yaml"
+    path.write_text(DEFAULT_CONFIG_PATH.read_text().replace(
+        "position_rounding: nearest", "position_rounding: stochastic"))
+    with pytest.raises(SfrsConfigError, match="position_rounding must be one of"):
+        load_sfrs_settings(path)
+    split = SfrsGrid(dataclasses.replace(GridConfig(), position_rounding="split"))
+    ivx30 = 25  # 30 m/s, ax = 0: 12 m = exactly 6 cells, nothing to share
+    u0 = 5 * split.nay + 3
+    assert (int(split.disp_x[ivx30, u0]), float(split.frac_x[ivx30, u0])) == (6, 0.0)
+    # vy = 0.9 constant: 0.36 m -> 0 cells + 36 % one cell further
+    ivy = 17
+    assert math.isclose(split.vy_values[ivy], 0.9)
+    assert int(split.disp_y[ivy, u0]) == 0
+    assert float(split.frac_y[ivy, u0]) == pytest.approx(0.36, abs=1e-12)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -9,6 +10,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from reach_risk_ros.core.sfrs.config import Axis, GridConfig
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.inputs import (
     mixture_input_probabilities,
@@ -24,7 +26,7 @@ from reach_risk_ros.core.sfrs.propagate import (
 )
 from reach_risk_ros.core.types import AccelPrediction, Maneuver, ManeuverAccel
 
-from .conftest import make_prediction
+from .conftest import COARSE, make_prediction
 
 
 def _tables(grid: SfrsGrid, pred: AccelPrediction, betas: tuple[float, ...],
@@ -184,3 +186,59 @@ def test_factored_tables_give_the_same_propagation(
         torch.testing.assert_close(a.positions, b.positions, rtol=0, atol=1e-13)
         torch.testing.assert_close(a.left_grid, b.left_grid, rtol=0, atol=1e-13)
     _check_against_dense(grid, full, 29.6, 0.3)
+
+
+SPLIT = dataclasses.replace(COARSE, position_rounding="split")
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pred=predictions(), vx=st.floats(20.0, 30.0), vy=st.floats(-1.1, 1.1))
+def test_split_rounding_sparse_equals_dense(
+    pred: AccelPrediction, vx: float, vy: float
+) -> None:
+    grid = _split_grid()
+    tables = _tables(grid, pred, (0.5, 1.0, 2.0), torch.full((3,), 1 / 3, dtype=torch.float64))
+    _check_against_dense(grid, tables, vx, vy)
+
+
+_SPLIT_GRID: list[SfrsGrid] = []
+
+
+def _split_grid() -> SfrsGrid:
+    if not _SPLIT_GRID:
+        _SPLIT_GRID.append(SfrsGrid(SPLIT))
+    return _SPLIT_GRID[0]
+
+
+def test_split_rounding_keeps_the_mean_position() -> None:
+    """With "split" the expected position follows p' = p + (v + v') dt / 2 exactly (the mass
+    spreads by at most one cell per step and axis: numerical diffusion, no bias)."""
+    wide = GridConfig(y_m=Axis(-10.0, 10.0, 1.0), position_rounding="split")  # nothing leaves
+    grid = SfrsGrid(wide)
+    accels = [(1.0, 0.5), (0.0, 0.0), (-2.0, -0.5), (0.0, -0.5), (1.0, 0.0)]
+    steps = len(accels)
+    pred = AccelPrediction(7, 0.4, (ManeuverAccel(
+        Maneuver.KEEP, (1.0,) * steps, tuple(a for a, _ in accels), tuple(b for _, b in accels),
+        (0.0,) * steps, (0.0,) * steps, (0.0,) * steps),))
+    tables = _tables(grid, pred, (1.0,), torch.ones(1, dtype=torch.float64))
+    result = SparsePropagator(grid).propagate(
+        initial_distribution(grid, grid.initial_state(26.8, 0.9)), tables)
+    x = y = 0.0
+    vx, vy = 26.8, 0.9
+    for k, (ax, ay) in enumerate(accels):
+        vxn, vyn = vx + ax * 0.4, vy + ay * 0.4
+        x += (vx + vxn) * 0.2
+        y += (vy + vyn) * 0.2
+        vx, vy = vxn, vyn
+        pos = result.positions[k]
+        mean_x = float((pos.sum(1) * torch.as_tensor(grid.x_values)).sum())
+        mean_y = float((pos.sum(0) * torch.as_tensor(grid.y_values)).sum())
+        assert float(pos.sum()) == pytest.approx(1.0, abs=1e-12)
+        assert mean_x == pytest.approx(x, abs=1e-9)
+        assert mean_y == pytest.approx(y, abs=1e-9)
+    # nearest rounding would have kept the vehicle in its lateral cell
+    nearest = SfrsGrid()
+    near = SparsePropagator(nearest).propagate(
+        initial_distribution(nearest, nearest.initial_state(26.8, 0.9)),
+        _tables(nearest, pred, (1.0,), torch.ones(1, dtype=torch.float64)))
+    assert float(near.positions[-1].sum(0)[4]) == 1.0  # all mass at y = 0
