@@ -4,7 +4,7 @@
 #
 #   bash docs/predict/retrain_all.sh [WORK_DIR] [TIME_BUDGET_MIN]
 #
-# WORK_DIR (default ./out/predict) receives train/ (recordings 1..12, seeds 1..12, 120 s each),
+# WORK_DIR (default ./out/predict) receives train/ (recordings 1..36, seeds 1..36, 120 s each),
 # test/ (recordings 51..54, seeds 1001..1004, 120 s each, never seen in training), models/ (the
 # checkpoints) and evaluation.md / evaluation.json. Copy models/*.pt to reach_risk_ros/data/models/
 # to ship them. TIME_BUDGET_MIN (default 40) bounds the training of all models together; with
@@ -14,7 +14,7 @@ WORK=${1:-out/predict}
 BUDGET=${2:-40}
 RR=${REACH_RISK:-.venv/bin/reach-risk}
 mkdir -p "$WORK/train" "$WORK/test" "$WORK/models"
-for i in $(seq 1 12); do
+for i in $(seq 1 36); do
   "$RR" simulate traffic --duration 120 --seed "$i" --recording "$i" --out "$WORK/train" --json
 done
 for i in 1 2 3 4; do

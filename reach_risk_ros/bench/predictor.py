@@ -2,7 +2,9 @@
 
 Feeds a synthetic 3-lane scene at 25 Hz until every vehicle has 2 s of history, then times
 ``update`` (resampling, features, one batched T-LSTMa forward pass under inference_mode,
-conversion to AccelPrediction) per frame. Baseline in the same run: the constant-acceleration
+conversion to AccelPrediction) per frame, as wall time and as the CPU time of the calling thread
+(``frame_cpu_*``: what one core spends; less sensitive to other processes on a shared machine).
+Baseline in the same run: the constant-acceleration
 kinematic predictor's forward pass on the same feature batch. Budget: <= 5 ms per frame for 16
 vehicles (issue 8).
 """
@@ -81,13 +83,16 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     for f in frames[:warm]:
         online.update(f)  # type: ignore[arg-type]
     times = []
+    cpu_times = []
     count = 0
     for f in frames[warm:]:
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.thread_time()
         result = online.update(f)  # type: ignore[arg-type]
         times.append(time.perf_counter() - start)
+        cpu_times.append(time.thread_time() - cpu_start)
         count = len(result.predictions.predictions)
     ms = 1e3 * np.asarray(times)
+    cpu_ms = 1e3 * np.asarray(cpu_times)
 
     # Baseline: CA forward and T-LSTMa forward alone on the same feature batch.
     config = model.config
@@ -119,6 +124,8 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "frame_mean_ms": float(ms.mean()),
         "frame_median_ms": float(np.median(ms)),
         "frame_p95_ms": float(np.percentile(ms, 95)),
+        "frame_cpu_mean_ms": float(cpu_ms.mean()),
+        "frame_cpu_median_ms": float(np.median(cpu_ms)),
         "forward_only_ms": forward_ms,
         "baseline_ca_forward_ms": ca_ms,
         "frame_over_ca_ratio": float(ms.mean() / ca_ms),
