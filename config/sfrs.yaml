@@ -30,7 +30,8 @@ sfrs_node:
       # nearest (DESIGN.md): each step snaps the position to the nearest cell. With 1 m lateral
       # cells a mean |vy| below 1.25 m/s then never changes the lateral cell, above it moves a
       # whole cell per step. split: share the mass between the two neighbouring cells of each
-      # axis with linear weights (the mean position is exact; the mass spreads, about 2x work).
+      # axis with linear weights (the mean position is exact, but the mass spreads: 26041
+      # instead of 3798 states at step 4 and about 15x the time; see reach-risk bench sfrs).
       position_rounding: nearest
 
     # Input admissibility per state (paper: "maximal acceleration, strict forward motion, and

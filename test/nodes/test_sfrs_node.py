@@ -15,6 +15,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 reach_risk_msgs = pytest.importorskip("reach_risk_msgs")
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from reach_risk_msgs.msg import (  # noqa: E402
     AccelPredictionArray,
     BrsGateArray,
@@ -83,6 +84,7 @@ def test_node_publishes_the_monitor_risks(
     risks: list[CollisionRiskArray] = []
     alerts: list[Bool] = []
     markers: list[MarkerArray] = []
+    diagnostics: list[DiagnosticArray] = []
     try:
         node = rclpy.create_node("sfrs_test_driver", context=context)
         pubs = {
@@ -98,6 +100,8 @@ def test_node_publishes_the_monitor_risks(
                                      qos_for("/collision_alert")),
             node.create_subscription(MarkerArray, "/risk_markers", markers.append,
                                      qos_for("/risk_markers")),
+            node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append,
+                                     qos_for("/diagnostics")),
         ]
         executor = rclpy.executors.SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -150,6 +154,19 @@ def test_node_publishes_the_monitor_risks(
         assert [r.method for r in second.risks] == ["hsrs", "hsrs"]
         assert "too old" in second.risks[0].detail
         assert "no prediction" in second.risks[1].detail
+
+        def diagnosed() -> bool:
+            for d in diagnostics:
+                for s in d.status:
+                    values = {v.key: v.value for v in s.values}
+                    if s.name == "sfrs_node: collision risk" and values.get("frames") == "2":
+                        return True
+            return False
+
+        _spin_until(executor, diagnosed, process, "/diagnostics")
+        last = next(s for d in reversed(diagnostics) for s in d.status)
+        assert last.level == DiagnosticStatus.WARN  # the last frame was DEGRADED
+        assert {v.key: v.value for v in last.values}["status_DEGRADED"] == "2"
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
