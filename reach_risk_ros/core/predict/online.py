@@ -119,6 +119,44 @@ class _History:
         return values, valid
 
 
+def resample_histories(
+    histories: list[_History],
+    times: NDArray[np.float64],
+    max_gap_s: float,
+    tolerance_s: float,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """:meth:`_History.resample` of every history at once: (V, T, 4) values, (V, T) validity."""
+    lengths = [h.end - h.start for h in histories]
+    s_max = max(*lengths, 2)  # >= 2 so that lo and hi exist
+    v_count = len(histories)
+    data = np.empty((v_count, s_max, 5))
+    for k, h in enumerate(histories):
+        n = lengths[k]
+        data[k, :n] = h.data[h.start : h.end]
+        data[k, n:] = h.data[h.end - 1]  # pad with the last sample (time repeated)
+    t = data[:, :, 0]  # (V, S), non-decreasing
+    n_arr = np.asarray(lengths)
+    first = t[:, 0:1]
+    last = t[np.arange(v_count), n_arr - 1][:, None]
+    q = np.broadcast_to(times[None, :], (v_count, times.shape[0]))
+    q = np.where((q < first) & (q >= first - tolerance_s), first, q)
+    # searchsorted(side="left") per row: number of samples strictly before q
+    hi = (t[:, :, None] < q[:, None, :]).sum(axis=1)
+    hi = np.clip(hi, 1, np.maximum(n_arr - 1, 1)[:, None])
+    lo = hi - 1
+    rows = np.arange(v_count)[:, None]
+    t_hi, t_lo = t[rows, hi], t[rows, lo]
+    span = t_hi - t_lo
+    w = np.clip((q - t_lo) / np.where(span > 0.0, span, 1.0), 0.0, 1.0)[:, :, None]
+    d_lo, d_hi = data[rows, lo, 1:], data[rows, hi, 1:]
+    values = d_lo + w * (d_hi - d_lo)
+    exact = (np.abs(t_hi - q) <= 1e-9) | (np.abs(t_lo - q) <= 1e-9)
+    valid = (
+        (q >= first) & (q <= last + 1e-9) & (exact | ((span <= max_gap_s) & (n_arr[:, None] > 1)))
+    )
+    return values, valid
+
+
 class OnlinePredictor:
     """Keeps histories and predicts every vehicle of a frame in one batched forward pass."""
 
@@ -276,15 +314,20 @@ class OnlinePredictor:
         acc = np.zeros((v_count, t_count, 2))
         valid = np.zeros((v_count, t_count), bool)
         vel = np.zeros((v_count, 2))
-        for k, tid in enumerate(scene_ids):
-            values, ok = self._histories[tid].resample(
-                times, self.settings.max_gap_s, self.settings.start_tolerance_s
+        if v_count:
+            values, ok = resample_histories(
+                [self._histories[tid] for tid in scene_ids],
+                times,
+                self.settings.max_gap_s,
+                self.settings.start_tolerance_s,
             )
-            track = present[tid]
-            values[-1] = (track.x, track.y, track.ax, track.ay)  # the current frame exactly
-            ok[-1] = True
-            pos[k], acc[k], valid[k] = values[:, 0:2], values[:, 2:4], ok
-            vel[k] = (track.vx, track.vy)
+            current = np.array(
+                [(present[t].x, present[t].y, present[t].ax, present[t].ay) for t in scene_ids]
+            )
+            values[:, -1, :] = current  # the current frame exactly
+            ok[:, -1] = True
+            pos, acc, valid = values[:, :, 0:2], values[:, :, 2:4], ok
+            vel = np.array([(present[t].vx, present[t].vy) for t in scene_ids])
         slot = {tid: k for k, tid in enumerate(scene_ids)}
         candidates = []
         for tid in object_ids:

@@ -186,3 +186,23 @@ def test_no_road_invalid_and_duplicate_tracks() -> None:
 def test_trajectory_model_is_rejected() -> None:
     with pytest.raises(CheckpointError, match="needs an acceleration model"):
         OnlinePredictor(Predictor("tlstm", CFG))
+
+
+def test_vectorised_resampling_matches_per_vehicle_resampling() -> None:
+    from reach_risk_ros.core.predict.online import _History, resample_histories
+
+    rng = np.random.default_rng(5)
+    histories = []
+    for _ in range(25):
+        h = _History(capacity=8)  # small capacity: exercises compaction and growth
+        n = int(rng.integers(1, 70))
+        t = np.sort(rng.choice(np.arange(0, 3.0, 0.04), size=n, replace=False))
+        for ts in t:
+            h.append(float(ts), Track(1, *rng.normal(size=2), 30.0, 0.0, *rng.normal(size=2)), 9.0)
+        histories.append(h)
+    times = 2.9 + 0.2 * (np.arange(11) - 10.0)
+    values, valid = resample_histories(histories, times, 0.3, 0.02)
+    for k, h in enumerate(histories):
+        ref_values, ref_valid = h.resample(times, 0.3, 0.02)
+        assert valid[k].tolist() == ref_valid.tolist()
+        np.testing.assert_allclose(values[k][ref_valid], ref_values[ref_valid], atol=1e-12)
