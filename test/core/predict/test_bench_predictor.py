@@ -1,0 +1,19 @@
+"""``reach-risk bench predictor`` runs end to end and predicts every vehicle of the frame."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from reach_risk_ros.bench import predictor
+
+
+def test_bench_runs_and_predicts_all_vehicles(tmp_path: Path) -> None:
+    parser = argparse.ArgumentParser()
+    predictor.add_arguments(parser)
+    args = parser.parse_args(["--vehicles", "6", "--frames", "3", "--model", str(tmp_path / "x")])
+    figures = predictor.run(args)
+    assert figures["predicted_vehicles"] == 6.0
+    assert figures["trained_checkpoint"] == 0.0  # no file at --model: untrained, same cost
+    for key in ("frame_mean_ms", "frame_cpu_mean_ms", "forward_only_ms", "baseline_ca_forward_ms"):
+        assert figures[key] > 0.0
