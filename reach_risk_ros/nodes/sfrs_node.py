@@ -21,6 +21,7 @@ empty = config/sfrs.yaml of the package), the topic names (read-only), warn_thro
 
 from __future__ import annotations
 
+import pathlib
 import sys
 import time
 from typing import Any
@@ -92,7 +93,7 @@ class SfrsNode(Node):
             for name in ("tracks", "predictions", "brs_gate", "ego_plan", "collision_risk",
                          "collision_alert", "risk_markers")
         }
-        settings = load_sfrs_settings(config_file or None)
+        settings = load_sfrs_settings(config_file or _installed_config())
         config = MonitorConfig(method=method, alert_threshold=threshold,
                                prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
                                marker_min_probability=marker_min, wait_for_inputs=wait)
@@ -219,6 +220,22 @@ class SfrsNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
+
+
+def _installed_config() -> str | None:
+    """config/sfrs.yaml of the source tree if there is one, else of the package's share dir."""
+    from reach_risk_ros.core.sfrs.config import DEFAULT_CONFIG_PATH
+
+    if DEFAULT_CONFIG_PATH.is_file():
+        return str(DEFAULT_CONFIG_PATH)
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share_dir = pathlib.Path(get_package_share_directory("reach_risk_ros"))
+        share = share_dir / "config" / "sfrs.yaml"
+    except (ImportError, LookupError, ValueError):
+        return None  # the core then tries <sys.prefix>/share/reach_risk_ros/config
+    return str(share) if share.is_file() else None
 
 
 def main(args: list[str] | None = None) -> int:
