@@ -119,6 +119,7 @@ def _compute(args: argparse.Namespace) -> int:
     report = compute_table(config, args.out, checkpoint_path=checkpoint, progress=True)
     payload = {
         "seconds": report.seconds,
+        "cpu_seconds": report.cpu_seconds,
         "states": report.states,
         "computed_states": report.computed_states,
         "steps": report.steps,

@@ -4,6 +4,7 @@ reported as INVALID_INPUT, a missing or corrupt table stops the node at start.""
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -34,10 +35,16 @@ def _table(path: Path) -> Path:
     return path
 
 
+# Topic names of this process only: other test runs on the machine may share a domain id.
+TRACKS = f"/brs_gate_test_{os.getpid()}/tracks"
+GATE = f"/brs_gate_test_{os.getpid()}/brs_gate"
+
+
 def _start(table: str, env: dict[str, str]) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-m", "reach_risk_ros.nodes.brs_gate_node", "--ros-args",
-         "-p", f"table_path:={table}"],
+         "-p", f"table_path:={table}", "-p", f"tracks_topic:={TRACKS}",
+         "-p", f"gate_topic:={GATE}"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
 
@@ -57,8 +64,8 @@ def test_node_gates_each_object_with_the_input_stamp(
     received: list[BrsGateArray] = []
     try:
         node = rclpy.create_node("brs_gate_test_driver", context=context)
-        pub = node.create_publisher(ObjectTrackArray, "/tracks", qos_for("/tracks"))
-        node.create_subscription(BrsGateArray, "/brs_gate", received.append, qos_for("/brs_gate"))
+        pub = node.create_publisher(ObjectTrackArray, TRACKS, qos_for("/tracks"))
+        node.create_subscription(BrsGateArray, GATE, received.append, qos_for("/brs_gate"))
         executor = rclpy.executors.SingleThreadedExecutor(context=context)
         executor.add_node(node)
         msg = ObjectTrackArray()

@@ -25,6 +25,7 @@ class ComputeReport:
     steps: int
     dt_s: float
     resumed_from_step: int
+    cpu_seconds: float
 
 
 def crop_padding(values: NDArray[Any], pad_cells: tuple[tuple[int, int], ...]) -> NDArray[Any]:
@@ -63,6 +64,7 @@ def compute_table(
         "steps": result.steps,
         "dt_s": result.dt_s,
         "seconds": result.seconds,
+        "cpu_seconds": result.cpu_seconds,
         "resumed_from_step": result.resumed_from_step,
         "computed_grid": grid.as_dict(),
     }
@@ -76,4 +78,5 @@ def compute_table(
         steps=result.steps,
         dt_s=result.dt_s,
         resumed_from_step=result.resumed_from_step,
+        cpu_seconds=result.cpu_seconds,
     )

@@ -100,7 +100,8 @@ class SolverSettings:
 @dataclass
 class SolveResult:
     """Solution: ``values`` (grid.shape) at the horizon, optional snapshots at ``snapshot_taus``
-    [s] (each grid.shape), the step count and size [s], and the wall time [s]."""
+    [s] (each grid.shape), the step count and size [s], the wall time and the CPU time of this
+    process (all threads) [s]."""
 
     values: NDArray[np.float32] | NDArray[np.float64]
     steps: int
@@ -109,6 +110,7 @@ class SolveResult:
     snapshot_taus: list[float] = field(default_factory=list)
     snapshots: list[NDArray[np.float64]] = field(default_factory=list)
     resumed_from_step: int = 0
+    cpu_seconds: float = 0.0
 
 
 def eno2_derivatives(phi: Tensor, axis: int, h: float) -> tuple[Tensor, Tensor]:
@@ -215,6 +217,7 @@ def solve(
     dtype = DTYPES[settings.dtype]
     device = torch.device(settings.device)
     started = time.perf_counter()
+    started_cpu = time.process_time()
     with torch.inference_mode():
         coefficients = problem.coefficients(dtype, device)
         alphas = problem.dissipation(coefficients)
@@ -282,4 +285,5 @@ def solve(
         snapshot_taus=[k * dt for k in ordered],
         snapshots=[snapshots[k] for k in ordered],
         resumed_from_step=start_step,
+        cpu_seconds=time.process_time() - started_cpu,
     )
