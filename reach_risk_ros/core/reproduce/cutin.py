@@ -1,0 +1,280 @@
+"""Cut-in experiments: four methods on 30/25 and 30/27 (Figs. col_compare, col_compare_added,
+SFRS_sim, belief_update_sim) and the framework on 30/28 and 30/25 (Figs. frame_safe_cutin,
+frame_risk_cutin) with the computation time per step."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from reach_risk_ros.core.reproduce.accuracy import accuracy_per_step, true_offsets
+from reach_risk_ros.core.reproduce.framework import PipelineRun, run_pipeline
+from reach_risk_ros.core.reproduce.plots import (
+    plot_beliefs,
+    plot_collision_curves,
+    plot_distributions,
+)
+from reach_risk_ros.core.reproduce.report import Claim, Section, Table, fmt
+from reach_risk_ros.core.reproduce.resources import METHOD_NAMES, Resources
+from reach_risk_ros.core.reproduce.scenario import Scenario, scenario_from_recording
+from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sim.cutin import CUT_IN_ID, EGO_ID, CutInConfig, simulate_cutin
+
+THRESHOLD = 0.05
+SNAPSHOT_S = 2.4
+PAPER_P_AT_2_4 = {"hsrs": 0.05, "psrs": 0.10, "psrs-3beta": None, "psrs-5beta": 0.20}
+PAPER_MAX_30_27 = {"hsrs": 0.40, "psrs": 0.16, "psrs-3beta": 0.07, "psrs-5beta": 0.03}
+PAPER_ACC_SIM = {"hsrs": 31.81, "psrs": 33.40, "psrs-3beta": 36.73, "psrs-5beta": 37.39}
+
+
+def cutin_scenario(ve: float, vs: float) -> tuple[Scenario, float | None]:
+    """Simulated cut-in as frames every 0.2 s, and its crash time [s] (None: no crash)."""
+    result = simulate_cutin(CutInConfig(ego_speed_mps=ve, cut_in_speed_mps=vs))
+    return scenario_from_recording(result.recording, EGO_ID), result.crash_time_s
+
+
+def first_time_at_or_above(run: PipelineRun, threshold: float) -> float | None:
+    """First frame time [s] with P_col >= threshold."""
+    return next((r.t_s for r in run.results
+                 if r.risk.collision_probability >= threshold), None)
+
+
+def _before(t_s: float | None, crash_s: float | None) -> bool:
+    """True when both times exist and ``t_s`` < ``crash_s``."""
+    return t_s is not None and crash_s is not None and t_s < crash_s
+
+
+def _max(run: PipelineRun) -> tuple[float, float]:
+    best = max(run.results, key=lambda r: r.risk.collision_probability)
+    return best.risk.collision_probability, best.t_s
+
+
+def _accuracy_at(run: PipelineRun, scenario: Scenario, res: Resources, t_s: float) -> float:
+    result = run.at(t_s)
+    grid_cfg = res.settings.grid
+    track = scenario.tracks[CUT_IN_ID]
+    frame_no = round(t_s * 25.0) + 1
+    offsets = true_offsets(track, track.index_of_frame(frame_no), grid_cfg.steps, grid_cfg.dt_s,
+                           25.0)
+    if result.estimate is None or offsets is None:
+        return float("nan")
+    from reach_risk_ros.core.sfrs.grid import SfrsGrid
+
+    grid = SfrsGrid(grid_cfg, res.settings.constraints)
+    return 100.0 * statistics.fmean(accuracy_per_step(grid, result.estimate, offsets))
+
+
+def split_rounding(res: Resources) -> SfrsSettings:
+    """The shipped settings with the mean-preserving split position rounding (sensitivity)."""
+    return replace(res.settings, grid=replace(res.settings.grid, position_rounding="split"))
+
+
+def four_methods_section(res: Resources, out: Path) -> Section:
+    """30/25 crash and 30/27 near-miss: P_col of the four methods, distributions, beliefs."""
+    start = time.perf_counter()
+    section = Section("Cut-in 30/25 and 30/27: collision probability of the four methods")
+    runs: dict[float, dict[str, PipelineRun]] = {}
+    split: dict[float, dict[str, PipelineRun]] = {}
+    crashes: dict[float, float | None] = {}
+    scenarios: dict[float, Scenario] = {}
+    split_settings = split_rounding(res)
+    for vs in (25.0, 27.0):
+        scenario, crash = cutin_scenario(30.0, vs)
+        scenarios[vs], crashes[vs] = scenario, crash
+        runs[vs] = {m: run_pipeline(scenario, res.settings, m, CUT_IN_ID, model=res.model)
+                    for m in res.methods}
+        split[vs] = {m: run_pipeline(scenario, split_settings, m, CUT_IN_ID, model=res.model)
+                     for m in res.methods}
+    for vs, name in ((25.0, "col_compare.png"), (27.0, "col_compare_added.png")):
+        plot_collision_curves(
+            [(runs[vs], "shipped SFRS (nearest-cell rounding)"),
+             (split[vs], "sensitivity: split position rounding")],
+            out / name, f"cut-in 30/{vs:g} m/s, no BRS gate", crashes[vs], THRESHOLD)
+    from reach_risk_ros.core.sfrs.grid import SfrsGrid
+
+    grid = SfrsGrid(res.settings.grid, res.settings.constraints)
+    snap = {m: r.at(SNAPSHOT_S) for m, r in runs[25.0].items()}
+    target = next(o for o in snap[res.methods[0]].frame.objects if o.id == CUT_IN_ID)
+    ego_now = snap[res.methods[0]].frame.ego
+    plot_distributions({m: r.estimate for m, r in snap.items()}, (target.x, target.y),
+                       ego_xy=(ego_now.x, ego_now.y), path=out / "sfrs_sim.png",
+                       title=
+                       f"30/25: SFRS position cells > 0.01 at t = {SNAPSHOT_S} s, all 5 steps",
+                       grid=grid)
+    panels = {}
+    for vs in (25.0, 27.0):
+        for m in ("psrs-3beta", "psrs-5beta"):
+            if m in runs[vs]:
+                run = runs[vs][m]
+                panels[f"30/{vs:g} {METHOD_NAMES[m]}"] = (
+                    run.times(), [r.belief for r in run.results], res.settings.betas_for(m))
+    if panels:
+        plot_beliefs(panels, out / "belief_update_sim.png",
+                     "belief over β, simulated cut-ins (paper Figs. belief_update_sim/_added)")
+    section.figures += [
+        ("col_compare.png", "Fig. col_compare: P_col, cut-in 30/25 (crash), four methods"),
+        ("col_compare_added.png", "Fig. col_compare_added: P_col, cut-in 30/27 (no crash)"),
+        ("sfrs_sim.png", "Fig. SFRS_sim: state distributions at t = 2.4 s, 30/25"),
+    ]
+    if panels:
+        section.figures.append(("belief_update_sim.png",
+                                "Figs. belief_update_sim(_added): belief dynamics"))
+    rows = []
+    p24 = {m: r.at(SNAPSHOT_S).risk.collision_probability for m, r in runs[25.0].items()}
+    mx = {m: _max(r) for m, r in runs[27.0].items()}
+    first = {m: first_time_at_or_above(r, THRESHOLD) for m, r in runs[25.0].items()}
+    acc = {m: _accuracy_at(r, scenarios[25.0], res, SNAPSHOT_S) for m, r in runs[25.0].items()}
+    p24_s = {m: r.at(SNAPSHOT_S).risk.collision_probability for m, r in split[25.0].items()}
+    mx_s = {m: _max(r) for m, r in split[27.0].items()}
+    first_s = {m: first_time_at_or_above(r, THRESHOLD) for m, r in split[25.0].items()}
+    acc_s = {m: _accuracy_at(r, scenarios[25.0], res, SNAPSHOT_S)
+             for m, r in split[25.0].items()}
+    for m in res.methods:
+        rows.append(("30/25: P_col at t = 2.4 s", METHOD_NAMES[m], fmt(PAPER_P_AT_2_4[m]),
+                     fmt(p24[m], 3), fmt(p24_s[m], 3)))
+    for m in res.methods:
+        rows.append(("30/25: first t with P_col >= 0.05 [s]", METHOD_NAMES[m],
+                     "< 5.0 (all detect)", fmt(first[m]), fmt(first_s[m])))
+    for m in res.methods:
+        rows.append(("30/25: max P_col", METHOD_NAMES[m], "~1 at the crash",
+                     fmt(_max(runs[25.0][m])[0], 3), fmt(_max(split[25.0][m])[0], 3)))
+    for m in res.methods:
+        rows.append(("30/25: position accuracy at t = 2.4 s [%]", METHOD_NAMES[m],
+                     fmt(PAPER_ACC_SIM[m]), fmt(acc[m], 1), fmt(acc_s[m], 1)))
+    for m in res.methods:
+        rows.append(("30/27: max P_col (at t [s])", METHOD_NAMES[m],
+                     f"{PAPER_MAX_30_27[m]:.2f} (4.0)", f"{mx[m][0]:.3f} ({mx[m][1]:.1f})",
+                     f"{mx_s[m][0]:.3f} ({mx_s[m][1]:.1f})"))
+    rows.append(("30/25 crash time [s]", "simulator", "5.0", fmt(crashes[25.0]),
+                 fmt(crashes[25.0])))
+    none27 = "none" if crashes[27.0] is None else fmt(crashes[27.0])
+    rows.append(("30/27 crash", "simulator", "none", none27, none27))
+    section.tables.append(Table("Cut-in numbers, paper vs ours",
+                                ("quantity", "method", "paper", "ours (shipped)",
+                                 "ours (split rounding)"), tuple(rows),
+                                note="Position accuracy: mean over the 5 SFRS steps of the mass "
+                                "on the 5 cells the vehicle really occupies (paper: 'future "
+                                "position prediction accuracy at the current time')."))
+    crash25 = crashes[25.0]
+    if res.model is not None:
+        others = [p24[m] for m in res.methods if m != "psrs-5beta"]
+        section.claims.append(Claim(
+            "psrs5_highest_early_30_25",
+            "PSRS-5β gives the highest collision probability early (t = 2.4 s) in the 30/25 crash",
+            p24["psrs-5beta"] > 0 and p24["psrs-5beta"] >= max(others),
+            {f"p_2_4_{m}": p24[m] for m in res.methods}))
+        section.claims.append(Claim(
+            "psrs5_below_threshold_30_27_hsrs_above",
+            "PSRS-5β stays below 0.05 in the 30/27 event while HSRS exceeds it",
+            mx["psrs-5beta"][0] < THRESHOLD and mx["hsrs"][0] > THRESHOLD,
+            {"max_psrs_5beta": mx["psrs-5beta"][0], "max_hsrs": mx["hsrs"][0]}))
+        section.claims.append(Claim(
+            "cutin_accuracy_rises_with_confidence",
+            "position accuracy at t = 2.4 s rises HSRS < PSRS < PSRS-3β < PSRS-5β (30/25)",
+            acc["hsrs"] < acc["psrs"] < acc["psrs-3beta"] < acc["psrs-5beta"],
+            {f"acc_pct_{m}": acc[m] for m in res.methods}))
+    detected = {m: _before(first[m], crash25) for m in res.methods}
+    section.claims.append(Claim(
+        "all_methods_detect_30_25_crash",
+        "every method reaches P_col >= 0.05 before the 30/25 crash",
+        crash25 is not None and all(detected.values()),
+        {"crash_time_s": crash25, **{f"first_alert_s_{m}": first[m] for m in res.methods}}))
+    section.seconds = time.perf_counter() - start
+    return section
+
+
+def _timing_rows(run: PipelineRun) -> dict[str, str]:
+    def stats(values: list[float]) -> str:
+        if not values:
+            return "n/a"
+        values = sorted(values)
+        p95 = values[min(len(values) - 1, int(0.95 * len(values)))]
+        return f"{statistics.fmean(values):.2f} / {p95:.2f}"
+
+    built = [r for r in run.results if r.estimate is not None]
+    return {
+        "brs": stats([r.brs_ms for r in run.results]),
+        "predict": stats([r.predict_ms for r in run.results]),
+        "sfrs_built": stats([r.sfrs_ms for r in built]),
+        "sfrs_all": stats([r.sfrs_ms for r in run.results]),
+    }
+
+
+def framework_section(res: Resources, out: Path) -> Section:
+    """Framework (BRS gate + PSRS-5β) on the safe 30/28 and the risky 30/25 cut-in."""
+    from reach_risk_ros.core.timeline import TimelineRow, first_time, plot_frame_risk
+
+    start = time.perf_counter()
+    section = Section("The framework on the safe (30/28) and risky (30/25) cut-ins")
+    if res.table is None:
+        section.intro = f"Not run: no BRS value table ({res.missing.get('brs_table')})."
+        section.claims.append(Claim("safe_cutin_never_builds_sfrs",
+                                    "in the safe cut-in the framework never builds an SFRS",
+                                    False, {"frames_with_sfrs": None}, "not run: no BRS table"))
+        return section
+    method = "psrs-5beta" if res.model is not None else "hsrs"
+    runs: dict[float, PipelineRun] = {}
+    crashes: dict[float, float | None] = {}
+    for vs in (28.0, 25.0):
+        scenario, crash = cutin_scenario(30.0, vs)
+        crashes[vs] = crash
+        runs[vs] = run_pipeline(scenario, res.settings, method, CUT_IN_ID, table=res.table,
+                                model=res.model, gated=True)
+        rows = [TimelineRow(r.t_s, r.frame.ego.x, r.frame.ego.y,
+                            *next((o.x, o.y) for o in r.frame.objects if o.id == CUT_IN_ID),
+                            r.risk) for r in runs[vs].results]
+        name = "frame_safe_cutin.png" if vs == 28.0 else "frame_risk_cutin.png"
+        plot_frame_risk(rows, out / name, f"framework ({method}), cut-in 30/{vs:g} m/s", crash)
+        if vs == 25.0:
+            first_blue = first_time(rows, "blue")
+            first_red = first_time(rows, "red")
+            first_not_green = next((r.t_s for r in rows if r.colour != "green"), None)
+    section.figures += [
+        ("frame_safe_cutin.png", "Fig. frame_safe_cutin: framework on 30/28 (green = safe by "
+         "BRS, blue = P_col < 0.05, red = alert)"),
+        ("frame_risk_cutin.png", "Fig. frame_risk_cutin: framework on 30/25"),
+    ]
+    safe = runs[28.0]
+    risky = runs[25.0]
+    max_safe = max(safe.probabilities())
+    section.tables.append(Table("Framework timeline, paper vs ours", ("quantity", "paper", "ours"),
+        (
+            ("30/28: frames with an SFRS built", "0", str(safe.sfrs_built())),
+            ("30/28: max P_col", "0", fmt(max_safe, 3)),
+            ("30/25: first time not verified safe by the BRS [s]", "2.0", fmt(first_not_green)),
+            ("30/25: first blue (P_col < 0.05) [s]", "2.0", fmt(first_blue)),
+            ("30/25: first red (alert) [s]", "after 2.0", fmt(first_red)),
+            ("30/25: crash [s]", "5.0", fmt(crashes[25.0])),
+            ("30/25: max P_col", "~1 at the crash", fmt(max(risky.probabilities()), 3)),
+        )))
+    t_safe, t_risky = _timing_rows(safe), _timing_rows(risky)
+    section.tables.append(Table(
+        "Computation time per frame [ms] (mean / p95; this machine's CPU, 1 thread)",
+        ("step", "paper", "ours 30/28", "ours 30/25"),
+        (
+            ("BRS lookup (gate)", "a few ms", t_safe["brs"],
+             t_risky["brs"]),
+            ("prediction (T-LSTMa, online)", "n/a", t_safe["predict"],
+             t_risky["predict"]),
+            ("SFRS + P_col when built", "30-50 (GPU)", t_safe["sfrs_built"],
+             t_risky["sfrs_built"]),
+            ("monitor, every frame", "n/a", t_safe["sfrs_all"],
+             t_risky["sfrs_all"]),
+        ),
+        note="n/a where the paper gives no number or no SFRS was built. Frames every 0.2 s."))
+    section.claims.append(Claim(
+        "safe_cutin_never_builds_sfrs", "in the safe cut-in (30/28) the framework never builds "
+        "an SFRS", safe.sfrs_built() == 0,
+        {"frames_with_sfrs": safe.sfrs_built(), "frames": len(safe.results),
+         "max_p_col": max_safe}))
+    crash = crashes[25.0]
+    section.claims.append(Claim(
+        "risky_cutin_alert_before_crash", "in the risky cut-in (30/25) the framework is green "
+        "first and alerts (red) before the crash", first_not_green is not None
+        and first_not_green > 0 and first_red is not None and crash is not None
+        and first_red < crash,
+        {"first_not_green_s": first_not_green, "first_red_s": first_red, "crash_s": crash}))
+    section.seconds = time.perf_counter() - start
+    return section

@@ -1,0 +1,64 @@
+"""What the experiments need: SFRS settings, the BRS value table, the predictor checkpoints.
+
+A missing table or checkpoint is not an error of the reproduction: the experiments that need
+it are reported as not run, with the reason, and their claims as not holding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
+from reach_risk_ros.core.predict.models import Predictor
+from reach_risk_ros.core.sfrs.config import SfrsSettings, load_sfrs_settings
+
+METHODS = ("hsrs", "psrs", "psrs-3beta", "psrs-5beta")
+METHOD_NAMES = {"hsrs": "HSRS", "psrs": "PSRS", "psrs-3beta": "PSRS-3β", "psrs-5beta": "PSRS-5β"}
+
+
+def default_models_dir() -> Path:
+    """The checkpoints shipped with the package (reach_risk_ros/data/models/)."""
+    return Path(__file__).resolve().parents[2] / "data" / "models"
+
+
+@dataclass
+class Resources:
+    """Loaded inputs and, for each missing one, why."""
+
+    settings: SfrsSettings
+    table: ValueTable | None
+    model: Predictor | None
+    models_dir: Path
+    missing: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def methods(self) -> tuple[str, ...]:
+        """Methods that can run (psrs* need the T-LSTMa checkpoint)."""
+        return METHODS if self.model is not None else ("hsrs",)
+
+
+def load_resources(table_path: Path | None = None, models_dir: Path | None = None) -> Resources:
+    """Load the SFRS settings, value table and T-LSTMa; record what is missing."""
+    from reach_risk_ros.core.errors import ReachRiskError
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+
+    missing: dict[str, str] = {}
+    path = table_path or default_table_path()
+    table = None
+    try:
+        table = load_table(path)
+    except (ReachRiskError, OSError) as err:
+        missing["brs_table"] = f"{path}: {err}"
+    models_dir = models_dir or default_models_dir()
+    model = None
+    ckpt = models_dir / "tlstma.pt"
+    try:
+        loaded = load_checkpoint(ckpt, kind="tlstma")
+        if isinstance(loaded.model, Predictor):
+            model = loaded.model
+        else:
+            missing["tlstma"] = f"{ckpt}: not a learned predictor"
+    except (ReachRiskError, OSError) as err:
+        missing["tlstma"] = f"{ckpt}: {err}"
+    return Resources(load_sfrs_settings(), table, model, models_dir, missing)
