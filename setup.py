@@ -10,6 +10,9 @@ PACKAGE = "reach_risk_ros"
 # install, from lib/reach_risk_ros/) and the one CLI, `reach-risk`.
 CONSOLE_SCRIPTS = [
     "reach-risk = reach_risk_ros.cli:main",
+    "brs_gate_node = reach_risk_ros.nodes.brs_gate_node:main",
+    "predictor_node = reach_risk_ros.nodes.predictor_node:main",
+    "sfrs_node = reach_risk_ros.nodes.sfrs_node:main",
 ]
 
 setup(

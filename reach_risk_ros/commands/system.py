@@ -139,9 +139,10 @@ def _demo(args: argparse.Namespace) -> int:
     crash = _crash_time(result, object_id)
     png = args.out / "frame_risk_cutin.png"
     plot_frame_risk(rows, png, f"{args.bag.name}: object {object_id}", crash_time_s=crash)
-    blue, red = first_time(rows, "blue"), first_time(rows, "red")
+    red = first_time(rows, "red")
+    first_unsafe = next((r.t_s for r in rows if r.colour != "green"), None)
     print(f"\nframes {result.frames}, dropped {result.dropped}, alerts {result.alerts}; "
-          f"first not verified safe at {_fmt(blue)} s, first alert at {_fmt(red)} s, "
+          f"first not verified safe at {_fmt(first_unsafe)} s, first alert at {_fmt(red)} s, "
           f"boxes overlap (crash) at {_fmt(crash)} s"
           + (f": alert {crash - red:.2f} s before the crash" if crash and red is not None else ""))
     print(f"figure: {png}   ({time.monotonic() - started:.0f} s)")
