@@ -11,6 +11,11 @@ brs_gate_node:
     gate_topic: /brs_gate
     # Minimum seconds between two warnings about bad tracks
     warn_throttle_s: 5.0
+    # Verified safe needs V > margin_m [m]. DESIGN.md says V > 0; the shipped table is up to
+    # 3.1 m too optimistic near the boundary (Lax-Friedrichs smoothing, 1 m/s speed steps;
+    # `reach-risk brs accuracy`: 5.5 % false-safe nodes at margin 0, 0 at 2.5 m), so the safety
+    # gate ships with 2.5 m. Set 0.0 for the paper's rule. Read-only.
+    margin_m: 2.5
 
 brs_compute:
   ros__parameters:
