@@ -75,6 +75,7 @@ class ReplayOptions:
     connect_timeout_s: float = 30.0
     frame_timeout_s: float = 5.0
     drain_s: float = 1.0
+    settle_s: float = 1.5
     node_name: str = "reach_risk_replay"
 
 
@@ -199,12 +200,17 @@ def replay_bag(bag: Path, options: ReplayOptions = ReplayOptions(),
 def _wait_for_nodes(node: Node, executor: SingleThreadedExecutor, tracks_pub: Any,
                     options: ReplayOptions) -> None:
     deadline = time.monotonic() + options.connect_timeout_s
+    # With the whole pipeline (3 subscribers on /tracks), its internal topics must be up too,
+    # or the first frames would be processed before the nodes see each other.
+    internal = ("/brs_gate", "/predictions") if options.wait_for_subscribers >= 3 else ()
     while time.monotonic() < deadline:
         enough_subscribers = tracks_pub.get_subscription_count() >= options.wait_for_subscribers
         risk_ready = (not options.lockstep) or node.count_publishers("/collision_risk") >= 1
-        if enough_subscribers and risk_ready:
-            # Discovery is symmetric but not simultaneous: give the readers a moment to match.
-            end = time.monotonic() + 0.5
+        internal_ready = all(node.count_publishers(t) >= 1 and node.count_subscribers(t) >= 1
+                             for t in internal)
+        if enough_subscribers and risk_ready and internal_ready:
+            # Discovery is symmetric but not simultaneous: give the readers time to match.
+            end = time.monotonic() + options.settle_s
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
             return
