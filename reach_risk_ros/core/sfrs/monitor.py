@@ -134,7 +134,9 @@ class RiskMonitor:
         self._beliefs: dict[int, BeliefTracker] = {}
         self._last_seen: dict[int, int] = {}
         self._pending: list[_Pending] = []
+        self._last_tracks_ns: int | None = None
         self.frames_processed = 0
+        self.time_resets = 0
 
     # ------------------------------------------------------------------ inputs
     def add_plan(self, plan: EgoPlan) -> None:
@@ -175,7 +177,17 @@ class RiskMonitor:
         return self._process_ready()
 
     def add_tracks(self, frame: Frame) -> list[MonitorOutput]:
-        """Feed a /tracks frame; returns the outputs of every frame ready now (oldest first)."""
+        """Feed a /tracks frame; returns the outputs of every frame ready now (oldest first).
+
+        Time going backwards (a replay restarting) first processes the frames still waiting,
+        then forgets everything newer than the frame and every belief, so that a replay gives
+        the same output as on a freshly started node.
+        """
+        outputs: list[MonitorOutput] = []
+        if self._last_tracks_ns is not None and frame.stamp_ns < self._last_tracks_ns:
+            outputs.extend(self.flush())
+            self._restart_at(frame.stamp_ns)
+        self._last_tracks_ns = frame.stamp_ns
         for track in frame.objects:
             if not track.is_finite():
                 continue
@@ -183,6 +195,10 @@ class RiskMonitor:
             tracker = self._beliefs.get(track.id)
             if tracker is None and self.betas:
                 tracker = BeliefTracker(self.grid, self.betas, self.settings.belief)
+                # Predictions may arrive before the vehicle's first /tracks frame: seed the new
+                # tracker with them so the belief does not depend on message interleaving.
+                for stamp_ns, params in self._predictions.get(track.id, ()):
+                    tracker.add_prediction(stamp_ns, params)
                 self._beliefs[track.id] = tracker
             if tracker is not None:
                 tracker.observe(frame.stamp_ns, track.vx, track.vy)
@@ -191,7 +207,7 @@ class RiskMonitor:
             self._last_seen.pop(oid)
             self._beliefs.pop(oid, None)
             self._predictions.pop(oid, None)
-        outputs = [self._process(p.frame) for p in self._pending]  # older frames: wait no more
+        outputs += [self._process(p.frame) for p in self._pending]  # older frames: wait no more
         self._pending = []
         pending = _Pending(
             frame,
@@ -203,6 +219,22 @@ class RiskMonitor:
         else:
             outputs.append(self._process(frame))
         return outputs
+
+    def _restart_at(self, stamp_ns: int) -> None:
+        """Forget inputs newer than ``stamp_ns`` and every belief (time went backwards)."""
+        self.time_resets += 1
+        self._beliefs.clear()
+        self._last_seen.clear()
+        for oid in list(self._predictions):
+            kept = deque((h for h in self._predictions[oid] if h[0] <= stamp_ns), maxlen=8)
+            if kept:
+                self._predictions[oid] = kept
+            else:
+                del self._predictions[oid]
+        self._prediction_stamps = {t for t in self._prediction_stamps if t <= stamp_ns}
+        self._gates = {t: g for t, g in self._gates.items() if t <= stamp_ns}
+        if self._plan is not None and self._plan.stamp_ns > stamp_ns:
+            self._plan = None
 
     def flush(self) -> list[MonitorOutput]:
         """Process every waiting frame with what has arrived."""

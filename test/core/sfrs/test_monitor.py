@@ -232,3 +232,42 @@ def test_a_late_frame_uses_its_own_prediction(settings: SfrsSettings) -> None:
     assert own.status == RiskStatus.ESTIMATED
     assert own.collision_probability == pytest.approx(
         reference.risks.risks[0].collision_probability, abs=1e-15)  # type: ignore[attr-defined]
+
+
+def _stream(monitor: RiskMonitor, predictions_first: bool, start_ns: int = NS) -> list[object]:
+    """A 2.5 s cut-in stream at 10 Hz; inputs of a frame arrive in either order."""
+    outputs: list[object] = []
+    for i in range(25):
+        t = start_ns + i * NS // 10
+        track = Track(5, x=12.0 + 26.0 * i * 0.1, y=-3.5 + 0.9 * i * 0.1, vx=26.0, vy=0.9)
+        preds = PredictionFrame(t, "road", (CUT_IN_PRED,))
+        if predictions_first:
+            outputs += monitor.add_predictions(preds)
+            outputs += monitor.add_gate(_gate(t, _unsafe(5)))
+            outputs += monitor.add_tracks(_frame(t, track))
+        else:
+            outputs += monitor.add_tracks(_frame(t, track))
+            outputs += monitor.add_gate(_gate(t, _unsafe(5)))
+            outputs += monitor.add_predictions(preds)
+    outputs += monitor.flush()
+    return [o.risks for o in outputs]  # type: ignore[attr-defined]
+
+
+def test_output_does_not_depend_on_message_interleaving(settings: SfrsSettings) -> None:
+    """Predictions before or after their /tracks frame: identical risks and beliefs."""
+    before = _stream(_monitor(settings), predictions_first=True)
+    after = _stream(_monitor(settings), predictions_first=False)
+    assert len(before) == len(after) == 25
+    assert before == after
+    assert any(r.risks[0].belief != before[0].risks[0].belief for r in before)  # belief moved
+
+
+def test_time_going_backwards_restarts_like_a_fresh_monitor(settings: SfrsSettings) -> None:
+    """A replay restarting (stamps jump back) gives exactly what a fresh monitor gives."""
+    fresh = _stream(_monitor(settings), predictions_first=True)
+    reused = _monitor(settings)
+    first = _stream(reused, predictions_first=True)
+    second = _stream(reused, predictions_first=True)
+    assert first == fresh
+    assert second == fresh
+    assert reused.time_resets == 1
