@@ -9,6 +9,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from reach_risk_ros.core.reproduce.accuracy import accuracy_per_step, true_offsets
 from reach_risk_ros.core.reproduce.framework import PipelineRun, run_pipeline
 from reach_risk_ros.core.reproduce.plots import (
@@ -20,6 +22,7 @@ from reach_risk_ros.core.reproduce.report import Claim, Section, Table, fmt
 from reach_risk_ros.core.reproduce.resources import METHOD_NAMES, Resources
 from reach_risk_ros.core.reproduce.scenario import Scenario, scenario_from_recording
 from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sim.cutin import CUT_IN_ID, EGO_ID, CutInConfig, simulate_cutin
 
 THRESHOLD = 0.05
@@ -46,6 +49,35 @@ def _before(t_s: float | None, crash_s: float | None) -> bool:
     return t_s is not None and crash_s is not None and t_s < crash_s
 
 
+def footprint_collision_probabilities(run: PipelineRun, grid: SfrsGrid) -> list[float]:
+    """Diagnostic P_col per frame with the boxes' overlap instead of H(k).
+
+    Per step the SFRS mass on the cells whose centre is within |dx| < 4 m and |dy| < 2 m of the
+    ego (two 4 m x 2 m boxes overlap), ego at constant velocity; combined over the steps like
+    P_col. 0 where no SFRS was built.
+    """
+    import torch
+
+    xs = torch.as_tensor(grid.x_values, dtype=torch.float64)
+    ys = torch.as_tensor(grid.y_values, dtype=torch.float64)
+    out = []
+    for r in run.results:
+        if r.estimate is None:
+            out.append(0.0)
+            continue
+        target = next(o for o in r.frame.objects if o.id == run.target_id)
+        ego = r.frame.ego
+        survive = 1.0
+        for k in range(r.estimate.positions.shape[0]):
+            t = (k + 1) * grid.dt_s
+            ex = ego.x + ego.vx * t - target.x
+            ey = ego.y + ego.vy * t - target.y
+            mask = ((xs[:, None] - ex).abs() < 4.0) & ((ys[None, :] - ey).abs() < 2.0)
+            survive *= 1.0 - min(1.0, float((r.estimate.positions[k] * mask).sum()))
+        out.append(1.0 - survive)
+    return out
+
+
 def _max(run: PipelineRun) -> tuple[float, float]:
     best = max(run.results, key=lambda r: r.risk.collision_probability)
     return best.risk.collision_probability, best.t_s
@@ -60,15 +92,20 @@ def _accuracy_at(run: PipelineRun, scenario: Scenario, res: Resources, t_s: floa
                            25.0)
     if result.estimate is None or offsets is None:
         return float("nan")
-    from reach_risk_ros.core.sfrs.grid import SfrsGrid
-
     grid = SfrsGrid(grid_cfg, res.settings.constraints)
     return 100.0 * statistics.fmean(accuracy_per_step(grid, result.estimate, offsets))
 
 
-def split_rounding(res: Resources) -> SfrsSettings:
-    """The shipped settings with the mean-preserving split position rounding (sensitivity)."""
-    return replace(res.settings, grid=replace(res.settings.grid, position_rounding="split"))
+def other_rounding(res: Resources) -> tuple[str, SfrsSettings]:
+    """The other SFRS position rounding than the shipped one (nearest <-> split), settings."""
+    other = "nearest" if res.rounding == "split" else "split"
+    return other, replace(res.settings, grid=replace(res.settings.grid, position_rounding=other))
+
+
+def rounding_label(name: str) -> str:
+    """Human label of a rounding option."""
+    return {"nearest": "nearest-cell rounding (DESIGN.md)",
+            "split": "split rounding (mean-preserving)"}[name]
 
 
 def four_methods_section(res: Resources, out: Path) -> Section:
@@ -79,7 +116,7 @@ def four_methods_section(res: Resources, out: Path) -> Section:
     split: dict[float, dict[str, PipelineRun]] = {}
     crashes: dict[float, float | None] = {}
     scenarios: dict[float, Scenario] = {}
-    split_settings = split_rounding(res)
+    other_name, split_settings = other_rounding(res)
     for vs in (25.0, 27.0):
         scenario, crash = cutin_scenario(30.0, vs)
         scenarios[vs], crashes[vs] = scenario, crash
@@ -89,11 +126,9 @@ def four_methods_section(res: Resources, out: Path) -> Section:
                      for m in res.methods}
     for vs, name in ((25.0, "col_compare.png"), (27.0, "col_compare_added.png")):
         plot_collision_curves(
-            [(runs[vs], "shipped SFRS (nearest-cell rounding)"),
-             (split[vs], "sensitivity: split position rounding")],
+            [(runs[vs], f"shipped: {rounding_label(res.rounding)}"),
+             (split[vs], f"sensitivity: {rounding_label(other_name)}")],
             out / name, f"cut-in 30/{vs:g} m/s, no BRS gate", crashes[vs], THRESHOLD)
-    from reach_risk_ros.core.sfrs.grid import SfrsGrid
-
     grid = SfrsGrid(res.settings.grid, res.settings.constraints)
     snap = {m: r.at(SNAPSHOT_S) for m, r in runs[25.0].items()}
     target = next(o for o in snap[res.methods[0]].frame.objects if o.id == CUT_IN_ID)
@@ -141,6 +176,16 @@ def four_methods_section(res: Resources, out: Path) -> Section:
         rows.append(("30/25: max P_col", METHOD_NAMES[m], "~1 at the crash",
                      fmt(_max(runs[25.0][m])[0], 3), fmt(_max(split[25.0][m])[0], 3)))
     for m in res.methods:
+        rows.append(("30/25: max P_col, 4 m x 2 m box overlap instead of H(k) (diagnostic)",
+                     METHOD_NAMES[m], "n/a",
+                     fmt(max(footprint_collision_probabilities(runs[25.0][m], grid)), 3),
+                     fmt(max(footprint_collision_probabilities(split[25.0][m], grid)), 3)))
+    for m in res.methods:
+        rows.append(("30/27: max P_col, box overlap instead of H(k) (diagnostic)",
+                     METHOD_NAMES[m], "n/a",
+                     fmt(max(footprint_collision_probabilities(runs[27.0][m], grid)), 3),
+                     fmt(max(footprint_collision_probabilities(split[27.0][m], grid)), 3)))
+    for m in res.methods:
         rows.append(("30/25: position accuracy at t = 2.4 s [%]", METHOD_NAMES[m],
                      fmt(PAPER_ACC_SIM[m]), fmt(acc[m], 1), fmt(acc_s[m], 1)))
     for m in res.methods:
@@ -152,12 +197,46 @@ def four_methods_section(res: Resources, out: Path) -> Section:
     none27 = "none" if crashes[27.0] is None else fmt(crashes[27.0])
     rows.append(("30/27 crash", "simulator", "none", none27, none27))
     section.tables.append(Table("Cut-in numbers, paper vs ours",
-                                ("quantity", "method", "paper", "ours (shipped)",
-                                 "ours (split rounding)"), tuple(rows),
+                                ("quantity", "method", "paper",
+                                 f"ours (shipped, {res.rounding} rounding)",
+                                 f"ours ({other_name} rounding)"), tuple(rows),
                                 note="Position accuracy: mean over the 5 SFRS steps of the mass "
                                 "on the 5 cells the vehicle really occupies (paper: 'future "
                                 "position prediction accuracy at the current time')."))
     crash25 = crashes[25.0]
+    m_ref = res.methods[-1]
+
+    def lateral_mass(run: PipelineRun) -> float:
+        est = run.at(SNAPSHOT_S).estimate
+        if est is None:
+            return float("nan")
+        iy0 = int(np.argmin(np.abs(grid.y_values)))
+        last = est.positions[-1]
+        return float(last.sum() - last[:, iy0].sum())
+
+    target_vy = next(o.vy for o in runs[25.0][m_ref].at(SNAPSHOT_S).frame.objects
+                     if o.id == CUT_IN_ID)
+    lat = {res.rounding: lateral_mass(runs[25.0][m_ref]),
+           other_name: lateral_mass(split[25.0][m_ref])}
+    pmax = {res.rounding: max(_max(runs[25.0][m])[0] for m in res.methods),
+            other_name: max(_max(split[25.0][m])[0] for m in res.methods)}
+    section.text = (
+        "Why ours differ from the paper. (1) Position rounding: with nearest-cell rounding "
+        "(DESIGN.md) a lateral displacement below half a cell per step (0.5 m per 0.4 s, i.e. "
+        "|v_y| < 1.25 m/s) is rounded away at every step. At t = 2.4 s the cut-in vehicle moves "
+        f"left at {target_vy:.2f} m/s; the share of the {METHOD_NAMES[m_ref]} SFRS mass of "
+        f"step 5 outside its lateral cell is {lat.get('nearest', float('nan')):.3f} with "
+        f"nearest and {lat.get('split', float('nan')):.3f} with split rounding, and the "
+        f"largest P_col of the 30/25 crash is {pmax.get('nearest', float('nan')):.3f} with "
+        f"nearest and {pmax.get('split', float('nan')):.3f} with split rounding (the shipped "
+        f"setting is {res.rounding}). (2) H(k) (the ego's cell and its 4 neighbours, +-2 m x "
+        "+-1 m) is smaller than the region in which two 4 m x 2 m boxes overlap (+-4 m x +-2 m); "
+        "the diagnostic rows show P_col with the box overlap. (3) The four methods hardly "
+        "differ: the T-LSTMa was trained on small simulated data whose lane changes are all "
+        "smooth quintic profiles, its sigmas are narrow and the belief has little to correct; "
+        "the paper's highD-trained predictor is less certain. (4) Our simulated crash happens "
+        f"at {fmt(crash25)} s instead of about 5.0 s (the paper gives no ego reaction rule)."
+    )
     if res.model is not None:
         others = [p24[m] for m in res.methods if m != "psrs-5beta"]
         section.claims.append(Claim(
@@ -221,7 +300,7 @@ def framework_section(res: Resources, out: Path) -> Section:
         scenario, crash = cutin_scenario(30.0, vs)
         crashes[vs] = crash
         runs[vs] = run_pipeline(scenario, res.settings, method, CUT_IN_ID, table=res.table,
-                                model=res.model, gated=True)
+                                model=res.model, gated=True, gate_margin_m=res.gate_margin_m)
         rows = [TimelineRow(r.t_s, r.frame.ego.x, r.frame.ego.y,
                             *next((o.x, o.y) for o in r.frame.objects if o.id == CUT_IN_ID),
                             r.risk) for r in runs[vs].results]
@@ -231,6 +310,11 @@ def framework_section(res: Resources, out: Path) -> Section:
             first_blue = first_time(rows, "blue")
             first_red = first_time(rows, "red")
             first_not_green = next((r.t_s for r in rows if r.colour != "green"), None)
+    other_name, other_settings = other_rounding(res)
+    split_risky = run_pipeline(cutin_scenario(30.0, 25.0)[0], other_settings, method,
+                               CUT_IN_ID, table=res.table, model=res.model, gated=True,
+                               gate_margin_m=res.gate_margin_m)
+    split_red = next((r.t_s for r in split_risky.results if r.risk.alert), None)
     section.figures += [
         ("frame_safe_cutin.png", "Fig. frame_safe_cutin: framework on 30/28 (green = safe by "
          "BRS, blue = P_col < 0.05, red = alert)"),
@@ -248,7 +332,28 @@ def framework_section(res: Resources, out: Path) -> Section:
             ("30/25: first red (alert) [s]", "after 2.0", fmt(first_red)),
             ("30/25: crash [s]", "5.0", fmt(crashes[25.0])),
             ("30/25: max P_col", "~1 at the crash", fmt(max(risky.probabilities()), 3)),
+            (f"30/25, {other_name} rounding (sensitivity): first red [s]", "after 2.0",
+             fmt(split_red)),
+            (f"30/25, {other_name} rounding (sensitivity): max P_col", "~1 at the crash",
+             fmt(max(split_risky.probabilities()), 3)),
         )))
+    gate_values = [(r.t_s, r.risk.brs_value) for r in risky.results]
+    v_at_2 = min(gate_values, key=lambda tv: abs(tv[0] - 2.0))[1]
+    section.intro = (
+        f"BRS gate: verified safe when V > {res.gate_margin_m:g} m (config/brs.yaml margin_m; "
+        "the paper uses V > 0); SFRS method "
+        f"{METHOD_NAMES[method]}, {rounding_label(res.rounding)} (shipped).")
+    section.text = (
+        "Why ours differ. The BRS gate verifies the 30/25 cut-in as safe until "
+        f"{fmt(first_not_green)} s (paper: 2.0 s; our V at t = 2.0 s is {fmt(v_at_2)} m). Our "
+        "value table solves the 5D game with the Appendix's input bounds derived in core/brs; "
+        "how long the state stays outside the BRS depends on those bounds and on the gate "
+        "margin. After that the SFRS decides: the alert comes at "
+        f"{fmt(first_red)} s with the shipped rounding and at {fmt(split_red)} s with "
+        f"{other_name} rounding, crash at {fmt(crashes[25.0])} s. Times are CPU times of this "
+        "machine with one torch thread and other jobs running; the paper's SFRS times assume a "
+        "GPU with 2048 x 28 parallel units."
+    )
     t_safe, t_risky = _timing_rows(safe), _timing_rows(risky)
     section.tables.append(Table(
         "Computation time per frame [ms] (mean / p95; this machine's CPU, 1 thread)",

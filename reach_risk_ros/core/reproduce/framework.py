@@ -139,6 +139,7 @@ def run_pipeline(
     table: ValueTable | None = None,
     model: Predictor | None = None,
     gated: bool = False,
+    gate_margin_m: float = 0.0,
     alert_threshold: float = 0.05,
     warmup_s: float = 2.0,
     step_s: float = 0.2,
@@ -175,7 +176,7 @@ def run_pipeline(
             outputs += monitor.add_predictions(predictions)
         t0 = time.perf_counter()
         if gated and table is not None:
-            gates = gate_frame(table, frame)
+            gates = gate_frame(table, frame, gate_margin_m)
         else:
             gates = GateFrame(frame.stamp_ns, frame.frame_id, ())
         brs_ms = (time.perf_counter() - t0) * 1e3 if gated else 0.0

@@ -76,7 +76,7 @@ def plot_distributions(estimates: dict[str, Any], origin: tuple[float, float], *
             ax.plot(*ego_xy, "k^", ms=7, label="ego now")
         ax.plot(origin[0], origin[1], "r^", ms=7, label="vehicle now")
         ax.set_title(METHOD_NAMES[method], fontsize=9)
-        ax.legend(fontsize=6, loc="upper left")
+        ax.legend(fontsize=6, loc="lower right")
     if sc is not None:
         fig.colorbar(sc, ax=axes.ravel().tolist(), shrink=0.7, label="state probability")
     fig.suptitle(title, fontsize=9)

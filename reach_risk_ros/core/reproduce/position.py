@@ -29,6 +29,7 @@ from reach_risk_ros.core.highd.road_frame import (
     road_lane_markings,
 )
 from reach_risk_ros.core.reproduce.accuracy import accuracy_per_step, true_offsets
+from reach_risk_ros.core.reproduce.cutin import other_rounding
 from reach_risk_ros.core.reproduce.data import test_recording
 from reach_risk_ros.core.reproduce.plots import plot_beliefs, plot_distributions
 from reach_risk_ros.core.reproduce.report import Claim, Section, Table, fmt
@@ -92,7 +93,8 @@ def candidate_points(tracks: dict[int, RoadTrack], rate: float,
 
 
 def _evaluate_recording(res: Resources, points: list[Point], tracks: dict[int, RoadTrack],
-                        road: RoadGeometry, *, rate: float, estimator: SfrsEstimator) -> None:
+                        road: RoadGeometry, *, rate: float, estimator: SfrsEstimator,
+                        split_estimator: SfrsEstimator | None = None) -> None:
     from reach_risk_ros.core.predict.online import OnlinePredictor
     from reach_risk_ros.core.sfrs.belief import BeliefTracker
     from reach_risk_ros.core.sfrs.inputs import prediction_tensor
@@ -159,12 +161,13 @@ def _evaluate_recording(res: Resources, points: list[Point], tracks: dict[int, R
                 continue
             zero_ego = [(0.0, 0.0)] * grid.steps
             for m in METHODS:
+                betas: tuple[float, ...] = ()
+                belief = torch.ones(1, dtype=torch.float64)
                 if m == "hsrs":
                     tables = estimator.hsrs_tables(obj.ax, obj.ay)
                 else:
                     betas = res.settings.betas_for(m)
-                    belief = (mine[m].belief if m in mine
-                              else torch.ones(1, dtype=torch.float64))
+                    belief = mine[m].belief if m in mine else belief
                     tables = estimator.psrs_tables(params, betas, belief)
                 try:
                     est = estimator.estimate(obj.vx, obj.vy, tables, zero_ego)
@@ -173,6 +176,12 @@ def _evaluate_recording(res: Resources, points: list[Point], tracks: dict[int, R
                     break
                 p.estimates[m] = est
                 p.accuracy[m] = accuracy_per_step(grid, est, offsets)
+                if split_estimator is not None:
+                    split_tables = (split_estimator.hsrs_tables(obj.ax, obj.ay) if m == "hsrs"
+                                    else split_estimator.psrs_tables(params, betas, belief))
+                    p.accuracy[f"split:{m}"] = accuracy_per_step(
+                        grid, split_estimator.estimate(obj.vx, obj.vy, split_tables, zero_ego),
+                        offsets)
 
 
 def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
@@ -190,6 +199,8 @@ def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
     duration = 60.0 if options.quick else 120.0
     rng = np.random.default_rng(options.seed)
     estimator = SfrsEstimator(res.settings)
+    other_name, other_settings = other_rounding(res)
+    split_estimator = SfrsEstimator(other_settings)
     done: list[Point] = []
     from tqdm import tqdm
 
@@ -213,11 +224,11 @@ def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
         tracks = road_frame_tracks(rec)
         road = RoadGeometry(0, FRAME_ID, road_lane_markings(rec, 2), rec.speed_limit_mps)
         _evaluate_recording(res, points, tracks, road, rate=rec.frame_rate_hz,
-                            estimator=estimator)
-        done += [p for p in points if len(p.accuracy) == len(METHODS)]
+                            estimator=estimator, split_estimator=split_estimator)
+        done += [p for p in points if len(p.accuracy) == 2 * len(METHODS)]
     mean: dict[tuple[str, str, int], float] = {}
     counts = {k: sum(p.kind == k for p in done) for k in ("LK", "LC")}
-    for m in METHODS:
+    for m in (*METHODS, *(f"split:{m}" for m in METHODS)):
         for kind in ("LK", "LC"):
             for _, steps in HORIZON_STEPS:
                 values = [p.accuracy[m][steps - 1] for p in done if p.kind == kind]
@@ -237,6 +248,15 @@ def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
         note=f"Ours: {counts['LK']} lane-keeping and {counts['LC']} lane-changing points of "
         f"{recordings} held-out simulated recordings ({duration:.0f} s each; paper: 100 highD "
         "trajectories each)."))
+    rows_s = []
+    for m in METHODS:
+        rows_s.append((METHOD_NAMES[m], *(
+            f"{PAPER_TABLE4[m][2 * j + q]:.2f} / {fmt(mean[(f'split:{m}', kind, steps)])}"
+            for j, (_, steps) in enumerate(HORIZON_STEPS) for q, kind in enumerate(("LK", "LC")))))
+    section.tables.append(Table(
+        f"Sensitivity: Table 4 with {other_name} position rounding, paper / ours",
+        ("method", *(f"{h} s {k} (paper / ours)" for h, _ in HORIZON_STEPS for k in ("LK", "LC"))),
+        tuple(rows_s)))
     examples = {k: next((p for p in done if p.kind == k), None) for k in ("LK", "LC")}
     from reach_risk_ros.core.sfrs.grid import SfrsGrid
 
@@ -248,11 +268,11 @@ def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
         rec = test_recording(1 + next(r for r, q in chosen if q is p) - 1, duration)
         track = road_frame_tracks(rec)[p.track_id]
         name = "sfrs_lk.png" if kind == "LK" else "sfrs_lc.png"
-        acc = ", ".join(f"{METHOD_NAMES[m]} {100 * statistics.fmean(p.accuracy[m]):.1f}%"
+        acc = ", ".join(f"{METHOD_NAMES[m]} {100 * p.accuracy[m][-1]:.0f}%"
                         for m in METHODS)
         plot_distributions(p.estimates, (float(track.x[p.row]), float(track.y[p.row])),
                            ego_xy=None, path=out / name,
-                           title=f"{kind} example (vehicle {p.track_id}): mean accuracy {acc}",
+                           title=f"{kind} example (vehicle {p.track_id}), 2.0 s accuracy: {acc}",
                            grid=grid)
         section.figures.append((name, f"Fig. SFRS_{kind}: SFRS position cells > 0.01, "
                                 f"{'lane keeping' if kind == 'LK' else 'lane change'} example"))
@@ -283,5 +303,15 @@ def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
         all(mean[("hsrs", k, 5)] < min(mean[(m, k, 5)] for m in METHODS if m != "hsrs")
             for k in ("LK", "LC")),
         {f"acc_2s_{k}_hsrs": mean[("hsrs", k, 5)] for k in ("LK", "LC")}))
+    section.intro = f"Shipped SFRS settings ({res.rounding} position rounding)."
+    section.text = (
+        "Why ours differ. (1) Data: smooth simulated IDM/MOBIL trajectories instead of highD; "
+        "lane keeping is easier to predict than on highD (our LK numbers are higher). (2) With "
+        "nearest-cell rounding (DESIGN.md) a lateral speed below 1.25 m/s does not move the SFRS "
+        "laterally, so in lane changes the prediction-based SFRSs (narrow input distributions) "
+        "stay in the old lane while the vehicle leaves it; the sensitivity table shows the "
+        "effect of this one choice. (3) The 5-cell occupancy (+-2 m, +-1 m) makes 0.4 s nearly "
+        "always 100 %. (4) The predictor was trained on 12 simulated recordings; its sigmas are "
+        "narrow, so the belief over β moves little and the three PSRS variants are close.")
     section.seconds = time.perf_counter() - start
     return section

@@ -64,18 +64,22 @@ def prediction_section(res: Resources, out: Path, options: RunOptions) -> Sectio
                                     "ADE, FDE and NLL at 2 s", False, {}, "not run"))
         return section
     count, duration = (1, 60.0) if options.quick else (4, 120.0)
-    data_dir = out / "data" / "predict_test"
-    ids = write_test_recordings(data_dir, count, duration)
-    try:
-        config = load_checkpoint(paths["tlstma"]).config
-        samples = build_samples(data_dir, ids, config, balance=True, seed=options.seed,
-                                max_samples_per_recording=300 if options.quick else 1500)
-        results = evaluate_models(paths, samples)
-    except ReachRiskError as err:
-        section.intro = f"Not run: {err}"
-        section.claims.append(Claim("tlstma_best_overall", "T-LSTMa has the best overall RMSE, "
-                                    "ADE, FDE and NLL at 2 s", False, {}, f"not run: {err}"))
-        return section
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="reproduce_predict_") as tmp:
+        data_dir = Path(tmp)
+        ids = write_test_recordings(data_dir, count, duration)
+        try:
+            config = load_checkpoint(paths["tlstma"]).config
+            samples = build_samples(data_dir, ids, config, balance=True, seed=options.seed,
+                                    max_samples_per_recording=300 if options.quick else 1500)
+            results = evaluate_models(paths, samples)
+        except ReachRiskError as err:
+            section.intro = f"Not run: {err}"
+            section.claims.append(Claim(
+                "tlstma_best_overall", "T-LSTMa has the best overall RMSE, ADE, FDE and NLL at "
+                "2 s", False, {}, f"not run: {err}"))
+            return section
     names = list(results)
 
     def ours(kind_index: int, metric: str, horizon: float, group: str) -> float:
@@ -123,5 +127,14 @@ def prediction_section(res: Resources, out: Path, options: RunOptions) -> Sectio
         "shorter_horizon_more_accurate", "T-LSTMa is more accurate at shorter horizons (ADE 1 s "
         "< 2 s < 3 s)", shorter, {f"ade_{h:g}s": ours(0, "ade_m", h, "overall")
                                   for h in (1.0, 2.0, 3.0)}))
+    section.text = (
+        "Why ours differ. Ours are simulated test recordings (IDM + MOBIL, quintic lane "
+        "changes, optional 5 cm position noise off), not highD: trajectories are smoother, so "
+        "the acceleration models reach smaller errors and much lower NLL than on highD, and "
+        "S-LSTMa, which the paper found poor (LC-F1 0 % in lane keeping), is as good as T-LSTMa "
+        "here. The models were trained on 12 recordings of 120 s (docs/predict/README.md), a "
+        "small fraction of the paper's 135,531 highD samples; the lane-change labels follow our "
+        "own definition (core/predict/dataset.py). T-LSTM / S-LSTM (trajectory outputs) are "
+        "worse than the acceleration models, as in the paper.")
     section.seconds = time.perf_counter() - start
     return section

@@ -31,6 +31,12 @@ class Resources:
     model: Predictor | None
     models_dir: Path
     missing: dict[str, str] = field(default_factory=dict)
+    gate_margin_m: float = 0.0
+
+    @property
+    def rounding(self) -> str:
+        """The shipped SFRS position rounding (config/sfrs.yaml)."""
+        return self.settings.grid.position_rounding
 
     @property
     def methods(self) -> tuple[str, ...]:
@@ -61,4 +67,17 @@ def load_resources(table_path: Path | None = None, models_dir: Path | None = Non
             missing["tlstma"] = f"{ckpt}: not a learned predictor"
     except (ReachRiskError, OSError) as err:
         missing["tlstma"] = f"{ckpt}: {err}"
-    return Resources(load_sfrs_settings(), table, model, models_dir, missing)
+    return Resources(load_sfrs_settings(), table, model, models_dir, missing,
+                     gate_margin_m=gate_margin())
+
+
+def gate_margin() -> float:
+    """``margin_m`` of ``brs_gate_node`` in config/brs.yaml (0, the paper's, when absent)."""
+    import yaml
+
+    path = Path(__file__).resolve().parents[3] / "config" / "brs.yaml"
+    if not path.exists():
+        return 0.0
+    raw = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    params = raw.get("brs_gate_node", {}).get("ros__parameters", {})
+    return float(params.get("margin_m", 0.0))

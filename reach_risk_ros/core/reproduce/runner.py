@@ -40,6 +40,15 @@ with the measured numbers. Where ours differ the text says by how much and the l
 """
 
 
+def _relative(path: Path) -> str:
+    """``path`` relative to the repository when it lies inside it."""
+    repo = Path(__file__).resolve().parents[3]
+    try:
+        return str(path.resolve().relative_to(repo))
+    except ValueError:
+        return str(path)
+
+
 def run_all(options: RunOptions) -> tuple[Path, dict[str, dict[str, object]]]:
     """Run the experiments, write REPORT.md, PNGs and claims.json; (report path, claims)."""
     import torch
@@ -84,8 +93,8 @@ def run_all(options: RunOptions) -> tuple[Path, dict[str, dict[str, object]]]:
         quick=" --quick" if options.quick else "",
         seconds=time.perf_counter() - start,
         machine=f"{platform.machine()} {platform.processor() or platform.system()}",
-        table=res.table.path if res.table is not None else "none",
-        models=res.models_dir,
+        table=_relative(Path(res.table.path)) if res.table is not None else "none",
+        models=_relative(res.models_dir),
         missing=missing,
     )
     path = write_report(out, sections, header)

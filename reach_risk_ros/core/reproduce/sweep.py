@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 from reach_risk_ros.core.reproduce.cutin import (
     cutin_scenario,
     first_time_at_or_above,
-    split_rounding,
+    other_rounding,
 )
 from reach_risk_ros.core.reproduce.framework import run_pipeline
 from reach_risk_ros.core.reproduce.plots import METHOD_COLOURS, pyplot, save
@@ -53,7 +53,8 @@ def sweep_section(res: Resources, out: Path, options: RunOptions) -> Section:
     crashes = [(ve, vs, t) for ve, vs, c, t in sweep if c and t is not None]
     diffs = sorted({round(ve - vs) for ve, vs, _ in crashes})
     used = crashes[:: max(1, len(crashes) // 3)][:3] if options.quick else crashes
-    variants = {"shipped": res.settings, "split": split_rounding(res)}
+    other_name, other_settings = other_rounding(res)
+    variants = {"shipped": res.settings, other_name: other_settings}
     timeliness: dict[str, dict[str, dict[float, list[float]]]] = {
         v: {m: {h: [] for h in THRESHOLDS} for m in res.methods} for v in variants}
     from tqdm import tqdm
@@ -80,7 +81,8 @@ def sweep_section(res: Resources, out: Path, options: RunOptions) -> Section:
             ax.plot(THRESHOLDS, [means[variant][m][h] for h in THRESHOLDS], "-o",
                     color=METHOD_COLOURS[m], label=METHOD_NAMES[m])
         ax.set(xlabel="collision probability threshold", ylabel="mean timeliness [s]",
-               title=f"{variant} SFRS: {len(used)} crash events")
+               title=f"{variant if variant != 'shipped' else res.rounding + ' (shipped)'} "
+               f"rounding: {len(used)} crash events")
         ax.legend(fontsize=7)
     save(fig, out / "col_statistic.png")
     section.figures += [("crash_map.png", "Crash map of the 16 x 16 sweep (v_e, v_s in 20..35)"),
@@ -100,14 +102,15 @@ def sweep_section(res: Resources, out: Path, options: RunOptions) -> Section:
         "Mean timeliness [s] (events detected) against the threshold",
         ("threshold", "paper", *(f"ours {METHOD_NAMES[m]}" for m in res.methods)), tuple(rows),
         note="Timeliness 0 for an event whose P_col never reaches the threshold before the crash."
-        " The paper gives the curves only as a figure. Shipped SFRS settings."))
+        " The paper gives the curves only as a figure. Shipped SFRS settings "
+        f"({res.rounding} rounding)."))
     rows_s = []
     for h in THRESHOLDS:
         rows_s.append((f"{h:g}", "confidence-aware (3β/5β) largest", *(
-            f"{means['split'][m][h]:.2f} ({detections['split'][m][h]}/{len(used)})"
+            f"{means[other_name][m][h]:.2f} ({detections[other_name][m][h]}/{len(used)})"
             for m in res.methods)))
     section.tables.append(Table(
-        "Sensitivity: mean timeliness [s] with split position rounding",
+        f"Sensitivity: mean timeliness [s] with {other_name} position rounding",
         ("threshold", "paper", *(f"ours {METHOD_NAMES[m]}" for m in res.methods)),
         tuple(rows_s)))
     section.claims.append(Claim(
@@ -127,7 +130,18 @@ def sweep_section(res: Resources, out: Path, options: RunOptions) -> Section:
             "PSRS-3β and PSRS-5β have the larger timeliness at every threshold", holds,
             {**{f"timeliness_0.05_{m}": mean[m][0.05] for m in res.methods},
              **{f"timeliness_0.3_{m}": mean[m][0.3] for m in res.methods}}))
-    section.text = "Mean timeliness at 0.05: " + ", ".join(
-        f"{METHOD_NAMES[m]} {fmt(mean[m][0.05])} s" for m in res.methods) + "."
+    section.text = (
+        f"Mean timeliness at 0.05, shipped ({res.rounding} rounding): " + ", ".join(
+            f"{METHOD_NAMES[m]} {fmt(mean[m][0.05])} s" for m in res.methods)
+        + f"; {other_name} rounding: " + ", ".join(
+            f"{METHOD_NAMES[m]} {fmt(means[other_name][m][0.05])} s" for m in res.methods)
+        + ". Why ours differ. Our simulator crashes in " + str(len(crashes)) + " events with "
+        "v_e - v_s in {" + ",".join(str(d) for d in diffs) + "} m/s (paper: 33 crashes for "
+        "4..6 m/s, of which it analyses 21); the ego's reaction rule is ours "
+        "(core/sim/cutin.py). With nearest-cell rounding the SFRS of the cut-in vehicle hardly "
+        "moves laterally (see the cut-in section), so P_col rarely reaches a threshold. With "
+        "either rounding the confidence-aware methods are not clearly earlier than PSRS: our "
+        "predictor's sigmas are narrow (trained on smooth simulated lane changes), so scaling "
+        "them by β changes the SFRS little.")
     section.seconds = time.perf_counter() - start
     return section
