@@ -159,10 +159,7 @@ class SfrsNode(Node):
         self._guarded("/brs_gate", lambda m: self.monitor.add_gate(gate_frame_from_msg(m)), msg)
 
     def _on_plan(self, msg: Path) -> None:
-        def add(m: Path) -> list[MonitorOutput]:
-            self.monitor.add_plan(ego_plan_from_msg(m))
-            return []
-        self._guarded("/ego_plan", add, msg)
+        self._guarded("/ego_plan", lambda m: self.monitor.add_plan(ego_plan_from_msg(m)), msg)
 
     def _on_wait(self) -> None:
         if self._pending_since is not None and (

@@ -108,6 +108,7 @@ class _Pending:
     frame: Frame
     has_prediction: bool = False
     has_gate: bool = False
+    has_plan: bool = False
 
 
 class RiskMonitor:
@@ -130,7 +131,13 @@ class RiskMonitor:
         self._prediction_errors: dict[int, str] = {}
         self._prediction_stamps: set[int] = set()
         self._gates: dict[int, GateFrame] = {}
-        self._plan: EgoPlan | None = None
+        # plans by stamp: a frame uses the newest plan not newer than itself, whatever the
+        # order in which /ego_plan and /tracks callbacks ran
+        self._plans: dict[int, EgoPlan] = {}
+        # True once a plan arrived with the stamp of a /tracks frame (bag replays, simulators):
+        # from then on a frame also waits for its own plan
+        self._plans_follow_frames = False
+        self._frame_stamps: deque[int] = deque(maxlen=64)
         self._beliefs: dict[int, BeliefTracker] = {}
         self._last_seen: dict[int, int] = {}
         self._pending: list[_Pending] = []
@@ -139,9 +146,24 @@ class RiskMonitor:
         self.time_resets = 0
 
     # ------------------------------------------------------------------ inputs
-    def add_plan(self, plan: EgoPlan) -> None:
-        """Store the latest ego plan."""
-        self._plan = plan
+    def add_plan(self, plan: EgoPlan) -> list[MonitorOutput]:
+        """Store an ego plan (the last 64, by stamp); returns the frames that became ready.
+
+        When plans carry the stamps of /tracks frames (a replay publishes each frame's plan with
+        it), a frame waits for its own plan as for its prediction and gate, so the output does
+        not depend on which callback ran first. This is learnt from the stream: the very first
+        frame cannot wait for a plan that has not yet been seen to follow the frames.
+        """
+        self._plans[plan.stamp_ns] = plan
+        if len(self._plans) > 64:
+            del self._plans[min(self._plans)]
+        if plan.stamp_ns in self._frame_stamps:
+            self._plans_follow_frames = True
+        for p in self._pending:
+            if p.frame.stamp_ns == plan.stamp_ns:
+                p.has_plan = True
+                self._plans_follow_frames = True
+        return self._process_ready()
 
     def add_predictions(self, frame: PredictionFrame) -> list[MonitorOutput]:
         """Store predictions (validated); returns the frames that became ready."""
@@ -188,6 +210,9 @@ class RiskMonitor:
             outputs.extend(self.flush())
             self._restart_at(frame.stamp_ns)
         self._last_tracks_ns = frame.stamp_ns
+        self._frame_stamps.append(frame.stamp_ns)
+        if frame.stamp_ns in self._plans:
+            self._plans_follow_frames = True
         for track in frame.objects:
             if not track.is_finite():
                 continue
@@ -213,6 +238,7 @@ class RiskMonitor:
             frame,
             has_prediction=frame.stamp_ns in self._prediction_stamps,
             has_gate=frame.stamp_ns in self._gates,
+            has_plan=frame.stamp_ns in self._plans,
         )
         if self.config.wait_for_inputs and not self._ready(pending):
             self._pending.append(pending)
@@ -233,8 +259,7 @@ class RiskMonitor:
                 del self._predictions[oid]
         self._prediction_stamps = {t for t in self._prediction_stamps if t <= stamp_ns}
         self._gates = {t: g for t, g in self._gates.items() if t <= stamp_ns}
-        if self._plan is not None and self._plan.stamp_ns > stamp_ns:
-            self._plan = None
+        self._plans = {t: p for t, p in self._plans.items() if t <= stamp_ns}
 
     def flush(self) -> list[MonitorOutput]:
         """Process every waiting frame with what has arrived."""
@@ -255,7 +280,9 @@ class RiskMonitor:
     # ------------------------------------------------------------------ processing
     def _ready(self, pending: _Pending) -> bool:
         needs_prediction = self.config.method != "hsrs"
-        return pending.has_gate and (pending.has_prediction or not needs_prediction)
+        needs_plan = self._plans_follow_frames
+        return (pending.has_gate and (pending.has_prediction or not needs_prediction)
+                and (pending.has_plan or not needs_plan))
 
     def _process_ready(self) -> list[MonitorOutput]:
         ready = [p for p in self._pending if self._ready(p)]
@@ -266,7 +293,8 @@ class RiskMonitor:
         """Ego (x, y) [m, road frame] at steps 1..steps and a note on where they came from."""
         dt_ns = round(self.grid.dt_s * _NS)
         times = [frame.stamp_ns + k * dt_ns for k in range(1, self.grid.steps + 1)]
-        plan = self._plan
+        known = [t for t in self._plans if t <= frame.stamp_ns]
+        plan = self._plans[max(known)] if known else None
         max_age_ns = round(self.config.plan_max_age_s * _NS)
         usable = plan is not None and len(plan.poses) >= 2
         if plan is not None and usable and frame.stamp_ns - plan.stamp_ns <= max_age_ns:

@@ -241,14 +241,19 @@ def _stream(monitor: RiskMonitor, predictions_first: bool, start_ns: int = NS) -
         t = start_ns + i * NS // 10
         track = Track(5, x=12.0 + 26.0 * i * 0.1, y=-3.5 + 0.9 * i * 0.1, vx=26.0, vy=0.9)
         preds = PredictionFrame(t, "road", (CUT_IN_PRED,))
+        # the ego's plan for this frame, stamped like it (as a bag replay publishes it)
+        plan = EgoPlan(t, "road", tuple(PlanPose(t + k * 200_000_000, 6.0 * k, 0.0)
+                                        for k in range(11)))
         if predictions_first:
+            outputs += monitor.add_plan(plan)
             outputs += monitor.add_predictions(preds)
             outputs += monitor.add_gate(_gate(t, _unsafe(5)))
             outputs += monitor.add_tracks(_frame(t, track))
-        else:
+        else:  # the plan comes last: the frame must wait for it
             outputs += monitor.add_tracks(_frame(t, track))
             outputs += monitor.add_gate(_gate(t, _unsafe(5)))
             outputs += monitor.add_predictions(preds)
+            outputs += monitor.add_plan(plan)
     outputs += monitor.flush()
     return [o.risks for o in outputs]  # type: ignore[attr-defined]
 
@@ -258,8 +263,10 @@ def test_output_does_not_depend_on_message_interleaving(settings: SfrsSettings) 
     before = _stream(_monitor(settings), predictions_first=True)
     after = _stream(_monitor(settings), predictions_first=False)
     assert len(before) == len(after) == 25
-    assert before == after
+    # from the second frame on: the first cannot know yet that plans follow the frames
+    assert before[1:] == after[1:]
     assert any(r.risks[0].belief != before[0].risks[0].belief for r in before)  # belief moved
+    assert {r.risks[0].detail for r in before[1:]} == {"ego: /ego_plan"}
 
 
 def test_time_going_backwards_restarts_like_a_fresh_monitor(settings: SfrsSettings) -> None:

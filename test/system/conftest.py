@@ -1,0 +1,44 @@
+"""The three real nodes as processes over DDS, and a client that talks to them."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from reach_risk_ros.ros.launcher import NodeProcesses, isolated_env
+
+REPO = Path(__file__).resolve().parents[2]
+BAGS = REPO / "bags"
+_domains = iter(range(201, 232))
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeProcesses]:
+    """brs_gate_node, predictor_node and sfrs_node on simulated time, own ROS_DOMAIN_ID."""
+    env = isolated_env(next(_domains))
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    os.environ.update({k: env[k] for k in saved})
+    logs = tmp_path_factory.mktemp("node_logs")
+    nodes = NodeProcesses(use_sim_time=True, env=env, log_dir=logs)
+    with nodes:
+        yield nodes
+    for key, value in saved.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
+
+
+def wait_until(predicate: Any, timeout_s: float, step_s: float = 0.05) -> bool:
+    """Poll ``predicate`` until true or ``timeout_s`` passes."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(step_s)
+    return bool(predicate())

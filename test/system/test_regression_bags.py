@@ -1,0 +1,96 @@
+"""Bag replays through the real nodes over DDS: the paper's cut-ins as regression tests.
+
+Expected behaviour (paper section 5.3, Figs. frame_safe_cutin and frame_risk_cutin):
+30/25 is verified safe by the BRS at first, then estimated, and alerts well before the crash;
+30/28 is verified safe all along (no SFRS is ever built); 30/27 never alerts with psrs-5beta.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from rosbags.rosbag2 import Reader
+
+from reach_risk_ros.core.types import RiskStatus
+from reach_risk_ros.ros.launcher import NodeProcesses
+from reach_risk_ros.ros.replay import ReplayOptions, ReplayResult, replay_bag
+
+from .conftest import BAGS
+
+CUT_IN_ID = 2  # the cut-in vehicle of the simulated scenario (core/sim/cutin.py)
+OPTIONS = ReplayOptions(lockstep=True, wait_for_subscribers=3, connect_timeout_s=120.0)
+
+
+def _statuses(result: ReplayResult) -> list[tuple[float, RiskStatus, float, bool]]:
+    t0 = result.input_frames[0].stamp_ns
+    rows = []
+    for frame in result.risk_frames:
+        risk = next(r for r in frame.risks if r.object_id == CUT_IN_ID)
+        rows.append(((frame.stamp_ns - t0) / 1e9, risk.status, risk.collision_probability,
+                     risk.alert))
+    return rows
+
+
+def _crash_time(result: ReplayResult) -> float:
+    t0 = result.input_frames[0].stamp_ns
+    for frame in result.input_frames:
+        other = next(o for o in frame.objects if o.id == CUT_IN_ID)
+        if abs(other.x - frame.ego.x) < 4.0 and abs(other.y - frame.ego.y) < 2.0:
+            return (frame.stamp_ns - t0) / 1e9
+    raise AssertionError("the 30/25 bag has no crash")
+
+
+@pytest.mark.slow
+def test_risky_cut_in_30_25(pipeline: NodeProcesses) -> None:
+    result = replay_bag(BAGS / "cutin_30_25", OPTIONS)
+    pipeline.check_alive()
+    assert result.dropped == 0
+    assert len(result.risk_frames) == result.frames == len(result.input_frames)
+    rows = _statuses(result)
+    assert rows[0][1] == RiskStatus.SAFE_BY_BRS
+    first_unverified = next(t for t, s, _, _ in rows if s != RiskStatus.SAFE_BY_BRS)
+    first_estimated = next(t for t, s, _, _ in rows if s == RiskStatus.ESTIMATED)
+    first_alert = next(t for t, _, _, a in rows if a)
+    crash = _crash_time(result)
+    # SAFE_BY_BRS first (paper: until t = 2.0 s), then estimated, alert >= 1.5 s before the crash
+    assert 1.0 < first_unverified <= first_estimated < first_alert
+    assert crash - first_alert >= 1.5, (first_estimated, first_alert, crash)
+    # DEGRADED (HSRS) only while the predictor lacks its 2 s of history; never after
+    degraded = [t for t, s, _, _ in rows if s == RiskStatus.DEGRADED]
+    assert all(t < 2.0 for t in degraded), degraded
+    assert all(s == RiskStatus.ESTIMATED for t, s, _, _ in rows if t >= first_estimated)
+
+
+@pytest.mark.slow
+def test_safe_cut_in_30_28_is_verified_safe_all_along(pipeline: NodeProcesses) -> None:
+    result = replay_bag(BAGS / "cutin_30_28", OPTIONS)
+    assert result.dropped == 0
+    assert result.alerts == 0
+    rows = _statuses(result)
+    assert len(rows) == result.frames
+    assert {s for _, s, _, _ in rows} == {RiskStatus.SAFE_BY_BRS}
+
+
+@pytest.mark.slow
+def test_critical_cut_in_30_27_never_alerts(pipeline: NodeProcesses) -> None:
+    result = replay_bag(BAGS / "cutin_30_27", OPTIONS)
+    assert result.dropped == 0
+    assert result.alerts == 0
+    assert max(p for _, _, p, _ in _statuses(result)) < 0.05
+
+
+@pytest.mark.slow
+def test_two_replays_give_bit_identical_collision_risk(pipeline: NodeProcesses,
+                                                       tmp_path: Path) -> None:
+    recordings = []
+    for run in range(2):
+        out = tmp_path / f"run{run}"
+        result = replay_bag(BAGS / "cutin_30_25", ReplayOptions(
+            lockstep=True, record=out, wait_for_subscribers=3, connect_timeout_s=120.0))
+        assert result.dropped == 0
+        with Reader(out) as reader:
+            conns = [c for c in reader.connections if c.topic == "/collision_risk"]
+            recordings.append([(t, bytes(d)) for _, t, d in reader.messages(connections=conns)])
+    assert len(recordings[0]) == result.frames
+    assert recordings[0] == recordings[1]
