@@ -138,6 +138,10 @@ class RiskMonitor:
         # from then on a frame also waits for its own plan
         self._plans_follow_frames = False
         self._frame_stamps: deque[int] = deque(maxlen=64)
+        # stamps of the inputs that arrived since the last /tracks frame: after a restart
+        # (time going backwards) only these can belong to the new run
+        self._since_tracks: dict[str, set[int]] = {"gate": set(), "prediction": set(),
+                                                   "plan": set()}
         self._beliefs: dict[int, BeliefTracker] = {}
         self._last_seen: dict[int, int] = {}
         self._pending: list[_Pending] = []
@@ -155,6 +159,7 @@ class RiskMonitor:
         frame cannot wait for a plan that has not yet been seen to follow the frames.
         """
         self._plans[plan.stamp_ns] = plan
+        self._since_tracks["plan"].add(plan.stamp_ns)
         if len(self._plans) > 64:
             del self._plans[min(self._plans)]
         if plan.stamp_ns in self._frame_stamps:
@@ -183,6 +188,7 @@ class RiskMonitor:
             if tracker is not None:
                 tracker.add_prediction(frame.stamp_ns, params)
         self._prediction_stamps.add(frame.stamp_ns)
+        self._since_tracks["prediction"].add(frame.stamp_ns)
         for p in self._pending:
             if p.frame.stamp_ns == frame.stamp_ns:
                 p.has_prediction = True
@@ -191,6 +197,7 @@ class RiskMonitor:
     def add_gate(self, frame: GateFrame) -> list[MonitorOutput]:
         """Store a gate frame; returns the frames that became ready."""
         self._gates[frame.stamp_ns] = frame
+        self._since_tracks["gate"].add(frame.stamp_ns)
         for stamp in [s for s in self._gates if s < frame.stamp_ns - 10 * _NS]:
             del self._gates[stamp]
         for p in self._pending:
@@ -209,6 +216,8 @@ class RiskMonitor:
         if self._last_tracks_ns is not None and frame.stamp_ns < self._last_tracks_ns:
             outputs.extend(self.flush())
             self._restart_at(frame.stamp_ns)
+        for arrived in self._since_tracks.values():
+            arrived.clear()
         self._last_tracks_ns = frame.stamp_ns
         self._frame_stamps.append(frame.stamp_ns)
         if frame.stamp_ns in self._plans:
@@ -247,19 +256,26 @@ class RiskMonitor:
         return outputs
 
     def _restart_at(self, stamp_ns: int) -> None:
-        """Forget inputs newer than ``stamp_ns`` and every belief (time went backwards)."""
+        """Forget the previous run (time went backwards to ``stamp_ns``).
+
+        Kept: only inputs that arrived since the last /tracks frame and are not newer than
+        ``stamp_ns`` (the new run's first inputs may precede its first /tracks frame). Beliefs
+        and last-seen times are cleared.
+        """
         self.time_resets += 1
         self._beliefs.clear()
         self._last_seen.clear()
+        new = {k: {t for t in v if t <= stamp_ns} for k, v in self._since_tracks.items()}
         for oid in list(self._predictions):
-            kept = deque((h for h in self._predictions[oid] if h[0] <= stamp_ns), maxlen=8)
+            kept = deque((h for h in self._predictions[oid] if h[0] in new["prediction"]),
+                         maxlen=8)
             if kept:
                 self._predictions[oid] = kept
             else:
                 del self._predictions[oid]
-        self._prediction_stamps = {t for t in self._prediction_stamps if t <= stamp_ns}
-        self._gates = {t: g for t, g in self._gates.items() if t <= stamp_ns}
-        self._plans = {t: p for t, p in self._plans.items() if t <= stamp_ns}
+        self._prediction_stamps = set(new["prediction"])
+        self._gates = {t: g for t, g in self._gates.items() if t in new["gate"]}
+        self._plans = {t: p for t, p in self._plans.items() if t in new["plan"]}
 
     def flush(self) -> list[MonitorOutput]:
         """Process every waiting frame with what has arrived."""

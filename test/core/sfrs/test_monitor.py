@@ -234,24 +234,26 @@ def test_a_late_frame_uses_its_own_prediction(settings: SfrsSettings) -> None:
         reference.risks.risks[0].collision_probability, abs=1e-15)  # type: ignore[attr-defined]
 
 
-def _stream(monitor: RiskMonitor, predictions_first: bool, start_ns: int = NS) -> list[object]:
+def _stream(monitor: RiskMonitor, predictions_first: bool, start_ns: int = NS,
+            gate_value: float = -1.0) -> list[object]:
     """A 2.5 s cut-in stream at 10 Hz; inputs of a frame arrive in either order."""
     outputs: list[object] = []
     for i in range(25):
         t = start_ns + i * NS // 10
         track = Track(5, x=12.0 + 26.0 * i * 0.1, y=-3.5 + 0.9 * i * 0.1, vx=26.0, vy=0.9)
         preds = PredictionFrame(t, "road", (CUT_IN_PRED,))
+        gate = GateResult(5, gate_value, False, GateStatus.IN_DOMAIN)
         # the ego's plan for this frame, stamped like it (as a bag replay publishes it)
         plan = EgoPlan(t, "road", tuple(PlanPose(t + k * 200_000_000, 6.0 * k, 0.0)
                                         for k in range(11)))
         if predictions_first:
             outputs += monitor.add_plan(plan)
             outputs += monitor.add_predictions(preds)
-            outputs += monitor.add_gate(_gate(t, _unsafe(5)))
+            outputs += monitor.add_gate(_gate(t, gate))
             outputs += monitor.add_tracks(_frame(t, track))
         else:  # the plan comes last: the frame must wait for it
             outputs += monitor.add_tracks(_frame(t, track))
-            outputs += monitor.add_gate(_gate(t, _unsafe(5)))
+            outputs += monitor.add_gate(_gate(t, gate))
             outputs += monitor.add_predictions(preds)
             outputs += monitor.add_plan(plan)
     outputs += monitor.flush()
@@ -273,8 +275,12 @@ def test_time_going_backwards_restarts_like_a_fresh_monitor(settings: SfrsSettin
     """A replay restarting (stamps jump back) gives exactly what a fresh monitor gives."""
     fresh = _stream(_monitor(settings), predictions_first=True)
     reused = _monitor(settings)
-    first = _stream(reused, predictions_first=True)
-    second = _stream(reused, predictions_first=True)
-    assert first == fresh
-    assert second == fresh
-    assert reused.time_resets == 1
+    other = _stream(reused, predictions_first=True, gate_value=-2.0)  # another bag first
+    assert other != fresh
+    again = _stream(reused, predictions_first=True)
+    assert again == fresh  # nothing of the other run leaked (its gates had the same stamps)
+    _stream(reused, predictions_first=True, gate_value=-2.0)
+    late_inputs = _stream(reused, predictions_first=False)  # the new run's gate comes late
+    assert late_inputs[0].risks[0].brs_value == -1.0  # not the other run's gate of that stamp
+    assert late_inputs[1:] == fresh[1:]
+    assert reused.time_resets == 3
