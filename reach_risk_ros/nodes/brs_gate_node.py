@@ -30,6 +30,7 @@ from reach_risk_ros.core.brs.relative import FRAMES, gate_frame
 from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
 from reach_risk_ros.core.types import GateStatus
 from reach_risk_ros.ros.conversions import frame_from_msg, gate_frame_to_msg
+from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher
 from reach_risk_ros.ros.qos import qos_for
 
 
@@ -77,6 +78,24 @@ class BrsGateNode(Node):
         self._subscription = self.create_subscription(
             ObjectTrackArray, str(tracks_topic), self._on_tracks, qos_for("/tracks")
         )
+        self._table_path = path
+        self._frames = 0
+        self._counts = {s.name: 0 for s in GateStatus}
+        self._verified = 0
+        self._invalid_in_period = 0
+        self._diagnostics = DiagnosticsPublisher(self, "brs_gate_node: BRS gate", self._report)
+
+    def _report(self) -> tuple[str, str, dict[str, object]]:
+        """/diagnostics: WARN while invalid or out-of-domain inputs came in the last period."""
+        bad = self._invalid_in_period
+        self._invalid_in_period = 0
+        level = "warn" if bad else "ok"
+        message = f"{bad} objects INVALID_INPUT or OUT_OF_DOMAIN in the last period" if bad \
+            else "ok"
+        values: dict[str, object] = {"table": self._table_path, "margin_m": self._margin_m,
+                                     "frames": self._frames, "verified_safe": self._verified}
+        values.update({f"status_{k}": v for k, v in self._counts.items()})
+        return level, message, values
 
     def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
         value = self.declare_parameter(
@@ -87,6 +106,11 @@ class BrsGateNode(Node):
     def _on_tracks(self, msg: ObjectTrackArray) -> None:
         frame = frame_from_msg(msg)
         result = gate_frame(self.table, frame, self._margin_m, self._relative_frame)
+        self._frames += 1
+        for r in result.results:
+            self._counts[r.status.name] += 1
+            self._verified += int(r.verified_safe)
+            self._invalid_in_period += int(r.status != GateStatus.IN_DOMAIN)
         bad = [r.object_id for r in result.results if r.status == GateStatus.INVALID_INPUT]
         if bad:
             self.get_logger().warning(
