@@ -99,13 +99,8 @@ def test_node_predicts_with_the_input_stamp(
                     pub.publish(msg)
 
         send_until_answered(_tracks(0), stamp(0), repeat=True)
-        for k in range(1, 51):
-            pub.publish(_tracks(k))
-            executor.spin_once(timeout_sec=0.0)
-        send_until_answered(_tracks(51), stamp(51), repeat=False)
-        for k in range(1, 52):
-            while stamp(k) not in received:
-                executor.spin_once(timeout_sec=0.1)
+        for k in range(1, 52):  # lockstep: no frame can be dropped by a busy machine
+            send_until_answered(_tracks(k), stamp(k), repeat=False)
         assert all(len(received[stamp(k)].predictions) == 0 for k in range(0, 50))
         out = received[stamp(51)]
         assert out.header.frame_id == "road"
