@@ -43,6 +43,7 @@ from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
 from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
+from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher
 from reach_risk_ros.ros.qos import qos_for
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "data" / "models" / "tlstma.pt"
@@ -119,6 +120,31 @@ class PredictorNode(Node):
         self._tracks_sub = self.create_subscription(
             ObjectTrackArray, str(tracks_topic), self._on_tracks, qos_for("/tracks")
         )
+        self._model_path = str(path)
+        self._frames = 0
+        self._predicted = 0
+        self._resets = 0
+        self._has_road = False
+        self._skipped_in_period: dict[str, int] = {}
+        self._diagnostics = DiagnosticsPublisher(self, "predictor_node: acceleration predictor",
+                                                 self._report)
+
+    def _report(self) -> tuple[str, str, dict[str, object]]:
+        """/diagnostics: WARN without /road or when vehicles were skipped for bad input."""
+        skipped = self._skipped_in_period
+        self._skipped_in_period = {}
+        bad = {k: v for k, v in skipped.items() if k != "history"}
+        if not self._has_road:
+            level, message = "warn", "no /road yet: lane features unavailable"
+        elif bad:
+            level, message = "warn", f"vehicles without prediction in the last period: {bad}"
+        else:
+            level, message = "ok", "ok"
+        values: dict[str, object] = {"model": self._model_path, "frames": self._frames,
+                                     "predicted_vehicles": self._predicted,
+                                     "time_resets": self._resets}
+        values.update({f"skipped_{k}": v for k, v in sorted(skipped.items())})
+        return level, message, values
 
     def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
         value = self.declare_parameter(
@@ -132,10 +158,16 @@ class PredictorNode(Node):
         except PredictError as err:
             self.get_logger().error(f"unusable /road message ignored: {err}")
             return
+        self._has_road = True
         self.get_logger().info(f"road: {len(msg.lane_markings)} lane markings")
 
     def _on_tracks(self, msg: ObjectTrackArray) -> None:
         result = self.predictor.update(frame_from_msg(msg))
+        self._frames += 1
+        self._predicted += len(result.predictions.predictions)
+        self._resets += int(result.reset)
+        for why in result.skipped.values():
+            self._skipped_in_period[why] = self._skipped_in_period.get(why, 0) + 1
         if result.reset:
             self.get_logger().warning("time went backwards (replay restarted?): histories reset")
         reasons = sorted(set(result.skipped.values()) - {"history"})

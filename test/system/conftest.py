@@ -20,11 +20,22 @@ _domains = iter(range(201, 232))
 @pytest.fixture(scope="module")
 def pipeline(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeProcesses]:
     """brs_gate_node, predictor_node and sfrs_node on simulated time, own ROS_DOMAIN_ID."""
+    yield from _pipeline(tmp_path_factory, use_sim_time=True)
+
+
+@pytest.fixture(scope="module")
+def live_pipeline(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeProcesses]:
+    """The three nodes on wall-clock time (as in a vehicle), own ROS_DOMAIN_ID."""
+    yield from _pipeline(tmp_path_factory, use_sim_time=False)
+
+
+def _pipeline(tmp_path_factory: pytest.TempPathFactory,
+              use_sim_time: bool) -> Iterator[NodeProcesses]:
     env = isolated_env(next(_domains))
     saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
     os.environ.update({k: env[k] for k in saved})
     logs = tmp_path_factory.mktemp("node_logs")
-    nodes = NodeProcesses(use_sim_time=True, env=env, log_dir=logs)
+    nodes = NodeProcesses(use_sim_time=use_sim_time, env=env, log_dir=logs)
     with nodes:
         yield nodes
     for key, value in saved.items():
