@@ -195,7 +195,7 @@ def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
                                     "position accuracy", False, {}, "not run: no predictor"))
         return section
     per_kind = 15 if options.quick else 100
-    recordings = 1 if options.quick else 3
+    recordings = 1 if options.quick else 5
     duration = 60.0 if options.quick else 120.0
     rng = np.random.default_rng(options.seed)
     estimator = SfrsEstimator(res.settings)
