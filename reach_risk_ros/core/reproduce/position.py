@@ -311,7 +311,8 @@ def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
         "laterally, so in lane changes the prediction-based SFRSs (narrow input distributions) "
         "stay in the old lane while the vehicle leaves it; the sensitivity table shows the "
         "effect of this one choice. (3) The 5-cell occupancy (+-2 m, +-1 m) makes 0.4 s nearly "
-        "always 100 %. (4) The predictor was trained on 12 simulated recordings; its sigmas are "
-        "narrow, so the belief over β moves little and the three PSRS variants are close.")
+        "always 100 %. (4) The predictor was trained on simulated recordings only "
+        "(docs/predict/README.md); its sigmas are narrow, so the belief over β moves little and "
+        "the three PSRS variants are close.")
     section.seconds = time.perf_counter() - start
     return section

@@ -46,6 +46,23 @@ PAPER_T3 = {  # horizon -> metric -> overall values
 }
 
 
+def _train_samples(path: Path) -> str:
+    """Training-sample count recorded in a checkpoint ('an unknown number of' if absent)."""
+    import ast
+
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+
+    train = load_checkpoint(path).info.get("train")
+    if isinstance(train, str):
+        try:
+            train = ast.literal_eval(train)
+        except (ValueError, SyntaxError):
+            train = None
+    if isinstance(train, dict) and "samples" in train:
+        return f"{int(train['samples']):,}"
+    return "an unknown number of"
+
+
 def prediction_section(res: Resources, out: Path, options: RunOptions) -> Section:
     """Tables 2 and 3 with paper / ours in every cell."""
     from reach_risk_ros.core.errors import ReachRiskError
@@ -132,8 +149,9 @@ def prediction_section(res: Resources, out: Path, options: RunOptions) -> Sectio
         "changes, optional 5 cm position noise off), not highD: trajectories are smoother, so "
         "the acceleration models reach smaller errors and much lower NLL than on highD, and "
         "S-LSTMa, which the paper found poor (LC-F1 0 % in lane keeping), is as good as T-LSTMa "
-        "here. The models were trained on 12 recordings of 120 s (docs/predict/README.md), a "
-        "small fraction of the paper's 135,531 highD samples; the lane-change labels follow our "
+        f"here. The T-LSTMa was trained on {_train_samples(paths['tlstma'])} balanced samples "
+        "of simulated recordings (docs/predict/README.md; paper: 135,531 highD samples); the "
+        "lane-change labels follow our "
         "own definition (core/predict/dataset.py). T-LSTM / S-LSTM (trajectory outputs) are "
         "worse than the acceleration models, as in the paper.")
     section.seconds = time.perf_counter() - start
