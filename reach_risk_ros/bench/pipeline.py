@@ -32,12 +32,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds before measuring (predictor history fills)")
     parser.add_argument("--rate-hz", type=float, default=25.0)
     parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--position-rounding", choices=("config", "nearest", "split"),
+                        default="config",
+                        help="SFRS position rounding (config: as in config/sfrs.yaml)")
 
 
 def synthetic_frame(index: int, count: int, rate_hz: float, seed: int) -> tuple[Frame, EgoPlan]:
-    """Frame ``index`` of seeded traffic with ``count`` vehicles, and the ego's CV plan."""
+    """Frame ``index`` of seeded traffic with ``count`` vehicles, and the ego's CV plan.
+
+    Stamps start at ``count`` * 1000 s so that runs with different counts never share one.
+    """
     t = index / rate_hz
-    stamp_ns = 1_000_000_000 + round(t * 1e9)
+    stamp_ns = count * 1_000_000_000_000 + round(t * 1e9)
     rng = random.Random(seed * 1000 + count)
     ego = Track(id=1, x=100.0 + 30.0 * t, y=0.0, vx=30.0, vy=0.0, length=4.0, width=2.0,
                 lane_id=3)
@@ -75,7 +81,10 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     echo = None
     nodes = None
     if executable is None:
-        nodes = NodeProcesses(env=env)
+        extra: dict[str, list[str]] = {}
+        if args.position_rounding != "config":
+            extra["sfrs_node"] = ["-p", f"config_file:={_sfrs_config(args.position_rounding)}"]
+        nodes = NodeProcesses(env=env, extra_args=extra)
         nodes.start()
         want_subscribers = 3
     else:
@@ -151,6 +160,23 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
             echo.terminate()
             echo.wait(timeout=10)
     return figures
+
+
+def _sfrs_config(rounding: str) -> str:
+    """A copy of config/sfrs.yaml with ``grid.position_rounding`` set to ``rounding``."""
+    import re
+    import tempfile
+
+    from reach_risk_ros.ros.launcher import config_file
+
+    text = config_file("sfrs.yaml").read_text(encoding="utf-8")
+    text, n = re.subn(r"position_rounding: \w+", f"position_rounding: {rounding}", text)
+    if n != 1:
+        raise RuntimeError("config/sfrs.yaml has no single position_rounding entry")
+    handle = tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False)  # noqa: SIM115
+    handle.write(text)
+    handle.close()
+    return handle.name
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
