@@ -19,9 +19,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from reach_risk_msgs.msg import BrsGateArray, ObjectTrackArray
 
@@ -31,6 +29,7 @@ from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_t
 from reach_risk_ros.core.types import GateStatus
 from reach_risk_ros.ros.conversions import frame_from_msg, gate_frame_to_msg
 from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher
+from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.qos import qos_for
 
 
@@ -122,22 +121,7 @@ class BrsGateNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``brs_gate_node``; returns 1 when the table cannot be loaded."""
-    rclpy.init(args=args)
-    node: BrsGateNode | None = None
-    code = 0
-    try:
-        node = BrsGateNode()
-        rclpy.spin(node)
-    except BrsError as err:
-        print(f"brs_gate_node: fatal: {err}", file=sys.stderr)
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("brs_gate_node", BrsGateNode, args)
 
 
 if __name__ == "__main__":

@@ -30,20 +30,18 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import rclpy
 import torch
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from reach_risk_msgs.msg import AccelPredictionArray, ObjectTrackArray, RoadGeometry
 
-from reach_risk_ros.core.errors import ReachRiskError
 from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
 from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
 from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher
+from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.qos import qos_for
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "data" / "models" / "tlstma.pt"
@@ -186,22 +184,7 @@ class PredictorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``predictor_node``; returns 1 when the checkpoint cannot be used."""
-    rclpy.init(args=args)
-    node: PredictorNode | None = None
-    code = 0
-    try:
-        node = PredictorNode()
-        rclpy.spin(node)
-    except ReachRiskError as err:
-        print(f"predictor_node: fatal: {err}", file=sys.stderr)
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("predictor_node", PredictorNode, args)
 
 
 if __name__ == "__main__":

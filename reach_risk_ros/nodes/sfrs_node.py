@@ -26,11 +26,9 @@ import sys
 import time
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from reach_risk_msgs.msg import (
     AccelPredictionArray,
@@ -52,6 +50,7 @@ from reach_risk_ros.ros.conversions import (
     prediction_frame_from_msg,
     risk_frame_to_msg,
 )
+from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.qos import qos_for
 
 _DEGRADED = ("DEGRADED", "INVALID_INPUT", "OUT_OF_GRID")
@@ -237,22 +236,7 @@ def _installed_config() -> str | None:
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``sfrs_node``; returns 1 when the configuration cannot be loaded."""
-    rclpy.init(args=args)
-    node: SfrsNode | None = None
-    code = 0
-    try:
-        node = SfrsNode()
-        rclpy.spin(node)
-    except ReachRiskError as err:
-        print(f"sfrs_node: fatal: {err}", file=sys.stderr)
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("sfrs_node", SfrsNode, args)
 
 
 if __name__ == "__main__":

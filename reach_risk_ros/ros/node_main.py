@@ -1,0 +1,37 @@
+"""The one ``main()`` of every node: init, build, spin, clean up, exit code on startup faults."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from reach_risk_ros.core.errors import ReachRiskError
+
+
+def run_node(name: str, factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Spin the node ``factory()`` builds until interrupted.
+
+    A ``ReachRiskError`` while building it (missing or corrupt table, model or config; the
+    message names the file and the fix) is printed as ``<name>: fatal: ...`` and gives exit
+    code 1; Ctrl-C and an external shutdown end with 0.
+    """
+    rclpy.init(args=list(args) if args is not None else None)
+    node: Node | None = None
+    code = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except ReachRiskError as err:
+        print(f"{name}: fatal: {err}", file=sys.stderr)
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
