@@ -36,10 +36,15 @@ import numpy as np
 from reach_risk_ros.core.bagio.errors import ConversionError
 from reach_risk_ros.core.bagio.writer import TopicSpec, write_bag
 from reach_risk_ros.core.highd.reader import Recording
-from reach_risk_ros.core.highd.road_frame import RoadTrack, road_frame_tracks, road_lane_markings
+from reach_risk_ros.core.highd.road_frame import (
+    NS_PER_S,
+    RoadTrack,
+    frame_stamp_ns,
+    road_frame_tracks,
+    road_lane_markings,
+)
 
 ROAD_FRAME_ID = "road"
-NS_PER_S = 1_000_000_000
 TRACKS_TOPIC = "/tracks"
 ROAD_TOPIC = "/road"
 PLAN_TOPIC = "/ego_plan"
@@ -80,11 +85,6 @@ class ConvertResult:
     def messages(self) -> int:
         """Total number of messages."""
         return sum(self.topic_counts.values())
-
-
-def frame_stamp_ns(frame: int, frame_rate_hz: float) -> int:
-    """Stamp [ns] of a highD frame number: (frame - 1) / frame rate."""
-    return round((int(frame) - 1) * NS_PER_S / frame_rate_hz)
 
 
 def neighbour_fraction(track: RoadTrack) -> float:
@@ -132,17 +132,10 @@ class _Builder:
         return self.Header(stamp=self.Time(sec=sec, nanosec=nanosec), frame_id=ROAD_FRAME_ID)
 
     def track(self, track: RoadTrack, row: int) -> Any:
+        t = track.track_at(row)
         return self.ObjectTrack(
-            id=track.track_id,
-            x=float(track.x[row]),
-            y=float(track.y[row]),
-            vx=float(track.vx[row]),
-            vy=float(track.vy[row]),
-            ax=float(track.ax[row]),
-            ay=float(track.ay[row]),
-            length=float(track.length),
-            width=float(track.width),
-            lane_id=int(track.lane_id[row]),
+            id=t.id, x=t.x, y=t.y, vx=t.vx, vy=t.vy, ax=t.ax, ay=t.ay,
+            length=t.length, width=t.width, lane_id=t.lane_id,
         )
 
     def pose(self, track: RoadTrack, row: int, stamp_ns: int) -> Any:

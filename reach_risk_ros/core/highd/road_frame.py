@@ -37,7 +37,9 @@ from numpy.typing import NDArray
 
 from reach_risk_ros.core.highd.errors import HighDConsistencyError
 from reach_risk_ros.core.highd.reader import Recording
-from reach_risk_ros.core.types import Maneuver
+from reach_risk_ros.core.types import Maneuver, Track
+
+NS_PER_S = 1_000_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,12 +73,32 @@ class RoadTrack:
     right_alongside_id: NDArray[np.int64]
     right_following_id: NDArray[np.int64]
 
+    def track_at(self, row: int) -> Track:
+        """Core ``Track`` of this vehicle at array row ``row`` (road frame, box centre)."""
+        return Track(
+            id=self.track_id,
+            x=float(self.x[row]),
+            y=float(self.y[row]),
+            vx=float(self.vx[row]),
+            vy=float(self.vy[row]),
+            ax=float(self.ax[row]),
+            ay=float(self.ay[row]),
+            length=float(self.length),
+            width=float(self.width),
+            lane_id=int(self.lane_id[row]),
+        )
+
     def index_of_frame(self, frame: int) -> int:
         """Row of ``frame`` in this track's arrays (KeyError when the track is not there)."""
         row = int(frame) - int(self.frame[0])
         if not 0 <= row < self.frame.shape[0]:
             raise KeyError(f"track {self.track_id} has no frame {frame}")
         return row
+
+
+def frame_stamp_ns(frame: int, frame_rate_hz: float) -> int:
+    """Stamp [ns] of a highD frame number (frames count from 1): (frame - 1) / frame rate."""
+    return round((int(frame) - 1) * NS_PER_S / frame_rate_hz)
 
 
 def direction_signs(driving_direction: int) -> tuple[float, float]:

@@ -21,9 +21,10 @@ import torch
 
 from reach_risk_ros.core.brs.relative import gate_frame
 from reach_risk_ros.core.brs.table import ValueTable
+from reach_risk_ros.core.highd.road_frame import NS_PER_S
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor
-from reach_risk_ros.core.reproduce.scenario import NS_PER_S, Scenario
+from reach_risk_ros.core.reproduce.scenario import Scenario
 from reach_risk_ros.core.sfrs.config import SfrsSettings
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimate
 from reach_risk_ros.core.sfrs.monitor import MonitorConfig, MonitorOutput, RiskMonitor

@@ -24,6 +24,7 @@ import torch
 
 from reach_risk_ros.core.highd.road_frame import (
     RoadTrack,
+    frame_stamp_ns,
     lane_change_frames,
     road_frame_tracks,
     road_lane_markings,
@@ -34,7 +35,7 @@ from reach_risk_ros.core.reproduce.data import test_recording
 from reach_risk_ros.core.reproduce.plots import plot_beliefs, plot_distributions
 from reach_risk_ros.core.reproduce.report import Claim, Section, Table, fmt
 from reach_risk_ros.core.reproduce.resources import METHOD_NAMES, METHODS, Resources
-from reach_risk_ros.core.reproduce.scenario import FRAME_ID, stamp_ns, track_at
+from reach_risk_ros.core.reproduce.scenario import FRAME_ID
 from reach_risk_ros.core.sfrs.errors import OutOfGridError
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimate, SfrsEstimator
 from reach_risk_ros.core.types import Frame, RoadGeometry
@@ -126,9 +127,9 @@ def _evaluate_recording(res: Resources, points: list[Point], tracks: dict[int, R
         if len(present) < 2:
             continue
         ego = next((t for t in present if t.track_id not in active_ids), present[0])
-        objects = tuple(track_at(t, frame_no - int(t.frame[0])) for t in present if t is not ego)
-        stamp = stamp_ns(frame_no, rate)
-        frame = Frame(stamp, FRAME_ID, track_at(ego, frame_no - int(ego.frame[0])), objects)
+        objects = tuple(t.track_at(frame_no - int(t.frame[0])) for t in present if t is not ego)
+        stamp = frame_stamp_ns(frame_no, rate)
+        frame = Frame(stamp, FRAME_ID, ego.track_at(frame_no - int(ego.frame[0])), objects)
         with torch.inference_mode():
             predictions = {pr.object_id: pr
                            for pr in predictor.update(frame).predictions.predictions}

@@ -12,11 +12,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from reach_risk_ros.core.highd.reader import Recording
-from reach_risk_ros.core.highd.road_frame import RoadTrack, road_frame_tracks, road_lane_markings
+from reach_risk_ros.core.highd.road_frame import (
+    RoadTrack,
+    frame_stamp_ns,
+    road_frame_tracks,
+    road_lane_markings,
+)
 from reach_risk_ros.core.reproduce.errors import ReproduceError
-from reach_risk_ros.core.types import EgoPlan, Frame, PlanPose, RoadGeometry, Track
+from reach_risk_ros.core.types import EgoPlan, Frame, PlanPose, RoadGeometry
 
-NS_PER_S = 1_000_000_000
 FRAME_ID = "road"
 
 
@@ -28,27 +32,6 @@ class Scenario:
     plans: tuple[EgoPlan, ...]
     road: RoadGeometry
     tracks: dict[int, RoadTrack]
-
-
-def stamp_ns(frame: int, frame_rate_hz: float) -> int:
-    """highD frame number (from 1) -> stamp [ns], t = (frame - 1) / rate."""
-    return round((frame - 1) * NS_PER_S / frame_rate_hz)
-
-
-def track_at(track: RoadTrack, row: int) -> Track:
-    """Core track of ``track`` at array row ``row``."""
-    return Track(
-        id=track.track_id,
-        x=float(track.x[row]),
-        y=float(track.y[row]),
-        vx=float(track.vx[row]),
-        vy=float(track.vy[row]),
-        ax=float(track.ax[row]),
-        ay=float(track.ay[row]),
-        length=float(track.length),
-        width=float(track.width),
-        lane_id=int(track.lane_id[row]),
-    )
 
 
 def scenario_from_recording(
@@ -76,7 +59,7 @@ def scenario_from_recording(
     plans: list[EgoPlan] = []
     for row in range(0, ego.frame.shape[0], every):
         frame_no = int(ego.frame[row])
-        stamp = stamp_ns(frame_no, rate)
+        stamp = frame_stamp_ns(frame_no, rate)
         objects = []
         for other in others:
             k = frame_no - int(other.frame[0])
@@ -84,11 +67,11 @@ def scenario_from_recording(
                 continue
             if max_distance_m is not None and abs(other.x[k] - ego.x[row]) > max_distance_m:
                 continue
-            objects.append(track_at(other, k))
-        frames.append(Frame(stamp, FRAME_ID, track_at(ego, row), tuple(objects)))
+            objects.append(other.track_at(k))
+        frames.append(Frame(stamp, FRAME_ID, ego.track_at(row), tuple(objects)))
         future = range(row, min(row + horizon, ego.frame.shape[0] - 1) + 1, plan_every)
         plans.append(EgoPlan(stamp, FRAME_ID, tuple(
-            PlanPose(stamp_ns(int(ego.frame[r]), rate), float(ego.x[r]), float(ego.y[r]))
+            PlanPose(frame_stamp_ns(int(ego.frame[r]), rate), float(ego.x[r]), float(ego.y[r]))
             for r in future)))
     road = RoadGeometry(frames[0].stamp_ns, FRAME_ID,
                         road_lane_markings(recording, ego.driving_direction),
