@@ -18,10 +18,20 @@ horizon; otherwise from a constant-velocity extrapolation of the ego track, said
 Frames wait for their own /predictions and /brs_gate (same stamp) when ``wait_for_inputs``:
 a frame is processed as soon as both arrived, or when a newer /tracks frame arrives, or on
 ``flush``; so a replay gives the same output whatever the message interleaving.
+
+Frame policy (``frame_policy``) when more than one frame is due at once (the node fell behind:
+several /tracks frames queued while it computed): ``"all"`` computes every frame, oldest first;
+``"latest"`` computes only the newest due frame (complete frames first) and skips the older
+pending ones without computing them. Skipped frames still update the beliefs (cheap) and are
+counted: ``MonitorOutput.frames_skipped`` = frames skipped since the previous output,
+``frames_lost`` = frames the node reported lost before it (``note_lost``, e.g. DDS sequence
+gaps counted by ``SequenceGaps``). With one frame pending at a time (lockstep replays) both
+policies give identical outputs.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import Counter, deque
@@ -50,6 +60,9 @@ from reach_risk_ros.core.types import (
 
 _NS = 1_000_000_000
 
+#: ``MonitorConfig.frame_policy`` values: compute the newest due frame / every frame
+FRAME_POLICIES = ("latest", "all")
+
 
 @dataclass(frozen=True)
 class MonitorConfig:
@@ -62,6 +75,7 @@ class MonitorConfig:
     marker_min_probability: float = 0.01
     wait_for_inputs: bool = True
     forget_after_s: float = 5.0
+    frame_policy: str = "all"
 
     def validate(self) -> None:
         """Raise SfrsConfigError on invalid values."""
@@ -71,6 +85,9 @@ class MonitorConfig:
             raise SfrsConfigError("alert_threshold must lie in (0, 1]")
         if self.prediction_max_age_s < 0 or self.plan_max_age_s < 0:
             raise SfrsConfigError("prediction_max_age_s and plan_max_age_s must be >= 0")
+        if self.frame_policy not in FRAME_POLICIES:
+            raise SfrsConfigError(
+                f"frame_policy {self.frame_policy!r} is not one of {FRAME_POLICIES}")
 
 
 @dataclass(frozen=True)
@@ -86,12 +103,18 @@ class RiskCell:
 
 @dataclass(frozen=True)
 class MonitorOutput:
-    """Result of one frame: the risks, the marker cells and per-frame statistics."""
+    """Result of one frame: the risks, the marker cells and per-frame statistics.
+
+    ``frames_skipped``: frames received since the previous output and not computed (policy
+    ``latest``); ``frames_lost``: frames reported lost before the monitor since then.
+    """
 
     risks: RiskFrame
     cells: tuple[RiskCell, ...]
     compute_ms: float
     status_counts: dict[str, int] = field(default_factory=dict)
+    frames_skipped: int = 0
+    frames_lost: int = 0
 
 
 @dataclass(frozen=True)
@@ -148,6 +171,11 @@ class RiskMonitor:
         self._last_tracks_ns: int | None = None
         self.frames_processed = 0
         self.time_resets = 0
+        self.frames_skipped = 0  # total, policy "latest"
+        self.frames_lost = 0  # total, as reported by note_lost
+        self._skipped_since_output = 0
+        self._lost_since_output = 0
+        self._held = False
 
     # ------------------------------------------------------------------ inputs
     def add_plan(self, plan: EgoPlan) -> list[MonitorOutput]:
@@ -241,19 +269,13 @@ class RiskMonitor:
             self._last_seen.pop(oid)
             self._beliefs.pop(oid, None)
             self._predictions.pop(oid, None)
-        outputs += [self._process(p.frame) for p in self._pending]  # older frames: wait no more
-        self._pending = []
-        pending = _Pending(
+        self._pending.append(_Pending(
             frame,
             has_prediction=frame.stamp_ns in self._prediction_stamps,
             has_gate=frame.stamp_ns in self._gates,
             has_plan=frame.stamp_ns in self._plans,
-        )
-        if self.config.wait_for_inputs and not self._ready(pending):
-            self._pending.append(pending)
-        else:
-            outputs.append(self._process(frame))
-        return outputs
+        ))
+        return outputs + self._schedule()  # older frames: wait no more
 
     def _restart_at(self, stamp_ns: int) -> None:
         """Forget the previous run (time went backwards to ``stamp_ns``).
@@ -278,15 +300,37 @@ class RiskMonitor:
         self._plans = {t: p for t, p in self._plans.items() if t in new["plan"]}
 
     def flush(self) -> list[MonitorOutput]:
-        """Process every waiting frame with what has arrived."""
-        outputs = [self._process(p.frame) for p in self._pending]
-        self._pending = []
-        return outputs
+        """Process the waiting frames with what has arrived (``latest``: the newest only)."""
+        return self._schedule(flushing=True)
+
+    def hold(self) -> None:
+        """Defer decisions: frames fed from now on only queue, until ``release``.
+
+        A node that drains its subscription queues feeds everything that was waiting between
+        ``hold`` and ``release`` so that policy ``latest`` sees every frame that is due at once.
+        """
+        self._held = True
+
+    def release(self) -> list[MonitorOutput]:
+        """End ``hold`` and process what is due now, as the policy says."""
+        self._held = False
+        return self._schedule()
+
+    def note_lost(self, count: int) -> None:
+        """Count ``count`` /tracks frames lost before the monitor (told with the next output)."""
+        if count > 0:
+            self.frames_lost += count
+            self._lost_since_output += count
 
     @property
     def has_pending(self) -> bool:
         """True while a frame waits for its /predictions or /brs_gate."""
         return bool(self._pending)
+
+    @property
+    def pending_frames(self) -> int:
+        """Number of frames waiting (more than one only while held or behind)."""
+        return len(self._pending)
 
     def belief_of(self, object_id: int) -> tuple[float, ...]:
         """Current belief of a vehicle (empty when none is kept)."""
@@ -301,9 +345,49 @@ class RiskMonitor:
                 and (pending.has_plan or not needs_plan))
 
     def _process_ready(self) -> list[MonitorOutput]:
-        ready = [p for p in self._pending if self._ready(p)]
-        self._pending = [p for p in self._pending if not self._ready(p)]
-        return [self._process(p.frame) for p in ready]
+        return self._schedule()
+
+    def _complete(self, pending: _Pending) -> bool:
+        return not self.config.wait_for_inputs or self._ready(pending)
+
+    def _schedule(self, flushing: bool = False) -> list[MonitorOutput]:
+        """Compute the due frames as the policy says; a frame is due when it is complete, when
+        a newer frame arrived (superseded) or on ``flush``.
+
+        ``all``: every due frame, oldest first. ``latest``: one frame, the newest complete one,
+        else (flush or superseded frames) the newest due one; every older pending frame is
+        skipped. Frames newer than the computed one keep waiting.
+        """
+        pending = self._pending
+        if not pending or (self._held and not flushing):
+            return []
+        if self.config.frame_policy == "all":
+            due = [flushing or i < len(pending) - 1 or self._complete(p)
+                   for i, p in enumerate(pending)]
+            self._pending = [p for p, d in zip(pending, due, strict=True) if not d]
+            return [self._emit(p.frame) for p, d in zip(pending, due, strict=True) if d]
+        complete = [i for i, p in enumerate(pending) if self._complete(p)]
+        if flushing:
+            chosen = len(pending) - 1
+        elif complete:
+            chosen = complete[-1]
+        elif len(pending) > 1:
+            chosen = len(pending) - 2
+        else:
+            return []
+        self.frames_skipped += chosen
+        self._skipped_since_output += chosen
+        self._pending = pending[chosen + 1:]
+        return [self._emit(pending[chosen].frame)]
+
+    def _emit(self, frame: Frame) -> MonitorOutput:
+        """``_process`` and the skip / loss counts since the previous output."""
+        output = dataclasses.replace(self._process(frame),
+                                     frames_skipped=self._skipped_since_output,
+                                     frames_lost=self._lost_since_output)
+        self._skipped_since_output = 0
+        self._lost_since_output = 0
+        return output
 
     def ego_positions(self, frame: Frame) -> tuple[list[tuple[float, float]], str]:
         """Ego (x, y) [m, road frame] at steps 1..steps and a note on where they came from."""
@@ -475,3 +559,40 @@ def monitor_config_from(settings: SfrsSettings, **overrides: object) -> MonitorC
     names = MonitorConfig.__dataclass_fields__
     values = {k: v for k, v in node.items() if k in names}
     return MonitorConfig(**values)  # type: ignore[arg-type]
+
+
+class SequenceGaps:
+    """Frames lost before the node, from the publisher's sequence numbers (1, 2, ... per writer).
+
+    ``observe(seq, publishers)`` per received /tracks message returns how many frames are
+    missing before it: ``seq - last - 1`` when one publisher is matched. A number not above the
+    last one is a new publisher (restarted replay) and only resets the baseline. With several
+    publishers the numbers of different writers interleave (Jazzy's MessageInfo has no
+    publisher id), so nothing is counted and ``paused`` says why; ``seq is None`` (the RMW
+    does not report sequence numbers) sets ``unsupported``.
+    """
+
+    def __init__(self) -> None:
+        self.lost = 0
+        self.restarts = 0
+        self.unsupported = False
+        self.paused = False
+        self._last: int | None = None
+
+    def observe(self, seq: int | None, publishers: int = 1) -> int:
+        """Frames missing before this message (0 when none or not countable)."""
+        if seq is None:
+            self.unsupported = True
+            self._last = None
+            return 0
+        self.unsupported = False
+        self.paused = publishers > 1
+        last, self._last = self._last, seq
+        if self.paused or last is None:
+            return 0
+        if seq <= last:
+            self.restarts += 1
+            return 0
+        missing = seq - last - 1
+        self.lost += missing
+        return missing
