@@ -261,10 +261,16 @@ def risk_frame_from_msg(msg: rr.CollisionRiskArray) -> RiskFrame:
     )
 
 
-def risk_frame_to_msg(frame: RiskFrame) -> rr.CollisionRiskArray:
-    """``RiskFrame`` -> ``CollisionRiskArray`` with ``alert`` and the maximum filled in."""
+def risk_frame_to_msg(frame: RiskFrame, frames_skipped: int = 0,
+                      frames_lost: int = 0) -> rr.CollisionRiskArray:
+    """``RiskFrame`` -> ``CollisionRiskArray`` with ``alert`` and the maximum filled in.
+
+    ``frames_skipped`` / ``frames_lost``: /tracks frames not computed / lost before the node
+    since the previous output (``MonitorOutput`` fields of the same names).
+    """
     return rr.CollisionRiskArray(
         header=make_header(frame.stamp_ns, frame.frame_id), alert=frame.alert,
         max_collision_probability=frame.max_collision_probability,
         risks=[risk_result_to_msg(r) for r in frame.risks],
+        frames_skipped=frames_skipped, frames_lost=frames_lost,
     )
