@@ -6,17 +6,27 @@ DEGRADED / INVALID_INPUT / OUT_OF_GRID and computes the SFRS; this node only con
 publishes). A frame waits for the /predictions and /brs_gate of its own stamp, at most
 ``input_wait_s`` of wall-clock time (or until the next /tracks frame), then runs with what came.
 
+When behind (``frame_policy`` latest, the default): every callback first takes everything that
+waits in the four subscription queues (``Subscription.handle.take_message``, as rclpy's own
+executor does), feeds it to the monitor in arrival order and lets it compute only the newest
+due frame; the older ones are skipped and counted in ``frames_skipped`` of the next
+/collision_risk. ``all`` computes every frame in order (the queues then grow; DDS drops the
+oldest beyond the depth of 50). Frames lost before the node are counted from gaps in the /tracks
+publisher's DDS sequence numbers (``MessageInfo.publication_sequence_number``) while a single
+publisher is matched, and reported in ``frames_lost``.
+
 Publishes:
   /collision_risk (CollisionRiskArray), /collision_alert (std_msgs/Bool, any alert),
   /risk_markers (visualization_msgs/MarkerArray: the SFRS position cells above
   ``marker_min_probability``, one CUBE per cell and step, namespace ``sfrs/<object id>``, height
-  = step, alpha ~ probability; a DELETEALL first), /diagnostics (1 Hz, counts per status and the
-  compute time).
+  = step, alpha ~ probability; a DELETEALL first), /diagnostics (1 Hz, counts per status, the
+  compute time, skipped and lost frames: totals and in the last period, WARN while skipping).
 
 Parameters (config/sfrs.yaml, section sfrs_node): method (hsrs | psrs | psrs-3beta |
 psrs-5beta), alert_threshold, prediction_max_age_s, plan_max_age_s, marker_min_probability,
-wait_for_inputs, input_wait_s, device, config_file (grid, constraints, betas, HSRS heuristics;
-empty = config/sfrs.yaml of the package), the topic names (read-only), warn_throttle_s.
+wait_for_inputs, input_wait_s, frame_policy (latest | all), device, config_file (grid,
+constraints, betas, HSRS heuristics; empty = config/sfrs.yaml of the package), the topic names
+(read-only), warn_throttle_s.
 """
 
 from __future__ import annotations
@@ -41,7 +51,13 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from reach_risk_ros.core.errors import ReachRiskError
 from reach_risk_ros.core.sfrs.config import METHODS, load_sfrs_settings
-from reach_risk_ros.core.sfrs.monitor import MonitorConfig, MonitorOutput, RiskMonitor
+from reach_risk_ros.core.sfrs.monitor import (
+    FRAME_POLICIES,
+    MonitorConfig,
+    MonitorOutput,
+    RiskMonitor,
+    SequenceGaps,
+)
 from reach_risk_ros.ros.conversions import (
     ego_plan_from_msg,
     frame_from_msg,
@@ -51,9 +67,10 @@ from reach_risk_ros.ros.conversions import (
     risk_frame_to_msg,
 )
 from reach_risk_ros.ros.node_main import run_node
-from reach_risk_ros.ros.qos import qos_for
+from reach_risk_ros.ros.qos import STREAM_DEPTH, qos_for
 
 _DEGRADED = ("DEGRADED", "INVALID_INPUT", "OUT_OF_GRID")
+_INPUTS = ("tracks", "predictions", "brs_gate", "ego_plan")
 
 
 class SfrsNode(Node):
@@ -81,6 +98,10 @@ class SfrsNode(Node):
         self._input_wait_s = float(self._declare("input_wait_s", 0.2,
                                                  "longest wait for them (wall clock) [s]",
                                                  floating_point_range=seconds, **ro))
+        policy = str(self._declare(
+            "frame_policy", "latest",
+            f"one of {FRAME_POLICIES}: when behind, compute the newest complete frame and skip "
+            "(and count) the older pending ones, or compute every frame", **ro))
         device = str(self._declare("device", "cpu", "torch device", **ro))
         config_file = str(self._declare("config_file", "", "grid/constraints YAML", **ro))
         self._throttle_s = float(self._declare("warn_throttle_s", 5.0,
@@ -95,7 +116,8 @@ class SfrsNode(Node):
         settings = load_sfrs_settings(config_file or _installed_config())
         config = MonitorConfig(method=method, alert_threshold=threshold,
                                prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
-                               marker_min_probability=marker_min, wait_for_inputs=wait)
+                               marker_min_probability=marker_min, wait_for_inputs=wait,
+                               frame_policy=policy)
         self.monitor = RiskMonitor(settings, config, device)
         self.get_logger().info(
             f"SFRS {method}: grid {self.monitor.grid.n_states} states x {self.monitor.grid.nu} "
@@ -113,16 +135,16 @@ class SfrsNode(Node):
         self._last: MonitorOutput | None = None
         self._errors = 0
         self._frames = 0
-        self._subs = [
-            self.create_subscription(ObjectTrackArray, topics["tracks"], self._on_tracks,
-                                     qos_for("/tracks")),
-            self.create_subscription(AccelPredictionArray, topics["predictions"],
-                                     self._on_predictions, qos_for("/predictions")),
-            self.create_subscription(BrsGateArray, topics["brs_gate"], self._on_gate,
-                                     qos_for("/brs_gate")),
-            self.create_subscription(Path, topics["ego_plan"], self._on_plan,
-                                     qos_for("/ego_plan")),
-        ]
+        self._gaps = SequenceGaps()
+        # totals at the previous /diagnostics, for the counts "in the last period"
+        self._diag_prev = (0, 0)
+        types = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
+                 "brs_gate": BrsGateArray, "ego_plan": Path}
+        self._subs = {
+            name: self.create_subscription(types[name], topics[name], self._callback(name),
+                                           qos_for(f"/{name}"))
+            for name in _INPUTS
+        }
         self._wait_timer = self.create_timer(max(self._input_wait_s / 4.0, 0.01), self._on_wait)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
 
@@ -133,32 +155,61 @@ class SfrsNode(Node):
         return value.value
 
     # ------------------------------------------------------------------ callbacks
-    def _guarded(self, what: str, call: Any, *args: Any) -> None:
-        try:
-            outputs = call(*args)
-        except (ReachRiskError, ValueError, TypeError) as err:
-            self._errors += 1
-            self.get_logger().warning(f"bad {what} message skipped: {err}",
-                                      throttle_duration_sec=self._throttle_s)
-            return
+    def _callback(self, name: str) -> Any:
+        def on_message(msg: Any, info: dict[str, Any]) -> None:
+            self._on_message(name, msg, info)
+        return on_message
+
+    def _on_message(self, name: str, msg: Any, info: dict[str, Any]) -> None:
+        """One message came: under ``latest`` with everything else that waits, then decide."""
+        if self.monitor.config.frame_policy == "all":
+            outputs = self._feed(name, msg, info)
+        else:
+            batch = [(name, msg, info)] + [(n, *taken) for n in _INPUTS
+                                            for taken in self._drain(n)]
+            batch.sort(key=lambda item: int(item[2].get("received_timestamp", 0)))
+            self.monitor.hold()
+            try:
+                outputs = [o for item in batch for o in self._feed(*item)]
+            finally:
+                outputs += self.monitor.release()
         for output in outputs:
             self._publish(output)
         self._pending_since = (
             (self._pending_since or time.monotonic()) if self.monitor.has_pending else None
         )
 
-    def _on_tracks(self, msg: ObjectTrackArray) -> None:
-        self._guarded("/tracks", lambda m: self.monitor.add_tracks(frame_from_msg(m)), msg)
+    def _drain(self, name: str) -> list[tuple[Any, dict[str, Any]]]:
+        """Everything waiting in a subscription's queue (at most twice its depth)."""
+        sub = self._subs[name]
+        taken: list[tuple[Any, dict[str, Any]]] = []
+        with sub.handle:
+            while len(taken) < 2 * STREAM_DEPTH:
+                item = sub.handle.take_message(sub.msg_type, sub.raw)
+                if item is None:
+                    break
+                taken.append((item[0], item[1]))
+        return taken
 
-    def _on_predictions(self, msg: AccelPredictionArray) -> None:
-        self._guarded("/predictions",
-                      lambda m: self.monitor.add_predictions(prediction_frame_from_msg(m)), msg)
-
-    def _on_gate(self, msg: BrsGateArray) -> None:
-        self._guarded("/brs_gate", lambda m: self.monitor.add_gate(gate_frame_from_msg(m)), msg)
-
-    def _on_plan(self, msg: Path) -> None:
-        self._guarded("/ego_plan", lambda m: self.monitor.add_plan(ego_plan_from_msg(m)), msg)
+    def _feed(self, name: str, msg: Any, info: dict[str, Any]) -> list[MonitorOutput]:
+        """Convert one message and hand it to the monitor; a bad one is counted and logged."""
+        if name == "tracks":
+            lost = self._gaps.observe(info.get("publication_sequence_number"),
+                                      self._subs["tracks"].get_publisher_count())
+            self.monitor.note_lost(lost)
+        try:
+            if name == "tracks":
+                return self.monitor.add_tracks(frame_from_msg(msg))
+            if name == "predictions":
+                return self.monitor.add_predictions(prediction_frame_from_msg(msg))
+            if name == "brs_gate":
+                return self.monitor.add_gate(gate_frame_from_msg(msg))
+            return self.monitor.add_plan(ego_plan_from_msg(msg))
+        except (ReachRiskError, ValueError, TypeError) as err:
+            self._errors += 1
+            self.get_logger().warning(f"bad /{name} message skipped: {err}",
+                                      throttle_duration_sec=self._throttle_s)
+            return []
 
     def _on_wait(self) -> None:
         if self._pending_since is not None and (
@@ -173,13 +224,25 @@ class SfrsNode(Node):
         self._frames += 1
         self._last = output
         risks = output.risks
-        self._risk_pub.publish(risk_frame_to_msg(risks))
+        self._risk_pub.publish(risk_frame_to_msg(risks, output.frames_skipped,
+                                                 output.frames_lost))
         self._alert_pub.publish(Bool(data=risks.alert))
         self._marker_pub.publish(self._markers(output))
         bad = {k: v for k, v in output.status_counts.items() if k in _DEGRADED}
         if bad:
             self.get_logger().warning(f"frame {risks.stamp_ns}: {bad}",
                                       throttle_duration_sec=self._throttle_s)
+        if output.frames_skipped:
+            self.get_logger().warning(
+                f"behind /tracks: skipped {output.frames_skipped} frame(s) before frame "
+                f"{risks.stamp_ns} ({self.monitor.frames_skipped} in all; frame_policy "
+                f"{self.monitor.config.frame_policy} computes the newest)",
+                throttle_duration_sec=self._throttle_s)
+        if output.frames_lost:
+            self.get_logger().warning(
+                f"{output.frames_lost} /tracks frame(s) lost before this node before frame "
+                f"{risks.stamp_ns} (DDS sequence gap; {self.monitor.frames_lost} in all)",
+                throttle_duration_sec=self._throttle_s)
 
     def _markers(self, output: MonitorOutput) -> MarkerArray:
         header = make_header(output.risks.stamp_ns, output.risks.frame_id)
@@ -202,17 +265,35 @@ class SfrsNode(Node):
     def _publish_diagnostics(self) -> None:
         last = self._last
         counts = last.status_counts if last else {}
-        level = DiagnosticStatus.WARN if any(k in _DEGRADED for k in counts) or self._errors \
-            else DiagnosticStatus.OK
+        skipped, lost = self.monitor.frames_skipped, self.monitor.frames_lost
+        recent_skipped, recent_lost = skipped - self._diag_prev[0], lost - self._diag_prev[1]
+        self._diag_prev = (skipped, lost)
+        reasons = []
+        if any(k in _DEGRADED for k in counts) or self._errors:
+            reasons.append("degraded")
+        if recent_skipped:
+            reasons.append(f"behind: skipped {recent_skipped} /tracks frames in the last period")
+        if recent_lost:
+            reasons.append(f"lost {recent_lost} /tracks frames before the node in the last period")
+        level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
+        gaps = self._gaps
+        detection = ("unsupported by the RMW (no sequence numbers)" if gaps.unsupported
+                     else "paused: several /tracks publishers" if gaps.paused else "on")
         values = [KeyValue(key="method", value=self.monitor.config.method),
                   KeyValue(key="frames", value=str(self._frames)),
                   KeyValue(key="bad_messages", value=str(self._errors)),
-                  KeyValue(key="last_compute_ms", value=f"{last.compute_ms:.3f}" if last else "")]
+                  KeyValue(key="last_compute_ms", value=f"{last.compute_ms:.3f}" if last else ""),
+                  KeyValue(key="frame_policy", value=self.monitor.config.frame_policy),
+                  KeyValue(key="frames_skipped", value=str(skipped)),
+                  KeyValue(key="frames_skipped_last_period", value=str(recent_skipped)),
+                  KeyValue(key="frames_lost", value=str(lost)),
+                  KeyValue(key="frames_lost_last_period", value=str(recent_lost)),
+                  KeyValue(key="lost_frame_detection", value=detection),
+                  KeyValue(key="pending_frames", value=str(self.monitor.pending_frames))]
         values += [KeyValue(key=f"status_{k}", value=str(v)) for k, v in sorted(counts.items())]
         status = DiagnosticStatus(level=level, name="sfrs_node: collision risk",
                                   hardware_id="reach_risk_ros",
-                                  message="ok" if level == DiagnosticStatus.OK else "degraded",
-                                  values=values)
+                                  message="; ".join(reasons) or "ok", values=values)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)

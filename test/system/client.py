@@ -39,6 +39,8 @@ class PipelineClient:
         self.executor.add_node(self.node)
         self.risks: dict[int, RiskFrame] = {}
         self.risk_arrival: dict[int, float] = {}
+        # per output stamp: (frames_skipped, frames_lost) since the previous output
+        self.skip_counts: dict[int, tuple[int, int]] = {}
         self.gates: dict[int, GateFrame] = {}
         self.prediction_stamps: set[int] = set()
         self.diagnostics: dict[str, list[Any]] = defaultdict(list)
@@ -62,6 +64,7 @@ class PipelineClient:
     def _on_risk(self, msg: CollisionRiskArray) -> None:
         frame = conv.risk_frame_from_msg(msg)
         self.risks[frame.stamp_ns] = frame
+        self.skip_counts[frame.stamp_ns] = (int(msg.frames_skipped), int(msg.frames_lost))
         self.risk_arrival.setdefault(frame.stamp_ns, time.monotonic())
 
     def _on_diag(self, msg: DiagnosticArray) -> None:

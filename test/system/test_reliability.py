@@ -148,8 +148,16 @@ def test_time_going_backwards_and_a_100_hz_burst(client: PipelineClient,
                     cv_plan(stamp, _ego(t)))
         stamps.append(stamp)
         client.spin_for(0.01)
-    assert wait_until(lambda: (client.spin_for(0.05), set(stamps) <= set(client.risks))[1], 30.0)
-    assert all(len(client.risks[s].risks) == 3 for s in stamps)
+    # frame_policy latest: a frame is answered, or counted (skipped / lost) in the next answer
+    assert wait_until(lambda: (client.spin_for(0.05), stamps[-1] in client.risks)[1], 30.0)
+    answered = [s for s in stamps if s in client.risks]
+    assert all(len(client.risks[s].risks) == 3 for s in answered)
+    previous = -1
+    for s in answered:
+        skipped, lost = client.skip_counts[s]
+        assert stamps.index(s) - previous - 1 == skipped + lost, (s, skipped, lost)
+        previous = stamps.index(s)
+    assert len(answered) + sum(sum(client.skip_counts[s]) for s in answered) == len(stamps)
     live_pipeline.check_alive()
 
 
