@@ -67,6 +67,8 @@ $(STAMPS)/messages: $(MSG_SOURCES) $(STAMPS)/requirements
 $(STAMPS)/package: $(PKG_SOURCES) $(STAMPS)/messages
 	@echo ">>> installing reach_risk_ros (editable) into $(VENV)"
 	$(VPY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	@echo ">>> compiling the SFRS kernel (numba cache, once)"
+	$(VPY) -c 'from reach_risk_ros.core.sfrs.estimator import SfrsEstimator as E; from reach_risk_ros.core.sfrs.config import load_sfrs_settings as s; E(s())'
 	@mkdir -p $(STAMPS) && touch $@
 
 ## lint: ruff on everything, mypy (strict) on the ROS-free core

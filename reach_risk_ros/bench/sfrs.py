@@ -1,10 +1,12 @@
 """SFRS latency: psrs-5beta for 1 and 10 vehicles, 5 steps, vs the dense full-grid propagation.
 
 Timed per vehicle: prediction validation, the exact input-cell integrals for 3 maneuvers x 5
-betas x 5 steps (eq. u-betas-assist), the eq. (u) tables, the sparse propagation and P_col.
-Baseline in the same run: ``propagate_dense`` (the paper's Phi(k) p(k) over all 513162 states)
-on the same tables. Budgets (issue 5): one vehicle <= 5 ms median, ten vehicles <= 40 ms, on
-one core. Predictions are synthetic Gaussians (seeded), not a trained predictor's output.
+betas x 5 steps (eq. u-betas-assist), the eq. (u) tables, the sparse propagation (the compiled
+CPU kernel, the estimator's default) and P_col. Baselines in the same run, on the same tables:
+the torch sparse path (``SparsePropagator``, what runs on GPUs) and ``propagate_dense`` (the
+paper's Phi(k) p(k) over all 513162 states). Budgets (issue 5): one vehicle <= 5 ms median,
+ten vehicles <= 40 ms, on one core. Predictions are synthetic Gaussians (seeded), not a trained
+predictor's output.
 """
 
 from __future__ import annotations
@@ -110,6 +112,12 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         tables = (estimator.psrs_tables(params, betas, belief) if args.method != "hsrs"
                   else estimator.hsrs_tables(0.0, 0.0))
         start = initial_distribution(grid, grid.initial_state(vx, vy))
+        compiled_ms = []
+        assert estimator.compiled is not None or args.device != "cpu"
+        for _ in range(args.repeats if estimator.compiled is not None else 0):
+            t0 = time.perf_counter()
+            compiled = estimator.compiled.propagate(start, tables)  # type: ignore[union-attr]
+            compiled_ms.append((time.perf_counter() - t0) * 1e3)
         sparse_ms = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
@@ -125,13 +133,24 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         max_diff = float((sparse.positions[-1] - marginal).abs().max())
     sparse_median = statistics.median(sparse_ms)
     dense_median = statistics.median(dense_ms)
+    compiled_figures = {}
+    if compiled_ms:
+        compiled_median = statistics.median(compiled_ms)
+        compiled_figures = {
+            "compiled_propagation_median_ms": compiled_median,
+            "torch_sparse_over_compiled_ratio": sparse_median / compiled_median,
+            "dense_over_compiled_ratio": dense_median / compiled_median,
+            "compiled_vs_dense_max_abs_diff": float(
+                (compiled.positions[-1] - marginal).abs().max()),
+        }
     return {
         "one_vehicle_median_ms": statistics.median(single),
         "one_vehicle_p90_ms": float(np.percentile(single, 90)),
         f"vehicles_{args.vehicles}_median_ms": statistics.median(multi),
-        "sparse_propagation_median_ms": sparse_median,
+        **compiled_figures,
+        "torch_sparse_propagation_median_ms": sparse_median,
         "dense_propagation_median_ms": dense_median,
-        "dense_over_sparse_ratio": dense_median / sparse_median,
+        "dense_over_torch_sparse_ratio": dense_median / sparse_median,
         "dense_states": float(grid.n_states),
         "sparse_states_step4": float(full.states[-1].index.numel()),
         "sparse_vs_dense_max_abs_diff": max_diff,

@@ -22,6 +22,7 @@ from reach_risk_ros.core.sfrs.inputs import (
     mixture_mean,
     mode_cell_probabilities,
 )
+from reach_risk_ros.core.sfrs.kernel import CompiledPropagator
 from reach_risk_ros.core.sfrs.propagate import Propagation, SparsePropagator, initial_distribution
 
 
@@ -40,12 +41,23 @@ class SfrsEstimate:
 
 
 class SfrsEstimator:
-    """Builds SFRSs on one grid (tables precomputed once; torch on ``device``)."""
+    """Builds SFRSs on one grid (tables precomputed once; torch on ``device``).
 
-    def __init__(self, settings: SfrsSettings, device: str | torch.device = "cpu") -> None:
+    Propagation: on the CPU the compiled kernel (``core/sfrs/kernel.py``), on other devices the
+    torch ``SparsePropagator``; both equal the dense reference (tests). ``compiled=False``
+    forces the torch path on the CPU too (benchmark baseline, cross-checks). Not thread-safe.
+    """
+
+    def __init__(
+        self, settings: SfrsSettings, device: str | torch.device = "cpu", compiled: bool = True
+    ) -> None:
         self.settings = settings
         self.grid = SfrsGrid(settings.grid, settings.constraints, device)
         self.propagator = SparsePropagator(self.grid)
+        self.compiled: CompiledPropagator | None = (
+            CompiledPropagator(self.propagator)
+            if compiled and self.grid.device.type == "cpu" else None
+        )
         self.gamma = gamma_matrix(self.grid, settings.hsrs)
 
     @property
@@ -74,6 +86,8 @@ class SfrsEstimator:
     ) -> Propagation:
         """Propagate a vehicle at the SFRS origin with velocity (vx, vy); OutOfGridError."""
         start = initial_distribution(self.grid, self.grid.initial_state(vx_mps, vy_mps))
+        if self.compiled is not None:
+            return self.compiled.propagate(start, tables)
         return self.propagator.propagate(start, tables)
 
     def estimate(

@@ -19,6 +19,7 @@ from reach_risk_ros.core.sfrs.inputs import (
     normalised_input_table,
     prediction_tensor,
 )
+from reach_risk_ros.core.sfrs.kernel import CompiledPropagator
 from reach_risk_ros.core.sfrs.propagate import (
     SparsePropagator,
     initial_distribution,
@@ -50,6 +51,10 @@ def _check_against_dense(grid: SfrsGrid, tables: torch.Tensor, vx: float, vy: fl
         assert float((fast.positions[k] - marg).abs().max()) <= 1e-12
     torch.testing.assert_close(full.left_grid, left, rtol=0, atol=1e-12)
     torch.testing.assert_close(fast.left_grid, left, rtol=0, atol=1e-12)
+    # the compiled CPU kernel (the estimator's default path) gives the same numbers
+    compiled = CompiledPropagator(prop).propagate(start, tables)
+    torch.testing.assert_close(compiled.positions, fast.positions, rtol=0, atol=1e-12)
+    torch.testing.assert_close(compiled.left_grid, left, rtol=0, atol=1e-12)
     # mass conservation: what stays plus what left is 1
     kept = fast.positions.sum(dim=(1, 2))
     assert float((kept + torch.cumsum(fast.left_grid, 0) - 1).abs().max()) <= 1e-12

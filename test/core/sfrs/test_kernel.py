@@ -1,0 +1,92 @@
+"""The compiled CPU kernel against the torch sparse path and the dense reference.
+
+``test_propagate.py`` checks all three on random predictions through ``_check_against_dense``;
+here: the factored tables of the estimator with the explicit fallback rows, velocity leaving
+the axes (constraint switched off), repeated calls (the shared accumulator returns to zero) and
+the estimator's choice of path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from reach_risk_ros.core.sfrs.config import ConstraintConfig, GridConfig, SfrsSettings
+from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
+from reach_risk_ros.core.sfrs.inputs import prediction_tensor
+from reach_risk_ros.core.sfrs.kernel import CompiledPropagator
+from reach_risk_ros.core.sfrs.propagate import initial_distribution, propagate_dense
+from reach_risk_ros.core.types import Maneuver
+
+from .conftest import COARSE, make_prediction
+
+BETAS = (1 / 3, 0.5, 1.0, 2.0, 3.0)
+PAPER_SPLIT = SfrsSettings(grid=GridConfig(position_rounding="split"))
+BELIEF = torch.tensor([0.1, 0.2, 0.4, 0.2, 0.1], dtype=torch.float64)
+
+
+def _both(settings: SfrsSettings, modes: tuple, vx: float, vy: float):  # type: ignore[no-untyped-def]
+    est = SfrsEstimator(settings)
+    assert est.compiled is not None  # CPU: the compiled path is the default
+    grid = est.grid
+    params = prediction_tensor(make_prediction(steps=grid.steps, modes=modes), grid.steps,
+                               grid.dt_s, grid.device)
+    tables = est.psrs_tables(params, BETAS, BELIEF)
+    start = initial_distribution(grid, grid.initial_state(vx, vy))
+    return est, tables, start, est.compiled.propagate(start, tables), \
+        est.propagator.propagate(start, tables)
+
+
+def test_paper_grid_split_with_fallback_rows() -> None:
+    """Zero-variance modes at the power limit need the explicit nearest-input rows."""
+    for modes, explicit in (
+        (((Maneuver.KEEP, 1.0, 3.0, 0.0, 0.0, 0.0, 0.0),), True),
+        (((Maneuver.KEEP, 0.7, 3.0, 0.0, 0.0, 0.0, 0.0),
+          (Maneuver.LEFT, 0.3, -1.0, 1.5, 1.0, 0.6, 0.5)), False),
+    ):
+        est, tables, _, compiled, torch_path = _both(PAPER_SPLIT, modes, 31.7, 0.9)
+        assert est.grid.split_positions
+        assert bool(tables.explicit) == explicit
+        torch.testing.assert_close(compiled.positions, torch_path.positions, rtol=0, atol=1e-12)
+        torch.testing.assert_close(compiled.left_grid, torch_path.left_grid, rtol=0, atol=1e-12)
+        assert float(compiled.positions[-1].sum()) > 0.5
+
+
+def test_velocity_leaving_the_axes_is_counted() -> None:
+    """With ``next_velocity_in_grid`` off, inputs may leave the velocity axes: that mass is
+    reported as left the grid, the same as the torch path and the dense reference."""
+    settings = SfrsSettings(grid=dataclasses.replace(COARSE, position_rounding="split"),
+                            constraints=ConstraintConfig(next_velocity_in_grid=False))
+    modes = ((Maneuver.KEEP, 1.0, 2.0, 0.8, 1.5, 0.6, 0.2),)
+    est, tables, start, compiled, torch_path = _both(settings, modes, 29.2, 0.9)
+    assert not est.grid.admissible_keeps_velocity
+    dense, left = propagate_dense(est.grid, start.to_dense(est.grid.n_states),
+                                  tables.dense(est.grid))
+    assert float(left.sum()) > 0.05
+    torch.testing.assert_close(compiled.left_grid, left, rtol=0, atol=1e-12)
+    torch.testing.assert_close(compiled.left_grid, torch_path.left_grid, rtol=0, atol=1e-12)
+    marg = dense[-1].reshape(est.grid.nx, est.grid.ny, -1).sum(-1)
+    torch.testing.assert_close(compiled.positions[-1], marg, rtol=0, atol=1e-12)
+
+
+def test_repeated_calls_are_bit_identical() -> None:
+    """The accumulator is reused between calls; every call must leave it at zero."""
+    modes = ((Maneuver.KEEP, 0.6, -0.5, 0.1, 1.0, 0.4, 0.3),
+             (Maneuver.RIGHT, 0.4, 0.5, -0.9, 0.8, 0.3, -0.2))
+    est, tables, start, first, _ = _both(PAPER_SPLIT, modes, 26.3, -0.4)
+    assert est.compiled is not None
+    other = est.psrs_tables(
+        prediction_tensor(make_prediction(), 5, 0.4, est.grid.device), BETAS, BELIEF)
+    est.compiled.propagate(initial_distribution(est.grid, est.grid.initial_state(38.0, 2.0)),
+                           other)
+    again = est.compiled.propagate(start, tables)
+    assert torch.equal(first.positions, again.positions)
+    assert torch.equal(first.left_grid, again.left_grid)
+    assert not est.compiled.acc.any()
+
+
+def test_torch_path_on_request() -> None:
+    est = SfrsEstimator(SfrsSettings(grid=COARSE), compiled=False)
+    assert est.compiled is None
+    assert isinstance(CompiledPropagator(est.propagator), CompiledPropagator)
