@@ -4,9 +4,14 @@ Feeds a synthetic 3-lane scene at 25 Hz until every vehicle has 2 s of history, 
 ``update`` (resampling, features, one batched T-LSTMa forward pass under inference_mode,
 conversion to AccelPrediction) per frame, as wall time and as the CPU time of the calling thread
 (``frame_cpu_*``: what one core spends; less sensitive to other processes on a shared machine).
-Baseline in the same run: the constant-acceleration
-kinematic predictor's forward pass on the same feature batch. Budget: <= 5 ms per frame for 16
-vehicles (issue 8).
+
+Baselines in the same run: ``reference_*`` is the same frame through a second OnlinePredictor
+with ``reference=True`` (the model's own forward pass over all 8 steps: the path before the
+fast forward pass), timed alternately with the fast one frame by frame so that both see the same
+machine load (``fast_over_reference_cpu_ratio``; ``reference_max_abs_diff`` is the largest
+difference of any published number between the two); and the constant-acceleration kinematic
+predictor's forward pass on the same feature batch. Budget: <= 5 ms per frame for 16 vehicles
+(issue 8).
 """
 
 from __future__ import annotations
@@ -58,10 +63,25 @@ def _frames(vehicles: int, count: int, seed: int) -> list[object]:
     return frames
 
 
+def _max_abs_diff(a: object, b: object) -> float:
+    """Largest |difference| of any published number of two OnlineResults (inf: other ids)."""
+    pa, pb = a.predictions.predictions, b.predictions.predictions  # type: ignore[attr-defined]
+    if [p.object_id for p in pa] != [p.object_id for p in pb]:
+        return float("inf")
+    worst = 0.0
+    for x, y in zip(pa, pb, strict=True):
+        for mx, my in zip(x.modes, y.modes, strict=True):
+            for name in ("probability", "mu_ax", "mu_ay", "sigma_ax", "sigma_ay", "rho"):
+                diff = np.abs(np.subtract(getattr(mx, name), getattr(my, name)))
+                worst = max(worst, float(diff.max()))
+    return worst
+
+
 def run(args: argparse.Namespace) -> dict[str, float]:
     """Figures: per-frame latency (mean, median, p95) and the CA baseline on the same batch."""
     from reach_risk_ros.core.predict.checkpoint import load_checkpoint
     from reach_risk_ros.core.predict.config import PredictorConfig
+    from reach_risk_ros.core.predict.fast import FastForward
     from reach_risk_ros.core.predict.features import Scene, encode_scene
     from reach_risk_ros.core.predict.kinematic import KinematicPredictor
     from reach_risk_ros.core.predict.models import Predictor, TensorBatch
@@ -76,23 +96,32 @@ def run(args: argparse.Namespace) -> dict[str, float]:
             raise SystemExit(f"{args.model} is not a learned acceleration model")
     else:  # same architecture, same cost; reported as untrained
         model = Predictor("tlstma", PredictorConfig())
+    road = RoadGeometry(0, "road", (-5.625, -1.875, 1.875, 5.625))
     online = OnlinePredictor(model)
-    online.set_road(RoadGeometry(0, "road", (-5.625, -1.875, 1.875, 5.625)))
+    reference = OnlinePredictor(model, reference=True)
+    online.set_road(road)
+    reference.set_road(road)
     warm = 60  # 2.4 s of history at 25 Hz
     frames = _frames(args.vehicles, warm + args.frames, args.seed)
     for f in frames[:warm]:
         online.update(f)  # type: ignore[arg-type]
-    times = []
-    cpu_times = []
+        reference.update(f)  # type: ignore[arg-type]
+    times, cpu_times, ref_times, ref_cpu_times = [], [], [], []
     count = 0
-    for f in frames[warm:]:
-        start, cpu_start = time.perf_counter(), time.thread_time()
-        result = online.update(f)  # type: ignore[arg-type]
-        times.append(time.perf_counter() - start)
-        cpu_times.append(time.thread_time() - cpu_start)
+    max_diff = 0.0
+    for k, f in enumerate(frames[warm:]):
+        pair = [(online, times, cpu_times), (reference, ref_times, ref_cpu_times)]
+        results = {}
+        for predictor, wall, cpu in pair if k % 2 == 0 else pair[::-1]:  # alternate the order
+            start, cpu_start = time.perf_counter(), time.thread_time()
+            results[id(predictor)] = predictor.update(f)  # type: ignore[arg-type]
+            wall.append(time.perf_counter() - start)
+            cpu.append(time.thread_time() - cpu_start)
+        result = results[id(online)]
         count = len(result.predictions.predictions)
-    ms = 1e3 * np.asarray(times)
-    cpu_ms = 1e3 * np.asarray(cpu_times)
+        max_diff = max(max_diff, _max_abs_diff(result, results[id(reference)]))
+    ms, cpu_ms = 1e3 * np.asarray(times), 1e3 * np.asarray(cpu_times)
+    ref_ms, ref_cpu_ms = 1e3 * np.asarray(ref_times), 1e3 * np.asarray(ref_cpu_times)
 
     # Baseline: CA forward and T-LSTMa forward alone on the same feature batch.
     config = model.config
@@ -115,7 +144,9 @@ def run(args: argparse.Namespace) -> dict[str, float]:
                 fn(batch)  # type: ignore[operator]
         return 1e3 * (time.perf_counter() - start) / reps
 
-    forward_ms = timed(model)
+    fast = FastForward(model, online.settings.published_steps)
+    forward_ms = timed(fast)
+    reference_forward_ms = timed(model)
     ca_ms = timed(ca)
     return {
         "vehicles": float(args.vehicles),
@@ -126,7 +157,12 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "frame_p95_ms": float(np.percentile(ms, 95)),
         "frame_cpu_mean_ms": float(cpu_ms.mean()),
         "frame_cpu_median_ms": float(np.median(cpu_ms)),
+        "reference_frame_mean_ms": float(ref_ms.mean()),
+        "reference_frame_cpu_mean_ms": float(ref_cpu_ms.mean()),
+        "fast_over_reference_cpu_ratio": float(cpu_ms.mean() / ref_cpu_ms.mean()),
+        "reference_max_abs_diff": max_diff,
         "forward_only_ms": forward_ms,
+        "reference_forward_only_ms": reference_forward_ms,
         "baseline_ca_forward_ms": ca_ms,
         "frame_over_ca_ratio": float(ms.mean() / ca_ms),
         "budget_ms": 5.0,

@@ -175,26 +175,22 @@ def encode_scene(
         grid_mask[b_s, c_s] = True
 
     # Stage-1 neighbours: preceding / following in left, own, right lane (current instant).
+    # Slot s = 2 * (1 - lane_diff) + (behind): left ahead, left behind, own ahead, own behind,
+    # right ahead, right behind; in each slot the nearest |dx| (first index on ties).
     in_range = usable & (np.abs(dx_now) <= config.maneuver_neighbour_range_m)
     man = np.zeros((b_count, t_count, config.maneuver_feature_size), np.float64)
     man[:, :, 0:2] = target_pos
-    slot = 0
-    for diff in (1, 0, -1):
-        for ahead in (True, False):
-            cand = in_range & (lane_diff == diff) & ((dx_now >= 0.0) if ahead else (dx_now < 0.0))
-            dist = np.where(cand, np.abs(dx_now), np.inf)
-            nearest = np.argmin(dist, axis=1) if v_count else np.zeros(b_count, np.int64)
-            present = (
-                np.isfinite(dist[np.arange(b_count), nearest])
-                if v_count
-                else (np.zeros(b_count, bool))
-            )
-            base = 2 + 3 * slot
-            if v_count:
-                rel = pos[nearest] - pos[targets]  # (B, T, 2) relative at the same step
-                man[:, :, base : base + 2] = np.where(present[:, None, None], rel, 0.0)
-            man[:, :, base + 2] = present[:, None].astype(np.float64)
-            slot += 1
+    if v_count and b_count:
+        slot_of = 2 * (1 - lane_diff) + (dx_now < 0.0)  # (B, V)
+        slots = np.arange(6)[:, None, None]
+        dist = np.where(in_range[None] & (slot_of[None] == slots), np.abs(dx_now)[None], np.inf)
+        nearest = np.argmin(dist, axis=2)  # (6, B)
+        present = np.isfinite(np.take_along_axis(dist, nearest[:, :, None], axis=2)[:, :, 0])
+        rel = pos[nearest] - pos[targets][None]  # (6, B, T, 2) relative at the same step
+        block = np.empty((b_count, t_count, 6, 3), np.float64)
+        block[:, :, :, 0:2] = np.where(present[:, :, None, None], rel, 0.0).transpose(1, 2, 0, 3)
+        block[:, :, :, 2] = present.T[:, None, :]
+        man[:, :, 2 : 2 + 18] = block.reshape(b_count, t_count, 18)
     lane_hist = lanes.lane_index(pos[targets, :, 1])  # (B, T)
     base = 2 + 3 * 6
     man[:, :, base] = ((lane_hist >= 0) & (lane_hist + 1 < lanes.lane_count)).astype(np.float64)

@@ -19,6 +19,9 @@
 * **Time going backwards** (stamp smaller than the last one: a replay restarted): every
   history is erased before the frame is used (``reset`` in the result). A frame with the same
   stamp as the last one is not appended again (its predictions are made from the history as is).
+* **Forward pass:** :class:`~reach_risk_ros.core.predict.fast.FastForward` (the model's forward
+  pass rewritten for inference, only the published steps); ``reference=True`` runs the model's
+  own ``forward`` instead (the previous path, kept as the reference the tests compare with).
 * **No road yet or a vehicle off the lane markings:** no prediction for it (reasons ``no_road``,
   ``off_road``). Non-finite or non-physical tracks: reason ``invalid``. An id that occurs more
   than once in a frame: the first occurrence is used, the id is listed in ``duplicate_ids``.
@@ -35,6 +38,7 @@ from numpy.typing import NDArray
 
 from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
+from reach_risk_ros.core.predict.fast import FastForward
 from reach_risk_ros.core.predict.features import FeatureBatch, LaneGeometry, Scene, encode_scene
 from reach_risk_ros.core.predict.models import MANEUVERS, Predictor, TensorBatch
 from reach_risk_ros.core.types import (
@@ -46,6 +50,8 @@ from reach_risk_ros.core.types import (
     RoadGeometry,
     Track,
 )
+
+_MANEUVER_ORDER = tuple(Maneuver(m) for m in range(MANEUVERS))
 
 
 @dataclass(frozen=True)
@@ -165,6 +171,7 @@ class OnlinePredictor:
         model: Predictor,
         settings: OnlineSettings | None = None,
         device: str = "cpu",
+        reference: bool = False,
     ) -> None:
         if not model.spec.outputs_acceleration:
             raise CheckpointError(
@@ -180,6 +187,8 @@ class OnlinePredictor:
                 f"{self.config.horizon_steps}"
             )
         self.device = device
+        self.reference = reference
+        self._fast = FastForward(self.model, self.settings.published_steps)
         self.lanes: LaneGeometry | None = None
         self._histories: dict[int, _History] = {}
         self._last_seen_s: dict[int, float] = {}
@@ -261,15 +270,22 @@ class OnlinePredictor:
 
     def _predict(self, frame: Frame, targets: list[int], batch: FeatureBatch) -> PredictionFrame:
         tensors = TensorBatch.from_features(batch, self.device)
-        with torch.inference_mode():
-            out = self.model(tensors)
         steps = self.settings.published_steps
-        if out.mu_acc is None or out.sigma_acc is None or out.rho_acc is None:
-            raise PredictError("acceleration model returned no accelerations")
-        prob = torch.exp(out.log_maneuver[:, :, :steps]).double().tolist()
-        mu = out.mu_acc[:, :, :steps].double().transpose(2, 3).tolist()  # (B, M, 2, steps)
-        sigma = out.sigma_acc[:, :, :steps].double().transpose(2, 3).tolist()
-        rho = out.rho_acc[:, :, :steps].double().tolist()
+        with torch.inference_mode():
+            out = self.model(tensors) if self.reference else self._fast(tensors)
+            if out.mu_acc is None or out.sigma_acc is None or out.rho_acc is None:
+                raise PredictError("acceleration model returned no accelerations")
+            # (B, M, 6, steps): probability, mu_ax, mu_ay, sigma_ax, sigma_ay, rho; one copy
+            table = torch.cat(
+                [
+                    torch.exp(out.log_maneuver[:, :, :steps]).unsqueeze(2),
+                    out.mu_acc[:, :, :steps].transpose(2, 3),
+                    out.sigma_acc[:, :, :steps].transpose(2, 3),
+                    out.rho_acc[:, :, :steps].unsqueeze(2),
+                ],
+                dim=2,
+            )
+            rows = table.double().tolist()
         dt = self.config.step_dt_s
         predictions = [
             AccelPrediction(
@@ -277,18 +293,18 @@ class OnlinePredictor:
                 dt_s=dt,
                 modes=tuple(
                     ManeuverAccel(
-                        maneuver=Maneuver(m),
-                        probability=tuple(prob[row][m]),
-                        mu_ax=tuple(mu[row][m][0]),
-                        mu_ay=tuple(mu[row][m][1]),
-                        sigma_ax=tuple(sigma[row][m][0]),
-                        sigma_ay=tuple(sigma[row][m][1]),
-                        rho=tuple(rho[row][m]),
+                        maneuver=_MANEUVER_ORDER[m],
+                        probability=tuple(mode[0]),
+                        mu_ax=tuple(mode[1]),
+                        mu_ay=tuple(mode[2]),
+                        sigma_ax=tuple(mode[3]),
+                        sigma_ay=tuple(mode[4]),
+                        rho=tuple(mode[5]),
                     )
-                    for m in range(MANEUVERS)
+                    for m, mode in enumerate(row)
                 ),
             )
-            for row, target in enumerate(targets)
+            for row, target in zip(rows, targets, strict=True)
         ]
         return PredictionFrame(frame.stamp_ns, frame.frame_id, tuple(predictions))
 

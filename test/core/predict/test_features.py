@@ -117,3 +117,50 @@ def test_scene_history_length_checked() -> None:
     short = Scene(scene.pos[:, 1:], scene.acc[:, 1:], scene.valid[:, 1:], scene.velocity)
     with pytest.raises(PredictError, match="history samples"):
         encode_scene(short, np.array([0]), LANES, CFG)
+
+
+def _slow_stage1_neighbours(scene: Scene, target: int) -> list[int | None]:
+    """Reference: the six stage-1 neighbours (left/own/right lane x ahead/behind), by loops."""
+    pos = fill_history(scene.pos, scene.valid)
+    lane = [int(LANES.lane_index(np.array([p]))[0]) for p in pos[:, -1, 1]]
+    slots: list[int | None] = []
+    for diff in (1, 0, -1):
+        for ahead in (True, False):
+            best: tuple[float, int] | None = None
+            for j in range(pos.shape[0]):
+                if j == target or min(lane[j], lane[target]) < 0:
+                    continue
+                if lane[j] - lane[target] != diff:
+                    continue
+                dx = pos[j, -1, 0] - pos[target, -1, 0]
+                if (dx >= 0.0) != ahead or abs(dx) > CFG.maneuver_neighbour_range_m:
+                    continue
+                if best is None or abs(dx) < best[0]:
+                    best = (abs(dx), j)
+            slots.append(None if best is None else best[1])
+    return slots
+
+
+def test_vectorised_stage1_neighbours_match_loops_on_random_scenes() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        n = int(rng.integers(1, 30))
+        base = _straight_scene(
+            rng.uniform(-120, 120, n).tolist(), rng.uniform(-6.5, 6.5, n).tolist()
+        )
+        pos = base.pos + rng.normal(0.0, 0.3, base.pos.shape)  # histories that wander
+        valid = rng.uniform(size=base.valid.shape) < 0.8
+        valid[:, -1] = True
+        scene = Scene(pos, base.acc, valid, base.velocity)
+        targets = rng.permutation(n)[: int(rng.integers(1, n + 1))]
+        batch, _ = encode_scene(scene, targets, LANES, CFG)
+        filled = fill_history(pos, valid)
+        for row, b in enumerate(targets):
+            for s, j in enumerate(_slow_stage1_neighbours(scene, int(b))):
+                got = batch.maneuver_features[row, :, 2 + 3 * s : 5 + 3 * s]
+                if j is None:
+                    assert not got.any()
+                else:
+                    want = (filled[j] - filled[b]).astype(np.float32)
+                    np.testing.assert_array_equal(got[:, 0:2], want)  # bit-identical
+                    assert (got[:, 2] == 1.0).all()

@@ -1,0 +1,184 @@
+"""Inference-only forward pass of a :class:`Predictor`, the same function computed with less work.
+
+:meth:`Predictor.forward` (models.py) stays the reference (training, evaluation, tests);
+:class:`FastForward` is what the online predictor runs per frame. It gives the same outputs up
+to float32 rounding (summation order; ``test/core/predict/test_fast.py`` checks <= 1e-5
+relative on the shipped checkpoints). The savings, all exact rewrites of the same formulas:
+
+* **Decoders** (stage 1 and stage 2, fed the same input at every step): the input part of
+  the LSTM gates, W_ih x + b_ih + b_hh, is computed once instead of once per step; the first
+  step starts from h = c = 0, so its recurrent product is skipped. For stage 2 the input is
+  [encoding (E), one-hot maneuver (3)], so W_ih [enc, e_m] = W_enc enc + W_ih[:, E + m]: the
+  encoding part is computed once per target instead of once per (target, maneuver).
+* **Only the steps that are used**: decoders are causal (step k depends on steps <= k only), so
+  ``steps`` < horizon_steps (the node publishes 5 of the 8 model steps) computes exactly the
+  first ``steps`` outputs of the full forward pass and skips the rest.
+* **Social pooling**: conv 3x3 over a 3-column grid has one output column, so it is a single
+  matrix product of the (B * 11, 3 * 3 * 64) row windows with the reshaped kernel; the same for
+  conv 3x1; max pool 2x1 with padding 1 on 9 rows = row 0 alone, then pairs (1, 2) ... (7, 8).
+
+The neighbour encoder is not shared between targets: a neighbour's history enters relative to
+the *target's* current position (features.py), so each (target, neighbour) pair has its own
+LSTM input and its own encoding; reusing one encoding per vehicle would change the model.
+
+Weights are copied at construction: rebuild after changing the model's parameters.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from reach_risk_ros.core.predict.errors import PredictError
+from reach_risk_ros.core.predict.models import (
+    MANEUVERS,
+    HistoryEncoder,
+    Predictor,
+    PredictorOutput,
+    TensorBatch,
+)
+
+
+def _tensor(module: nn.Module, name: str) -> torch.Tensor:
+    """A parameter or buffer of ``module`` as a detached copy (PredictError when absent)."""
+    value = getattr(module, name, None)
+    if not isinstance(value, torch.Tensor):
+        raise PredictError(f"{type(module).__name__} has no tensor {name!r}")
+    return value.detach().clone()
+
+
+class _Decoder:
+    """An ``nn.LSTM`` decoder fed a constant input: gates_x given, hidden states out."""
+
+    def __init__(self, lstm: nn.LSTM) -> None:
+        if lstm.num_layers != 1 or lstm.bidirectional or lstm.proj_size:
+            raise PredictError("the fast path supports single-layer unidirectional decoders")
+        self.w_ih = _tensor(lstm, "weight_ih_l0")  # (4H, D)
+        self.w_hh_t = _tensor(lstm, "weight_hh_l0").t().contiguous()  # (H, 4H)
+        self.bias = _tensor(lstm, "bias_ih_l0") + _tensor(lstm, "bias_hh_l0")  # (4H,)
+        self.hidden = lstm.hidden_size
+
+    def run(self, gates_x: torch.Tensor, steps: int) -> torch.Tensor:
+        """Hidden states (N, steps, H) for constant input gates (N, 4H) (bias included)."""
+        h_size = self.hidden
+        out = torch.empty(
+            gates_x.shape[0], steps, h_size, dtype=gates_x.dtype, device=gates_x.device
+        )
+        # step 0 from h = c = 0: gates = gates_x, c = i * g
+        i, _, g, o = gates_x.chunk(4, dim=1)
+        c = torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        out[:, 0] = h
+        for k in range(1, steps):
+            gates = torch.addmm(gates_x, h, self.w_hh_t)
+            sig = torch.sigmoid(gates)
+            i, f, o = sig[:, :h_size], sig[:, h_size : 2 * h_size], sig[:, 3 * h_size :]
+            g = torch.tanh(gates[:, 2 * h_size : 3 * h_size])
+            c = f * c + i * g
+            h = o * torch.tanh(c)
+            out[:, k] = h
+        return out
+
+
+class FastForward:
+    """Inference forward pass of ``model`` (any kind of MODEL_SPECS); call under inference mode.
+
+    ``fast(batch)`` returns the :class:`PredictorOutput` of ``model(batch)`` restricted to the
+    first ``steps`` future steps (default: all ``horizon_steps``), K = ``steps`` in its shapes.
+    """
+
+    def __init__(self, model: Predictor, steps: int | None = None) -> None:
+        self.model = model
+        self.config = cfg = model.config
+        if steps is not None and not 1 <= steps <= cfg.horizon_steps:
+            raise PredictError(f"steps {steps} outside 1..{cfg.horizon_steps}")
+        motion = model.motion_net
+        self.spec = model.spec
+        self.pos_scale = motion.pos_scale.detach().clone()
+        self.acc_scale = motion.acc_scale.detach().clone()
+        self.steps = cfg.horizon_steps if steps is None else steps
+        self.encoder_size = cfg.encoder_size
+        self.target = motion.target_encoder
+        self.neighbour = motion.neighbour_encoder
+        self.dyn = motion.dyn
+        self.act = nn.LeakyReLU(0.1)
+        stage1 = model.maneuver_net
+        self.stage1 = stage1
+        if stage1 is not None:
+            self.feature_scale = stage1.feature_scale.detach().clone()
+            self.stage1_decoder = _Decoder(stage1.decoder)
+        # social pooling as matrix products (module docstring)
+        social = motion.social
+        self.rows, self.cols = social.rows, social.cols
+        w1 = social.conv1.weight.detach()  # (C1, E, 3, 3)
+        self.conv1_w = w1.permute(2, 3, 1, 0).reshape(-1, w1.shape[0]).contiguous()
+        self.conv1_b = _tensor(social.conv1, "bias")
+        w2 = social.conv2.weight.detach()  # (C2, C1, 3, 1)
+        self.conv2_w = w2.permute(2, 3, 1, 0).reshape(-1, w2.shape[0]).contiguous()
+        self.conv2_b = _tensor(social.conv2, "bias")
+        self.conv2_filters = w2.shape[0]
+        # stage-2 decoder: input [enc (E), one-hot (3)]
+        self.decoder = _Decoder(motion.decoder)
+        enc_size = motion.decoder.input_size - MANEUVERS
+        self.dec_w_enc_t = self.decoder.w_ih[:, :enc_size].t().contiguous()  # (E, 4H)
+        self.dec_mode = (self.decoder.w_ih[:, enc_size:].t() + self.decoder.bias).contiguous()
+        self.head = motion.head
+        self.maneuver_head = motion.maneuver_head
+
+    def _encode(self, encoder: HistoryEncoder, history: torch.Tensor) -> torch.Tensor:
+        _, (h, _) = encoder.lstm(self.act(encoder.embed(history)))
+        last: torch.Tensor = h[-1]
+        return last
+
+    def _social(self, cells: torch.Tensor) -> torch.Tensor:
+        """(B, rows * cols, E) neighbour encodings -> (B, C2 * pooled rows) as SocialPooling."""
+        b = cells.shape[0]
+        grid = cells.view(b, self.rows, self.cols * self.encoder_size)
+        out1_rows = self.rows - 2
+        win1 = torch.cat([grid[:, i : i + out1_rows] for i in range(3)], dim=2)
+        x1 = torch.addmm(self.conv1_b, win1.reshape(b * out1_rows, -1), self.conv1_w)
+        x1 = self.act(x1).view(b, out1_rows, -1)
+        out2_rows = out1_rows - 2
+        win2 = torch.cat([x1[:, i : i + out2_rows] for i in range(3)], dim=2)
+        x2 = torch.addmm(self.conv2_b, win2.reshape(b * out2_rows, -1), self.conv2_w)
+        x2 = self.act(x2).view(b, out2_rows, self.conv2_filters)
+        # max pool (2, 1), padding 1 along rows: row 0 alone, then pairs (1, 2), (3, 4), ...
+        pairs = (out2_rows - 1) // 2
+        paired = x2[:, 1 : 1 + 2 * pairs].reshape(b, pairs, 2, -1).amax(dim=2)
+        parts = [x2[:, 0:1], paired]
+        if (out2_rows - 1) % 2:
+            parts.append(x2[:, 1 + 2 * pairs :])
+        pooled = torch.cat(parts, dim=1)  # (B, pooled rows, C2)
+        return pooled.transpose(1, 2).reshape(b, -1)
+
+    def __call__(self, batch: TensorBatch) -> PredictorOutput:
+        """Same as ``model(batch)`` (shapes in :class:`PredictorOutput`)."""
+        b = batch.size
+        target_in = batch.target_pos / self.pos_scale
+        if self.spec.uses_acceleration_input:
+            target_in = torch.cat([target_in, batch.target_acc / self.acc_scale], dim=-1)
+        target_enc = self._encode(self.target, target_in)
+        dyn = self.act(self.dyn(target_enc))
+        cells = torch.zeros(
+            b, batch.grid_mask.shape[1], self.encoder_size, dtype=dyn.dtype, device=dyn.device
+        )
+        if bool(batch.grid_mask.any()):
+            neighbours = batch.grid_pos[batch.grid_mask] / self.pos_scale
+            cells[batch.grid_mask] = self._encode(self.neighbour, neighbours)
+        enc = torch.cat([dyn, self._social(cells)], dim=-1)  # (B, E)
+        gates = (enc @ self.dec_w_enc_t).unsqueeze(1) + self.dec_mode  # (B, M, 4H)
+        dec = self.decoder.run(gates.reshape(b * MANEUVERS, -1), self.steps)
+        raw = self.head(dec).view(b, MANEUVERS, self.steps, 5)
+        if self.stage1 is not None:
+            s1 = self.stage1
+            stage1_enc = self._encode(s1.encoder, batch.maneuver_features / self.feature_scale)
+            fc = s1.act(s1.fc(stage1_enc))
+            gx = torch.addmm(self.stage1_decoder.bias, fc, self.stage1_decoder.w_ih.t())
+            s1_dec = self.stage1_decoder.run(gx, self.steps)
+            log_m = torch.log_softmax(s1.head(s1_dec), dim=-1).transpose(1, 2)
+        else:
+            if self.maneuver_head is None:
+                raise PredictError("a joint model needs its maneuver head")
+            log_p = torch.log_softmax(self.maneuver_head(enc), dim=-1)
+            log_m = log_p.unsqueeze(-1).expand(-1, -1, self.steps)
+        return self.model.decode(raw, log_m, batch.velocity, batch.target_acc[:, -1, :])
