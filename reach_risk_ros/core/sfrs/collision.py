@@ -13,14 +13,15 @@ import torch
 
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 
-_PLUS = ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1))
+#: H(k) around the nearest cell (dx, dy): the cell and its four neighbours along x and y
+PLUS_SHAPE = ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1))
 
 
 def occupancy_mask(grid: SfrsGrid, x_m: float, y_m: float) -> torch.Tensor:
     """Bool mask [nx, ny] of the nearest cell of (x, y) [m, SFRS frame] and its 4 neighbours."""
     mask = torch.zeros(grid.nx, grid.ny, dtype=torch.bool, device=grid.device)
     ix, iy = grid.position_cell(x_m, y_m)
-    for dx, dy in _PLUS:
+    for dx, dy in PLUS_SHAPE:
         if grid.contains_position(ix + dx, iy + dy):
             mask[ix + dx, iy + dy] = True
     return mask

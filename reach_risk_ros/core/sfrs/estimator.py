@@ -24,6 +24,7 @@ from reach_risk_ros.core.sfrs.inputs import (
 )
 from reach_risk_ros.core.sfrs.kernel import CompiledPropagator
 from reach_risk_ros.core.sfrs.propagate import Propagation, SparsePropagator, initial_distribution
+from reach_risk_ros.core.sfrs.support import SupportBounds
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,7 @@ class SfrsEstimator:
             if compiled and self.grid.device.type == "cpu" else None
         )
         self.gamma = gamma_matrix(self.grid, settings.hsrs)
+        self.support = SupportBounds(self.grid)
 
     @property
     def steps(self) -> int:
@@ -80,6 +82,13 @@ class SfrsEstimator:
         pi = hsrs_input_probabilities(self.grid, self.gamma, ax_mps2, ay_mps2, self.steps)
         zero = torch.zeros(self.steps, dtype=torch.float64, device=self.grid.device)
         return input_tables(self.grid, pi, zero, zero)
+
+    def out_of_reach(
+        self, vx_mps: float, vy_mps: float, ego_positions: Sequence[tuple[float, float]]
+    ) -> bool:
+        """True when no state the vehicle can reach overlaps H(k) at any step: P_col = 0
+        exactly, whatever the prediction (``support.py``); OutOfGridError like ``propagate``."""
+        return self.support.misses(self.grid.initial_state(vx_mps, vy_mps), ego_positions)
 
     def propagate(
         self, vx_mps: float, vy_mps: float, tables: InputTables | torch.Tensor

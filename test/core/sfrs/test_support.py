@@ -1,0 +1,66 @@
+"""The reachable-cell boxes contain the SFRS support; outside them P_col is exactly 0."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from reach_risk_ros.core.sfrs.config import GridConfig, SfrsSettings
+from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
+from reach_risk_ros.core.sfrs.inputs import prediction_tensor
+from reach_risk_ros.core.types import AccelPrediction
+
+from .conftest import make_prediction
+from .test_propagate import predictions
+
+_EST: list[SfrsEstimator] = []
+
+
+def _estimator() -> SfrsEstimator:
+    if not _EST:
+        _EST.append(SfrsEstimator(SfrsSettings(grid=GridConfig(position_rounding="split"))))
+    return _EST[0]
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pred=predictions(steps=5), vx=st.floats(20.0, 40.0), vy=st.floats(-2.5, 2.5),
+       hsrs=st.booleans())
+def test_support_lies_inside_the_boxes(
+    pred: AccelPrediction, vx: float, vy: float, hsrs: bool
+) -> None:
+    est = _estimator()
+    g = est.grid
+    if hsrs:
+        tables = est.hsrs_tables(float(pred.modes[0].mu_ax[0]), float(pred.modes[0].mu_ay[0]))
+    else:
+        params = prediction_tensor(pred, g.steps, g.dt_s, g.device)
+        belief = torch.full((5,), 0.2, dtype=torch.float64)
+        tables = est.psrs_tables(params, (1 / 3, 0.5, 1.0, 2.0, 3.0), belief)
+    positions = est.propagate(vx, vy, tables).positions.numpy()
+    boxes = est.support.boxes(g.initial_state(vx, vy))
+    for k in range(g.steps):
+        ix, iy = np.nonzero(positions[k] > 0)
+        if len(ix):
+            x_lo, x_hi, y_lo, y_hi = boxes[k]
+            assert x_lo <= ix.min()
+            assert ix.max() <= x_hi
+            assert y_lo <= iy.min()
+            assert iy.max() <= y_hi
+
+
+def test_far_ego_is_out_of_reach_and_p_col_is_zero() -> None:
+    est = _estimator()
+    params = prediction_tensor(make_prediction(), 5, 0.4, est.grid.device)
+    tables = est.psrs_tables(params, (1.0,), torch.ones(1, dtype=torch.float64))
+    behind = [(-30.0 + 12.0 * k, 0.0) for k in range(1, 6)]  # ego 30 m behind at 30 m/s
+    assert est.out_of_reach(25.0, 0.0, behind)
+    estimate = est.estimate(25.0, 0.0, tables, behind)
+    assert estimate.step_probabilities == (0.0,) * 5
+    assert float(estimate.positions.sum()) > 0.9  # the SFRS itself is there, just elsewhere
+    # an ego in the vehicle's path is not out of reach
+    ahead = [(-6.0 + 12.5 * k, 0.0) for k in range(1, 6)]
+    assert not est.out_of_reach(25.0, 0.0, ahead)
+    # lateral: a vehicle two lanes away cannot reach the ego lane in 2 s within the grid
+    assert est.out_of_reach(30.0, 0.0, [(12.0 * k, 7.5) for k in range(1, 6)])
