@@ -48,34 +48,43 @@ def _tensor(module: nn.Module, name: str) -> torch.Tensor:
 
 
 class _Decoder:
-    """An ``nn.LSTM`` decoder fed a constant input: gates_x given, hidden states out."""
+    """An ``nn.LSTM`` decoder fed a constant input: gates_x given, hidden states out.
+
+    tanh(x) = 2 sigmoid(2 x) - 1 (torch's tanh costs several sigmoids on the CPU): the g-gate
+    rows of the weights and biases are stored doubled (exact, a power of 2), so one sigmoid
+    over all gates gives i, f, o and g; the cell state is kept doubled, c2 = 2 c, so that
+    tanh(c) = 2 sigmoid(c2) - 1. Same function as the LSTM, float32 rounding aside.
+    """
 
     def __init__(self, lstm: nn.LSTM) -> None:
         if lstm.num_layers != 1 or lstm.bidirectional or lstm.proj_size:
             raise PredictError("the fast path supports single-layer unidirectional decoders")
-        self.w_ih = _tensor(lstm, "weight_ih_l0")  # (4H, D)
-        self.w_hh_t = _tensor(lstm, "weight_hh_l0").t().contiguous()  # (H, 4H)
-        self.bias = _tensor(lstm, "bias_ih_l0") + _tensor(lstm, "bias_hh_l0")  # (4H,)
-        self.hidden = lstm.hidden_size
+        h = lstm.hidden_size
+        scale = torch.ones(4 * h)
+        scale[2 * h : 3 * h] = 2.0  # gate order i, f, g, o
+        self.w_ih = _tensor(lstm, "weight_ih_l0") * scale[:, None]  # (4H, D), g rows doubled
+        self.w_hh_t = (_tensor(lstm, "weight_hh_l0") * scale[:, None]).t().contiguous()
+        self.bias = (_tensor(lstm, "bias_ih_l0") + _tensor(lstm, "bias_hh_l0")) * scale
+        self.hidden = h
 
     def run(self, gates_x: torch.Tensor, steps: int) -> torch.Tensor:
-        """Hidden states (N, steps, H) for constant input gates (N, 4H) (bias included)."""
+        """Hidden states (N, steps, H) for constant input gates (N, 4H): ``gates_x`` = x
+        ``w_ih``^T + ``bias`` with this object's (g-doubled) weights."""
         h_size = self.hidden
         out = torch.empty(
             gates_x.shape[0], steps, h_size, dtype=gates_x.dtype, device=gates_x.device
         )
-        # step 0 from h = c = 0: gates = gates_x, c = i * g
-        i, _, g, o = gates_x.chunk(4, dim=1)
-        c = torch.sigmoid(i) * torch.tanh(g)
-        h = torch.sigmoid(o) * torch.tanh(c)
+        sig = torch.sigmoid(gates_x)  # step 0 from h = c = 0: c = i g
+        i, o = sig[:, :h_size], sig[:, 3 * h_size :]
+        c2 = i * (sig[:, 2 * h_size : 3 * h_size] * 4.0 - 2.0)  # 2 i tanh(g)
+        h = torch.addcmul(-o, o, torch.sigmoid(c2), value=2.0)  # o tanh(c)
         out[:, 0] = h
         for k in range(1, steps):
-            gates = torch.addmm(gates_x, h, self.w_hh_t)
-            sig = torch.sigmoid(gates)
+            sig = torch.sigmoid(torch.addmm(gates_x, h, self.w_hh_t))
             i, f, o = sig[:, :h_size], sig[:, h_size : 2 * h_size], sig[:, 3 * h_size :]
-            g = torch.tanh(gates[:, 2 * h_size : 3 * h_size])
-            c = f * c + i * g
-            h = o * torch.tanh(c)
+            g2 = sig[:, 2 * h_size : 3 * h_size] * 4.0 - 2.0  # 2 tanh(g)
+            c2 = torch.addcmul(f * c2, i, g2)
+            h = torch.addcmul(-o, o, torch.sigmoid(c2), value=2.0)
             out[:, k] = h
         return out
 
