@@ -189,7 +189,9 @@ class RiskMonitor:
         self._plans[plan.stamp_ns] = plan
         self._since_tracks["plan"].add(plan.stamp_ns)
         if len(self._plans) > 64:
-            del self._plans[min(self._plans)]
+            # the longest-kept one, never the plan just stored (after time went backwards it
+            # has the smallest stamp and its frame still needs it)
+            del self._plans[next(s for s in self._plans if s != plan.stamp_ns)]
         if plan.stamp_ns in self._frame_stamps:
             self._plans_follow_frames = True
         for p in self._pending:

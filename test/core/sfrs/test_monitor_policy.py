@@ -175,3 +175,22 @@ def test_sequence_gaps() -> None:
 def test_unknown_policy_is_refused(settings: SfrsSettings) -> None:
     with pytest.raises(SfrsConfigError, match="frame_policy"):
         _monitor(settings, "newest")
+
+
+def test_a_restart_keeps_its_first_plan_after_a_long_run(settings: SfrsSettings) -> None:
+    """More than 64 plans of a previous run, then time goes back with the plan first (as the
+    drained batch feeds it): the new run's first frame still finds its own plan."""
+    monitor = _monitor(settings, "latest")
+    for i in range(80):
+        frame, prediction, gate, plan = _inputs(i)
+        monitor.add_plan(plan)
+        monitor.add_tracks(frame)
+        monitor.add_predictions(prediction)
+        monitor.add_gate(gate)
+    frame, prediction, gate, plan = _inputs(0)  # a replay restarting at its first frame
+    assert monitor.add_plan(plan) == []
+    assert monitor.add_tracks(frame) == []
+    out = monitor.add_predictions(prediction) + monitor.add_gate(gate)
+    assert _stamps(out) == [NS]  # complete: it did not wait for a plan that was dropped
+    assert out[0].risks.risks[0].detail.startswith("ego: /ego_plan")
+    assert monitor.time_resets == 1
