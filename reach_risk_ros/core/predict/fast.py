@@ -162,6 +162,25 @@ class FastForward:
 
     def __call__(self, batch: TensorBatch) -> PredictorOutput:
         """Same as ``model(batch)`` (shapes in :class:`PredictorOutput`)."""
+        raw, log_m = self._raw(batch)
+        return self.model.decode(raw, log_m, batch.velocity, batch.target_acc[:, -1, :])
+
+    def acceleration_table(self, batch: TensorBatch) -> torch.Tensor:
+        """What the node publishes, (B, M, 6, K): P(m), mu_ax, mu_ay [m/s^2], sigma_ax,
+        sigma_ay [m/s^2], rho per step; as :meth:`Predictor.decode` without the positions."""
+        if not self.spec.outputs_acceleration:
+            raise PredictError(f"model kind {self.spec.kind!r} predicts no accelerations")
+        cfg = self.config
+        raw, log_m = self._raw(batch)
+        mu = raw[..., 0:2] * self.acc_scale + batch.target_acc[:, None, None, -1, :]
+        log_sigma = raw[..., 2:4].clamp(cfg.min_log_sigma, cfg.max_log_sigma)
+        sigma = torch.exp(log_sigma) * self.acc_scale
+        rho = torch.tanh(raw[..., 4:5]) * 0.99
+        table = torch.cat([torch.exp(log_m).unsqueeze(-1), mu, sigma, rho], dim=-1)
+        return table.transpose(2, 3)
+
+    def _raw(self, batch: TensorBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        """Raw stage-2 outputs (B, M, K, 5) and log P(m) (B, M, K)."""
         b = batch.size
         target_in = batch.target_pos / self.pos_scale
         if self.spec.uses_acceleration_input:
@@ -190,4 +209,4 @@ class FastForward:
                 raise PredictError("a joint model needs its maneuver head")
             log_p = torch.log_softmax(self.maneuver_head(enc), dim=-1)
             log_m = log_p.unsqueeze(-1).expand(-1, -1, self.steps)
-        return self.model.decode(raw, log_m, batch.velocity, batch.target_acc[:, -1, :])
+        return raw, log_m

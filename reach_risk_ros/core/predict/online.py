@@ -40,7 +40,7 @@ from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.fast import FastForward
 from reach_risk_ros.core.predict.features import FeatureBatch, LaneGeometry, Scene, encode_scene
-from reach_risk_ros.core.predict.models import MANEUVERS, Predictor, TensorBatch
+from reach_risk_ros.core.predict.models import MANEUVERS, Predictor, PredictorOutput, TensorBatch
 from reach_risk_ros.core.types import (
     AccelPrediction,
     Frame,
@@ -272,20 +272,11 @@ class OnlinePredictor:
         tensors = TensorBatch.from_features(batch, self.device)
         steps = self.settings.published_steps
         with torch.inference_mode():
-            out = self.model(tensors) if self.reference else self._fast(tensors)
-            if out.mu_acc is None or out.sigma_acc is None or out.rho_acc is None:
-                raise PredictError("acceleration model returned no accelerations")
-            # (B, M, 6, steps): probability, mu_ax, mu_ay, sigma_ax, sigma_ay, rho; one copy
-            table = torch.cat(
-                [
-                    torch.exp(out.log_maneuver[:, :, :steps]).unsqueeze(2),
-                    out.mu_acc[:, :, :steps].transpose(2, 3),
-                    out.sigma_acc[:, :, :steps].transpose(2, 3),
-                    out.rho_acc[:, :, :steps].unsqueeze(2),
-                ],
-                dim=2,
-            )
-            rows = table.double().tolist()
+            if self.reference:
+                table = _reference_table(self.model(tensors), steps)
+            else:
+                table = self._fast.acceleration_table(tensors)
+            rows = table.double().tolist()  # (B, M, 6, steps), one copy
         dt = self.config.step_dt_s
         predictions = [
             AccelPrediction(
@@ -380,6 +371,21 @@ def _take(batch: FeatureBatch, rows: NDArray[np.int64]) -> FeatureBatch:
         grid_pos=batch.grid_pos[rows],
         grid_mask=batch.grid_mask[rows],
         velocity=batch.velocity[rows],
+    )
+
+
+def _reference_table(out: PredictorOutput, steps: int) -> torch.Tensor:
+    """(B, M, 6, steps) table of FastForward.acceleration_table from a full PredictorOutput."""
+    if out.mu_acc is None or out.sigma_acc is None or out.rho_acc is None:
+        raise PredictError("acceleration model returned no accelerations")
+    return torch.cat(
+        [
+            torch.exp(out.log_maneuver[:, :, :steps]).unsqueeze(2),
+            out.mu_acc[:, :, :steps].transpose(2, 3),
+            out.sigma_acc[:, :, :steps].transpose(2, 3),
+            out.rho_acc[:, :, :steps].unsqueeze(2),
+        ],
+        dim=2,
     )
 
 

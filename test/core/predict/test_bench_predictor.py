@@ -15,5 +15,13 @@ def test_bench_runs_and_predicts_all_vehicles(tmp_path: Path) -> None:
     figures = predictor.run(args)
     assert figures["predicted_vehicles"] == 6.0
     assert figures["trained_checkpoint"] == 0.0  # no file at --model: untrained, same cost
-    for key in ("frame_mean_ms", "frame_cpu_mean_ms", "forward_only_ms", "baseline_ca_forward_ms"):
+    for key in (
+        "frame_mean_ms",
+        "frame_cpu_mean_ms",
+        "forward_only_ms",
+        "baseline_ca_forward_ms",
+        "reference_frame_cpu_mean_ms",
+        "reference_forward_only_ms",
+    ):
         assert figures[key] > 0.0
+    assert figures["reference_max_abs_diff"] < 1e-4  # fast and reference paths agree

@@ -125,11 +125,14 @@ def test_fast_forward_empty_grid_and_single_target() -> None:
             _assert_same(fast(b), model(b), model.config.horizon_steps)
 
 
-def test_fast_forward_rejects_bad_step_counts() -> None:
+def test_fast_forward_rejects_bad_step_counts_and_trajectory_tables() -> None:
     with pytest.raises(PredictError, match="steps"):
         FastForward(_shipped("tlstma"), 0)
     with pytest.raises(PredictError, match="steps"):
         FastForward(_shipped("tlstma"), 9)
+    batch = next(_batches())
+    with pytest.raises(PredictError, match="no accelerations"), torch.inference_mode():
+        FastForward(_shipped("tlstm")).acceleration_table(batch)
 
 
 @pytest.mark.parametrize("kind", ["tlstma", "slstma"])
