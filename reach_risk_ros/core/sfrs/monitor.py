@@ -44,7 +44,7 @@ from reach_risk_ros.core.sfrs.belief import BeliefTracker
 from reach_risk_ros.core.sfrs.config import METHODS, SfrsSettings
 from reach_risk_ros.core.sfrs.errors import OutOfGridError, PredictionError, SfrsConfigError
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimate, SfrsEstimator
-from reach_risk_ros.core.sfrs.inputs import prediction_tensor
+from reach_risk_ros.core.sfrs.inputs import InputTables, prediction_tensor
 from reach_risk_ros.core.types import (
     EgoPlan,
     Frame,
@@ -62,6 +62,9 @@ _NS = 1_000_000_000
 
 #: ``MonitorConfig.frame_policy`` values: compute the newest due frame / every frame
 FRAME_POLICIES = ("latest", "all")
+#: ``detail`` of a vehicle whose SFRS was not built because the ego is out of its reach
+OUT_OF_REACH_NOTE = ("SFRS not built: H(k) misses every cell the vehicle can reach in the "
+                     "horizon, P_col = 0 exactly")
 
 
 @dataclass(frozen=True)
@@ -474,12 +477,19 @@ class RiskMonitor:
                 else torch.full((len(self.betas),), 1.0 / len(self.betas), dtype=torch.float64,
                                 device=self.grid.device)
             )
-            tables = self.estimator.psrs_tables(stored[1], self.betas, belief_t)
+            prediction = stored[1]
+
+            def tables() -> InputTables:
+                return self.estimator.psrs_tables(prediction, self.betas, belief_t)
+
             status, used, belief = RiskStatus.ESTIMATED, method, tuple(float(b) for b in belief_t)
             detail = ego_note
         else:
-            tables = self.estimator.hsrs_tables(track.ax if math.isfinite(track.ax) else 0.0,
-                                                track.ay if math.isfinite(track.ay) else 0.0)
+            def tables() -> InputTables:
+                return self.estimator.hsrs_tables(
+                    track.ax if math.isfinite(track.ax) else 0.0,
+                    track.ay if math.isfinite(track.ay) else 0.0)
+
             used = "hsrs"
             if method == "hsrs":
                 status, detail = RiskStatus.ESTIMATED, ego_note
@@ -495,7 +505,21 @@ class RiskMonitor:
                 status, detail = RiskStatus.DEGRADED, f"HSRS fallback: {why}; {ego_note}"
         ego_rel = [(x - track.x, y - track.y) for x, y in ego_road]
         try:
-            estimate = self.estimator.estimate(track.vx, track.vy, tables, ego_rel)
+            if self.estimator.out_of_reach(track.vx, track.vy, ego_rel):
+                # exact: no reachable cell overlaps H(k), so P_col = 0 for any prediction
+                return RiskResult(
+                    object_id=track.id,
+                    collision_probability=0.0,
+                    step_probabilities=(0.0,) * self.grid.steps,
+                    alert=False,
+                    status=status,
+                    method=used,
+                    belief=belief,
+                    brs_value=brs_value,
+                    probability_outside_grid=0.0,
+                    detail=f"{detail}; {OUT_OF_REACH_NOTE}",
+                ), None
+            estimate = self.estimator.estimate(track.vx, track.vy, tables(), ego_rel)
         except OutOfGridError as err:
             return self._fixed(track.id, RiskStatus.OUT_OF_GRID, used, str(err), brs_value), None
         p = estimate.collision_probability

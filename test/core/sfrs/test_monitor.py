@@ -10,7 +10,12 @@ import torch
 from reach_risk_ros.core.sfrs.config import SfrsSettings
 from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 from reach_risk_ros.core.sfrs.inputs import prediction_tensor
-from reach_risk_ros.core.sfrs.monitor import MonitorConfig, RiskMonitor, monitor_config_from
+from reach_risk_ros.core.sfrs.monitor import (
+    OUT_OF_REACH_NOTE,
+    MonitorConfig,
+    RiskMonitor,
+    monitor_config_from,
+)
 from reach_risk_ros.core.types import (
     EgoPlan,
     Frame,
@@ -105,6 +110,26 @@ def test_alert_follows_the_threshold(settings: SfrsSettings) -> None:
     assert not high.risks.alert  # type: ignore[attr-defined]
 
 
+def test_vehicle_out_of_reach_gets_zero_without_an_sfrs(settings: SfrsSettings) -> None:
+    """FAR (48 m ahead, 3 m/s faster) cannot come back to the ego within 2 s: ESTIMATED,
+    P_col exactly 0 per step, no markers; with a stale prediction the status stays DEGRADED."""
+    monitor = _monitor(settings)
+    out = _run(monitor, NS, (CUT_IN, FAR), (CUT_IN_PRED, FAR_PRED), (_unsafe(5), _unsafe(6)))[0]
+    cut, far = out.risks.risks  # type: ignore[attr-defined]
+    assert far.status == RiskStatus.ESTIMATED
+    assert far.step_probabilities == (0.0,) * 5
+    assert far.collision_probability == 0.0
+    assert OUT_OF_REACH_NOTE in far.detail
+    assert far.belief == pytest.approx((0.2,) * 5)
+    assert OUT_OF_REACH_NOTE not in cut.detail
+    assert {c.object_id for c in out.cells} == {5}  # type: ignore[attr-defined]
+    degraded = _run(_monitor(settings), NS, (FAR,), (), (_unsafe(6),))[0]
+    risk = degraded.risks.risks[0]  # type: ignore[attr-defined]
+    assert risk.status == RiskStatus.DEGRADED
+    assert "no prediction" in risk.detail
+    assert OUT_OF_REACH_NOTE in risk.detail
+
+
 def test_out_of_domain_gate_is_not_called_safe(settings: SfrsSettings) -> None:
     gate = GateResult(5, 5.0, True, GateStatus.OUT_OF_DOMAIN)
     out = _run(_monitor(settings), NS, (CUT_IN,), (CUT_IN_PRED,), (gate,))[0]
@@ -139,7 +164,8 @@ def test_plan_or_constant_velocity_ego(settings: SfrsSettings) -> None:
     monitor.add_plan(EgoPlan(NS, "road", poses))
     out = _run(monitor, NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0]
     risk = out.risks.risks[0]  # type: ignore[attr-defined]
-    assert risk.detail == "ego: /ego_plan"
+    # the braking ego stays behind every cell the vehicle can reach: P_col = 0, no SFRS built
+    assert risk.detail == f"ego: /ego_plan; {OUT_OF_REACH_NOTE}"
     positions, note = monitor.ego_positions(_frame(NS, CUT_IN))
     assert note == "ego: /ego_plan"
     assert positions[0] == pytest.approx((10.0, -0.2))
@@ -268,7 +294,7 @@ def test_output_does_not_depend_on_message_interleaving(settings: SfrsSettings) 
     # from the second frame on: the first cannot know yet that plans follow the frames
     assert before[1:] == after[1:]
     assert any(r.risks[0].belief != before[0].risks[0].belief for r in before)  # belief moved
-    assert {r.risks[0].detail for r in before[1:]} == {"ego: /ego_plan"}
+    assert all(r.risks[0].detail.startswith("ego: /ego_plan") for r in before[1:])
 
 
 def test_time_going_backwards_restarts_like_a_fresh_monitor(settings: SfrsSettings) -> None:
