@@ -161,8 +161,10 @@ def run_pipeline(
     predictor = OnlinePredictor(model) if model is not None and method != "hsrs" else None
     if predictor is not None:
         predictor.set_road(scenario.road)
+    # every frame's SFRS is kept for the accuracy figures, also when the ego is out of reach
     monitor = RecordingMonitor(settings, MonitorConfig(method=method,
-                                                       alert_threshold=alert_threshold))
+                                                       alert_threshold=alert_threshold,
+                                                       build_out_of_reach=True))
     run = PipelineRun(method, gated, target_id)
     start_ns = round(warmup_s * NS_PER_S)
     for frame, plan in warm + real:

@@ -79,6 +79,9 @@ class MonitorConfig:
     wait_for_inputs: bool = True
     forget_after_s: float = 5.0
     frame_policy: str = "all"
+    #: build the SFRS also when the ego is out of the vehicle's reach (P_col is 0 either way;
+    #: for markers of every vehicle and the reproduction's position-accuracy figures)
+    build_out_of_reach: bool = False
 
     def validate(self) -> None:
         """Raise SfrsConfigError on invalid values."""
@@ -505,7 +508,8 @@ class RiskMonitor:
                 status, detail = RiskStatus.DEGRADED, f"HSRS fallback: {why}; {ego_note}"
         ego_rel = [(x - track.x, y - track.y) for x, y in ego_road]
         try:
-            if self.estimator.out_of_reach(track.vx, track.vy, ego_rel):
+            if not self.config.build_out_of_reach and self.estimator.out_of_reach(
+                    track.vx, track.vy, ego_rel):
                 # exact: no reachable cell overlaps H(k), so P_col = 0 for any prediction
                 return RiskResult(
                     object_id=track.id,

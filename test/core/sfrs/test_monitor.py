@@ -128,6 +128,13 @@ def test_vehicle_out_of_reach_gets_zero_without_an_sfrs(settings: SfrsSettings) 
     assert risk.status == RiskStatus.DEGRADED
     assert "no prediction" in risk.detail
     assert OUT_OF_REACH_NOTE in risk.detail
+    # on request the SFRS is built anyway: the same zeros, now with markers
+    built = _run(_monitor(settings, build_out_of_reach=True), NS, (CUT_IN, FAR),
+                 (CUT_IN_PRED, FAR_PRED), (_unsafe(5), _unsafe(6)))[0]
+    far_built = built.risks.risks[1]  # type: ignore[attr-defined]
+    assert far_built.step_probabilities == (0.0,) * 5
+    assert OUT_OF_REACH_NOTE not in far_built.detail
+    assert {c.object_id for c in built.cells} == {5, 6}  # type: ignore[attr-defined]
 
 
 def test_out_of_domain_gate_is_not_called_safe(settings: SfrsSettings) -> None:
