@@ -138,6 +138,7 @@ class _Pending:
     has_prediction: bool = False
     has_gate: bool = False
     has_plan: bool = False
+    lost_before: int = 0  # frames lost between the previous /tracks frame and this one
 
 
 class RiskMonitor:
@@ -181,6 +182,7 @@ class RiskMonitor:
         self.frames_lost = 0  # total, as reported by note_lost
         self._skipped_since_output = 0
         self._lost_since_output = 0
+        self._lost_unattributed = 0  # noted, not yet attached to the next frame
         self._held = False
 
     # ------------------------------------------------------------------ inputs
@@ -282,7 +284,9 @@ class RiskMonitor:
             has_prediction=frame.stamp_ns in self._prediction_stamps,
             has_gate=frame.stamp_ns in self._gates,
             has_plan=frame.stamp_ns in self._plans,
+            lost_before=self._lost_unattributed,
         ))
+        self._lost_unattributed = 0
         return outputs + self._schedule()  # older frames: wait no more
 
     def _restart_at(self, stamp_ns: int) -> None:
@@ -325,10 +329,11 @@ class RiskMonitor:
         return self._schedule()
 
     def note_lost(self, count: int) -> None:
-        """Count ``count`` /tracks frames lost before the monitor (told with the next output)."""
+        """Count ``count`` /tracks frames lost before the next ``add_tracks`` frame; they are
+        reported with the output of that frame (or of the first newer one if it is skipped)."""
         if count > 0:
             self.frames_lost += count
-            self._lost_since_output += count
+            self._lost_unattributed += count
 
     @property
     def has_pending(self) -> bool:
@@ -373,7 +378,7 @@ class RiskMonitor:
             due = [flushing or i < len(pending) - 1 or self._complete(p)
                    for i, p in enumerate(pending)]
             self._pending = [p for p, d in zip(pending, due, strict=True) if not d]
-            return [self._emit(p.frame) for p, d in zip(pending, due, strict=True) if d]
+            return [self._emit(p) for p, d in zip(pending, due, strict=True) if d]
         complete = [i for i, p in enumerate(pending) if self._complete(p)]
         if flushing:
             chosen = len(pending) - 1
@@ -385,14 +390,15 @@ class RiskMonitor:
             return []
         self.frames_skipped += chosen
         self._skipped_since_output += chosen
+        self._lost_since_output += sum(p.lost_before for p in pending[:chosen])
         self._pending = pending[chosen + 1:]
-        return [self._emit(pending[chosen].frame)]
+        return [self._emit(pending[chosen])]
 
-    def _emit(self, frame: Frame) -> MonitorOutput:
+    def _emit(self, pending: _Pending) -> MonitorOutput:
         """``_process`` and the skip / loss counts since the previous output."""
-        output = dataclasses.replace(self._process(frame),
+        output = dataclasses.replace(self._process(pending.frame),
                                      frames_skipped=self._skipped_since_output,
-                                     frames_lost=self._lost_since_output)
+                                     frames_lost=self._lost_since_output + pending.lost_before)
         self._skipped_since_output = 0
         self._lost_since_output = 0
         return output

@@ -146,14 +146,27 @@ def test_latest_without_a_complete_frame(settings: SfrsSettings) -> None:
     assert monitor.frames_processed + monitor.frames_skipped == 9
 
 
-def test_lost_frames_are_reported_with_the_next_output(settings: SfrsSettings) -> None:
-    monitor = _monitor(settings, "latest")
+@pytest.mark.parametrize("policy", ["latest", "all"])
+def test_lost_frames_are_reported_with_the_frame_after_the_gap(settings: SfrsSettings,
+                                                               policy: str) -> None:
+    monitor = _monitor(settings, policy)
     monitor.note_lost(3)
     monitor.note_lost(0)
     first = _feed(monitor, 0)
     second = _feed(monitor, 1)
     assert (first[0].frames_lost, second[0].frames_lost) == (3, 0)
     assert monitor.frames_lost == 3
+    # frame 2 waits for its inputs; 4 frames lost before frame 3, whose arrival releases 2:
+    # the 4 belong to frame 3's output, not to frame 2's
+    assert _feed(monitor, 2, with_inputs=False) == []
+    monitor.note_lost(4)
+    released = _feed(monitor, 3, with_inputs=False)
+    assert _stamps(released) == [NS + 2 * STEP_NS]
+    assert released[0].frames_lost == 0
+    last = monitor.flush()
+    assert _stamps(last) == [NS + 3 * STEP_NS]
+    assert last[0].frames_lost == 4
+    assert monitor.frames_lost == 7
 
 
 def test_sequence_gaps() -> None:
