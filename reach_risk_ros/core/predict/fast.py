@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional as nnf
 
 from reach_risk_ros.core.predict.errors import PredictError
 from reach_risk_ros.core.predict.models import (
@@ -37,6 +38,8 @@ from reach_risk_ros.core.predict.models import (
     PredictorOutput,
     TensorBatch,
 )
+
+_SLOPE = 0.1  # LeakyReLU negative slope of every layer in models.py
 
 
 def _tensor(module: nn.Module, name: str) -> torch.Tensor:
@@ -110,7 +113,6 @@ class FastForward:
         self.target = motion.target_encoder
         self.neighbour = motion.neighbour_encoder
         self.dyn = motion.dyn
-        self.act = nn.LeakyReLU(0.1)
         stage1 = model.maneuver_net
         self.stage1 = stage1
         if stage1 is not None:
@@ -134,8 +136,12 @@ class FastForward:
         self.head = motion.head
         self.maneuver_head = motion.maneuver_head
 
-    def _encode(self, encoder: HistoryEncoder, history: torch.Tensor) -> torch.Tensor:
-        _, (h, _) = encoder.lstm(self.act(encoder.embed(history)))
+    @staticmethod
+    def _encode(encoder: HistoryEncoder, history: torch.Tensor) -> torch.Tensor:
+        embedded = nnf.leaky_relu(
+            nnf.linear(history, encoder.embed.weight, encoder.embed.bias), _SLOPE
+        )
+        _, (h, _) = encoder.lstm(embedded)
         last: torch.Tensor = h[-1]
         return last
 
@@ -146,11 +152,11 @@ class FastForward:
         out1_rows = self.rows - 2
         win1 = torch.cat([grid[:, i : i + out1_rows] for i in range(3)], dim=2)
         x1 = torch.addmm(self.conv1_b, win1.reshape(b * out1_rows, -1), self.conv1_w)
-        x1 = self.act(x1).view(b, out1_rows, -1)
+        x1 = nnf.leaky_relu(x1, _SLOPE).view(b, out1_rows, -1)
         out2_rows = out1_rows - 2
         win2 = torch.cat([x1[:, i : i + out2_rows] for i in range(3)], dim=2)
         x2 = torch.addmm(self.conv2_b, win2.reshape(b * out2_rows, -1), self.conv2_w)
-        x2 = self.act(x2).view(b, out2_rows, self.conv2_filters)
+        x2 = nnf.leaky_relu(x2, _SLOPE).view(b, out2_rows, self.conv2_filters)
         # max pool (2, 1), padding 1 along rows: row 0 alone, then pairs (1, 2), (3, 4), ...
         pairs = (out2_rows - 1) // 2
         paired = x2[:, 1 : 1 + 2 * pairs].reshape(b, pairs, 2, -1).amax(dim=2)
@@ -186,24 +192,28 @@ class FastForward:
         if self.spec.uses_acceleration_input:
             target_in = torch.cat([target_in, batch.target_acc / self.acc_scale], dim=-1)
         target_enc = self._encode(self.target, target_in)
-        dyn = self.act(self.dyn(target_enc))
+        dyn = nnf.leaky_relu(nnf.linear(target_enc, self.dyn.weight, self.dyn.bias), _SLOPE)
         cells = torch.zeros(
             b, batch.grid_mask.shape[1], self.encoder_size, dtype=dyn.dtype, device=dyn.device
         )
-        if bool(batch.grid_mask.any()):
-            neighbours = batch.grid_pos[batch.grid_mask] / self.pos_scale
-            cells[batch.grid_mask] = self._encode(self.neighbour, neighbours)
+        occupied = batch.grid_mask.view(-1).nonzero().squeeze(1)  # flat (target, cell) indices
+        if occupied.numel():
+            neighbours = batch.grid_pos.flatten(0, 1).index_select(0, occupied) / self.pos_scale
+            cells.view(-1, self.encoder_size).index_copy_(
+                0, occupied, self._encode(self.neighbour, neighbours)
+            )
         enc = torch.cat([dyn, self._social(cells)], dim=-1)  # (B, E)
         gates = (enc @ self.dec_w_enc_t).unsqueeze(1) + self.dec_mode  # (B, M, 4H)
         dec = self.decoder.run(gates.reshape(b * MANEUVERS, -1), self.steps)
-        raw = self.head(dec).view(b, MANEUVERS, self.steps, 5)
+        raw = nnf.linear(dec, self.head.weight, self.head.bias).view(b, MANEUVERS, self.steps, 5)
         if self.stage1 is not None:
             s1 = self.stage1
             stage1_enc = self._encode(s1.encoder, batch.maneuver_features / self.feature_scale)
-            fc = s1.act(s1.fc(stage1_enc))
+            fc = nnf.leaky_relu(nnf.linear(stage1_enc, s1.fc.weight, s1.fc.bias), _SLOPE)
             gx = torch.addmm(self.stage1_decoder.bias, fc, self.stage1_decoder.w_ih.t())
             s1_dec = self.stage1_decoder.run(gx, self.steps)
-            log_m = torch.log_softmax(s1.head(s1_dec), dim=-1).transpose(1, 2)
+            logits = nnf.linear(s1_dec, s1.head.weight, s1.head.bias)
+            log_m = torch.log_softmax(logits, dim=-1).transpose(1, 2)
         else:
             if self.maneuver_head is None:
                 raise PredictError("a joint model needs its maneuver head")
