@@ -63,9 +63,10 @@ class _Decoder:
         if lstm.num_layers != 1 or lstm.bidirectional or lstm.proj_size:
             raise PredictError("the fast path supports single-layer unidirectional decoders")
         h = lstm.hidden_size
-        scale = torch.ones(4 * h)
+        w_ih = _tensor(lstm, "weight_ih_l0")
+        scale = torch.ones(4 * h, dtype=w_ih.dtype, device=w_ih.device)
         scale[2 * h : 3 * h] = 2.0  # gate order i, f, g, o
-        self.w_ih = _tensor(lstm, "weight_ih_l0") * scale[:, None]  # (4H, D), g rows doubled
+        self.w_ih = w_ih * scale[:, None]  # (4H, D), g rows doubled
         self.w_hh_t = (_tensor(lstm, "weight_hh_l0") * scale[:, None]).t().contiguous()
         self.bias = (_tensor(lstm, "bias_ih_l0") + _tensor(lstm, "bias_hh_l0")) * scale
         self.hidden = h
