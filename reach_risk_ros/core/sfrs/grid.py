@@ -246,8 +246,8 @@ class SfrsGrid:
     def position_cell(self, x_m: float, y_m: float) -> tuple[int, int]:
         """Nearest (ix, iy) of a position in the SFRS frame; may lie outside the grid."""
         c = self.config
-        ix = int(snap_half_up(np.array((x_m - c.x_m.min) / c.x_m.step)))
-        iy = int(snap_half_up(np.array((y_m - c.y_m.min) / c.y_m.step)))
+        ix = math.floor((x_m - c.x_m.min) / c.x_m.step + 0.5 + _SNAP_EPS)
+        iy = math.floor((y_m - c.y_m.min) / c.y_m.step + 0.5 + _SNAP_EPS)
         return ix, iy
 
     def contains_position(self, ix: int, iy: int) -> bool:

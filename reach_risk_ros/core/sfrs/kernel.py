@@ -177,7 +177,8 @@ def _propagate(  # noqa: PLR0917 (numba kernels take positional arrays)
     nay: int,
     slot_count: NDArray[np.int64],
     slot_offset: NDArray[np.int64],
-    slot_share: NDArray[np.float64],
+    slot_of: NDArray[np.int64],
+    combo_weight: NDArray[np.float64],
     position_inside: NDArray[np.bool_],
     npos: int,
     out_positions: NDArray[np.float64],
@@ -216,11 +217,16 @@ def _propagate(  # noqa: PLR0917 (numba kernels take positional arrays)
                 for sl in range(n_slots):
                     collapsed[sl] = 0.0
                 for u in range(nu):
+                    r = row[u]
+                    if r == 0.0:
+                        continue
                     if w_next[ws, u] < 0:
-                        left += mass * row[u]
-                    else:
-                        for sl in range(n_slots):
-                            collapsed[sl] += slot_share[ws, sl, u] * row[u]
+                        left += mass * r
+                        continue
+                    for c in range(4):
+                        sl = slot_of[ws, u, c]
+                        if sl >= 0:
+                            collapsed[sl] += r * combo_weight[ws, u, c]
                 for s in range(start, stop):
                     ps = src_p[s]
                     pp = src_pos[s]
@@ -321,7 +327,8 @@ class CompiledPropagator:
         self.propagate(start, InputTables(ptilde, {}, zero, zero))
 
     def _build_slots(self) -> None:
-        """Distinct final-step position offsets per velocity pair and each input's share."""
+        """Distinct final-step position offsets per velocity pair and the slot of each split
+        cell of each input (the last step needs only the position marginal)."""
         g = self.grid
         targets = self.pos_offset[:, :, None] + self.combo_offset[None, None, :]  # [nw, nu, C]
         used = self.combo_weight > 0.0
@@ -329,14 +336,12 @@ class CompiledPropagator:
         n_slots = max(len(v) for v in per_w)
         self.slot_count = np.array([len(v) for v in per_w], dtype=np.int64)
         self.slot_offset = np.zeros((g.nw, n_slots), dtype=np.int64)
-        self.slot_share = np.zeros((g.nw, n_slots, g.nu))
+        #: [nw, nu, 4]: slot of each split cell of each input (-1 where its weight is 0)
+        self.slot_of = np.full((g.nw, g.nu, targets.shape[2]), -1, dtype=np.int64)
         for w, values in enumerate(per_w):
             self.slot_offset[w, : len(values)] = values
             index = np.searchsorted(values, targets[w])  # [nu, C]
-            for c in range(targets.shape[2]):
-                ok = used[w, :, c]
-                np.add.at(self.slot_share[w], (index[ok, c], np.nonzero(ok)[0]),
-                          self.combo_weight[w, ok, c])
+            self.slot_of[w] = np.where(used[w], index, -1)
 
     def _tables(
         self, tables: InputTables | torch.Tensor
@@ -379,7 +384,8 @@ class CompiledPropagator:
             n0, pos_a, w_a, p_a, pos_b, w_b, p_b, self.acc, self.lo, self.hi,
             ptilde, self.admissible, explicit, is_explicit, self.w_next, self.pos_offset,
             self.frac_x, self.frac_y, prop.nyp, g.nay, self.slot_count, self.slot_offset,
-            self.slot_share, self.position_inside, self.npos, out_positions, out_left,
+            self.slot_of, self.combo_weight, self.position_inside, self.npos, out_positions,
+            out_left,
         )
         grid_view = out_positions.reshape(steps, prop.nxp, prop.nyp)[
             :, prop.pad_x : prop.pad_x + g.nx, prop.pad_y : prop.pad_y + g.ny

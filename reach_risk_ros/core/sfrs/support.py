@@ -60,6 +60,8 @@ class SupportBounds:
         reach_y = (grid.frac_y.numpy() > 0).astype(np.int64)
         self.x = _axis_ranges(grid.disp_x.numpy(), reach_x, grid.shift_vx.numpy(), grid.steps)
         self.y = _axis_ranges(grid.disp_y.numpy(), reach_y, grid.shift_vy.numpy(), grid.steps)
+        self._x_rows = self.x.tolist()
+        self._y_rows = self.y.tolist()
 
     def boxes(self, state: SnappedState) -> NDArray[np.int64]:
         """[steps, 4] = (ix_lo, ix_hi, iy_lo, iy_hi) containing the support of p(k)."""
@@ -75,10 +77,20 @@ class SupportBounds:
 
     def misses(self, state: SnappedState, ego_positions: Sequence[tuple[float, float]]) -> bool:
         """True when H(k) of the ego (x, y) [m, SFRS frame] per step lies outside the box of
-        every step: then P_col is exactly 0 for this start state."""
+        every step: then P_col is exactly 0 for this start state. (Plain Python: it runs for
+        every vehicle of every frame.)"""
         g = self.grid
-        for (x_lo, x_hi, y_lo, y_hi), (x, y) in zip(self.boxes(state), ego_positions,
-                                                     strict=True):
+        starts = []
+        for index in state.indices:
+            rest, ivy = divmod(index, g.nvy)
+            rest, ivx = divmod(rest, g.nvx)
+            ix, iy = divmod(rest, g.ny)
+            starts.append((ix, iy, self._x_rows[ivx], self._y_rows[ivy]))
+        for k, (x, y) in enumerate(ego_positions):
+            x_lo = min(ix + xr[k][0] for ix, _, xr, _ in starts)
+            x_hi = max(ix + xr[k][1] for ix, _, xr, _ in starts)
+            y_lo = min(iy + yr[k][0] for _, iy, _, yr in starts)
+            y_hi = max(iy + yr[k][1] for _, iy, _, yr in starts)
             cx, cy = g.position_cell(x, y)
             for dx, dy in PLUS_SHAPE:
                 jx, jy = cx + dx, cy + dy
