@@ -2,9 +2,12 @@
 
 Synthetic highway traffic (seeded) at 25 Hz with N surrounding vehicles around the ego, some
 close enough that the BRS cannot verify them (so SFRS runs). Reported per N: p50 / p99 latency
-and dropped frames (no /collision_risk for a frame by the end). Baseline in the same run: a
-transport-only echo process that answers /tracks with an empty /collision_risk, i.e. what DDS
-and (de)serialisation alone cost on this machine; ``ratio`` = pipeline p50 / echo p50.
+of the answered frames; skipped frames (not computed by sfrs_node's frame_policy latest and
+reported in ``frames_skipped`` of a later /collision_risk), lost frames reported in
+``frames_lost``, and dropped frames (no /collision_risk by the end and not reported: frames that
+vanished silently). Baseline in the same run: a transport-only echo process that answers
+/tracks with an empty /collision_risk, i.e. what DDS and (de)serialisation alone cost on this
+machine; ``ratio`` = pipeline p50 / echo p50.
 """
 
 from __future__ import annotations
@@ -96,9 +99,12 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     received: dict[int, float] = {}
+    reported: dict[int, tuple[int, int]] = {}  # stamp -> (frames_skipped, frames_lost)
 
     def on_risk(msg: CollisionRiskArray) -> None:
-        received.setdefault(conv.stamp_to_ns(msg.header.stamp), time.perf_counter())
+        stamp = conv.stamp_to_ns(msg.header.stamp)
+        received.setdefault(stamp, time.perf_counter())
+        reported[stamp] = (int(msg.frames_skipped), int(msg.frames_lost))
 
     node.create_subscription(CollisionRiskArray, "/collision_risk", on_risk,
                              qos_for("/collision_risk"))
@@ -122,6 +128,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         time.sleep(1.0)
         for count in counts:
             received.clear()
+            reported.clear()
             sent: dict[int, float] = {}
             period = 1.0 / args.rate_hz
             total = round((args.warmup + args.seconds) * args.rate_hz)
@@ -138,16 +145,25 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                     sent[frame.stamp_ns] = time.perf_counter()
                 tracks.publish(msg)
                 executor.spin_once(timeout_sec=0)
-            end = time.perf_counter() + 2.0
+            # until every frame is answered or reported (the newest frame's answer carries the
+            # last skip counts), at most 30 s: what is still missing then is dropped
+            end = time.perf_counter() + 30.0
+            last = max(sent)
             while time.perf_counter() < end and not set(sent) <= set(received):
+                if last in received and len(received) + sum(
+                        a + b for a, b in reported.values()) >= total:
+                    break
                 executor.spin_once(timeout_sec=0.01)
             latencies = np.array([received[s] - t for s, t in sent.items() if s in received])
+            skipped, lost = _reported_in(sorted(sent), received, reported)
             figures[count] = {
                 "p50_ms": float(np.percentile(latencies, 50) * 1e3) if latencies.size else
                 float("nan"),
                 "p99_ms": float(np.percentile(latencies, 99) * 1e3) if latencies.size else
                 float("nan"),
-                "dropped": float(len(sent) - latencies.size),
+                "skipped": float(skipped),
+                "lost_reported": float(lost),
+                "dropped": float(len(sent) - latencies.size - skipped - lost),
                 "frames": float(len(sent)),
             }
     finally:
@@ -160,6 +176,26 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
             echo.terminate()
             echo.wait(timeout=10)
     return figures
+
+
+def _reported_in(stamps: list[int], received: dict[int, float],
+                 reported: dict[int, tuple[int, int]]) -> tuple[int, int]:
+    """Frames of ``stamps`` not answered but reported as skipped / lost by a later answer.
+
+    An answer's counts cover the frames between the previous answer and itself; frames before
+    the first measured answer (warm-up) are not counted.
+    """
+    skipped = lost = 0
+    gap = 0
+    for stamp in stamps:
+        if stamp not in received:
+            gap += 1
+            continue
+        s, lo = reported.get(stamp, (0, 0))
+        skipped += min(s, gap)
+        lost += min(lo, max(0, gap - s))
+        gap = 0
+    return skipped, lost
 
 
 def _sfrs_config(rounding: str) -> str:
@@ -190,6 +226,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for count, figs in pipeline.items():
         out[f"pipeline_{count}_p50_ms"] = figs["p50_ms"]
         out[f"pipeline_{count}_p99_ms"] = figs["p99_ms"]
+        out[f"pipeline_{count}_skipped_frames"] = figs["skipped"]
+        out[f"pipeline_{count}_lost_reported_frames"] = figs["lost_reported"]
         out[f"pipeline_{count}_dropped_frames"] = figs["dropped"]
         out[f"pipeline_{count}_frames"] = figs["frames"]
         out[f"ratio_{count}_p50_vs_echo"] = figs["p50_ms"] / echo["p50_ms"]
