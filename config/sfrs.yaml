@@ -14,6 +14,10 @@ sfrs_node:
     config_file: ""               # grid/constraints file; empty: this file (source or share)
     wait_for_inputs: true         # a frame waits for its own /predictions and /brs_gate
     input_wait_s: 0.2             # ... at most this long (wall clock), then runs with what came
+    frame_policy: latest          # when behind: compute the newest frame, skip and count older
+                                  # ones (frames_skipped); "all" computes every frame
+    build_out_of_reach: false     # true: build the SFRS (and markers) also for vehicles that
+                                  # cannot reach the ego's H(k) in the horizon (P_col 0 anyway)
 
     grid:
       # state (x, y, vx, vy) in a frame whose origin is the surrounding vehicle's current position,

@@ -108,6 +108,21 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
 
     node.create_subscription(CollisionRiskArray, "/collision_risk", on_risk,
                              qos_for("/collision_risk"))
+    # stage arrival times (where the latency goes): /predictions and /brs_gate per stamp
+    stages: dict[str, dict[int, float]] = {"predictions": {}, "brs_gate": {}}
+
+    def on_stage(name: str) -> Any:
+        def callback(msg: Any) -> None:
+            stages[name].setdefault(conv.stamp_to_ns(msg.header.stamp), time.perf_counter())
+        return callback
+
+    if nodes is not None:
+        from reach_risk_msgs.msg import AccelPredictionArray, BrsGateArray
+
+        node.create_subscription(AccelPredictionArray, "/predictions", on_stage("predictions"),
+                                 qos_for("/predictions"))
+        node.create_subscription(BrsGateArray, "/brs_gate", on_stage("brs_gate"),
+                                 qos_for("/brs_gate"))
     tracks = node.create_publisher(ObjectTrackArray, "/tracks", qos_for("/tracks"))
     from nav_msgs.msg import Path as PathMsg
     from reach_risk_msgs.msg import RoadGeometry as RoadMsg
@@ -129,6 +144,8 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         for count in counts:
             received.clear()
             reported.clear()
+            for table in stages.values():
+                table.clear()
             sent: dict[int, float] = {}
             period = 1.0 / args.rate_hz
             total = round((args.warmup + args.seconds) * args.rate_hz)
@@ -156,7 +173,23 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 executor.spin_once(timeout_sec=0.01)
             latencies = np.array([received[s] - t for s, t in sent.items() if s in received])
             skipped, lost = _reported_in(sorted(sent), received, reported)
+            stage_figures = {}
+            for name, table in stages.items():
+                lat = [table[s] - t for s, t in sent.items() if s in table]
+                if lat:
+                    stage_figures[f"{name}_p50_ms"] = float(np.percentile(lat, 50) * 1e3)
+            if stages["predictions"] and stages["brs_gate"]:
+                # SFRS node: from the later of its two inputs to its answer
+                own = [received[s] - max(stages["predictions"][s], stages["brs_gate"][s])
+                       for s in sent if s in received and s in stages["predictions"]
+                       and s in stages["brs_gate"]]
+                if own:
+                    stage_figures["sfrs_after_inputs_p50_ms"] = float(
+                        np.percentile(own, 50) * 1e3)
+                    stage_figures["sfrs_after_inputs_p99_ms"] = float(
+                        np.percentile(own, 99) * 1e3)
             figures[count] = {
+                **stage_figures,
                 "p50_ms": float(np.percentile(latencies, 50) * 1e3) if latencies.size else
                 float("nan"),
                 "p99_ms": float(np.percentile(latencies, 99) * 1e3) if latencies.size else
@@ -231,4 +264,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out[f"pipeline_{count}_dropped_frames"] = figs["dropped"]
         out[f"pipeline_{count}_frames"] = figs["frames"]
         out[f"ratio_{count}_p50_vs_echo"] = figs["p50_ms"] / echo["p50_ms"]
+        for key in sorted(k for k in figs if k.startswith(("predictions_", "brs_gate_", "sfrs_"))):
+            out[f"pipeline_{count}_{key}"] = figs[key]
     return out

@@ -18,8 +18,9 @@ publisher is matched, and reported in ``frames_lost``.
 Publishes:
   /collision_risk (CollisionRiskArray), /collision_alert (std_msgs/Bool, any alert),
   /risk_markers (visualization_msgs/MarkerArray: the SFRS position cells above
-  ``marker_min_probability``, one CUBE per cell and step, namespace ``sfrs/<object id>``, height
-  = step, alpha ~ probability; a DELETEALL first), /diagnostics (1 Hz, counts per status, the
+  ``marker_min_probability``: a DELETEALL, then one CUBE_LIST per vehicle and step, namespace
+  ``sfrs/<object id>``, id and height = step, per-cube alpha ~ probability; built only while
+  someone subscribes), /diagnostics (1 Hz, counts per status, the
   compute time, skipped and lost frames: totals and in the last period, WARN while skipping).
 
 Parameters (config/sfrs.yaml, section sfrs_node): method (hsrs | psrs | psrs-3beta |
@@ -47,7 +48,7 @@ from reach_risk_msgs.msg import (
     ObjectTrackArray,
 )
 from std_msgs.msg import Bool
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from reach_risk_ros.core.errors import ReachRiskError
 from reach_risk_ros.core.sfrs.config import METHODS, load_sfrs_settings
@@ -62,8 +63,8 @@ from reach_risk_ros.ros.conversions import (
     ego_plan_from_msg,
     frame_from_msg,
     gate_frame_from_msg,
-    make_header,
     prediction_frame_from_msg,
+    risk_cells_to_markers,
     risk_frame_to_msg,
 )
 from reach_risk_ros.ros.node_main import run_node
@@ -102,6 +103,10 @@ class SfrsNode(Node):
             "frame_policy", "latest",
             f"one of {FRAME_POLICIES}: when behind, compute the newest complete frame and skip "
             "(and count) the older pending ones, or compute every frame", **ro))
+        build_all = bool(self._declare(
+            "build_out_of_reach", False,
+            "build the SFRS (and markers) also for vehicles whose reachable cells miss the ego "
+            "(P_col is exactly 0 either way)", **ro))
         device = str(self._declare("device", "cpu", "torch device", **ro))
         config_file = str(self._declare("config_file", "", "grid/constraints YAML", **ro))
         self._throttle_s = float(self._declare("warn_throttle_s", 5.0,
@@ -117,7 +122,7 @@ class SfrsNode(Node):
         config = MonitorConfig(method=method, alert_threshold=threshold,
                                prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
                                marker_min_probability=marker_min, wait_for_inputs=wait,
-                               frame_policy=policy)
+                               frame_policy=policy, build_out_of_reach=build_all)
         self.monitor = RiskMonitor(settings, config, device)
         self.get_logger().info(
             f"SFRS {method}: grid {self.monitor.grid.n_states} states x {self.monitor.grid.nu} "
@@ -227,7 +232,8 @@ class SfrsNode(Node):
         self._risk_pub.publish(risk_frame_to_msg(risks, output.frames_skipped,
                                                  output.frames_lost))
         self._alert_pub.publish(Bool(data=risks.alert))
-        self._marker_pub.publish(self._markers(output))
+        if self._marker_pub.get_subscription_count() > 0:  # nobody looking: not built at all
+            self._marker_pub.publish(self._markers(output))
         bad = {k: v for k, v in output.status_counts.items() if k in _DEGRADED}
         if bad:
             self.get_logger().warning(f"frame {risks.stamp_ns}: {bad}",
@@ -245,22 +251,9 @@ class SfrsNode(Node):
                 throttle_duration_sec=self._throttle_s)
 
     def _markers(self, output: MonitorOutput) -> MarkerArray:
-        header = make_header(output.risks.stamp_ns, output.risks.frame_id)
-        clear = Marker(header=header, action=Marker.DELETEALL)
-        markers = [clear]
-        for i, cell in enumerate(output.cells):
-            m = Marker(header=header, ns=f"sfrs/{cell.object_id}", id=i, type=Marker.CUBE,
-                       action=Marker.ADD)
-            m.pose.position.x = cell.x_m
-            m.pose.position.y = cell.y_m
-            m.pose.position.z = 0.25 * cell.step
-            m.pose.orientation.w = 1.0
-            g = self.monitor.grid.config
-            m.scale.x, m.scale.y, m.scale.z = g.x_m.step, g.y_m.step, 0.2
-            m.color.r, m.color.g, m.color.b = 1.0, 0.3, 0.0
-            m.color.a = float(min(1.0, 0.2 + cell.probability))
-            markers.append(m)
-        return MarkerArray(markers=markers)
+        g = self.monitor.grid.config
+        return risk_cells_to_markers(output.cells, output.risks.stamp_ns, output.risks.frame_id,
+                                     (g.x_m.step, g.y_m.step))
 
     def _publish_diagnostics(self) -> None:
         last = self._last

@@ -8,12 +8,14 @@ core never sees ROS time types and outputs carry their input's stamp exactly.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
 from reach_risk_msgs import msg as rr
-from std_msgs.msg import Header
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
 
 from reach_risk_ros.core.types import (
     AccelPrediction,
@@ -32,6 +34,9 @@ from reach_risk_ros.core.types import (
     RoadGeometry,
     Track,
 )
+
+if TYPE_CHECKING:
+    from reach_risk_ros.core.sfrs.monitor import RiskCell
 
 _NS_PER_S = 1_000_000_000
 
@@ -274,3 +279,29 @@ def risk_frame_to_msg(frame: RiskFrame, frames_skipped: int = 0,
         risks=[risk_result_to_msg(r) for r in frame.risks],
         frames_skipped=frames_skipped, frames_lost=frames_lost,
     )
+
+
+def risk_cells_to_markers(
+    cells: Iterable[RiskCell], stamp_ns: int, frame_id: str, cell_size_m: tuple[float, float]
+) -> MarkerArray:
+    """/risk_markers: a DELETEALL, then one CUBE_LIST per (vehicle, step) (ns ``sfrs/<id>``,
+    marker id = step k, drawn 0.25 k m high) with one cube per SFRS cell above the marker
+    threshold, orange, alpha 0.2 + probability. One marker per (vehicle, step) instead of one
+    per cell: a frame with hundreds of cells costs about a tenth to build and serialise."""
+    header = make_header(stamp_ns, frame_id)
+    lists: dict[tuple[int, int], Marker] = {}
+    for cell in cells:
+        marker = lists.get((cell.object_id, cell.step))
+        if marker is None:
+            marker = Marker(header=header, ns=f"sfrs/{cell.object_id}", id=cell.step,
+                            type=Marker.CUBE_LIST, action=Marker.ADD)
+            marker.pose.position.z = 0.25 * cell.step
+            marker.pose.orientation.w = 1.0
+            marker.scale.x, marker.scale.y, marker.scale.z = cell_size_m[0], cell_size_m[1], 0.2
+            marker.color.r, marker.color.g, marker.color.b, marker.color.a = 1.0, 0.3, 0.0, 1.0
+            lists[(cell.object_id, cell.step)] = marker
+        marker.points.append(Point(x=cell.x_m, y=cell.y_m, z=0.0))
+        marker.colors.append(ColorRGBA(r=1.0, g=0.3, b=0.0,
+                                       a=float(min(1.0, 0.2 + cell.probability))))
+    return MarkerArray(markers=[Marker(header=header, action=Marker.DELETEALL),
+                                *lists.values()])

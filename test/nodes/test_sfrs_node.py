@@ -138,10 +138,15 @@ def test_node_publishes_the_monitor_risks(
         assert out.alert == want.risks.alert
         assert out.max_collision_probability == pytest.approx(cut.collision_probability)
         assert alerts[0].data == want.risks.alert
-        cubes = [m for m in markers[0].markers if m.action == Marker.ADD]
+        lists = [m for m in markers[0].markers if m.action == Marker.ADD]
         assert markers[0].markers[0].action == Marker.DELETEALL
-        assert len(cubes) == len(want.cells) > 0
-        assert {m.ns for m in cubes} == {"sfrs/5"}
+        assert {m.type for m in lists} == {Marker.CUBE_LIST}
+        assert {m.ns for m in lists} == {"sfrs/5"}
+        # one CUBE_LIST per step, one cube (point + colour) per cell above the threshold
+        assert sorted(m.id for m in lists) == sorted({c.step for c in want.cells})
+        cubes = [(m.id, p.x, p.y) for m in lists for p in m.points]
+        assert sorted(cubes) == sorted((c.step, c.x_m, c.y_m) for c in want.cells)
+        assert sum(len(m.colors) for m in lists) == len(want.cells) > 0
 
         # a frame 1.5 s later with no prediction and no gate: released after input_wait_s,
         # the prediction is too old -> HSRS fallback for both vehicles, nothing SAFE_BY_BRS
