@@ -15,13 +15,7 @@ from reach_risk_ros.core.sfrs.collision import (
 from reach_risk_ros.core.sfrs.config import SfrsSettings
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.hsrs import gamma_matrix, hsrs_input_probabilities
-from reach_risk_ros.core.sfrs.inputs import (
-    InputTables,
-    input_tables,
-    mixture_input_probabilities,
-    mixture_mean,
-    mode_cell_probabilities,
-)
+from reach_risk_ros.core.sfrs.inputs import InputTables, input_tables, psrs_input_tables
 from reach_risk_ros.core.sfrs.kernel import CompiledPropagator
 from reach_risk_ros.core.sfrs.propagate import Propagation, SparsePropagator, initial_distribution
 from reach_risk_ros.core.sfrs.support import SupportBounds
@@ -70,12 +64,10 @@ class SfrsEstimator:
     def psrs_tables(
         self, params: torch.Tensor, betas: Sequence[float], belief: torch.Tensor
     ) -> InputTables:
-        """Eq. (u) tables from a prediction ([6, modes, >= steps]) and the belief [nbeta]."""
-        params = params[:, :, : self.steps]
-        cells = mode_cell_probabilities(params, self.grid, betas)
-        ptilde = mixture_input_probabilities(params, cells, belief)
-        mean_ax, mean_ay = mixture_mean(params)
-        return input_tables(self.grid, ptilde, mean_ax, mean_ay)
+        """Eq. (u) tables from a prediction ([6, modes, >= steps]) and the belief [nbeta]; on
+        the CPU by the compiled ``fast_inputs`` kernel unless ``compiled=False``."""
+        return psrs_input_tables(self.grid, params[:, :, : self.steps], betas, belief,
+                                 compiled=self.compiled is not None)
 
     def hsrs_tables(self, ax_mps2: float, ay_mps2: float) -> InputTables:
         """HSRS eq. (u) tables from the measured acceleration."""

@@ -5,6 +5,9 @@ sigmas scaled by each beta, [steps, modes, betas, nu]. ``mixture_input_probabili
 sum over maneuvers (weights lambda_m^k) and betas (belief b(beta)), [steps, nu]
 (eq. u-betas-assist, state independent). ``normalised_input_table``: eq. (u), the mixture
 restricted to the inputs admissible in each velocity pair and renormalised, [nw, nu].
+``psrs_input_tables``: all of it from a prediction, on the CPU through the compiled
+``fast_inputs.mixture_tables`` (same values; the torch functions stay the reference and run
+on other devices).
 """
 
 from __future__ import annotations
@@ -13,10 +16,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from reach_risk_ros.core.sfrs.bvn import rectangle_probabilities
 from reach_risk_ros.core.sfrs.errors import PredictionError
+from reach_risk_ros.core.sfrs.fast_inputs import mixture_tables
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.types import AccelPrediction
 
@@ -170,3 +175,50 @@ def input_tables(
             for k in bad.nonzero().flatten().tolist():
                 explicit[k] = full[k]
     return InputTables(ptilde, explicit, mean_ax, mean_ay)
+
+
+def psrs_input_tables(
+    grid: SfrsGrid,
+    params: torch.Tensor,
+    betas: Sequence[float],
+    belief: torch.Tensor,
+    compiled: bool = True,
+) -> InputTables:
+    """Eq. (u) tables of a prediction: cell integrals, mixture (eq. u-betas-assist), means.
+
+    ``params``: [6, modes, steps] from ``prediction_tensor`` (exactly ``grid.steps`` steps);
+    ``belief``: [nbeta]. On the CPU with open-ended input cells (the DESIGN.md grid) the
+    compiled kernel computes ``ptilde`` and the means in one call; otherwise, or with
+    ``compiled=False``, the torch functions of this module. Both agree to 1e-14 (tests).
+    """
+    edges_x, edges_y = grid.edges_ax, grid.edges_ay
+    if compiled and params.device.type == "cpu" and edges_x.device.type == "cpu":
+        ex = edges_x.numpy()
+        ey = edges_y.numpy()
+        if (
+            ex.shape[0] > 2 and ey.shape[0] > 2
+            and ex[0] == -math.inf and ex[-1] == math.inf
+            and ey[0] == -math.inf and ey[-1] == math.inf
+        ):
+            steps = params.shape[2]
+            ptilde = np.empty((steps, (ex.shape[0] - 1) * (ey.shape[0] - 1)))
+            mean_ax = np.empty(steps)
+            mean_ay = np.empty(steps)
+            mixture_tables(
+                np.ascontiguousarray(params.detach().numpy(), dtype=np.float64),
+                np.asarray(betas, dtype=np.float64).reshape(-1),
+                np.ascontiguousarray(belief.detach().cpu().numpy(), dtype=np.float64),
+                np.ascontiguousarray(ex[1:-1]),
+                np.ascontiguousarray(ey[1:-1]),
+                ptilde,
+                mean_ax,
+                mean_ay,
+            )
+            return input_tables(
+                grid, torch.from_numpy(ptilde), torch.from_numpy(mean_ax),
+                torch.from_numpy(mean_ay),
+            )
+    cells = mode_cell_probabilities(params, grid, betas)
+    ptilde_t = mixture_input_probabilities(params, cells, belief)
+    mean_ax_t, mean_ay_t = mixture_mean(params)
+    return input_tables(grid, ptilde_t, mean_ax_t, mean_ay_t)
