@@ -10,10 +10,14 @@ and ``bvn._upper_orthant_high``), the marginals on the open outer edges, the cel
 and the mixture sum of eq. u-betas-assist, plus the mixture means.
 
 Same results as the torch reference (``rectangle_probabilities`` on open-ended edges) up to
-floating-point rounding, including its choices: the Gauss-Legendre rule (6, 12 or 20 nodes)
-is picked from the largest |rho| below 0.925 over the whole batch, degenerate modes (a sigma
-of 0) take rho = 0 and put their mass on the cell [lo, hi) containing the mean, standardised
-edges are clamped to +-40. Tests: ``test/core/sfrs/test_fast_inputs.py`` (agreement to 1e-14).
+floating-point rounding (tests: ``test/core/sfrs/test_fast_inputs.py``, agreement to 1e-14;
+observed at most 8e-16 on 3000 random predictions). Same conventions: degenerate modes (a
+sigma of 0) take rho = 0 and put their mass on the cell [lo, hi) containing the mean,
+standardised edges are clamped to +-40. Two deliberate differences, both far below 1e-14:
+the Gauss-Legendre rule (6, 12 or 20 nodes) is Genz's choice per distribution from its own
+|rho| (the vectorised reference takes the largest |rho| of the batch; the rules agree to
+2e-16 on Phi_2), and the quadrature is skipped where every exponent is below -40 (the
+integral term is then below 1e-18).
 """
 
 from __future__ import annotations
@@ -232,3 +236,17 @@ def mixture_tables(  # noqa: PLR0917 (numba kernels take positional arrays)
                     for j in range(nay):
                         cell = cdf[i + 1, j + 1] - cdf[i, j + 1] - cdf[i + 1, j] + cdf[i, j]
                         ptilde[s, i * nay + j] += weight * max(cell, 0.0)
+
+
+def warm_up() -> NDArray[np.float64]:
+    """Compile (or load numba's on-disk cache of) ``mixture_tables`` now, not on the first
+    prediction: about 2 s the first time on a machine, under 0.5 s from the cache. Returns
+    the ptilde [1, 6] of the two maneuvers it used (rho 0.3 and 0.95: both branches)."""
+    params = np.zeros((6, 2, 1))
+    params[0] = 0.5
+    params[3:5] = 1.0
+    params[5, :, 0] = (0.3, 0.95)
+    ptilde = np.empty((1, 6))
+    mixture_tables(params, np.ones(1), np.ones(1), np.array([-0.5, 0.5]), np.array([0.0]),
+                   ptilde, np.empty(1), np.empty(1))
+    return ptilde

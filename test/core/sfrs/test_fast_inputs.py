@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from reach_risk_ros.core.sfrs.bvn import rectangle_probabilities
-from reach_risk_ros.core.sfrs.fast_inputs import mixture_tables
+from reach_risk_ros.core.sfrs.fast_inputs import mixture_tables, warm_up
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.inputs import InputTables, prediction_tensor, psrs_input_tables
 from reach_risk_ros.core.types import Maneuver
@@ -133,3 +133,11 @@ def test_degenerate_inadmissible_mean_gives_the_same_explicit_tables(
     fast, ref = _both(paper_grid, params, (1.0,), torch.ones(1, dtype=torch.float64))
     assert len(ref.explicit) == 5
     _assert_same(paper_grid, fast, ref, explicit=True)
+
+
+def test_warm_up_runs_both_branches() -> None:
+    ptilde = warm_up()
+    assert abs(float(ptilde.sum()) - 1.0) < 1e-14
+    # symmetric cells around the zero mean: P(x < -0.5, y < 0) = P(x >= 0.5, y >= 0)
+    assert ptilde[0, 0] == pytest.approx(ptilde[0, 5], abs=1e-15)
+    assert ptilde[0, 0] > ptilde[0, 1]  # positive correlation favours the same-sign corners
