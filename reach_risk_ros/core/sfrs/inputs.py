@@ -51,18 +51,19 @@ def prediction_tensor(
                 f"prediction for object {prediction.object_id} has fewer than {steps} steps"
             )
         rows.append([list(v[:steps]) for v in values])
-    t = torch.tensor(rows, dtype=torch.float64, device=device).permute(1, 0, 2).contiguous()
-    if not bool(torch.isfinite(t).all()):
+    # numpy for the checks (a few hundred values; torch's per-operation cost dominated)
+    t = np.ascontiguousarray(np.array(rows, dtype=np.float64).transpose(1, 0, 2))
+    if not bool(np.isfinite(t).all()):
         raise PredictionError(f"prediction for object {prediction.object_id} is not finite")
     if bool((t[0] < 0).any()) or bool((t[3:5] < 0).any()):
         raise PredictionError("negative maneuver probability or sigma in prediction")
-    if bool((t[5].abs() > 1.0).any()):
+    if bool((np.abs(t[5]) > 1.0).any()):
         raise PredictionError("correlation |rho| > 1 in prediction")
-    total = t[0].sum(dim=0)
+    total = t[0].sum(axis=0)
     if bool((total <= 0).any()):
         raise PredictionError("maneuver probabilities of a step sum to 0")
     t[0] = t[0] / total
-    return t
+    return torch.from_numpy(t).to(device)
 
 
 def mode_cell_probabilities(
