@@ -134,10 +134,13 @@ def _grid_cdf(  # noqa: PLR0917 (numba kernels take positional arrays)
     r: float,
     row: int,
     cdf: NDArray[np.float64],
+    sn: NDArray[np.float64],
+    inv: NDArray[np.float64],
 ) -> None:
     """Phi_2 on the padded edge grid into ``cdf`` [Ex, Ey] (0 on the -inf edges, the marginals
     on the +inf edges); ``hx``, ``hy``: interior standardised edges, ``phx``, ``phy``: their
-    Phi; ``row``: the Legendre rule of the |r| < 0.925 branch (0, 1, 2 = 6, 12, 20 nodes)."""
+    Phi; ``row``: the Legendre rule of the |r| < 0.925 branch (0, 1, 2 = 6, 12, 20 nodes);
+    ``sn``, ``inv`` [20]: scratch."""
     nx = hx.shape[0]
     ny = hy.shape[0]
     for i in range(nx + 2):
@@ -151,8 +154,6 @@ def _grid_cdf(  # noqa: PLR0917 (numba kernels take positional arrays)
     cdf[nx + 1, ny + 1] = 1.0
     low = abs(r) < _LOW_LIMIT
     points = 6 if row == 0 else 12 if row == 1 else 20
-    sn = np.empty(points)
-    inv = np.empty(points)
     asr = math.asin(r)
     factor = asr / (2.0 * _TWO_PI)
     if low:
@@ -210,6 +211,8 @@ def mixture_tables(  # noqa: PLR0917 (numba kernels take positional arrays)
     phx = np.empty(nx)
     phy = np.empty(ny)
     cdf = np.empty((nx + 2, ny + 2))
+    sn = np.empty(20)
+    inv = np.empty(20)
     for s in range(steps):
         for u in range(ptilde.shape[1]):
             ptilde[s, u] = 0.0
@@ -230,7 +233,7 @@ def mixture_tables(  # noqa: PLR0917 (numba kernels take positional arrays)
                 for j in range(ny):
                     hy[j] = _standardized(inner_y[j], params[2, m, s], sy)
                     phy[j] = _ndtr(hy[j])
-                _grid_cdf(hx, hy, phx, phy, r, row, cdf)
+                _grid_cdf(hx, hy, phx, phy, r, row, cdf, sn, inv)
                 weight = lam * belief[b]
                 for i in range(nx + 1):
                     for j in range(nay):
