@@ -74,23 +74,17 @@ class _Decoder:
     def run(self, gates_x: torch.Tensor, steps: int) -> torch.Tensor:
         """Hidden states (N, steps, H) for constant input gates (N, 4H): ``gates_x`` = x
         ``w_ih``^T + ``bias`` with this object's (g-doubled) weights."""
-        h_size = self.hidden
-        out = torch.empty(
-            gates_x.shape[0], steps, h_size, dtype=gates_x.dtype, device=gates_x.device
-        )
         sig = torch.sigmoid(gates_x)  # step 0 from h = c = 0: c = i g
-        i, o = sig[:, :h_size], sig[:, 3 * h_size :]
-        c2 = i * (sig[:, 2 * h_size : 3 * h_size] * 4.0 - 2.0)  # 2 i tanh(g)
+        i, _, g, o = sig.chunk(4, dim=1)
+        c2 = i * (g * 4.0 - 2.0)  # 2 i tanh(g)
         h = torch.addcmul(-o, o, torch.sigmoid(c2), value=2.0)  # o tanh(c)
-        out[:, 0] = h
-        for k in range(1, steps):
-            sig = torch.sigmoid(torch.addmm(gates_x, h, self.w_hh_t))
-            i, f, o = sig[:, :h_size], sig[:, h_size : 2 * h_size], sig[:, 3 * h_size :]
-            g2 = sig[:, 2 * h_size : 3 * h_size] * 4.0 - 2.0  # 2 tanh(g)
-            c2 = torch.addcmul(f * c2, i, g2)
+        hidden = [h]
+        for _ in range(1, steps):
+            i, f, g, o = torch.sigmoid(torch.addmm(gates_x, h, self.w_hh_t)).chunk(4, dim=1)
+            c2 = torch.addcmul(f * c2, i, g * 4.0 - 2.0)  # g * 4 - 2 = 2 tanh(g)
             h = torch.addcmul(-o, o, torch.sigmoid(c2), value=2.0)
-            out[:, k] = h
-        return out
+            hidden.append(h)
+        return torch.stack(hidden, dim=1)
 
 
 class FastForward:
