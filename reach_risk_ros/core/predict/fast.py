@@ -2,14 +2,16 @@
 
 :meth:`Predictor.forward` (models.py) stays the reference (training, evaluation, tests);
 :class:`FastForward` is what the online predictor runs per frame. It gives the same outputs up
-to float32 rounding (summation order; ``test/core/predict/test_fast.py`` checks <= 1e-5
-relative on the shipped checkpoints). The savings, all exact rewrites of the same formulas:
+to float32 rounding (summation order, tanh via sigmoid; ``test/core/predict/test_fast.py``
+checks 1e-5 relative + 2e-6 absolute on the shipped checkpoints). The savings, all rewrites of
+the same formulas:
 
 * **Decoders** (stage 1 and stage 2, fed the same input at every step): the input part of
   the LSTM gates, W_ih x + b_ih + b_hh, is computed once instead of once per step; the first
   step starts from h = c = 0, so its recurrent product is skipped. For stage 2 the input is
   [encoding (E), one-hot maneuver (3)], so W_ih [enc, e_m] = W_enc enc + W_ih[:, E + m]: the
-  encoding part is computed once per target instead of once per (target, maneuver).
+  encoding part is computed once per target instead of once per (target, maneuver). The
+  recurrence is a Python loop over the steps with tanh(x) = 2 sigmoid(2x) - 1 (:class:`_Decoder`).
 * **Only the steps that are used**: decoders are causal (step k depends on steps <= k only), so
   ``steps`` < horizon_steps (the node publishes 5 of the 8 model steps) computes exactly the
   first ``steps`` outputs of the full forward pass and skips the rest.
@@ -21,7 +23,8 @@ The neighbour encoder is not shared between targets: a neighbour's history enter
 the *target's* current position (features.py), so each (target, neighbour) pair has its own
 LSTM input and its own encoding; reusing one encoding per vehicle would change the model.
 
-Weights are copied at construction: rebuild after changing the model's parameters.
+:meth:`FastForward.acceleration_table` returns only what the node publishes (no position
+propagation). Weights are copied at construction: rebuild after changing the model's parameters.
 """
 
 from __future__ import annotations
