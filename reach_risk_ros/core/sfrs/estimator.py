@@ -13,6 +13,7 @@ from reach_risk_ros.core.sfrs.collision import (
     step_collision_probabilities,
 )
 from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.fast_inputs import warm_up as fast_inputs_warm_up
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.hsrs import gamma_matrix, hsrs_input_probabilities
 from reach_risk_ros.core.sfrs.inputs import InputTables, input_tables, psrs_input_tables
@@ -53,6 +54,8 @@ class SfrsEstimator:
             CompiledPropagator(self.propagator)
             if compiled and self.grid.device.type == "cpu" else None
         )
+        if self.compiled is not None:
+            fast_inputs_warm_up()  # compile / load the input-table kernel now, not per frame
         self.gamma = gamma_matrix(self.grid, settings.hsrs)
         self.support = SupportBounds(self.grid)
 

@@ -25,6 +25,12 @@ from reach_risk_ros.core.sfrs.fast_inputs import mixture_tables
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.types import AccelPrediction
 
+#: Admissible input mass of a velocity pair at or below which eq. (u) is not renormalised but
+#: the nearest-input fallback is used. The cell integrals are differences of CDFs, accurate to
+#: about 1e-15 absolute; renormalising a mass below 1e-12 would turn that rounding noise into
+#: O(1) probabilities (found by hypothesis: sigma_y = 0.008 left some pairs 1e-300 of mass).
+ADMISSIBLE_MASS_FLOOR = 1e-12
+
 _FIELDS = ("probability", "mu_ax", "mu_ay", "sigma_ax", "sigma_ay", "rho")
 
 
@@ -112,15 +118,16 @@ def normalised_input_table(
 
     ``ptilde``: [steps, nu] (state independent), ``mean_ax``, ``mean_ay``: [steps] mixture
     means; returns [steps, nw, nu], rows summing to 1 over the admissible inputs. A velocity
-    pair whose admissible inputs all have probability 0 (only for a degenerate or very narrow
-    prediction) takes the admissible input nearest to the mixture mean (in units of the input
-    steps), the beta -> 0 limit of the paper.
+    pair whose admissible inputs have a total probability of at most ``ADMISSIBLE_MASS_FLOOR``
+    (only for a degenerate or very narrow prediction) takes the admissible input nearest to
+    the mixture mean (in units of the input steps), the beta -> 0 limit of the paper.
     """
     adm = grid.admissible_f64  # [nw, nu]
     total = ptilde @ adm.T  # [steps, nw]
-    inv = torch.where(total > 0, 1.0 / torch.where(total > 0, total, 1.0), 0.0)
+    usable = total > ADMISSIBLE_MASS_FLOOR
+    inv = torch.where(usable, 1.0 / torch.where(usable, total, 1.0), 0.0)
     table = adm * ptilde[:, None, :] * inv[:, :, None]
-    empty = (total <= 0).nonzero()
+    empty = (~usable).nonzero()
     if len(empty):
         c = grid.config
         k, w = empty[:, 0], empty[:, 1]
@@ -165,12 +172,13 @@ def input_tables(
     """Factored eq. (u) tables; same values as ``normalised_input_table``, cheaper to build.
 
     Every velocity pair has at least one admissible input (checked by the grid), so the
-    admissible mass can vanish only where ``ptilde`` has zeros; only then are totals computed.
+    admissible mass can fall to ``ADMISSIBLE_MASS_FLOOR`` only where ``ptilde`` does; only
+    then are totals computed.
     """
     explicit: dict[int, torch.Tensor] = {}
-    if bool((ptilde <= 0).any()):
+    if bool((ptilde <= ADMISSIBLE_MASS_FLOOR).any()):
         total = ptilde @ grid.admissible_f64.T  # [steps, nw]
-        bad = (total <= 0).any(dim=1)
+        bad = (total <= ADMISSIBLE_MASS_FLOOR).any(dim=1)
         if bool(bad.any()):
             full = normalised_input_table(grid, ptilde, mean_ax, mean_ay)
             for k in bad.nonzero().flatten().tolist():

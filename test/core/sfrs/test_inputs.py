@@ -128,3 +128,29 @@ def test_maneuver_probabilities_are_renormalised(paper_grid: SfrsGrid) -> None:
     ))
     params = prediction_tensor(pred, 5, 0.4, paper_grid.device)
     torch.testing.assert_close(params[0], torch.full((2, 5), 0.5, dtype=torch.float64))
+
+
+def test_vanishing_admissible_mass_takes_the_nearest_input(paper_grid: SfrsGrid) -> None:
+    """A lateral sigma of 0.008 m/s^2 leaves the steering-limited velocity pairs (|vy| near
+    the heading bound) about 1e-300 of admissible mass: eq. (u) must not renormalise that
+    rounding noise but take the nearest admissible input, in every path alike."""
+    from reach_risk_ros.core.sfrs.inputs import (
+        ADMISSIBLE_MASS_FLOOR,
+        input_tables,
+        psrs_input_tables,
+    )
+
+    pred = make_prediction(modes=((Maneuver.KEEP, 1.0, 0.0, 0.0, 0.8, 0.008, 0.5),))
+    params = prediction_tensor(pred, 5, 0.4, paper_grid.device)
+    belief = torch.ones(1, dtype=torch.float64)
+    fast = psrs_input_tables(paper_grid, params, (1.0,), belief, compiled=True)
+    ref = psrs_input_tables(paper_grid, params, (1.0,), belief, compiled=False)
+    total = ref.ptilde @ paper_grid.admissible_f64.T
+    tiny = (total > 0) & (total <= ADMISSIBLE_MASS_FLOOR)
+    assert bool(tiny.any())  # the case exists on the paper grid
+    a, b = fast.dense(paper_grid), ref.dense(paper_grid)
+    torch.testing.assert_close(a, b, rtol=0, atol=1e-13)
+    k, w = tiny.nonzero()[0].tolist()
+    assert sorted(b[k, w].tolist())[-1] == 1.0  # one-hot: the nearest admissible input
+    assert set(input_tables(paper_grid, ref.ptilde, ref.mean_ax, ref.mean_ay).explicit) == set(
+        fast.explicit)
