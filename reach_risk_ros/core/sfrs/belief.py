@@ -18,7 +18,7 @@ import torch
 from reach_risk_ros.core.sfrs.config import BeliefConfig
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.hsrs import input_cell
-from reach_risk_ros.core.sfrs.inputs import mode_cell_probabilities
+from reach_risk_ros.core.sfrs.inputs import maneuver_mixture_per_beta
 
 _NS = 1_000_000_000
 _SLACK_NS = 1_000_000  # 1 ms of time-stamp jitter
@@ -36,9 +36,7 @@ def observation_likelihood(
     prediction steps 0..len-1 [m/s^2].
     """
     n = len(observed)
-    cells = mode_cell_probabilities(params[:, :, :n], grid, betas)  # [n, modes, nbeta, nu]
-    lam = params[0, :, :n].T  # [n, modes]
-    ptilde = torch.einsum("sm,smbu->sbu", lam, cells)  # [n, nbeta, nu]
+    ptilde = maneuver_mixture_per_beta(grid, params[:, :, :n].contiguous(), betas)
     likelihood = torch.ones(len(betas), dtype=torch.float64, device=params.device)
     for j, (ax, ay) in enumerate(observed):
         likelihood = likelihood * ptilde[j, :, input_cell(grid, ax, ay)]

@@ -186,6 +186,43 @@ def input_tables(
     return InputTables(ptilde, explicit, mean_ax, mean_ay)
 
 
+def _compiled_edges(
+    grid: SfrsGrid, params: torch.Tensor, compiled: bool
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Finite inner input-cell edges (x, y) when the compiled kernel applies (CPU tensors,
+    open-ended outer cells as on the DESIGN.md grid), else None."""
+    edges_x, edges_y = grid.edges_ax, grid.edges_ay
+    if not (compiled and params.device.type == "cpu" and edges_x.device.type == "cpu"):
+        return None
+    ex = edges_x.numpy()
+    ey = edges_y.numpy()
+    if (
+        ex.shape[0] > 2 and ey.shape[0] > 2
+        and ex[0] == -math.inf and ex[-1] == math.inf
+        and ey[0] == -math.inf and ey[-1] == math.inf
+    ):
+        return np.ascontiguousarray(ex[1:-1]), np.ascontiguousarray(ey[1:-1])
+    return None
+
+
+def _compiled_mixture(
+    params: torch.Tensor, betas: Sequence[float], belief: np.ndarray,
+    edges: tuple[np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``fast_inputs.mixture_tables``: (ptilde [steps, nu], mean_ax, mean_ay [steps])."""
+    steps = params.shape[2]
+    ptilde = np.empty((steps, (edges[0].shape[0] + 1) * (edges[1].shape[0] + 1)))
+    mean_ax = np.empty(steps)
+    mean_ay = np.empty(steps)
+    mixture_tables(
+        np.ascontiguousarray(params.detach().numpy(), dtype=np.float64),
+        np.asarray(betas, dtype=np.float64).reshape(-1),
+        np.ascontiguousarray(belief, dtype=np.float64),
+        edges[0], edges[1], ptilde, mean_ax, mean_ay,
+    )
+    return ptilde, mean_ax, mean_ay
+
+
 def psrs_input_tables(
     grid: SfrsGrid,
     params: torch.Tensor,
@@ -200,34 +237,30 @@ def psrs_input_tables(
     compiled kernel computes ``ptilde`` and the means in one call; otherwise, or with
     ``compiled=False``, the torch functions of this module. Both agree to 1e-14 (tests).
     """
-    edges_x, edges_y = grid.edges_ax, grid.edges_ay
-    if compiled and params.device.type == "cpu" and edges_x.device.type == "cpu":
-        ex = edges_x.numpy()
-        ey = edges_y.numpy()
-        if (
-            ex.shape[0] > 2 and ey.shape[0] > 2
-            and ex[0] == -math.inf and ex[-1] == math.inf
-            and ey[0] == -math.inf and ey[-1] == math.inf
-        ):
-            steps = params.shape[2]
-            ptilde = np.empty((steps, (ex.shape[0] - 1) * (ey.shape[0] - 1)))
-            mean_ax = np.empty(steps)
-            mean_ay = np.empty(steps)
-            mixture_tables(
-                np.ascontiguousarray(params.detach().numpy(), dtype=np.float64),
-                np.asarray(betas, dtype=np.float64).reshape(-1),
-                np.ascontiguousarray(belief.detach().cpu().numpy(), dtype=np.float64),
-                np.ascontiguousarray(ex[1:-1]),
-                np.ascontiguousarray(ey[1:-1]),
-                ptilde,
-                mean_ax,
-                mean_ay,
-            )
-            return input_tables(
-                grid, torch.from_numpy(ptilde), torch.from_numpy(mean_ax),
-                torch.from_numpy(mean_ay),
-            )
+    edges = _compiled_edges(grid, params, compiled)
+    if edges is not None:
+        ptilde, mean_ax, mean_ay = _compiled_mixture(
+            params, betas, belief.detach().cpu().numpy(), edges)
+        return input_tables(
+            grid, torch.from_numpy(ptilde), torch.from_numpy(mean_ax),
+            torch.from_numpy(mean_ay),
+        )
     cells = mode_cell_probabilities(params, grid, betas)
     ptilde_t = mixture_input_probabilities(params, cells, belief)
     mean_ax_t, mean_ay_t = mixture_mean(params)
     return input_tables(grid, ptilde_t, mean_ax_t, mean_ay_t)
+
+
+def maneuver_mixture_per_beta(
+    grid: SfrsGrid, params: torch.Tensor, betas: Sequence[float], compiled: bool = True
+) -> torch.Tensor:
+    """sum_m lambda_m^k P_cell(beta) for each beta separately (eq. u-assist), [steps, nbeta, nu]
+    (the belief update needs each beta's own input probabilities). Compiled on the CPU as
+    ``psrs_input_tables``; the torch path otherwise."""
+    edges = _compiled_edges(grid, params, compiled)
+    if edges is not None:
+        one = np.ones(1)
+        return torch.from_numpy(np.stack(
+            [_compiled_mixture(params, (beta,), one, edges)[0] for beta in betas], axis=1))
+    cells = mode_cell_probabilities(params, grid, betas)  # [steps, modes, nbeta, nu]
+    return torch.einsum("sm,smbu->sbu", params[0].T, cells)

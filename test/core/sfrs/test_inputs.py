@@ -154,3 +154,20 @@ def test_vanishing_admissible_mass_takes_the_nearest_input(paper_grid: SfrsGrid)
     assert sorted(b[k, w].tolist())[-1] == 1.0  # one-hot: the nearest admissible input
     assert set(input_tables(paper_grid, ref.ptilde, ref.mean_ax, ref.mean_ay).explicit) == set(
         fast.explicit)
+
+
+def test_per_beta_mixture_compiled_equals_torch(paper_grid: SfrsGrid) -> None:
+    """The belief update's per-beta input probabilities: compiled kernel == torch path."""
+    from reach_risk_ros.core.sfrs.inputs import maneuver_mixture_per_beta
+
+    pred = make_prediction(modes=((Maneuver.KEEP, 0.6, -0.5, 0.1, 1.0, 0.4, 0.3),
+                                  (Maneuver.LEFT, 0.3, 0.5, 0.9, 0.8, 0.3, -0.95),
+                                  (Maneuver.RIGHT, 0.1, 0.0, -0.6, 0.0, 0.3, 0.0)))
+    params = prediction_tensor(pred, 5, 0.4, paper_grid.device)[:, :, :2].contiguous()
+    betas = (1 / 3, 0.5, 1.0, 2.0, 3.0)
+    fast = maneuver_mixture_per_beta(paper_grid, params, betas)
+    ref = maneuver_mixture_per_beta(paper_grid, params, betas, compiled=False)
+    assert fast.shape == (2, 5, paper_grid.nu)
+    torch.testing.assert_close(fast, ref, rtol=0, atol=1e-14)
+    torch.testing.assert_close(fast.sum(-1), torch.ones(2, 5, dtype=torch.float64), rtol=0,
+                               atol=1e-12)
