@@ -16,6 +16,8 @@ sfrs_node:
     input_wait_s: 0.2             # ... at most this long (wall clock), then runs with what came
     frame_policy: latest          # when behind: compute the newest frame, skip and count older
                                   # ones (frames_skipped); "all" computes every frame
+    threads: 1                    # worker threads for the vehicles of a frame (the compiled
+                                  # kernels release the GIL); outputs do not depend on it
     build_out_of_reach: false     # true: build the SFRS (and markers) also for vehicles that
                                   # cannot reach the ego's H(k) in the horizon (P_col 0 anyway)
 

@@ -107,6 +107,9 @@ class SfrsNode(Node):
             "build_out_of_reach", False,
             "build the SFRS (and markers) also for vehicles whose reachable cells miss the ego "
             "(P_col is exactly 0 either way)", **ro))
+        threads = int(self._declare(
+            "threads", 1, "worker threads for the vehicles of a frame (results do not depend "
+            "on it)", **ro))
         device = str(self._declare("device", "cpu", "torch device", **ro))
         config_file = str(self._declare("config_file", "", "grid/constraints YAML", **ro))
         self._throttle_s = float(self._declare("warn_throttle_s", 5.0,
@@ -122,7 +125,8 @@ class SfrsNode(Node):
         config = MonitorConfig(method=method, alert_threshold=threshold,
                                prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
                                marker_min_probability=marker_min, wait_for_inputs=wait,
-                               frame_policy=policy, build_out_of_reach=build_all)
+                               frame_policy=policy, build_out_of_reach=build_all,
+                               threads=threads)
         self.monitor = RiskMonitor(settings, config, device)
         self.get_logger().info(
             f"SFRS {method}: grid {self.monitor.grid.n_states} states x {self.monitor.grid.nu} "

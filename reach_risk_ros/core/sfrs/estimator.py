@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -41,7 +42,9 @@ class SfrsEstimator:
 
     Propagation: on the CPU the compiled kernel (``core/sfrs/kernel.py``), on other devices the
     torch ``SparsePropagator``; both equal the dense reference (tests). ``compiled=False``
-    forces the torch path on the CPU too (benchmark baseline, cross-checks). Not thread-safe.
+    forces the torch path on the CPU too (benchmark baseline, cross-checks). Thread-safe for
+    ``estimate`` / ``propagate``: each thread uses its own compiled propagator (its buffers are
+    per instance; ``prepare_thread`` creates it ahead of use).
     """
 
     def __init__(
@@ -54,10 +57,25 @@ class SfrsEstimator:
             CompiledPropagator(self.propagator)
             if compiled and self.grid.device.type == "cpu" else None
         )
+        self._local = threading.local()
         if self.compiled is not None:
+            self._local.compiled = self.compiled
             fast_inputs_warm_up()  # compile / load the input-table kernel now, not per frame
         self.gamma = gamma_matrix(self.grid, settings.hsrs)
         self.support = SupportBounds(self.grid)
+
+    def prepare_thread(self) -> None:
+        """Create this thread's compiled propagator now (about 0.1 s and 25 MB of buffers)."""
+        self._thread_propagator()
+
+    def _thread_propagator(self) -> CompiledPropagator | None:
+        if self.compiled is None:
+            return None
+        mine: CompiledPropagator | None = getattr(self._local, "compiled", None)
+        if mine is None:
+            mine = CompiledPropagator(self.propagator)
+            self._local.compiled = mine
+        return mine
 
     @property
     def steps(self) -> int:
@@ -90,8 +108,9 @@ class SfrsEstimator:
     ) -> Propagation:
         """Propagate a vehicle at the SFRS origin with velocity (vx, vy); OutOfGridError."""
         start = initial_distribution(self.grid, self.grid.initial_state(vx_mps, vy_mps))
-        if self.compiled is not None:
-            return self.compiled.propagate(start, tables)
+        compiled = self._thread_propagator()
+        if compiled is not None:
+            return compiled.propagate(start, tables)
         return self.propagator.propagate(start, tables)
 
     def estimate(

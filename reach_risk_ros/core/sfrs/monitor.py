@@ -36,6 +36,7 @@ import math
 import time
 from collections import Counter, deque
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import torch
@@ -82,6 +83,9 @@ class MonitorConfig:
     #: build the SFRS also when the ego is out of the vehicle's reach (P_col is 0 either way;
     #: for markers of every vehicle and the reproduction's position-accuracy figures)
     build_out_of_reach: bool = False
+    #: worker threads for the vehicles of a frame (the compiled kernels release the GIL); the
+    #: outputs do not depend on it
+    threads: int = 1
 
     def validate(self) -> None:
         """Raise SfrsConfigError on invalid values."""
@@ -91,6 +95,8 @@ class MonitorConfig:
             raise SfrsConfigError("alert_threshold must lie in (0, 1]")
         if self.prediction_max_age_s < 0 or self.plan_max_age_s < 0:
             raise SfrsConfigError("prediction_max_age_s and plan_max_age_s must be >= 0")
+        if self.threads < 1:
+            raise SfrsConfigError("threads must be >= 1")
         if self.frame_policy not in FRAME_POLICIES:
             raise SfrsConfigError(
                 f"frame_policy {self.frame_policy!r} is not one of {FRAME_POLICIES}")
@@ -184,6 +190,13 @@ class RiskMonitor:
         self._lost_since_output = 0
         self._lost_unattributed = 0  # noted, not yet attached to the next frame
         self._held = False
+        self._pool: ThreadPoolExecutor | None = None
+        if self.config.threads > 1:
+            self._pool = ThreadPoolExecutor(max_workers=self.config.threads,
+                                            thread_name_prefix="sfrs",
+                                            initializer=self.estimator.prepare_thread)
+            for _ in range(self.config.threads):  # start the workers (and their buffers) now
+                self._pool.submit(int).result()
 
     # ------------------------------------------------------------------ inputs
     def add_plan(self, plan: EgoPlan) -> list[MonitorOutput]:
@@ -442,8 +455,14 @@ class RiskMonitor:
         context = _FrameContext(frame, ego_ok, ego_road, ego_note, gates)
         risks: list[RiskResult] = []
         cells: list[RiskCell] = []
-        for track in frame.objects:
-            risk, estimate = self._object_risk(context, track)
+        if self._pool is not None and len(frame.objects) > 1:
+            # each object's risk depends only on the frame and the state before it: the same
+            # results in any order; map keeps the input order
+            results = list(self._pool.map(lambda t: self._object_risk(context, t),
+                                          frame.objects))
+        else:
+            results = [self._object_risk(context, track) for track in frame.objects]
+        for track, (risk, estimate) in zip(frame.objects, results, strict=True):
             risks.append(risk)
             if estimate is not None:
                 cells.extend(self._cells(track, estimate))

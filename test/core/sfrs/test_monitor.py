@@ -317,3 +317,29 @@ def test_time_going_backwards_restarts_like_a_fresh_monitor(settings: SfrsSettin
     assert late_inputs[0].risks[0].brs_value == -1.0  # not the other run's gate of that stamp
     assert late_inputs[1:] == fresh[1:]
     assert reused.time_resets == 3
+
+
+def test_worker_threads_give_identical_outputs(settings: SfrsSettings) -> None:
+    """threads=3 (vehicles of a frame in parallel) == threads=1, bit for bit, on 10-vehicle
+    traffic (the pipeline benchmark's), risks and marker cells."""
+    from reach_risk_ros.bench.pipeline import synthetic_frame
+
+    def run(threads: int) -> list[object]:
+        monitor = _monitor(settings, threads=threads)
+        out: list[object] = []
+        for i in range(0, 60, 6):
+            frame, plan = synthetic_frame(i, 10, 25.0, 7)
+            monitor.add_plan(plan)
+            preds = tuple(make_prediction(o.id) for o in frame.objects)
+            gates = tuple(_unsafe(o.id) for o in frame.objects)
+            out += monitor.add_tracks(frame)
+            out += monitor.add_predictions(PredictionFrame(frame.stamp_ns, "road", preds))
+            out += monitor.add_gate(_gate(frame.stamp_ns, *gates))
+        return [(o.risks, o.cells) for o in out]  # type: ignore[attr-defined]
+
+    one, three = run(1), run(3)
+    assert len(one) == 10
+    assert one == three
+    built = sum(1 for risks, _ in one for r in risks.risks  # type: ignore[attr-defined]
+                if OUT_OF_REACH_NOTE not in r.detail)
+    assert built >= 10  # the threads had SFRSs to build
