@@ -126,7 +126,10 @@ def _run(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch,
     process = subprocess.Popen(
         [sys.executable, "-m", "reach_risk_ros.nodes.sfrs_node", "--ros-args",
          "--params-file", str(REPO / "config" / "sfrs.yaml"), "-p", f"frame_policy:={policy}",
-         "-p", "warn_throttle_s:=0.0"],
+         "-p", "warn_throttle_s:=0.0",
+         # every vehicle's SFRS is built (most of them could not reach the ego and would cost
+         # nothing): a known, heavy load per frame
+         "-p", "build_out_of_reach:=true"],
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
