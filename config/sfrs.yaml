@@ -38,8 +38,8 @@ sfrs_node:
       # whole cell per step: a cut-in at 0.5-1 m/s stays in its lane in the SFRS and P_col stays
       # 0 up to the crash (measured on bags/cutin_30_25). split: share the mass between the two
       # neighbouring cells of each axis with linear weights (the mean position is exact, but the
-      # mass spreads: 26041 instead of 3798 states at step 4 and about 15x the time; see
-      # reach-risk bench sfrs). The shipped default is split, deliberately against DESIGN.md:
+      # mass spreads: 26041 instead of 3798 states at step 4, about 7x the work; the compiled
+      # kernel keeps it within the latency target, see reach-risk bench sfrs). The shipped default is split, deliberately against DESIGN.md:
       # a risk monitor that cannot see lateral motion below 1.25 m/s is not safe to use.
       position_rounding: split
 
