@@ -171,6 +171,7 @@ class SfrsNode(Node):
 
     def _on_message(self, name: str, msg: Any, info: dict[str, Any]) -> None:
         """One message came: under ``latest`` with everything else that waits, then decide."""
+        self.monitor.emit_cells = self._marker_pub.get_subscription_count() > 0
         if self.monitor.config.frame_policy == "all":
             outputs = self._feed(name, msg, info)
         else:
@@ -225,6 +226,7 @@ class SfrsNode(Node):
             time.monotonic() - self._pending_since >= self._input_wait_s
         ):
             self._pending_since = None
+            self.monitor.emit_cells = self._marker_pub.get_subscription_count() > 0
             for output in self.monitor.flush():
                 self._publish(output)
 

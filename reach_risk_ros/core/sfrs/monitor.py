@@ -190,6 +190,9 @@ class RiskMonitor:
         self._lost_since_output = 0
         self._lost_unattributed = 0  # noted, not yet attached to the next frame
         self._held = False
+        #: False: outputs carry no marker cells (the node turns it off while nobody subscribes
+        #: to /risk_markers; collecting them costs about 0.3 ms per SFRS)
+        self.emit_cells = True
         self._pool: ThreadPoolExecutor | None = None
         if self.config.threads > 1:
             self._pool = ThreadPoolExecutor(max_workers=self.config.threads,
@@ -464,7 +467,7 @@ class RiskMonitor:
             results = [self._object_risk(context, track) for track in frame.objects]
         for track, (risk, estimate) in zip(frame.objects, results, strict=True):
             risks.append(risk)
-            if estimate is not None:
+            if estimate is not None and self.emit_cells:
                 cells.extend(self._cells(track, estimate))
         counts = Counter(r.status.name for r in risks)
         return MonitorOutput(

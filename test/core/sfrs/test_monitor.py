@@ -343,3 +343,14 @@ def test_worker_threads_give_identical_outputs(settings: SfrsSettings) -> None:
     built = sum(1 for risks, _ in one for r in risks.risks  # type: ignore[attr-defined]
                 if OUT_OF_REACH_NOTE not in r.detail)
     assert built >= 10  # the threads had SFRSs to build
+
+
+def test_cells_only_when_asked(settings: SfrsSettings) -> None:
+    """emit_cells = False (nobody subscribes to the markers): same risks, no cells."""
+    on, off = _monitor(settings), _monitor(settings)
+    off.emit_cells = False
+    a = _run(on, NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0]
+    b = _run(off, NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0]
+    assert a.risks == b.risks  # type: ignore[attr-defined]
+    assert a.cells  # type: ignore[attr-defined]
+    assert b.cells == ()  # type: ignore[attr-defined]
