@@ -42,7 +42,8 @@ _NS_PER_S = 1_000_000_000
 
 
 def _floats(values: Iterable[float]) -> tuple[float, ...]:
-    return tuple(float(v) for v in values)
+    """Python floats of a message's float64[] (an ``array.array`` in rclpy) or any iterable."""
+    return tuple(map(float, values))
 
 
 # --- time and header --------------------------------------------------------------------------
