@@ -535,6 +535,11 @@ class RiskMonitor:
                            f"{self.config.prediction_max_age_s:.2f} s)")
                 status, detail = RiskStatus.DEGRADED, f"HSRS fallback: {why}; {ego_note}"
         ego_rel = [(x - track.x, y - track.y) for x, y in ego_road]
+        if not all(math.isfinite(c) for xy in ego_rel for c in xy):
+            # finite inputs whose difference or extrapolation overflows (|x| ~ 1e308)
+            return self._fixed(track.id, RiskStatus.INVALID_INPUT, method,
+                               f"ego position relative to object {track.id} is not finite "
+                               "(coordinates too large)", brs_value), None
         try:
             if not self.config.build_out_of_reach and self.estimator.out_of_reach(
                     track.vx, track.vy, ego_rel):
