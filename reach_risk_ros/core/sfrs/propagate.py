@@ -158,6 +158,8 @@ class SparsePropagator:
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One step on padded indices; returns (next index, next prob, mass leaving the grid)."""
         g = self.grid
+        if index.numel() == 0:  # everything has left the grid already
+            return index, prob, torch.zeros((), dtype=torch.float64, device=prob.device)
         w = index % g.nw
         q, left = rows.masses(w, prob)
         if self.combo_weight is None:
@@ -187,7 +189,7 @@ class SparsePropagator:
         collapsed = rows.slot_masses(self)  # [nw, n_slots]
         q = (prob[:, None] * collapsed[w]).flatten()
         target = ((index // g.nw)[:, None] + self.slot_offset[w]).flatten()
-        pos = torch.bincount(target, weights=q, minlength=self.nxp * self.nyp)
+        pos = torch.bincount(target, weights=q, minlength=self.nxp * self.nyp).to(torch.float64)
         left = rows.velocity_leaving(w, prob) + pos[~self.position_inside].sum()
         pos = pos.reshape(self.nxp, self.nyp)
         return pos[self.pad_x : self.pad_x + g.nx, self.pad_y : self.pad_y + g.ny], left
@@ -195,7 +197,8 @@ class SparsePropagator:
     def positions_padded(self, index: torch.Tensor, prob: torch.Tensor) -> torch.Tensor:
         """Position marginal [nx, ny] of a distribution on padded indices."""
         g = self.grid
-        pos = torch.bincount(index // g.nw, weights=prob, minlength=self.nxp * self.nyp)
+        pos = torch.bincount(index // g.nw, weights=prob, minlength=self.nxp * self.nyp).to(
+            torch.float64)
         pos = pos.reshape(self.nxp, self.nyp)
         return pos[self.pad_x : self.pad_x + g.nx, self.pad_y : self.pad_y + g.ny]
 

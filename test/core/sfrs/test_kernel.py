@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
 import torch
 
 from reach_risk_ros.core.sfrs.config import ConstraintConfig, GridConfig, SfrsSettings
@@ -90,3 +91,21 @@ def test_torch_path_on_request() -> None:
     est = SfrsEstimator(SfrsSettings(grid=COARSE), compiled=False)
     assert est.compiled is None
     assert isinstance(CompiledPropagator(est.propagator), CompiledPropagator)
+
+
+def test_all_mass_leaving_before_the_last_step() -> None:
+    """A grid only 8 m long: everything leaves in the first step; torch path and kernel agree
+    (the torch path used to fail on the empty state) and report the mass as left."""
+    from reach_risk_ros.core.sfrs.config import Axis
+
+    for steps in (2, 3):
+        settings = SfrsSettings(grid=GridConfig(x_m=Axis(-4.0, 4.0, 2.0), steps=steps))
+        torch_est = SfrsEstimator(settings, compiled=False)
+        compiled_est = SfrsEstimator(settings)
+        a = torch_est.propagate(30.0, 0.0, torch_est.hsrs_tables(0.0, 0.0))
+        b = compiled_est.propagate(30.0, 0.0, compiled_est.hsrs_tables(0.0, 0.0))
+        assert a.positions.dtype == torch.float64
+        assert float(a.positions.abs().sum()) == 0.0
+        torch.testing.assert_close(a.positions, b.positions, rtol=0, atol=1e-15)
+        torch.testing.assert_close(a.left_grid, b.left_grid, rtol=0, atol=1e-15)
+        assert float(a.left_grid.sum()) == pytest.approx(1.0, abs=1e-12)
