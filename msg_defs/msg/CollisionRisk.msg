@@ -17,7 +17,8 @@ string method
 # Belief over the method's beta set (empty for hsrs and SAFE_BY_BRS)
 float64[] belief
 float64 brs_value
-# Added field: probability mass that left the SFRS grid over the horizon [0..1]
+# Added field: probability mass that left the SFRS grid over the horizon [0..1]; 0 when no
+# SFRS was built (SAFE_BY_BRS, INVALID_INPUT, OUT_OF_GRID, or "SFRS not built" in detail)
 float64 probability_outside_grid
 # Added field: human-readable reason for the status (empty when nothing to say)
 string detail
