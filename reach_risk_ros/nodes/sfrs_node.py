@@ -111,6 +111,12 @@ class SfrsNode(Node):
             "threads", 1, "worker threads for the vehicles of a frame (results do not depend "
             "on it)", **ro))
         device = str(self._declare("device", "cpu", "torch device", **ro))
+        # the CPU numerics are compiled single-threaded kernels; torch's few small tensor ops
+        # need no intra-op threads (whose spinning workers would take the core the predictor
+        # needs)
+        import torch
+
+        torch.set_num_threads(1)
         config_file = str(self._declare("config_file", "", "grid/constraints YAML", **ro))
         self._throttle_s = float(self._declare("warn_throttle_s", 5.0,
                                                "minimum seconds between warnings",
