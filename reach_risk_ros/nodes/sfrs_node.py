@@ -37,6 +37,7 @@ import sys
 import time
 from typing import Any
 
+import torch
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
@@ -114,8 +115,6 @@ class SfrsNode(Node):
         # the CPU numerics are compiled single-threaded kernels; torch's few small tensor ops
         # need no intra-op threads (whose spinning workers would take the core the predictor
         # needs)
-        import torch
-
         torch.set_num_threads(1)
         config_file = str(self._declare("config_file", "", "grid/constraints YAML", **ro))
         self._throttle_s = float(self._declare("warn_throttle_s", 5.0,
@@ -177,7 +176,7 @@ class SfrsNode(Node):
 
     def _on_message(self, name: str, msg: Any, info: dict[str, Any]) -> None:
         """One message came: under ``latest`` with everything else that waits, then decide."""
-        self.monitor.emit_cells = self._marker_pub.get_subscription_count() > 0
+        self.monitor.emit_cells = self._markers_wanted()
         if self.monitor.config.frame_policy == "all":
             outputs = self._feed(name, msg, info)
         else:
@@ -232,7 +231,7 @@ class SfrsNode(Node):
             time.monotonic() - self._pending_since >= self._input_wait_s
         ):
             self._pending_since = None
-            self.monitor.emit_cells = self._marker_pub.get_subscription_count() > 0
+            self.monitor.emit_cells = self._markers_wanted()
             for output in self.monitor.flush():
                 self._publish(output)
 
@@ -244,7 +243,7 @@ class SfrsNode(Node):
         self._risk_pub.publish(risk_frame_to_msg(risks, output.frames_skipped,
                                                  output.frames_lost))
         self._alert_pub.publish(Bool(data=risks.alert))
-        if self._marker_pub.get_subscription_count() > 0:  # nobody looking: not built at all
+        if self._markers_wanted():  # nobody looking: not built at all
             self._marker_pub.publish(self._markers(output))
         bad = {k: v for k, v in output.status_counts.items() if k in _DEGRADED}
         if bad:
@@ -261,6 +260,11 @@ class SfrsNode(Node):
                 f"{output.frames_lost} /tracks frame(s) lost before this node before frame "
                 f"{risks.stamp_ns} (DDS sequence gap; {self.monitor.frames_lost} in all)",
                 throttle_duration_sec=self._throttle_s)
+
+    def _markers_wanted(self) -> bool:
+        """True while someone subscribes to /risk_markers (else cells are neither collected
+        nor published)."""
+        return bool(self._marker_pub.get_subscription_count() > 0)
 
     def _markers(self, output: MonitorOutput) -> MarkerArray:
         g = self.monitor.grid.config

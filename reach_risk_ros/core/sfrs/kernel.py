@@ -297,11 +297,14 @@ class CompiledPropagator:
         #: share moved one cell further along x / y per (w, u) (0 with nearest rounding)
         self.frac_x = np.ascontiguousarray(g.frac_x.numpy()[ivx], dtype=np.float64)
         self.frac_y = np.ascontiguousarray(g.frac_y.numpy()[ivy], dtype=np.float64)
-        # the 2 x 2 split cells (bx, by) = (0, 0), (1, 0), (0, 1), (1, 1) and their weights
+        # the 2 x 2 split cells (bx, by) = (0, 0), (1, 0), (0, 1), (1, 1) of SparsePropagator
+        # and their weights [nw, nu, 4]; nearest rounding: everything on the first
         self.combo_offset = np.array([0, nyp, 1, nyp + 1], dtype=np.int64)
-        fx, fy = self.frac_x[..., None], self.frac_y[..., None]
-        bx, by = np.array([0, 1, 0, 1]), np.array([0, 0, 1, 1])
-        self.combo_weight = np.where(bx == 1, fx, 1.0 - fx) * np.where(by == 1, fy, 1.0 - fy)
+        if propagator.combo_weight is not None:
+            self.combo_weight = np.ascontiguousarray(propagator.combo_weight.numpy())
+        else:
+            self.combo_weight = np.zeros((g.nw, g.nu, 4))
+            self.combo_weight[..., 0] = 1.0
         self._build_slots()
         self.admissible = np.ascontiguousarray(g.admissible_f64.numpy())
         self.position_inside = np.ascontiguousarray(propagator.position_inside.numpy())

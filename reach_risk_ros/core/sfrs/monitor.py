@@ -544,32 +544,25 @@ class RiskMonitor:
             if not self.config.build_out_of_reach and self.estimator.out_of_reach(
                     track.vx, track.vy, ego_rel):
                 # exact: no reachable cell overlaps H(k), so P_col = 0 for any prediction
-                return RiskResult(
-                    object_id=track.id,
-                    collision_probability=0.0,
-                    step_probabilities=(0.0,) * self.grid.steps,
-                    alert=False,
-                    status=status,
-                    method=used,
-                    belief=belief,
-                    brs_value=brs_value,
-                    probability_outside_grid=0.0,
-                    detail=f"{detail}; {OUT_OF_REACH_NOTE}",
-                ), None
-            estimate = self.estimator.estimate(track.vx, track.vy, tables(), ego_rel)
+                estimate = None
+                p, steps, outside = 0.0, (0.0,) * self.grid.steps, 0.0
+                detail = f"{detail}; {OUT_OF_REACH_NOTE}"
+            else:
+                estimate = self.estimator.estimate(track.vx, track.vy, tables(), ego_rel)
+                p, steps, outside = (estimate.collision_probability,
+                                     estimate.step_probabilities, estimate.left_grid)
         except OutOfGridError as err:
             return self._fixed(track.id, RiskStatus.OUT_OF_GRID, used, str(err), brs_value), None
-        p = estimate.collision_probability
         return RiskResult(
             object_id=track.id,
             collision_probability=p,
-            step_probabilities=estimate.step_probabilities,
+            step_probabilities=steps,
             alert=p >= self.config.alert_threshold,
             status=status,
             method=used,
             belief=belief,
             brs_value=brs_value,
-            probability_outside_grid=estimate.left_grid,
+            probability_outside_grid=outside,
             detail=detail,
         ), estimate
 

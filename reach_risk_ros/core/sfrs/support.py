@@ -58,39 +58,33 @@ class SupportBounds:
         self.grid = grid
         reach_x = (grid.frac_x.numpy() > 0).astype(np.int64)
         reach_y = (grid.frac_y.numpy() > 0).astype(np.int64)
-        self.x = _axis_ranges(grid.disp_x.numpy(), reach_x, grid.shift_vx.numpy(), grid.steps)
-        self.y = _axis_ranges(grid.disp_y.numpy(), reach_y, grid.shift_vy.numpy(), grid.steps)
-        self._x_rows = self.x.tolist()
-        self._y_rows = self.y.tolist()
+        #: per start velocity cell and step k: [lo, hi] cell offsets, nested lists [nv][steps][2]
+        self.x = _axis_ranges(grid.disp_x.numpy(), reach_x, grid.shift_vx.numpy(),
+                              grid.steps).tolist()
+        self.y = _axis_ranges(grid.disp_y.numpy(), reach_y, grid.shift_vy.numpy(),
+                              grid.steps).tolist()
 
-    def boxes(self, state: SnappedState) -> NDArray[np.int64]:
-        """[steps, 4] = (ix_lo, ix_hi, iy_lo, iy_hi) containing the support of p(k)."""
-        g = self.grid
-        index = np.asarray(state.indices, dtype=np.int64)
-        ivy, rest = index % g.nvy, index // g.nvy
-        ivx, rest = rest % g.nvx, rest // g.nvx
-        ix, iy = rest // g.ny, rest % g.ny
-        x = self.x[ivx] + ix[:, None, None]  # [n, steps, 2]
-        y = self.y[ivy] + iy[:, None, None]
-        return np.stack((x[..., 0].min(0), x[..., 1].max(0), y[..., 0].min(0),
-                         y[..., 1].max(0)), axis=1)
-
-    def misses(self, state: SnappedState, ego_positions: Sequence[tuple[float, float]]) -> bool:
-        """True when H(k) of the ego (x, y) [m, SFRS frame] per step lies outside the box of
-        every step: then P_col is exactly 0 for this start state. (Plain Python: it runs for
-        every vehicle of every frame.)"""
+    def boxes(self, state: SnappedState) -> list[tuple[int, int, int, int]]:
+        """Per step, (ix_lo, ix_hi, iy_lo, iy_hi) containing the support of p(k). Plain Python:
+        ``misses`` calls it for every vehicle of every frame."""
         g = self.grid
         starts = []
         for index in state.indices:
             rest, ivy = divmod(index, g.nvy)
             rest, ivx = divmod(rest, g.nvx)
             ix, iy = divmod(rest, g.ny)
-            starts.append((ix, iy, self._x_rows[ivx], self._y_rows[ivy]))
-        for k, (x, y) in enumerate(ego_positions):
-            x_lo = min(ix + xr[k][0] for ix, _, xr, _ in starts)
-            x_hi = max(ix + xr[k][1] for ix, _, xr, _ in starts)
-            y_lo = min(iy + yr[k][0] for _, iy, _, yr in starts)
-            y_hi = max(iy + yr[k][1] for _, iy, _, yr in starts)
+            starts.append((ix, iy, self.x[ivx], self.y[ivy]))
+        return [(min(ix + xr[k][0] for ix, _, xr, _ in starts),
+                 max(ix + xr[k][1] for ix, _, xr, _ in starts),
+                 min(iy + yr[k][0] for _, iy, _, yr in starts),
+                 max(iy + yr[k][1] for _, iy, _, yr in starts)) for k in range(g.steps)]
+
+    def misses(self, state: SnappedState, ego_positions: Sequence[tuple[float, float]]) -> bool:
+        """True when H(k) of the ego (x, y) [m, SFRS frame] per step lies outside the box of
+        every step: then P_col is exactly 0 for this start state."""
+        g = self.grid
+        for (x_lo, x_hi, y_lo, y_hi), (x, y) in zip(self.boxes(state), ego_positions,
+                                                     strict=True):
             cx, cy = g.position_cell(x, y)
             for dx, dy in PLUS_SHAPE:
                 jx, jy = cx + dx, cy + dy

@@ -27,6 +27,8 @@ from reach_risk_ros.core.sfrs.propagate import (
 )
 from reach_risk_ros.core.sfrs.support import SupportBounds
 
+from .test_support import assert_support_in_boxes
+
 
 @st.composite
 def small_grids(draw: st.DrawFn) -> SfrsGrid:
@@ -122,16 +124,8 @@ def test_shortcut_never_hides_mass_and_kernel_equals_references(
 
     # the boxes contain every cell with mass
     support = SupportBounds(g)
-    boxes = support.boxes(state)
     positions = compiled.positions.numpy()
-    for k in range(g.steps):
-        ix, iy = np.nonzero(positions[k] > 0)
-        if len(ix):
-            x_lo, x_hi, y_lo, y_hi = boxes[k]
-            assert x_lo <= ix.min()
-            assert ix.max() <= x_hi
-            assert y_lo <= iy.min()
-            assert iy.max() <= y_hi
+    assert_support_in_boxes(positions, support.boxes(state))
 
     # ego paths near the support edge (and outside the grid): misses => no mass on H(k)
     cx, cy = g.config.x_m, g.config.y_m

@@ -24,6 +24,19 @@ def _estimator() -> SfrsEstimator:
     return _EST[0]
 
 
+def assert_support_in_boxes(
+    positions: np.ndarray, boxes: list[tuple[int, int, int, int]]
+) -> None:
+    """Every cell with mass in ``positions`` [steps, nx, ny] lies inside that step's box."""
+    for k, (x_lo, x_hi, y_lo, y_hi) in enumerate(boxes):
+        ix, iy = np.nonzero(positions[k] > 0)
+        if len(ix):
+            assert x_lo <= ix.min()
+            assert ix.max() <= x_hi
+            assert y_lo <= iy.min()
+            assert iy.max() <= y_hi
+
+
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(pred=predictions(steps=5), vx=st.floats(20.0, 40.0), vy=st.floats(-2.5, 2.5),
        hsrs=st.booleans())
@@ -39,15 +52,7 @@ def test_support_lies_inside_the_boxes(
         belief = torch.full((5,), 0.2, dtype=torch.float64)
         tables = est.psrs_tables(params, (1 / 3, 0.5, 1.0, 2.0, 3.0), belief)
     positions = est.propagate(vx, vy, tables).positions.numpy()
-    boxes = est.support.boxes(g.initial_state(vx, vy))
-    for k in range(g.steps):
-        ix, iy = np.nonzero(positions[k] > 0)
-        if len(ix):
-            x_lo, x_hi, y_lo, y_hi = boxes[k]
-            assert x_lo <= ix.min()
-            assert ix.max() <= x_hi
-            assert y_lo <= iy.min()
-            assert iy.max() <= y_hi
+    assert_support_in_boxes(positions, est.support.boxes(g.initial_state(vx, vy)))
 
 
 def test_far_ego_is_out_of_reach_and_p_col_is_zero() -> None:
