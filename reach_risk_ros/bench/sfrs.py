@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     """Measure and return the figures (keys carry units)."""
     from reach_risk_ros.core.sfrs.config import load_sfrs_settings
     from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
-    from reach_risk_ros.core.sfrs.inputs import prediction_tensor
+    from reach_risk_ros.core.sfrs.inputs import prediction_tensor, psrs_input_tables
     from reach_risk_ros.core.sfrs.propagate import initial_distribution, propagate_dense
 
     torch.set_num_threads(args.threads)
@@ -118,6 +118,14 @@ def run(args: argparse.Namespace) -> dict[str, float]:
             t0 = time.perf_counter()
             compiled = estimator.compiled.propagate(start, tables)  # type: ignore[union-attr]
             compiled_ms.append((time.perf_counter() - t0) * 1e3)
+        # input tables (eq. u-betas-assist + eq. u): compiled kernel vs the torch reference
+        tables_ms: dict[bool, list[float]] = {True: [], False: []}
+        for _ in range(args.repeats if args.method != "hsrs" else 0):
+            for compiled_tables in (True, False):
+                t0 = time.perf_counter()
+                psrs_input_tables(grid, params[:, :, : grid.steps], betas, belief,
+                                  compiled=compiled_tables)
+                tables_ms[compiled_tables].append((time.perf_counter() - t0) * 1e3)
         sparse_ms = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
@@ -134,9 +142,12 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     sparse_median = statistics.median(sparse_ms)
     dense_median = statistics.median(dense_ms)
     compiled_figures = {}
+    if tables_ms[True]:
+        compiled_figures["tables_compiled_median_ms"] = statistics.median(tables_ms[True])
+        compiled_figures["tables_torch_median_ms"] = statistics.median(tables_ms[False])
     if compiled_ms:
         compiled_median = statistics.median(compiled_ms)
-        compiled_figures = {
+        compiled_figures |= {
             "compiled_propagation_median_ms": compiled_median,
             "torch_sparse_over_compiled_ratio": sparse_median / compiled_median,
             "dense_over_compiled_ratio": dense_median / compiled_median,
