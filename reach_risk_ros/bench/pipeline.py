@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from reach_risk_ros.core.types import EgoPlan, Frame, PlanPose, RoadGeometry, Track
+from reach_risk_ros.core.types import EgoPlan, Frame, PlanPose, RiskStatus, RoadGeometry, Track
 
 LANES_Y = (-3.75, 0.0, 3.75)
 MARKINGS = (-5.625, -1.875, 1.875, 5.625)
@@ -73,6 +73,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     from rclpy.node import Node
     from reach_risk_msgs.msg import CollisionRiskArray, ObjectTrackArray
 
+    from reach_risk_ros.core.sfrs.monitor import OUT_OF_REACH_NOTE
     from reach_risk_ros.ros import conversions as conv
     from reach_risk_ros.ros.launcher import NodeProcesses, isolated_env
     from reach_risk_ros.ros.qos import qos_for
@@ -101,10 +102,22 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     received: dict[int, float] = {}
     reported: dict[int, tuple[int, int]] = {}  # stamp -> (frames_skipped, frames_lost)
 
+    # what the vehicles got: SAFE_BY_BRS, SFRS not built (out of reach), SFRS built, other
+    outcomes = {"safe_by_brs": 0, "not_built": 0, "built": 0, "other": 0}
+
     def on_risk(msg: CollisionRiskArray) -> None:
         stamp = conv.stamp_to_ns(msg.header.stamp)
         received.setdefault(stamp, time.perf_counter())
         reported[stamp] = (int(msg.frames_skipped), int(msg.frames_lost))
+        for risk in msg.risks:
+            if risk.status == RiskStatus.SAFE_BY_BRS:
+                outcomes["safe_by_brs"] += 1
+            elif risk.status not in (RiskStatus.ESTIMATED, RiskStatus.DEGRADED):
+                outcomes["other"] += 1
+            elif OUT_OF_REACH_NOTE in risk.detail:
+                outcomes["not_built"] += 1
+            else:
+                outcomes["built"] += 1
 
     node.create_subscription(CollisionRiskArray, "/collision_risk", on_risk,
                              qos_for("/collision_risk"))
@@ -144,6 +157,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         for count in counts:
             received.clear()
             reported.clear()
+            outcomes.update(dict.fromkeys(outcomes, 0))
             for table in stages.values():
                 table.clear()
             sent: dict[int, float] = {}
@@ -198,6 +212,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 "lost_reported": float(lost),
                 "dropped": float(len(sent) - latencies.size - skipped - lost),
                 "frames": float(len(sent)),
+                **{f"share_{k}": v / max(sum(outcomes.values()), 1) for k, v in outcomes.items()},
             }
     finally:
         executor.shutdown(timeout_sec=1.0)
@@ -263,6 +278,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out[f"pipeline_{count}_lost_reported_frames"] = figs["lost_reported"]
         out[f"pipeline_{count}_dropped_frames"] = figs["dropped"]
         out[f"pipeline_{count}_frames"] = figs["frames"]
+        for key in sorted(k for k in figs if k.startswith("share_")):
+            out[f"pipeline_{count}_{key}"] = figs[key]
         out[f"ratio_{count}_p50_vs_echo"] = figs["p50_ms"] / echo["p50_ms"]
         for key in sorted(k for k in figs if k.startswith(("predictions_", "brs_gate_", "sfrs_"))):
             out[f"pipeline_{count}_{key}"] = figs[key]
