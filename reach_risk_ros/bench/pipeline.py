@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import random
+import signal
 import subprocess
 import sys
 import time
@@ -167,8 +168,10 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
             start = time.perf_counter()
             for index in range(total):
                 due = start + index * period
+                # a message wakes spin_once at once (its receive time stays exact); no polling,
+                # whose wake-ups would take CPU from the nodes under test
                 while (left := due - time.perf_counter()) > 0:
-                    executor.spin_once(timeout_sec=min(left, 0.002))
+                    executor.spin_once(timeout_sec=left)
                 frame, plan = synthetic_frame(index, count, args.rate_hz, args.seed)
                 plan_pub.publish(conv.ego_plan_to_msg(plan))
                 msg = conv.frame_to_msg(frame)
@@ -221,8 +224,14 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         if nodes is not None:
             nodes.stop()
         if echo is not None:
-            echo.terminate()
-            echo.wait(timeout=10)
+            # SIGINT as for the nodes (a SIGTERM was seen to leave rclpy waiting), SIGKILL after
+            # 10 s: a stuck echo must not stall the benchmark
+            echo.send_signal(signal.SIGINT)
+            try:
+                echo.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                echo.kill()
+                echo.wait()
     return figures
 
 

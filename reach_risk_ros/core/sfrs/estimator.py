@@ -87,14 +87,15 @@ class SfrsEstimator:
     ) -> InputTables:
         """Eq. (u) tables from a prediction ([6, modes, >= steps]) and the belief [nbeta]; on
         the CPU by the compiled ``fast_inputs`` kernel unless ``compiled=False``."""
+        compiled = self.compiled is not None
         return psrs_input_tables(self.grid, params[:, :, : self.steps], betas, belief,
-                                 compiled=self.compiled is not None)
+                                 compiled=compiled, build_explicit=not compiled)
 
     def hsrs_tables(self, ax_mps2: float, ay_mps2: float) -> InputTables:
         """HSRS eq. (u) tables from the measured acceleration."""
         pi = hsrs_input_probabilities(self.grid, self.gamma, ax_mps2, ay_mps2, self.steps)
         zero = torch.zeros(self.steps, dtype=torch.float64, device=self.grid.device)
-        return input_tables(self.grid, pi, zero, zero)
+        return input_tables(self.grid, pi, zero, zero, build_explicit=self.compiled is None)
 
     def out_of_reach(
         self, vx_mps: float, vy_mps: float, ego_positions: Sequence[tuple[float, float]]

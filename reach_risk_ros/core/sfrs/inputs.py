@@ -146,15 +146,19 @@ class InputTables:
     """Eq. (u) in factored form for the fast path, [steps] of them.
 
     p_i^u(k) = admissible[w, u] * ptilde[k, u] / sum_u' admissible[w, u'] * ptilde[k, u'],
-    evaluated by the propagator only for the velocity pairs w that carry probability. The
-    steps listed in ``explicit`` carry the full table [nw, nu] instead (there a velocity pair
-    has no admissible mass and takes the nearest-input fallback). ``ptilde``: [steps, nu].
+    evaluated by the propagator only for the velocity pairs w that carry probability. In the
+    steps of ``fallback_steps`` some velocity pair has no admissible mass (at most
+    ``ADMISSIBLE_MASS_FLOOR``) and takes the nearest-input fallback; ``explicit`` holds the full
+    table [nw, nu] of such a step where it was built (``input_tables(build_explicit=True)``).
+    The compiled kernel evaluates the fallback rows itself and needs no explicit tables; the
+    torch path builds a missing one with ``dense``. ``ptilde``: [steps, nu].
     """
 
     ptilde: torch.Tensor
     explicit: dict[int, torch.Tensor]
     mean_ax: torch.Tensor
     mean_ay: torch.Tensor
+    fallback_steps: tuple[int, ...] = ()
 
     @property
     def steps(self) -> int:
@@ -167,23 +171,32 @@ class InputTables:
 
 
 def input_tables(
-    grid: SfrsGrid, ptilde: torch.Tensor, mean_ax: torch.Tensor, mean_ay: torch.Tensor
+    grid: SfrsGrid,
+    ptilde: torch.Tensor,
+    mean_ax: torch.Tensor,
+    mean_ay: torch.Tensor,
+    *,
+    build_explicit: bool = True,
 ) -> InputTables:
     """Factored eq. (u) tables; same values as ``normalised_input_table``, cheaper to build.
 
     Every velocity pair has at least one admissible input (checked by the grid), so the
     admissible mass can fall to ``ADMISSIBLE_MASS_FLOOR`` only where ``ptilde`` does; only
-    then are totals computed.
+    then are totals computed. ``build_explicit=False`` (the compiled CPU path) only lists the
+    fallback steps: building their [nw, nu] tables cost more than the propagation's own
+    evaluation of the few fallback rows it meets.
     """
     explicit: dict[int, torch.Tensor] = {}
+    fallback: tuple[int, ...] = ()
     if bool((ptilde <= ADMISSIBLE_MASS_FLOOR).any()):
         total = ptilde @ grid.admissible_f64.T  # [steps, nw]
         bad = (total <= ADMISSIBLE_MASS_FLOOR).any(dim=1)
-        if bool(bad.any()):
+        fallback = tuple(bad.nonzero().flatten().tolist())
+        if fallback and build_explicit:
             full = normalised_input_table(grid, ptilde, mean_ax, mean_ay)
-            for k in bad.nonzero().flatten().tolist():
+            for k in fallback:
                 explicit[k] = full[k]
-    return InputTables(ptilde, explicit, mean_ax, mean_ay)
+    return InputTables(ptilde, explicit, mean_ax, mean_ay, fallback)
 
 
 def _compiled_edges(
@@ -229,6 +242,8 @@ def psrs_input_tables(
     betas: Sequence[float],
     belief: torch.Tensor,
     compiled: bool = True,
+    *,
+    build_explicit: bool = True,
 ) -> InputTables:
     """Eq. (u) tables of a prediction: cell integrals, mixture (eq. u-betas-assist), means.
 
@@ -236,6 +251,7 @@ def psrs_input_tables(
     ``belief``: [nbeta]. On the CPU with open-ended input cells (the DESIGN.md grid) the
     compiled kernel computes ``ptilde`` and the means in one call; otherwise, or with
     ``compiled=False``, the torch functions of this module. Both agree to 1e-14 (tests).
+    ``build_explicit``: as in ``input_tables``.
     """
     edges = _compiled_edges(grid, params, compiled)
     if edges is not None:
@@ -243,12 +259,12 @@ def psrs_input_tables(
             params, betas, belief.detach().cpu().numpy(), edges)
         return input_tables(
             grid, torch.from_numpy(ptilde), torch.from_numpy(mean_ax),
-            torch.from_numpy(mean_ay),
+            torch.from_numpy(mean_ay), build_explicit=build_explicit,
         )
     cells = mode_cell_probabilities(params, grid, betas)
     ptilde_t = mixture_input_probabilities(params, cells, belief)
     mean_ax_t, mean_ay_t = mixture_mean(params)
-    return input_tables(grid, ptilde_t, mean_ax_t, mean_ay_t)
+    return input_tables(grid, ptilde_t, mean_ax_t, mean_ay_t, build_explicit=build_explicit)
 
 
 def maneuver_mixture_per_beta(

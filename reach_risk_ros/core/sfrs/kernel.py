@@ -25,7 +25,7 @@ import torch
 from numba import njit
 from numpy.typing import NDArray
 
-from reach_risk_ros.core.sfrs.inputs import InputTables
+from reach_risk_ros.core.sfrs.inputs import ADMISSIBLE_MASS_FLOOR, InputTables
 from reach_risk_ros.core.sfrs.propagate import (
     Propagation,
     SparseDistribution,
@@ -43,9 +43,17 @@ def _eq_u_row(  # noqa: PLR0917 (numba kernels take positional arrays)
     admissible: NDArray[np.float64],
     explicit: NDArray[np.float64],
     is_explicit: NDArray[np.bool_],
+    fallback: NDArray[np.float64],
     row: NDArray[np.float64],
 ) -> None:
-    """Eq. (u) row p^u(w) of step k into ``row`` [nu] (factored form or an explicit table)."""
+    """Eq. (u) row p^u(w) of step k into ``row`` [nu] (factored form or an explicit table).
+
+    Factored form with an admissible mass of at most ``ADMISSIBLE_MASS_FLOOR``: the one-hot
+    row of the admissible input nearest to the step's mixture mean, in units of the input
+    steps (first on ties), as ``inputs.normalised_input_table``. ``fallback`` [3 + 2 steps +
+    2 nu]: floor, ax step, ay step [m/s^2], mean_ax, mean_ay [steps], input_ax, input_ay [nu]
+    (``CompiledPropagator._tables``).
+    """
     nu = row.shape[0]
     if is_explicit[k]:
         for u in range(nu):
@@ -55,9 +63,27 @@ def _eq_u_row(  # noqa: PLR0917 (numba kernels take positional arrays)
     for u in range(nu):
         row[u] = admissible[w, u] * ptilde[k, u]
         total += row[u]
-    inv = 1.0 / total if total > 0.0 else 0.0
+    if total > fallback[0]:
+        inv = 1.0 / total
+        for u in range(nu):
+            row[u] *= inv
+        return
+    steps = ptilde.shape[0]
+    mean_ax = fallback[3 + k]
+    mean_ay = fallback[3 + steps + k]
+    base = 3 + 2 * steps
+    best = -1
+    best_d = np.inf
     for u in range(nu):
-        row[u] *= inv
+        row[u] = 0.0
+        if admissible[w, u] > 0.0:
+            dx = (fallback[base + u] - mean_ax) / fallback[1]
+            dy = (fallback[base + nu + u] - mean_ay) / fallback[2]
+            d = dx * dx + dy * dy
+            if best < 0 or d < best_d:
+                best, best_d = u, d
+    if best >= 0:
+        row[best] = 1.0
 
 
 @njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
@@ -169,6 +195,7 @@ def _propagate(  # noqa: PLR0917 (numba kernels take positional arrays)
     admissible: NDArray[np.float64],
     explicit: NDArray[np.float64],
     is_explicit: NDArray[np.bool_],
+    fallback: NDArray[np.float64],
     w_next: NDArray[np.int64],
     pos_offset: NDArray[np.int64],
     frac_x: NDArray[np.float64],
@@ -208,7 +235,7 @@ def _propagate(  # noqa: PLR0917 (numba kernels take positional arrays)
             stop = start + 1
             while stop < n and src_w[stop] == ws:
                 stop += 1
-            _eq_u_row(ws, k, ptilde, admissible, explicit, is_explicit, row)
+            _eq_u_row(ws, k, ptilde, admissible, explicit, is_explicit, fallback, row)
             mass = 0.0
             for s in range(start, stop):
                 mass += src_p[s]
@@ -348,11 +375,13 @@ class CompiledPropagator:
 
     def _tables(
         self, tables: InputTables | torch.Tensor
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:
+        """(ptilde [steps, nu], explicit tables, which steps are explicit, fallback data)."""
         g = self.grid
         if isinstance(tables, InputTables):
             steps = tables.steps
             ptilde = tables.ptilde.detach().cpu().numpy()
+            means = (tables.mean_ax.detach().cpu().numpy(), tables.mean_ay.detach().cpu().numpy())
             is_explicit = np.array([k in tables.explicit for k in range(steps)])
             explicit = np.zeros((steps, g.nw, g.nu) if is_explicit.any() else (steps, 1, 1))
             for k, table in tables.explicit.items():
@@ -362,8 +391,13 @@ class CompiledPropagator:
             ptilde = np.zeros((steps, g.nu))
             is_explicit = np.ones(steps, dtype=bool)
             explicit = tables.detach().cpu().numpy()
+            means = (np.zeros(steps), np.zeros(steps))
+        c = g.config
+        fallback = np.concatenate([
+            [ADMISSIBLE_MASS_FLOOR, c.ax_mps2.step, c.ay_mps2.step], means[0], means[1],
+            g.input_ax, g.input_ay]).astype(np.float64)
         return (np.ascontiguousarray(ptilde, dtype=np.float64),
-                np.ascontiguousarray(explicit, dtype=np.float64), is_explicit)
+                np.ascontiguousarray(explicit, dtype=np.float64), is_explicit, fallback)
 
     def propagate(
         self, start: SparseDistribution, tables: InputTables | torch.Tensor
@@ -372,7 +406,7 @@ class CompiledPropagator:
         ``SparsePropagator.propagate`` with ``full_final=False``)."""
         g = self.grid
         prop = self.propagator
-        ptilde, explicit, is_explicit = self._tables(tables)
+        ptilde, explicit, is_explicit, fallback = self._tables(tables)
         steps = ptilde.shape[0]
         padded = prop.to_padded(start.index).numpy()
         w0, pos0 = padded % g.nw, padded // g.nw
@@ -385,7 +419,8 @@ class CompiledPropagator:
         out_left = np.zeros(steps)
         _propagate(
             n0, pos_a, w_a, p_a, pos_b, w_b, p_b, self.acc, self.lo, self.hi,
-            ptilde, self.admissible, explicit, is_explicit, self.w_next, self.pos_offset,
+            ptilde, self.admissible, explicit, is_explicit, fallback, self.w_next,
+            self.pos_offset,
             self.frac_x, self.frac_y, prop.nyp, g.nay, self.slot_count, self.slot_offset,
             self.slot_of, self.combo_weight, self.position_inside, self.npos, out_positions,
             out_left,

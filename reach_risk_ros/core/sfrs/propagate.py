@@ -205,10 +205,11 @@ class SparsePropagator:
     def _rows(self, tables: InputTables | torch.Tensor, k: int) -> _Rows:
         g = self.grid
         if isinstance(tables, InputTables):
-            if k not in tables.explicit and g.admissible_keeps_velocity:
+            fallback = k in tables.explicit or k in tables.fallback_steps
+            if not fallback and g.admissible_keeps_velocity:
                 return _Rows(g, None, tables.ptilde[k], None)
             table = tables.explicit.get(k)
-            if table is None:
+            if table is None:  # a fallback step without its table, or velocity may leave
                 table = tables.dense(g)[k]
         else:
             table = tables[k]

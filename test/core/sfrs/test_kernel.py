@@ -15,7 +15,7 @@ import torch
 
 from reach_risk_ros.core.sfrs.config import ConstraintConfig, GridConfig, SfrsSettings
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
-from reach_risk_ros.core.sfrs.inputs import prediction_tensor
+from reach_risk_ros.core.sfrs.inputs import input_tables, prediction_tensor
 from reach_risk_ros.core.sfrs.kernel import CompiledPropagator
 from reach_risk_ros.core.sfrs.propagate import initial_distribution, propagate_dense
 from reach_risk_ros.core.types import Maneuver
@@ -40,18 +40,27 @@ def _both(settings: SfrsSettings, modes: tuple, vx: float, vy: float):  # type: 
 
 
 def test_paper_grid_split_with_fallback_rows() -> None:
-    """Zero-variance modes at the power limit need the explicit nearest-input rows."""
-    for modes, explicit in (
+    """Zero-variance modes at the power limit need the nearest-input rows: the kernel
+    evaluates them itself (no explicit tables built), the torch path from the full tables
+    (built on demand, and given explicitly): all three agree."""
+    for modes, fallback in (
         (((Maneuver.KEEP, 1.0, 3.0, 0.0, 0.0, 0.0, 0.0),), True),
         (((Maneuver.KEEP, 0.7, 3.0, 0.0, 0.0, 0.0, 0.0),
           (Maneuver.LEFT, 0.3, -1.0, 1.5, 1.0, 0.6, 0.5)), False),
     ):
-        est, tables, _, compiled, torch_path = _both(PAPER_SPLIT, modes, 31.7, 0.9)
+        est, tables, start, compiled, torch_path = _both(PAPER_SPLIT, modes, 31.7, 0.9)
         assert est.grid.split_positions
-        assert bool(tables.explicit) == explicit
-        torch.testing.assert_close(compiled.positions, torch_path.positions, rtol=0, atol=1e-12)
-        torch.testing.assert_close(compiled.left_grid, torch_path.left_grid, rtol=0, atol=1e-12)
+        assert bool(tables.fallback_steps) == fallback
+        assert not tables.explicit  # the compiled path does not build them
+        with_explicit = input_tables(est.grid, tables.ptilde, tables.mean_ax, tables.mean_ay)
+        assert set(with_explicit.explicit) == set(tables.fallback_steps)
+        given = est.propagator.propagate(start, with_explicit)
+        for other in (torch_path, given):
+            torch.testing.assert_close(compiled.positions, other.positions, rtol=0, atol=1e-12)
+            torch.testing.assert_close(compiled.left_grid, other.left_grid, rtol=0, atol=1e-12)
         assert float(compiled.positions[-1].sum()) > 0.5
+        assert float(compiled.left_grid.sum() + compiled.positions[-1].sum()) == \
+            pytest.approx(1.0, abs=1e-12)  # the fallback rows lose no mass
 
 
 def test_velocity_leaving_the_axes_is_counted() -> None:

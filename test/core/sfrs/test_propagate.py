@@ -184,7 +184,7 @@ def test_factored_tables_give_the_same_propagation(
                                torch.tensor([0.2, 0.5, 0.3], dtype=torch.float64))
     full = factored.dense(grid)
     if modes[0][4] == 0.0:
-        assert factored.explicit  # the fallback was needed somewhere
+        assert factored.fallback_steps  # the fallback was needed somewhere
     for vx in (20.0, 26.3, 29.6):
         a = est.propagate(vx, 0.3, factored)
         b = est.propagate(vx, 0.3, full)
