@@ -7,6 +7,7 @@ that DDS and rclpy impose on this machine.
 
 from __future__ import annotations
 
+import gc
 import sys
 
 import rclpy
@@ -26,6 +27,8 @@ def main(args: list[str] | None = None) -> int:
     node.create_subscription(
         ObjectTrackArray, "/tracks",
         lambda msg: publisher.publish(CollisionRiskArray(header=msg.header)), qos_for("/tracks"))
+    gc.collect()
+    gc.freeze()  # as run_node does for the real nodes
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -13,6 +13,7 @@ machine; ``ratio`` = pipeline p50 / echo p50.
 from __future__ import annotations
 
 import argparse
+import gc
 import random
 import signal
 import subprocess
@@ -155,6 +156,10 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 nodes.check_alive()
             executor.spin_once(timeout_sec=0.1)
         time.sleep(1.0)
+        # the harness's own full collections (its timing dicts) would add pauses to the
+        # measured latencies: what exists now is frozen out of the collector's sight
+        gc.collect()
+        gc.freeze()
         for count in counts:
             received.clear()
             reported.clear()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import sys
 from collections.abc import Callable, Sequence
 
@@ -24,6 +25,12 @@ def run_node(name: str, factory: Callable[[], Node], args: Sequence[str] | None 
     code = 0
     try:
         node = factory()
+        # everything built so far (torch, numba, the tables, rclpy) lives as long as the
+        # node: out of the collector's sight, a full collection scans only what frames
+        # create. Without this a gen-2 collection stalled sfrs_node for 100-120 ms about
+        # every 10 s (`bench pipeline`: 2 frames skipped per run).
+        gc.collect()
+        gc.freeze()
         rclpy.spin(node)
     except ReachRiskError as err:
         print(f"{name}: fatal: {err}", file=sys.stderr)
