@@ -21,7 +21,9 @@ Publishes:
   ``marker_min_probability``: a DELETEALL, then one CUBE_LIST per vehicle and step, namespace
   ``sfrs/<object id>``, id and height = step, per-cube alpha ~ probability; built only while
   someone subscribes), /diagnostics (1 Hz, counts per status, the
-  compute time, skipped and lost frames: totals and in the last period, WARN while skipping).
+  compute time, skipped and lost frames and bad input messages: totals and in the last period;
+  WARN while the last frame had a degraded status or something was skipped or lost in the last
+  period, see ``diagnostic_reasons``).
 
 Parameters (config/sfrs.yaml, section sfrs_node): method (hsrs | psrs | psrs-3beta |
 psrs-5beta), alert_threshold, prediction_max_age_s, plan_max_age_s, marker_min_probability,
@@ -150,8 +152,9 @@ class SfrsNode(Node):
         self._errors = 0
         self._frames = 0
         self._gaps = SequenceGaps()
-        # totals at the previous /diagnostics, for the counts "in the last period"
-        self._diag_prev = (0, 0)
+        # totals at the previous /diagnostics (skipped, lost, bad messages), for the counts
+        # "in the last period"
+        self._diag_prev = (0, 0, 0)
         types = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
                  "brs_gate": BrsGateArray, "ego_plan": Path}
         self._subs = {
@@ -275,15 +278,11 @@ class SfrsNode(Node):
         last = self._last
         counts = last.status_counts if last else {}
         skipped, lost = self.monitor.frames_skipped, self.monitor.frames_lost
-        recent_skipped, recent_lost = skipped - self._diag_prev[0], lost - self._diag_prev[1]
-        self._diag_prev = (skipped, lost)
-        reasons = []
-        if any(k in _DEGRADED for k in counts) or self._errors:
-            reasons.append("degraded")
-        if recent_skipped:
-            reasons.append(f"behind: skipped {recent_skipped} /tracks frames in the last period")
-        if recent_lost:
-            reasons.append(f"lost {recent_lost} /tracks frames before the node in the last period")
+        recent = (skipped - self._diag_prev[0], lost - self._diag_prev[1],
+                  self._errors - self._diag_prev[2])
+        self._diag_prev = (skipped, lost, self._errors)
+        recent_skipped, recent_lost, _ = recent
+        reasons = diagnostic_reasons(counts, *recent)
         level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
         gaps = self._gaps
         detection = ("unsupported by the RMW (no sequence numbers)" if gaps.unsupported
@@ -291,6 +290,7 @@ class SfrsNode(Node):
         values = [KeyValue(key="method", value=self.monitor.config.method),
                   KeyValue(key="frames", value=str(self._frames)),
                   KeyValue(key="bad_messages", value=str(self._errors)),
+                  KeyValue(key="bad_messages_last_period", value=str(recent[2])),
                   KeyValue(key="last_compute_ms", value=f"{last.compute_ms:.3f}" if last else ""),
                   KeyValue(key="frame_policy", value=self.monitor.config.frame_policy),
                   KeyValue(key="frames_skipped", value=str(skipped)),
@@ -306,6 +306,25 @@ class SfrsNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
+
+
+def diagnostic_reasons(
+    last_counts: dict[str, int], skipped: int, lost: int, bad_messages: int
+) -> list[str]:
+    """Why /diagnostics says WARN (empty: OK). ``last_counts``: statuses of the last
+    published frame; the others: counts in the last period, so one bad message or one
+    skipped frame gives one WARN period, not a WARN forever."""
+    reasons = []
+    bad = {k: v for k, v in sorted(last_counts.items()) if k in _DEGRADED}
+    if bad:
+        reasons.append(f"degraded: last frame {bad}")
+    if bad_messages:
+        reasons.append(f"{bad_messages} bad input message(s) skipped in the last period")
+    if skipped:
+        reasons.append(f"behind: skipped {skipped} /tracks frames in the last period")
+    if lost:
+        reasons.append(f"lost {lost} /tracks frames before the node in the last period")
+    return reasons
 
 
 def _installed_config() -> str | None:

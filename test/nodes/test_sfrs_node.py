@@ -191,3 +191,19 @@ def test_bad_config_file_stops_the_node(ros_env: dict[str, str], tmp_path: Path)
     assert "sfrs_node: fatal" in process.stderr
     assert str(broken) in process.stderr
     assert "grid.x_m: need min, max, step" in process.stderr
+
+
+def test_diagnostic_reasons_cover_the_last_period_only() -> None:
+    """One bad message, skipped or lost frame makes one WARN period, not a WARN forever; a
+    degraded status counts while the last frame has it."""
+    from reach_risk_ros.nodes.sfrs_node import diagnostic_reasons
+
+    assert diagnostic_reasons({"ESTIMATED": 3, "SAFE_BY_BRS": 1}, 0, 0, 0) == []
+    assert diagnostic_reasons({"ESTIMATED": 3}, 0, 0, 1) == [
+        "1 bad input message(s) skipped in the last period"]
+    # the period after: the same totals, nothing new -> OK again
+    assert diagnostic_reasons({"ESTIMATED": 3}, 0, 0, 0) == []
+    reasons = diagnostic_reasons({"DEGRADED": 2, "ESTIMATED": 1}, 4, 1, 0)
+    assert reasons == ["degraded: last frame {'DEGRADED': 2}",
+                       "behind: skipped 4 /tracks frames in the last period",
+                       "lost 1 /tracks frames before the node in the last period"]

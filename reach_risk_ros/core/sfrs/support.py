@@ -24,7 +24,8 @@ from reach_risk_ros.core.sfrs.grid import SfrsGrid, SnappedState
 def _axis_ranges(
     disp: NDArray[np.int64], reach: NDArray[np.int64], shift: NDArray[np.int64], steps: int
 ) -> NDArray[np.int64]:
-    """[n_velocity, steps, 2]: min and max cell offset after k = 1..steps steps per start cell.
+    """[n_velocity, steps, 2]: min and max cell offset after k = 1..steps steps per start cell
+    ((1, 0), an empty range, once no state is left).
 
     ``disp`` [nv, nu]: cell displacement (floor); ``reach`` [nv, nu]: 1 where a share moves one
     cell further; ``shift`` [nu]: velocity-cell shift of each input.
@@ -47,6 +48,12 @@ def _axis_ranges(
                 np.minimum.at(new_lo, t, lo[v] + disp[v][valid[v]])
                 np.maximum.at(new_hi, t, hi[v] + disp[v][valid[v]] + reach[v][valid[v]])
             lo, hi = new_lo, new_hi
+            if not (lo < big).any():
+                # every input leaves the velocity axis: no state is left from step k on; the
+                # empty range lo > hi (a box that contains no cell; merged with other start
+                # cells in ``boxes`` it only widens theirs, still a superset)
+                out[start, k:] = (1, 0)
+                break
             out[start, k] = (lo[lo < big].min(), hi[hi > -big].max())
     return out
 

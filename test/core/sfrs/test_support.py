@@ -69,3 +69,17 @@ def test_far_ego_is_out_of_reach_and_p_col_is_zero() -> None:
     assert not est.out_of_reach(25.0, 0.0, ahead)
     # lateral: a vehicle two lanes away cannot reach the ego lane in 2 s within the grid
     assert est.out_of_reach(30.0, 0.0, [(12.0 * k, 7.5) for k in range(1, 6)])
+
+
+def test_axis_ranges_of_a_chain_that_leaves_the_velocity_axis() -> None:
+    """Where every input leaves the velocity axis no state is left: the empty range (1, 0)
+    from that step on (it raised a bare numpy ValueError before)."""
+    from reach_risk_ros.core.sfrs.support import _axis_ranges
+
+    disp = np.array([[2], [3], [4]])  # [nv=3, nu=1]: cells moved per step
+    reach = np.zeros_like(disp)
+    out = _axis_ranges(disp, reach, np.array([1]), steps=4)  # every input: one velocity up
+    # from velocity 0: 2 cells (now velocity 1), then 2 + 3 (velocity 2), then gone
+    assert out[0].tolist() == [[2, 2], [5, 5], [1, 0], [1, 0]]
+    assert out[2].tolist() == [[1, 0]] * 4  # the top velocity leaves at once
+    assert all(lo > hi for lo, hi in out[1, 2:])
