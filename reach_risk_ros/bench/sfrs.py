@@ -123,8 +123,10 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         for _ in range(args.repeats if args.method != "hsrs" else 0):
             for compiled_tables in (True, False):
                 t0 = time.perf_counter()
+                # as the estimator builds them: the compiled path leaves the fallback rows to
+                # the kernel, the torch path builds their full tables
                 psrs_input_tables(grid, params[:, :, : grid.steps], betas, belief,
-                                  compiled=compiled_tables)
+                                  compiled=compiled_tables, build_explicit=not compiled_tables)
                 tables_ms[compiled_tables].append((time.perf_counter() - t0) * 1e3)
         sparse_ms = []
         for _ in range(args.repeats):

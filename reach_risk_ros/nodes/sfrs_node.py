@@ -152,9 +152,8 @@ class SfrsNode(Node):
         self._errors = 0
         self._frames = 0
         self._gaps = SequenceGaps()
-        # totals at the previous /diagnostics (skipped, lost, bad messages), for the counts
-        # "in the last period"
-        self._diag_prev = (0, 0, 0)
+        # (skipped, lost, bad messages) in the last /diagnostics period
+        self._period = PeriodCounts(3)
         types = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
                  "brs_gate": BrsGateArray, "ego_plan": Path}
         self._subs = {
@@ -278,9 +277,7 @@ class SfrsNode(Node):
         last = self._last
         counts = last.status_counts if last else {}
         skipped, lost = self.monitor.frames_skipped, self.monitor.frames_lost
-        recent = (skipped - self._diag_prev[0], lost - self._diag_prev[1],
-                  self._errors - self._diag_prev[2])
-        self._diag_prev = (skipped, lost, self._errors)
+        recent = self._period.advance((skipped, lost, self._errors))
         recent_skipped, recent_lost, _ = recent
         reasons = diagnostic_reasons(counts, *recent)
         level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
@@ -306,6 +303,20 @@ class SfrsNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
+
+
+class PeriodCounts:
+    """Counts in the last period from running totals: ``advance(totals)`` returns each
+    total's growth since the previous call (the first call: since 0)."""
+
+    def __init__(self, size: int) -> None:
+        self._previous = (0,) * size
+
+    def advance(self, totals: tuple[int, ...]) -> tuple[int, ...]:
+        """Growth of each total since the previous call; remembers ``totals``."""
+        growth = tuple(t - p for t, p in zip(totals, self._previous, strict=True))
+        self._previous = tuple(totals)
+        return growth
 
 
 def diagnostic_reasons(

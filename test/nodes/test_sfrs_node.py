@@ -196,13 +196,17 @@ def test_bad_config_file_stops_the_node(ros_env: dict[str, str], tmp_path: Path)
 def test_diagnostic_reasons_cover_the_last_period_only() -> None:
     """One bad message, skipped or lost frame makes one WARN period, not a WARN forever; a
     degraded status counts while the last frame has it."""
-    from reach_risk_ros.nodes.sfrs_node import diagnostic_reasons
+    from reach_risk_ros.nodes.sfrs_node import PeriodCounts, diagnostic_reasons
 
     assert diagnostic_reasons({"ESTIMATED": 3, "SAFE_BY_BRS": 1}, 0, 0, 0) == []
-    assert diagnostic_reasons({"ESTIMATED": 3}, 0, 0, 1) == [
+    # what _publish_diagnostics does each period: running totals (skipped, lost, bad messages)
+    period = PeriodCounts(3)
+    first = period.advance((0, 0, 1))  # one bad message so far
+    assert diagnostic_reasons({"ESTIMATED": 3}, *first) == [
         "1 bad input message(s) skipped in the last period"]
     # the period after: the same totals, nothing new -> OK again
-    assert diagnostic_reasons({"ESTIMATED": 3}, 0, 0, 0) == []
+    assert diagnostic_reasons({"ESTIMATED": 3}, *period.advance((0, 0, 1))) == []
+    assert period.advance((5, 1, 1)) == (5, 1, 0)
     reasons = diagnostic_reasons({"DEGRADED": 2, "ESTIMATED": 1}, 4, 1, 0)
     assert reasons == ["degraded: last frame {'DEGRADED': 2}",
                        "behind: skipped 4 /tracks frames in the last period",

@@ -392,6 +392,9 @@ class CompiledPropagator:
             is_explicit = np.ones(steps, dtype=bool)
             explicit = tables.detach().cpu().numpy()
             means = (np.zeros(steps), np.zeros(steps))
+        if not means[0].shape == means[1].shape == (steps,):
+            raise ValueError(f"mean_ax / mean_ay must have shape ({steps},), got "
+                             f"{means[0].shape} / {means[1].shape}")
         c = g.config
         fallback = np.concatenate([
             [ADMISSIBLE_MASS_FLOOR, c.ax_mps2.step, c.ay_mps2.step], means[0], means[1],

@@ -202,7 +202,11 @@ class SparsePropagator:
         pos = pos.reshape(self.nxp, self.nyp)
         return pos[self.pad_x : self.pad_x + g.nx, self.pad_y : self.pad_y + g.ny]
 
-    def _rows(self, tables: InputTables | torch.Tensor, k: int) -> _Rows:
+    def _rows(
+        self, tables: InputTables | torch.Tensor, k: int,
+        dense: dict[int, torch.Tensor] | None = None,
+    ) -> _Rows:
+        """Rows of step k; ``dense``: a per-call cache of ``tables.dense`` (built at most once)."""
         g = self.grid
         if isinstance(tables, InputTables):
             fallback = k in tables.explicit or k in tables.fallback_steps
@@ -210,7 +214,10 @@ class SparsePropagator:
                 return _Rows(g, None, tables.ptilde[k], None)
             table = tables.explicit.get(k)
             if table is None:  # a fallback step without its table, or velocity may leave
-                table = tables.dense(g)[k]
+                cache = {} if dense is None else dense
+                if not cache:
+                    cache.update(enumerate(tables.dense(g)))
+                table = cache[k]
         else:
             table = tables[k]
         inside, leave = self.split_table(table)
@@ -242,8 +249,9 @@ class SparsePropagator:
         left = []
         states: list[SparseDistribution] = []
         index, prob = self.to_padded(start.index), start.prob
+        dense: dict[int, torch.Tensor] = {}
         for k in range(steps):
-            rows = self._rows(tables, k)
+            rows = self._rows(tables, k, dense)
             if k == steps - 1 and not full_final:
                 pos, lost = self.final_positions_padded(index, prob, rows)
                 positions.append(pos)

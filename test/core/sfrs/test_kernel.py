@@ -118,3 +118,66 @@ def test_all_mass_leaving_before_the_last_step() -> None:
         torch.testing.assert_close(a.positions, b.positions, rtol=0, atol=1e-15)
         torch.testing.assert_close(a.left_grid, b.left_grid, rtol=0, atol=1e-15)
         assert float(a.left_grid.sum()) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_fallback_rows_equal_the_torch_reference_row_by_row() -> None:
+    """Every eq. (u) row the kernel evaluates (``_eq_u_row``) equals
+    ``normalised_input_table``: the fallback rows exactly (same admissible input, same
+    distance in input steps, first index on ties), the others to 1e-15. Narrow predictions
+    whose means change per step, sit halfway between two inputs (ties) or outside the input
+    range, on the paper grid with split rounding (seeded)."""
+    import random
+
+    import numpy as np
+
+    from reach_risk_ros.core.sfrs.inputs import ADMISSIBLE_MASS_FLOOR, normalised_input_table
+    from reach_risk_ros.core.sfrs.kernel import _eq_u_row
+    from reach_risk_ros.core.types import AccelPrediction, ManeuverAccel
+
+    est = SfrsEstimator(PAPER_SPLIT)
+    grid, kernel = est.grid, est.compiled
+    assert kernel is not None
+    rng = random.Random(5)
+    c = grid.config
+
+    def mean(values: object, step: float) -> float:
+        vals = list(values)  # type: ignore[call-overload]
+        pick = rng.random()
+        if pick < 0.3:
+            return float(rng.choice(vals))
+        if pick < 0.6:
+            i = rng.randrange(len(vals) - 1)
+            return float((vals[i] + vals[i + 1]) / 2)  # a tie between two inputs
+        return rng.uniform(vals[0] - 2 * step, vals[-1] + 2 * step)
+
+    fallback_rows = 0
+    row = np.empty(grid.nu)
+    for _ in range(6):
+        steps = grid.steps
+        modes = tuple(ManeuverAccel(
+            Maneuver.KEEP,
+            tuple(rng.random() + 0.01 for _ in range(steps)),
+            tuple(mean(grid.ax_values, c.ax_mps2.step) for _ in range(steps)),
+            tuple(mean(grid.ay_values, c.ay_mps2.step) for _ in range(steps)),
+            tuple(rng.choice((0.0, 1e-4, 0.005)) for _ in range(steps)),
+            tuple(rng.choice((0.0, 1e-4, 0.005)) for _ in range(steps)),
+            tuple(rng.choice((0.0, 0.5, -0.9)) for _ in range(steps)),
+        ) for _ in range(rng.choice((1, 2))))
+        params = prediction_tensor(AccelPrediction(1, grid.dt_s, modes), steps, grid.dt_s,
+                                   grid.device)
+        tables = est.psrs_tables(params, BETAS, BELIEF)
+        assert not tables.explicit
+        ref = normalised_input_table(grid, tables.ptilde, tables.mean_ax,
+                                     tables.mean_ay).numpy()
+        usable = (tables.ptilde @ grid.admissible_f64.T > ADMISSIBLE_MASS_FLOOR).numpy()
+        ptilde, explicit, is_explicit, fallback = kernel._tables(tables)
+        for k in range(steps):
+            for w in range(grid.nw):
+                _eq_u_row(w, k, ptilde, kernel.admissible, explicit, is_explicit, fallback,
+                          row)
+                if usable[k, w]:
+                    assert np.abs(row - ref[k, w]).max() <= 1e-15
+                else:
+                    fallback_rows += 1
+                    assert np.array_equal(row, ref[k, w]), (k, w)
+    assert fallback_rows > 1000  # the cases exist
