@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import gc
 import random
-import signal
 import subprocess
 import sys
 import time
@@ -77,7 +76,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
 
     from reach_risk_ros.core.sfrs.monitor import OUT_OF_REACH_NOTE
     from reach_risk_ros.ros import conversions as conv
-    from reach_risk_ros.ros.launcher import NodeProcesses, isolated_env
+    from reach_risk_ros.ros.launcher import NodeProcesses, isolated_env, stop_process
     from reach_risk_ros.ros.qos import qos_for
 
     env = isolated_env(domain)
@@ -231,12 +230,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         if echo is not None:
             # SIGINT as for the nodes (a SIGTERM was seen to leave rclpy waiting), SIGKILL after
             # 10 s: a stuck echo must not stall the benchmark
-            echo.send_signal(signal.SIGINT)
-            try:
-                echo.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                echo.kill()
-                echo.wait()
+            stop_process(echo)
     return figures
 
 

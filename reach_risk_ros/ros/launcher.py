@@ -134,6 +134,17 @@ class NodeProcesses:
             handle.close()
 
 
+def stop_process(proc: subprocess.Popen[bytes], timeout_s: float = 10.0) -> int:
+    """SIGINT (rclpy shuts down cleanly on it), SIGKILL after ``timeout_s``; the exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
 def isolated_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
     """Environment with its own ROS_DOMAIN_ID and localhost-only discovery."""
     env = dict(os.environ if base is None else base)
