@@ -29,8 +29,14 @@ def register(subparsers: Any) -> None:
     train.add_argument("--val-fraction", type=float, default=0.2, help="recordings for val")
     train.add_argument("--test-fraction", type=float, default=0.0, help="recordings for test")
     train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--time-budget-min", type=float, default=50.0, help="for all models")
+    train.add_argument("--time-budget-min", type=float, default=50.0,
+                       help="for all models; 0 = no time limit: training stops only on "
+                            "patience / epochs, so a rerun gives the same weights")
     train.add_argument("--max-epochs", type=int, default=40)
+    train.add_argument("--epochs", default="",
+                       help="per-stage epoch caps, e.g. stage1=22,tlstma=14 (the epochs a "
+                            "checkpoint's info records retrain it exactly, with "
+                            "--time-budget-min 0)")
     train.add_argument("--patience", type=int, default=5)
     train.add_argument("--batch-size", type=int, default=128)
     train.add_argument("--max-samples-per-recording", type=int, default=None)
@@ -39,6 +45,14 @@ def register(subparsers: Any) -> None:
     train.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     train.add_argument("--json", action="store_true", help="print one JSON object")
     train.set_defaults(func=_train)
+
+    cmp = sub.add_parser("compare", help="are two directories' checkpoints the same weights?")
+    cmp.add_argument("models_dir", type=Path, help="checkpoints (e.g. a retrain)")
+    cmp.add_argument("--against", type=Path, default=DEFAULT_MODELS_DIR,
+                     help="reference checkpoints (default: the shipped ones)")
+    cmp.add_argument("--models", default=",".join(KIND_CHOICES), help="comma-separated kinds")
+    cmp.add_argument("--json", action="store_true", help="print one JSON object")
+    cmp.set_defaults(func=_compare)
 
     ev = sub.add_parser("evaluate", help="metrics table (paper Tables 2 and 3) on recordings")
     ev.add_argument("--data", type=Path, required=True, help="directory of highD recordings")
@@ -75,6 +89,55 @@ def _clean(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_clean(v) for v in value]
     return value
+
+
+def _epoch_caps(text: str) -> dict[str, int]:
+    """``stage1=22,tlstma=14`` -> {"stage1": 22, "tlstma": 14}."""
+    from reach_risk_ros.core.predict.errors import PredictError
+
+    caps: dict[str, int] = {}
+    for item in (t.strip() for t in text.split(",")):
+        if not item:
+            continue
+        stage, _, value = item.partition("=")
+        if not value.strip().isdigit() or int(value) < 1:
+            raise PredictError(f"--epochs: {item!r} is not STAGE=N with N >= 1")
+        caps[stage.strip()] = int(value)
+    return caps
+
+
+def _compare(args: argparse.Namespace) -> int:
+    """Largest absolute weight difference per model; exit 1 unless all are 0 (identical)."""
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+    from reach_risk_ros.core.predict.pipeline import display_name
+
+    diffs: dict[str, float] = {}
+    for kind in _kinds(args.models):
+        mine = args.models_dir / f"{kind}.pt"
+        if not mine.is_file():
+            continue
+        a = load_checkpoint(mine).model.state_dict()
+        b = load_checkpoint(args.against / f"{kind}.pt").model.state_dict()
+        if a.keys() != b.keys():
+            diffs[kind] = math.inf
+            continue
+        diffs[kind] = max((float((a[k].double() - b[k].double()).abs().max())
+                           for k in a if a[k].numel()), default=0.0)
+    if not diffs:
+        from reach_risk_ros.core.predict.errors import PredictError
+
+        raise PredictError(f"no checkpoints of {args.models} in {args.models_dir}")
+    identical = all(d == 0.0 for d in diffs.values())
+    if args.json:
+        print_json(_clean({"max_abs_weight_difference": {display_name(k): d
+                                                         for k, d in diffs.items()},
+                           "identical": identical}))
+    else:
+        for kind, d in diffs.items():
+            print(f"{display_name(kind):10s} max |weight difference| {d:.3g}"
+                  f"{'  identical' if d == 0.0 else ''}")
+    return 0 if identical else 1
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -123,6 +186,7 @@ def _train(args: argparse.Namespace) -> int:
         ),
         time_budget_s=60.0 * args.time_budget_min,
         data_description=f"highD-format recordings {ids} in {args.data}",
+        epoch_caps=_epoch_caps(args.epochs),
     )
     summaries = train_all(job, config, train, val, test)
     split = "test" if test is not None else "val"

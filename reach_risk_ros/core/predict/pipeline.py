@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -59,8 +59,14 @@ class TrainJob:
     kinds: tuple[str, ...]
     out_dir: Path
     settings: TrainSettings
+    #: wall-clock budget of all models together [s]; <= 0: none (training then stops only on
+    #: patience / max epochs, so a rerun gives bit-identical weights on the same machine)
     time_budget_s: float
     data_description: str
+    #: per training stage ("stage1" or a model kind), at most this many epochs (else
+    #: ``settings.max_epochs``): with the epochs a checkpoint records, it retrains that
+    #: checkpoint exactly
+    epoch_caps: Mapping[str, int] = field(default_factory=dict)
 
 
 def _predict(model: torch.nn.Module, samples: TensorSamples, chunk: int = 2048) -> PredictorOutput:
@@ -115,7 +121,18 @@ def train_all(
     stage1: ManeuverNet | None = None
     stage1_report: dict[str, object] | None = None
 
+    unknown_caps = set(job.epoch_caps) - {"stage1", *learned}
+    if unknown_caps:
+        raise PredictError(f"epoch caps for stages that are not trained: {sorted(unknown_caps)}")
+
+    def stage_settings(share_key: str) -> TrainSettings:
+        epochs = min(job.settings.max_epochs, job.epoch_caps.get(share_key,
+                                                                  job.settings.max_epochs))
+        return replace(job.settings, time_budget_s=budget(share_key), max_epochs=epochs)
+
     def budget(share_key: str) -> float:
+        if job.time_budget_s <= 0:
+            return math.inf
         remaining = job.time_budget_s - (time.monotonic() - start)
         left = sum(v for k, v in shares.items() if k not in summaries)
         return max(remaining * shares[share_key] / max(left, 1e-9), 1.0)
@@ -123,8 +140,8 @@ def train_all(
     if shares["stage1"] > 0:
         torch.manual_seed(job.settings.seed)
         stage1 = ManeuverNet(config).to(device)
-        settings = replace(job.settings, time_budget_s=budget("stage1"))
-        stage1_report = train_maneuver_net(stage1, train_t, val_t, settings).as_dict()
+        stage1_report = train_maneuver_net(stage1, train_t, val_t,
+                                           stage_settings("stage1")).as_dict()
         shares["stage1"] = 0.0
     for kind in job.kinds:
         torch.manual_seed(job.settings.seed)
@@ -136,8 +153,8 @@ def train_all(
                     raise PredictError("stage 1 was not trained")
                 model.maneuver_net.load_state_dict(stage1.state_dict())
                 info["stage1_training"] = stage1_report
-            settings = replace(job.settings, time_budget_s=budget(kind))
-            info["training"] = train_motion(model, train_t, val_t, settings).as_dict()
+            info["training"] = train_motion(model, train_t, val_t,
+                                            stage_settings(kind)).as_dict()
         elif isinstance(model, KinematicPredictor):
             info["training"] = fit_kinematic(model, train_t).as_dict()
         else:

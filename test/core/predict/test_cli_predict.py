@@ -57,3 +57,36 @@ def test_missing_checkpoint_is_an_error(
     code = main(["predict", "evaluate", "--data", str(tmp_path), "--models-dir", str(tmp_path)])
     assert code == 1
     assert "tlstma.pt does not exist" in capsys.readouterr().err
+
+
+def test_no_time_limit_and_epoch_caps_retrain_the_same_weights(
+    tmp_path: Path, toy_factory: Callable[..., Recording], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--time-budget-min 0`` with ``--epochs``: each stage runs exactly its cap (patience
+    permitting), a second run gives identical weights, and ``predict compare`` says so (and
+    fails on a model trained differently)."""
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+
+    data = tmp_path / "data"
+    for rid in (1, 2, 3):
+        write_recording(data, toy_factory(rid, seed=20 + rid, vehicles=10))
+    base = ["predict", "train", "--data", str(data), "--models", "tlstma", "--val-fraction",
+            "0.34", "--time-budget-min", "0", "--patience", "9", "--no-progress", "--json"]
+    for run in ("a", "b"):
+        assert main([*base, "--out", str(tmp_path / run), "--epochs", "stage1=2,tlstma=3"]) == 0
+    assert main([*base, "--out", str(tmp_path / "c"), "--epochs", "stage1=2,tlstma=2"]) == 0
+    capsys.readouterr()
+    info = load_checkpoint(tmp_path / "a" / "tlstma.pt").info
+    assert info["stage1_training"]["epochs"] == 2
+    assert info["training"]["epochs"] == 3
+    assert main(["predict", "compare", str(tmp_path / "b"), "--against", str(tmp_path / "a"),
+                 "--models", "tlstma", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["identical"] is True
+    assert main(["predict", "compare", str(tmp_path / "c"), "--against", str(tmp_path / "a"),
+                 "--models", "tlstma", "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert out["identical"] is False
+    assert out["max_abs_weight_difference"]["T-LSTMa"] > 0.0
+    # a cap for a stage that is not trained is an error, not silently ignored
+    assert main([*base, "--out", str(tmp_path / "d"), "--epochs", "slstm=3"]) == 1
+    assert "not trained" in capsys.readouterr().err
