@@ -8,7 +8,9 @@
 # test/ (recordings 51..54, seeds 1001..1004, 120 s each, never seen in training), models/ (the
 # checkpoints) and evaluation.md / evaluation.json. Copy models/*.pt to reach_risk_ros/data/models/
 # to ship them. TIME_BUDGET_MIN (default 40) bounds the training of all models together; with
-# the simulation and evaluation the whole run stays within 60 minutes on 2 CPU cores.
+# the simulation and evaluation the whole run stays within 60 minutes on 2 CPU cores. A budget
+# of 0 trains without a time limit (stops on patience / 40 epochs): slower, but a rerun gives the
+# same weights; reproduce_shipped.sh retrains the shipped checkpoints exactly.
 set -euo pipefail
 WORK=${1:-out/predict}
 BUDGET=${2:-40}
