@@ -7,36 +7,30 @@ that DDS and rclpy impose on this machine.
 
 from __future__ import annotations
 
-import gc
 import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from reach_risk_msgs.msg import CollisionRiskArray, ObjectTrackArray
 
+from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.qos import qos_for
 
 
-def main(args: list[str] | None = None) -> int:
-    """Spin the echo until interrupted."""
-    rclpy.init(args=args)
+def _echo() -> Node:
+    """The node: /tracks in, an empty /collision_risk with the same header out."""
     node = Node("bench_echo")
     publisher = node.create_publisher(CollisionRiskArray, "/collision_risk",
                                       qos_for("/collision_risk"))
     node.create_subscription(
         ObjectTrackArray, "/tracks",
         lambda msg: publisher.publish(CollisionRiskArray(header=msg.header)), qos_for("/tracks"))
-    gc.collect()
-    gc.freeze()  # as run_node does for the real nodes
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return node
+
+
+def main(args: list[str] | None = None) -> int:
+    """Spin the echo until interrupted (``run_node``, as the real nodes: gc frozen after start,
+    clean shutdown on SIGINT)."""
+    return run_node("bench_echo", _echo, args)
 
 
 if __name__ == "__main__":

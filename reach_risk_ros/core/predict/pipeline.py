@@ -125,17 +125,18 @@ def train_all(
     if unknown_caps:
         raise PredictError(f"epoch caps for stages that are not trained: {sorted(unknown_caps)}")
 
-    def stage_settings(share_key: str) -> TrainSettings:
-        epochs = min(job.settings.max_epochs, job.epoch_caps.get(share_key,
-                                                                  job.settings.max_epochs))
-        return replace(job.settings, time_budget_s=budget(share_key), max_epochs=epochs)
-
     def budget(share_key: str) -> float:
         if job.time_budget_s <= 0:
             return math.inf
         remaining = job.time_budget_s - (time.monotonic() - start)
         left = sum(v for k, v in shares.items() if k not in summaries)
         return max(remaining * shares[share_key] / max(left, 1e-9), 1.0)
+
+    def stage_settings(share_key: str) -> TrainSettings:
+        """The job's settings with this stage's time share and epoch cap."""
+        epochs = min(job.settings.max_epochs, job.epoch_caps.get(share_key,
+                                                                  job.settings.max_epochs))
+        return replace(job.settings, time_budget_s=budget(share_key), max_epochs=epochs)
 
     if shares["stage1"] > 0:
         torch.manual_seed(job.settings.seed)
