@@ -33,15 +33,21 @@ sfrs_node:
       ay_mps2: {min: -1.5, max: 1.5, step: 0.5}
       dt_s: 0.4
       steps: 5
-      # nearest (DESIGN.md): each step snaps the position to the nearest cell. With 1 m lateral
-      # cells a mean |vy| below 1.25 m/s then never changes the lateral cell, above it moves a
-      # whole cell per step: a cut-in at 0.5-1 m/s stays in its lane in the SFRS and P_col stays
-      # 0 up to the crash (measured on bags/cutin_30_25). split: share the mass between the two
-      # neighbouring cells of each axis with linear weights (the mean position is exact, but the
-      # mass spreads: 26041 instead of 3798 states at step 4, about 7x the work; the compiled
-      # kernel keeps it within the latency target, see reach-risk bench sfrs). The shipped default is split, deliberately against DESIGN.md:
-      # a risk monitor that cannot see lateral motion below 1.25 m/s is not safe to use.
-      position_rounding: split
+      # How a step's continuous position lands on the grid (core/sfrs/moments.py, README
+      # "Decisions"):
+      #   mean_offset (shipped): each state carries the mean offset of its mass from the cell
+      #     centre (x, y, vx, vy) and each input moves it by its cell's conditional mean
+      #     acceleration; the mean is exact and no spread is invented (issue 13: against the
+      #     continuous Monte Carlo, reach-risk sfrs reference).
+      #   nearest (DESIGN.md's first rule): snap to the nearest cell; lateral motion below
+      #     1.25 m/s freezes and the mean drifts.
+      #   split: share the mass between the two neighbouring cells of each axis; the mean is
+      #     exact but f (1 - f) cell^2 of variance is added per step (4.5 m std along x at 2 s).
+      position_rounding: mean_offset
+      # Input cells: bounded (shipped; the outer cells end half a step beyond the extreme
+      # inputs, so beta -> infinity tends to uniform over the admissible inputs) | open (the
+      # outer cells reach +-infinity; the tails pile onto the extreme inputs)
+      input_cells: bounded
 
     # Input admissibility per state (paper: "maximal acceleration, strict forward motion, and
     # maximal steering angle", Mullakkal-Babu et al. 2020). Each can be switched off.

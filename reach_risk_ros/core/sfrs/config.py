@@ -15,7 +15,9 @@ from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[3] / "config" / "sfrs.yaml"
 SHARE_CONFIG_PATH = Path(sys.prefix) / "share" / "reach_risk_ros" / "config" / "sfrs.yaml"
 METHODS = ("hsrs", "psrs", "psrs-3beta", "psrs-5beta")
-ROUNDINGS = ("nearest", "split")
+ROUNDINGS = ("nearest", "split", "mean_offset")
+#: ``grid.input_cells`` values
+INPUT_CELLS = ("open", "bounded")
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,8 @@ class GridConfig:
     #: "nearest" (DESIGN.md: snap to the nearest cell) or "split" (share the mass between the
     #: two neighbouring cells of each axis with linear weights, which keeps the mean position)
     position_rounding: str = "nearest"
+    #: "open" (outer input cells to +-inf) or "bounded" (half a step beyond the extreme inputs)
+    input_cells: str = "open"
 
 
 @dataclass(frozen=True)
@@ -140,6 +144,7 @@ def settings_from_dict(raw: dict[str, Any]) -> SfrsSettings:
             dt_s=float(g["dt_s"]),
             steps=int(g["steps"]),
             position_rounding=str(g.get("position_rounding", "nearest")),
+            input_cells=str(g.get("input_cells", "open")),
         )
         c = raw["constraints"]
         constraints = ConstraintConfig(
@@ -177,6 +182,8 @@ def validate_settings(settings: SfrsSettings) -> None:
         raise SfrsConfigError("grid: dt_s must be > 0 and steps >= 1")
     if g.position_rounding not in ROUNDINGS:
         raise SfrsConfigError(f"grid.position_rounding must be one of {ROUNDINGS}")
+    if g.input_cells not in INPUT_CELLS:
+        raise SfrsConfigError(f"grid.input_cells must be one of {INPUT_CELLS}")
     for name, m in (("psrs", "psrs"), ("psrs-3beta", "psrs-3beta"), ("psrs-5beta", "psrs-5beta")):
         betas = settings.betas[m]
         if not betas or any(not (b > 0 and math.isfinite(b)) for b in betas):

@@ -11,8 +11,11 @@ cell, ties rounded up (the default grid has no ties). Because the grid starts on
 the snapped displacement depends only on (v, a), so it is tabulated per (velocity, input).
 
 Input cells (integral bounds of eq. u-assist): the boundaries between two discrete
-accelerations are their midpoints; the outermost cells extend to -inf and +inf, so the whole
-predicted density is assigned (an acceleration beyond the range saturates at the extreme input).
+accelerations are their midpoints. ``input_cells: bounded`` (shipped): the outermost cells end
+half a step beyond the extreme inputs, so density beyond the input range is not admissible and
+beta -> infinity tends to the uniform distribution over the admissible inputs (DESIGN.md
+section 3, the paper). ``open``: the outermost cells extend to -inf and +inf (an acceleration
+beyond the range saturates at the extreme input; as beta grows the mass piles up there).
 """
 
 from __future__ import annotations
@@ -49,9 +52,13 @@ def _cell_shift(
     return whole.astype(np.int64)
 
 
-def _edges(axis: Axis) -> NDArray[np.float64]:
+def _edges(axis: Axis, bounded: bool) -> NDArray[np.float64]:
+    """Input cell edges: midpoints, and the outer edges half a step beyond the extreme inputs
+    (``bounded``) or at -inf / +inf."""
     values = axis.min + np.arange(axis.size) * axis.step
     mids = (values[1:] + values[:-1]) / 2.0
+    if bounded:
+        return np.concatenate(([values[0] - axis.step / 2], mids, [values[-1] + axis.step / 2]))
     return np.concatenate(([-math.inf], mids, [math.inf]))
 
 
@@ -131,7 +138,9 @@ class SfrsGrid:
         vy_next = self.vy_values[:, None] + self.input_ay[None, :] * c.dt_s  # [nvy, nu]
         qx = (self.vx_values[:, None] + vx_next) * c.dt_s / 2.0 / c.x_m.step  # in cells
         qy = (self.vy_values[:, None] + vy_next) * c.dt_s / 2.0 / c.y_m.step
-        if c.position_rounding == "nearest":
+        # mean_offset (core/sfrs/moments.py) moves mass by its own mean; the tables below are
+        # the nearest-cell ones, used by the legacy propagators and the support bounds
+        if c.position_rounding in ("nearest", "mean_offset"):
             disp_x, disp_y = snap_half_up(qx), snap_half_up(qy)
             frac_x, frac_y = np.zeros_like(qx), np.zeros_like(qy)
         elif c.position_rounding == "split":
@@ -144,6 +153,8 @@ class SfrsGrid:
         else:
             raise SfrsConfigError(f"unknown position_rounding {c.position_rounding!r}")
         self.split_positions = c.position_rounding == "split"
+        #: True with ``position_rounding: mean_offset`` (core/sfrs/moments.py)
+        self.mean_offset = c.position_rounding == "mean_offset"
         self.admissible_np = self._admissibility(vx_next, vy_next, shift_vx, shift_vy)
         dev = self.device
         self.shift_vx = torch.as_tensor(shift_vx, device=dev)
@@ -164,8 +175,9 @@ class SfrsGrid:
         self.velocity_inside = torch.as_tensor(velocity_inside, device=dev)
         #: True when every admissible input keeps the velocity on the axes (no test needed)
         self.admissible_keeps_velocity = not bool((self.admissible_np & ~velocity_inside).any())
-        self.edges_ax = torch.as_tensor(_edges(c.ax_mps2), device=dev)
-        self.edges_ay = torch.as_tensor(_edges(c.ay_mps2), device=dev)
+        bounded = c.input_cells == "bounded"
+        self.edges_ax = torch.as_tensor(_edges(c.ax_mps2, bounded), device=dev)
+        self.edges_ay = torch.as_tensor(_edges(c.ay_mps2, bounded), device=dev)
         self.input_ax_t = torch.as_tensor(self.input_ax, device=dev)
         self.input_ay_t = torch.as_tensor(self.input_ay, device=dev)
 

@@ -35,9 +35,12 @@ _FIELDS = ("probability", "mu_ax", "mu_ay", "sigma_ax", "sigma_ay", "rho")
 
 
 def prediction_tensor(
-    prediction: AccelPrediction, steps: int, dt_s: float, device: torch.device
+    prediction: AccelPrediction, steps: int, dt_s: float, device: torch.device,
+    keep_extra: bool = False,
 ) -> torch.Tensor:
-    """Validated prediction parameters as a tensor [6, modes, steps] (order of ``_FIELDS``).
+    """Validated prediction parameters as a tensor [6, modes, steps] (order of ``_FIELDS``);
+    ``keep_extra``: keep every step the prediction has (at least ``steps``, all modes cut to the
+    shortest), for the age alignment of ``monitor.aligned_prediction``.
 
     Maneuver probabilities are renormalised per step. Raises PredictionError when the
     prediction has no modes, a different dt, fewer than ``steps`` steps, non-finite values,
@@ -56,7 +59,9 @@ def prediction_tensor(
             raise PredictionError(
                 f"prediction for object {prediction.object_id} has fewer than {steps} steps"
             )
-        rows.append([list(v[:steps]) for v in values])
+        rows.append([list(v) for v in values])
+    keep = min(len(v) for row in rows for v in row) if keep_extra else steps
+    rows = [[v[:keep] for v in row] for row in rows]
     # numpy for the checks (a few hundred values; torch's per-operation cost dominated)
     t = np.ascontiguousarray(np.array(rows, dtype=np.float64).transpose(1, 0, 2))
     if not bool(np.isfinite(t).all()):
@@ -159,6 +164,11 @@ class InputTables:
     mean_ax: torch.Tensor
     mean_ay: torch.Tensor
     fallback_steps: tuple[int, ...] = ()
+    #: ``position_rounding: mean_offset`` only: the conditional mean acceleration of each input
+    #: cell, E[a | a in cell u] under the mixture, [steps, nu] (``moments.psrs_mean_tables``);
+    #: None: the inputs act at their cell centres
+    abar_x: torch.Tensor | None = None
+    abar_y: torch.Tensor | None = None
 
     @property
     def steps(self) -> int:
@@ -201,30 +211,32 @@ def input_tables(
 
 def _compiled_edges(
     grid: SfrsGrid, params: torch.Tensor, compiled: bool
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Finite inner input-cell edges (x, y) when the compiled kernel applies (CPU tensors,
-    open-ended outer cells as on the DESIGN.md grid), else None."""
+) -> tuple[np.ndarray, np.ndarray, bool] | None:
+    """Edges for the compiled kernel when it applies (CPU tensors), else None: (finite edges x,
+    finite edges y, bounded). Open-ended outer cells: the inner edges; bounded cells
+    (``input_cells: bounded``): all edges, the kernel's open outer ring is dropped after."""
     edges_x, edges_y = grid.edges_ax, grid.edges_ay
     if not (compiled and params.device.type == "cpu" and edges_x.device.type == "cpu"):
         return None
     ex = edges_x.numpy()
     ey = edges_y.numpy()
-    if (
-        ex.shape[0] > 2 and ey.shape[0] > 2
-        and ex[0] == -math.inf and ex[-1] == math.inf
-        and ey[0] == -math.inf and ey[-1] == math.inf
-    ):
-        return np.ascontiguousarray(ex[1:-1]), np.ascontiguousarray(ey[1:-1])
+    if ex.shape[0] < 3 or ey.shape[0] < 3:
+        return None
+    if ex[0] == -math.inf and ex[-1] == math.inf and ey[0] == -math.inf and ey[-1] == math.inf:
+        return np.ascontiguousarray(ex[1:-1]), np.ascontiguousarray(ey[1:-1]), False
+    if bool(np.isfinite(ex).all() and np.isfinite(ey).all()):
+        return np.ascontiguousarray(ex), np.ascontiguousarray(ey), True
     return None
 
 
 def _compiled_mixture(
     params: torch.Tensor, betas: Sequence[float], belief: np.ndarray,
-    edges: tuple[np.ndarray, np.ndarray],
+    edges: tuple[np.ndarray, np.ndarray, bool],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``fast_inputs.mixture_tables``: (ptilde [steps, nu], mean_ax, mean_ay [steps])."""
     steps = params.shape[2]
-    ptilde = np.empty((steps, (edges[0].shape[0] + 1) * (edges[1].shape[0] + 1)))
+    nx, ny = edges[0].shape[0] + 1, edges[1].shape[0] + 1
+    ptilde = np.empty((steps, nx * ny))
     mean_ax = np.empty(steps)
     mean_ay = np.empty(steps)
     mixture_tables(
@@ -233,6 +245,9 @@ def _compiled_mixture(
         np.ascontiguousarray(belief, dtype=np.float64),
         edges[0], edges[1], ptilde, mean_ax, mean_ay,
     )
+    if edges[2]:  # bounded cells: drop the open ring outside the input range
+        ptilde = np.ascontiguousarray(ptilde.reshape(steps, nx, ny)[:, 1:-1, 1:-1]
+                                      .reshape(steps, -1))
     return ptilde, mean_ax, mean_ay
 
 
@@ -248,8 +263,7 @@ def psrs_input_tables(
     """Eq. (u) tables of a prediction: cell integrals, mixture (eq. u-betas-assist), means.
 
     ``params``: [6, modes, steps] from ``prediction_tensor`` (exactly ``grid.steps`` steps);
-    ``belief``: [nbeta]. On the CPU with open-ended input cells (the DESIGN.md grid) the
-    compiled kernel computes ``ptilde`` and the means in one call; otherwise, or with
+    ``belief``: [nbeta]. On the CPU (open-ended or bounded input cells) the compiled kernel computes ``ptilde`` and the means in one call; otherwise, or with
     ``compiled=False``, the torch functions of this module. Both agree to 1e-14 (tests).
     ``build_explicit``: as in ``input_tables``.
     """

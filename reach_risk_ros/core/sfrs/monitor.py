@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import torch
 
 from reach_risk_ros.core.sfrs.belief import BeliefTracker
+from reach_risk_ros.core.sfrs.collision import half_extents
 from reach_risk_ros.core.sfrs.config import METHODS, SfrsSettings
 from reach_risk_ros.core.sfrs.errors import OutOfGridError, PredictionError, SfrsConfigError
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimate, SfrsEstimator
@@ -229,7 +230,8 @@ class RiskMonitor:
         for prediction in frame.predictions:
             try:
                 params = prediction_tensor(
-                    prediction, self.grid.steps, self.grid.dt_s, self.grid.device
+                    prediction, self.grid.steps, self.grid.dt_s, self.grid.device,
+                    keep_extra=True,
                 )
             except PredictionError as err:
                 self._prediction_errors[prediction.object_id] = str(err)
@@ -508,13 +510,17 @@ class RiskMonitor:
                 else torch.full((len(self.betas),), 1.0 / len(self.betas), dtype=torch.float64,
                                 device=self.grid.device)
             )
-            prediction = stored[1]
+            prediction, shift = aligned_prediction(stored[1], frame.stamp_ns - stored[0],
+                                                   self.grid.dt_s, self.grid.steps)
 
             def tables() -> InputTables:
                 return self.estimator.psrs_tables(prediction, self.betas, belief_t)
 
             status, used, belief = RiskStatus.ESTIMATED, method, tuple(float(b) for b in belief_t)
             detail = ego_note
+            if stored[0] != frame.stamp_ns:
+                detail = (f"prediction of {(frame.stamp_ns - stored[0]) / _NS:.3f} s ago "
+                          f"(stamp {stored[0]} ns), aligned by {shift} step(s); {detail}")
         else:
             def tables() -> InputTables:
                 return self.estimator.hsrs_tables(
@@ -535,6 +541,7 @@ class RiskMonitor:
                            f"{self.config.prediction_max_age_s:.2f} s)")
                 status, detail = RiskStatus.DEGRADED, f"HSRS fallback: {why}; {ego_note}"
         ego_rel = [(x - track.x, y - track.y) for x, y in ego_road]
+        half = half_extents(frame.ego.length, frame.ego.width, track.length, track.width)
         if not all(math.isfinite(c) for xy in ego_rel for c in xy):
             # finite inputs whose difference or extrapolation overflows (|x| ~ 1e308)
             return self._fixed(track.id, RiskStatus.INVALID_INPUT, method,
@@ -542,13 +549,13 @@ class RiskMonitor:
                                "(coordinates too large)", brs_value), None
         try:
             if not self.config.build_out_of_reach and self.estimator.out_of_reach(
-                    track.vx, track.vy, ego_rel):
+                    track.vx, track.vy, ego_rel, half):
                 # exact: no reachable cell overlaps H(k), so P_col = 0 for any prediction
                 estimate = None
                 p, steps, outside = 0.0, (0.0,) * self.grid.steps, 0.0
                 detail = f"{detail}; {OUT_OF_REACH_NOTE}"
             else:
-                estimate = self.estimator.estimate(track.vx, track.vy, tables(), ego_rel)
+                estimate = self.estimator.estimate(track.vx, track.vy, tables(), ego_rel, half)
                 p, steps, outside = (estimate.collision_probability,
                                      estimate.step_probabilities, estimate.left_grid)
         except OutOfGridError as err:
@@ -595,6 +602,26 @@ class RiskMonitor:
             )
             for k, ix, iy in hits
         ]
+
+
+def aligned_prediction(
+    params: torch.Tensor, age_ns: int, dt_s: float, steps: int
+) -> tuple[torch.Tensor, int]:
+    """A prediction made ``age_ns`` before this frame, aligned to this frame's steps.
+
+    ``params`` [6, modes, n]: its step j covers [t_p + j dt, t_p + (j + 1) dt). This frame's
+    step k then starts (age + k dt) after it: the prediction is shifted by
+    ``shift = round(age / dt)`` steps (0 for ages below dt / 2, so lockstep replays, where every
+    prediction is this frame's own, are unchanged). Steps beyond the predicted ones hold the
+    last predicted step (the predictor publishes ``published_steps``; publish more than the
+    SFRS's 5 to avoid that). Returns ([6, modes, steps], shift).
+    """
+    shift = max(0, round(age_ns / (dt_s * _NS)))
+    n = int(params.shape[2])
+    index = torch.clamp(torch.arange(steps, device=params.device) + shift, max=n - 1)
+    if shift == 0 and n == steps:
+        return params, 0
+    return params[:, :, index].contiguous(), shift
 
 
 def _bisect(stamps: Sequence[int], t: int) -> int:

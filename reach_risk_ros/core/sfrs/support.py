@@ -6,18 +6,21 @@ probabilities: a dynamic programme over the velocity index of each axis with the
 displacement tables (``disp`` plus one cell where ``split`` moves a share further), over every
 input whether admissible or not. The support of p(k) therefore lies inside the box
 [x_lo, x_hi] x [y_lo, y_hi] (a superset: admissibility and the joint coupling only remove
-states). When the ego's occupancy H(k) misses that box at every step, every term
-sum_{i in H(k)} p_i(k) of P_col is exactly 0 and the SFRS need not be built.
+states). When no cell of positive H(k) weight (the Minkowski rectangle of the two bodies,
+``collision.py``) lies in that box at any step, every term of P_col is exactly 0 and the SFRS
+need not be built. ``misses_continuous`` is the same test for the mean-offset scheme.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from reach_risk_ros.core.sfrs.collision import PLUS_SHAPE
+from reach_risk_ros.core.sfrs.collision import DEFAULT_HALF_EXTENTS
+from reach_risk_ros.core.sfrs.errors import OutOfGridError
 from reach_risk_ros.core.sfrs.grid import SfrsGrid, SnappedState
 
 
@@ -86,15 +89,55 @@ class SupportBounds:
                  min(iy + yr[k][0] for _, iy, _, yr in starts),
                  max(iy + yr[k][1] for _, iy, _, yr in starts)) for k in range(g.steps)]
 
-    def misses(self, state: SnappedState, ego_positions: Sequence[tuple[float, float]]) -> bool:
-        """True when H(k) of the ego (x, y) [m, SFRS frame] per step lies outside the box of
-        every step: then P_col is exactly 0 for this start state."""
+    def misses(
+        self, state: SnappedState, ego_positions: Sequence[tuple[float, float]],
+        half: tuple[float, float] = DEFAULT_HALF_EXTENTS,
+    ) -> bool:
+        """True when H(k) of the ego (x, y) [m, SFRS frame] per step (the Minkowski rectangle
+        of half sizes ``half``, area-weighted cells) has no cell of positive weight inside the
+        box of any step: then P_col is exactly 0 for this start state."""
         g = self.grid
+        c = g.config
+        hx, hy = half
         for (x_lo, x_hi, y_lo, y_hi), (x, y) in zip(self.boxes(state), ego_positions,
                                                      strict=True):
-            cx, cy = g.position_cell(x, y)
-            for dx, dy in PLUS_SHAPE:
-                jx, jy = cx + dx, cy + dy
-                if g.contains_position(jx, jy) and x_lo <= jx <= x_hi and y_lo <= jy <= y_hi:
-                    return False
+            x_lo, y_lo = max(x_lo, 0), max(y_lo, 0)
+            x_hi, y_hi = min(x_hi, g.nx - 1), min(y_hi, g.ny - 1)
+            if x_lo > x_hi or y_lo > y_hi:
+                continue
+            # a cell has positive weight iff its open square meets the open rectangle
+            box_x = (g.x_values[x_lo] - c.x_m.step / 2, g.x_values[x_hi] + c.x_m.step / 2)
+            box_y = (g.y_values[y_lo] - c.y_m.step / 2, g.y_values[y_hi] + c.y_m.step / 2)
+            if box_x[0] < x + hx and box_x[1] > x - hx and box_y[0] < y + hy and box_y[1] > y - hy:
+                return False
+        return True
+
+    def misses_continuous(
+        self, vx_mps: float, vy_mps: float, ego_positions: Sequence[tuple[float, float]],
+        half: tuple[float, float] = DEFAULT_HALF_EXTENTS,
+        smoothing: tuple[float, float] = (0.0, 0.0),
+    ) -> bool:
+        """The test for the mean-offset scheme (``moments.py``): its states sit at continuous
+        mean positions reached by eq. (propagate) with accelerations inside the bounded input
+        range [a_min - step/2, a_max + step/2] (merging takes convex combinations, so the
+        extreme accelerations bound every mean). True when, at every step, the interval of
+        reachable x or of reachable y (widened by ``smoothing``) misses the open rectangle."""
+        g = self.grid
+        c = g.config
+        if not all(math.isfinite(v) for v in (vx_mps, vy_mps)):
+            raise OutOfGridError("velocity is not finite")
+        g.initial_state(vx_mps, vy_mps)  # OutOfGridError outside the velocity axes
+        dt = c.dt_s
+        bounds = ((c.ax_mps2.min - c.ax_mps2.step / 2, c.ax_mps2.max + c.ax_mps2.step / 2),
+                  (c.ay_mps2.min - c.ay_mps2.step / 2, c.ay_mps2.max + c.ay_mps2.step / 2))
+        hx, hy = half
+        for k, (ex, ey) in enumerate(ego_positions, start=1):
+            # position after k steps of constant a: v0 k dt + a (k dt)^2 / 2 (eq. propagate is
+            # exact for piecewise-constant accelerations and monotone in each of them)
+            t = k * dt
+            xs = [vx_mps * t + a * t * t / 2 for a in bounds[0]]
+            ys = [vy_mps * t + a * t * t / 2 for a in bounds[1]]
+            if (min(xs) - smoothing[0] < ex + hx and max(xs) + smoothing[0] > ex - hx
+                    and min(ys) - smoothing[1] < ey + hy and max(ys) + smoothing[1] > ey - hy):
+                return False
         return True

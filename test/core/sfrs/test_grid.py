@@ -134,9 +134,11 @@ def test_initial_state_interpolates_velocity(paper_grid: SfrsGrid) -> None:
 
 def test_config_file_gives_the_defaults() -> None:
     settings = load_sfrs_settings(DEFAULT_CONFIG_PATH)
-    # The shipped file deliberately uses split rounding (see config/sfrs.yaml); the dataclass
+    # The shipped file deliberately uses mean-offset cells and bounded inputs (config/sfrs.yaml,
+    # issue 13); the dataclass
     # default stays DESIGN.md's nearest-cell snapping, the paper's formulation.
-    assert settings.grid == dataclasses.replace(GridConfig(), position_rounding="split")
+    assert settings.grid == dataclasses.replace(GridConfig(), position_rounding="mean_offset",
+                                                input_cells="bounded")
     assert settings.constraints == ConstraintConfig()
     assert settings.betas == SfrsSettings().betas
     assert settings.node["method"] == "psrs-5beta"
@@ -171,7 +173,7 @@ def test_position_rounding_is_validated(tmp_path: object) -> None:
 
     path = Path(str(tmp_path)) / "rounding.yaml"
     path.write_text(DEFAULT_CONFIG_PATH.read_text().replace(
-        "position_rounding: split", "position_rounding: stochastic"))
+        "position_rounding: mean_offset", "position_rounding: stochastic"))
     with pytest.raises(SfrsConfigError, match="position_rounding must be one of"):
         load_sfrs_settings(path)
     split = SfrsGrid(dataclasses.replace(GridConfig(), position_rounding="split"))

@@ -15,7 +15,7 @@ import torch
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from reach_risk_ros.core.sfrs.collision import occupancy_masks, step_collision_probabilities
+from reach_risk_ros.core.sfrs.collision import overlap_masks, step_collision_probabilities
 from reach_risk_ros.core.sfrs.config import Axis, ConstraintConfig, GridConfig
 from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
@@ -137,6 +137,6 @@ def test_shortcut_never_hides_mass_and_kernel_equals_references(
             ox = data.draw(st.sampled_from([0.0, 0.49, -0.49, 0.5, -0.5]))
             oy = data.draw(st.sampled_from([0.0, 0.49, -0.49, 0.5, -0.5]))
             ego.append((cx.min + (jx + ox) * cx.step, cy.min + (jy + oy) * cy.step))
-        steps_p = step_collision_probabilities(compiled.positions, occupancy_masks(g, ego))
+        steps_p = step_collision_probabilities(compiled.positions, overlap_masks(g, ego))
         if support.misses(state, ego):
             assert float(steps_p.max()) == 0.0, (ego, steps_p)
