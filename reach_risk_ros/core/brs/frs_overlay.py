@@ -4,7 +4,8 @@ Following the paper (section 5.4): enumerate initial relative positions (x0, y0)
 surrounding vehicle w.r.t. the ego, propagate the surrounding's forward reachable set with every
 admissible input (uniform input probabilities, so the support is the reachable set), move the
 ego at constant velocity, and call (x0, y0) FRS-unsafe when the reachable set has positive mass
-in the ego's occupancy H(k) at any step. As in the paper the area is limited to
+in the collision region H(k) (the Minkowski sum of the two 4 m x 2 m bodies at the ego's
+position, ``core/sfrs/collision.py``) at any step. As in the paper the area is limited to
 |y0| <= 3.75 m and x0 >= 0 (no check behind the ego).
 """
 
@@ -14,7 +15,6 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from reach_risk_ros.core.sfrs.collision import occupancy_masks, step_collision_probabilities
 from reach_risk_ros.core.sfrs.config import load_sfrs_settings
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.inputs import input_tables
@@ -38,13 +38,12 @@ def frs_unsafe_mask(
         uniform = torch.full((steps, grid.nu), 1.0 / grid.nu, dtype=torch.float64)
         zero = torch.zeros(steps, dtype=torch.float64)
         tables = input_tables(grid, uniform, zero, zero)
-        positions = estimator.propagate(v_sur, vy_sur, tables).positions  # [steps, nx, ny]
         unsafe = np.zeros((len(xs), len(ys)), dtype=bool)
         for i, x0 in enumerate(xs):
             for j, y0 in enumerate(ys):
                 if x0 < 0.0 or abs(y0) > LATERAL_LIMIT_M:
                     continue
                 ego = [(-x0 + v_ego * dt * k, -y0) for k in range(1, steps + 1)]
-                masks = occupancy_masks(grid, ego)
-                unsafe[i, j] = bool((step_collision_probabilities(positions, masks) > 0).any())
+                estimate = estimator.estimate(v_sur, vy_sur, tables, ego)
+                unsafe[i, j] = any(p > 0 for p in estimate.step_probabilities)
     return unsafe
