@@ -423,32 +423,10 @@ class RiskMonitor:
 
     def ego_positions(self, frame: Frame) -> tuple[list[tuple[float, float]], str]:
         """Ego (x, y) [m, road frame] at steps 1..steps and a note on where they came from."""
-        dt_ns = round(self.grid.dt_s * _NS)
-        times = [frame.stamp_ns + k * dt_ns for k in range(1, self.grid.steps + 1)]
         known = [t for t in self._plans if t <= frame.stamp_ns]
         plan = self._plans[max(known)] if known else None
-        max_age_ns = round(self.config.plan_max_age_s * _NS)
-        usable = plan is not None and len(plan.poses) >= 2
-        if plan is not None and usable and frame.stamp_ns - plan.stamp_ns <= max_age_ns:
-            stamps = [p.stamp_ns for p in plan.poses]
-            if stamps[0] <= frame.stamp_ns + dt_ns and stamps[-1] >= times[-1]:
-                positions = []
-                for t in times:
-                    j = max(1, min(len(stamps) - 1, _bisect(stamps, t)))
-                    a, b = plan.poses[j - 1], plan.poses[j]
-                    span = b.stamp_ns - a.stamp_ns
-                    s = (t - a.stamp_ns) / span if span > 0 else 0.0
-                    positions.append((a.x + s * (b.x - a.x), a.y + s * (b.y - a.y)))
-                if all(math.isfinite(c) for xy in positions for c in xy):
-                    return positions, "ego: /ego_plan"
-            note = "ego: /ego_plan does not cover the horizon, constant-velocity extrapolation"
-        elif plan is None:
-            note = "ego: no /ego_plan, constant-velocity extrapolation"
-        else:
-            note = "ego: /ego_plan stale or too short, constant-velocity extrapolation"
-        ego = frame.ego
-        return [(ego.x + ego.vx * k * self.grid.dt_s, ego.y + ego.vy * k * self.grid.dt_s)
-                for k in range(1, self.grid.steps + 1)], note
+        return planned_ego_positions(frame, plan, self.grid.dt_s, self.grid.steps,
+                                     self.config.plan_max_age_s)
 
     def _process(self, frame: Frame) -> MonitorOutput:
         start = time.perf_counter()
@@ -602,6 +580,41 @@ class RiskMonitor:
             )
             for k, ix, iy in hits
         ]
+
+
+def planned_ego_positions(
+    frame: Frame, plan: EgoPlan | None, dt_s: float, steps: int, plan_max_age_s: float
+) -> tuple[list[tuple[float, float]], str]:
+    """Ego (x, y) [m, road frame] at steps 1..steps after ``frame`` and a note on the source.
+
+    From ``plan`` (the newest /ego_plan at or before the frame; linear interpolation in time)
+    when it is at most ``plan_max_age_s`` old and covers the horizon, else a constant-velocity
+    extrapolation of the ego track (said in the note).
+    """
+    dt_ns = round(dt_s * _NS)
+    times = [frame.stamp_ns + k * dt_ns for k in range(1, steps + 1)]
+    max_age_ns = round(plan_max_age_s * _NS)
+    usable = plan is not None and len(plan.poses) >= 2
+    if plan is not None and usable and frame.stamp_ns - plan.stamp_ns <= max_age_ns:
+        stamps = [p.stamp_ns for p in plan.poses]
+        if stamps[0] <= frame.stamp_ns + dt_ns and stamps[-1] >= times[-1]:
+            positions = []
+            for t in times:
+                j = max(1, min(len(stamps) - 1, _bisect(stamps, t)))
+                a, b = plan.poses[j - 1], plan.poses[j]
+                span = b.stamp_ns - a.stamp_ns
+                s = (t - a.stamp_ns) / span if span > 0 else 0.0
+                positions.append((a.x + s * (b.x - a.x), a.y + s * (b.y - a.y)))
+            if all(math.isfinite(c) for xy in positions for c in xy):
+                return positions, "ego: /ego_plan"
+        note = "ego: /ego_plan does not cover the horizon, constant-velocity extrapolation"
+    elif plan is None:
+        note = "ego: no /ego_plan, constant-velocity extrapolation"
+    else:
+        note = "ego: /ego_plan stale or too short, constant-velocity extrapolation"
+    ego = frame.ego
+    return [(ego.x + ego.vx * k * dt_s, ego.y + ego.vy * k * dt_s)
+            for k in range(1, steps + 1)], note
 
 
 def aligned_prediction(
