@@ -1,5 +1,11 @@
 """SFRS latency: psrs-5beta for 1 and 10 vehicles, 5 steps, vs the dense full-grid propagation.
 
+The shipped scheme (config/sfrs.yaml: ``mean_offset`` cells, bounded inputs, the Minkowski
+collision region) and the previous one (``split`` rounding, open input cells) are timed in the
+same run, interleaved repetition by repetition (``old_*`` keys, ``new_over_old_*`` ratios), so
+that a busy or slow machine affects both alike. The internals below (compiled kernel, torch
+sparse, dense) are those of the cell propagators, timed on the old scheme.
+
 Timed per vehicle: prediction validation, the exact input-cell integrals for 3 maneuvers x 5
 betas x 5 steps (eq. u-betas-assist), the eq. (u) tables, the sparse propagation (the compiled
 CPU kernel, the estimator's default) and P_col. Baselines in the same run, on the same tables:
@@ -31,8 +37,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 = one core)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--position-rounding", default=None, choices=("nearest", "split"),
+    parser.add_argument("--position-rounding", default=None,
+                        choices=("nearest", "split", "mean_offset"),
                         help="override grid.position_rounding of config/sfrs.yaml")
+    parser.add_argument("--old-rounding", default="split", choices=("nearest", "split"),
+                        help="the previous scheme timed beside it (with open input cells)")
 
 
 def _predictions(count: int, seed: int) -> list[tuple[object, float, float]]:
@@ -70,7 +79,10 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     if args.position_rounding is not None:
         settings = dataclasses.replace(settings, grid=dataclasses.replace(
             settings.grid, position_rounding=args.position_rounding))
+    old_settings = dataclasses.replace(settings, grid=dataclasses.replace(
+        settings.grid, position_rounding=args.old_rounding, input_cells="open"))
     estimator = SfrsEstimator(settings, args.device)
+    old_estimator = SfrsEstimator(old_settings, args.device)
     grid = estimator.grid
     betas = settings.betas_for(args.method)
     belief = torch.full((max(len(betas), 1),), 1.0 / max(len(betas), 1), dtype=torch.float64,
@@ -78,31 +90,73 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     cases = _predictions(max(args.vehicles, 1), args.seed)
     ego = [(-6.0 + 12.5 * k, 3.0) for k in range(1, 6)]
 
-    def one(case: tuple[object, float, float]) -> float:
+    def one(case: tuple[object, float, float], est: SfrsEstimator) -> float:
         pred, vx, vy = case
         with torch.inference_mode():
             if args.method == "hsrs":
-                tables = estimator.hsrs_tables(0.0, 0.0)
+                tables = est.hsrs_tables(0.0, 0.0)
             else:
                 params = prediction_tensor(
                     pred, grid.steps, grid.dt_s, grid.device  # type: ignore[arg-type]
                 )
-                tables = estimator.psrs_tables(params, betas, belief)
-            return estimator.estimate(vx, vy, tables, ego).collision_probability
+                tables = est.psrs_tables(params, betas, belief)
+            return est.estimate(vx, vy, tables, ego).collision_probability
 
     for case in cases[:3]:  # warm-up
-        one(case)
-    single = []
+        one(case, estimator)
+        one(case, old_estimator)
+    single: list[float] = []
+    old_single: list[float] = []
     for r in range(args.repeats):
-        t0 = time.perf_counter()
-        one(cases[r % len(cases)])
-        single.append((time.perf_counter() - t0) * 1e3)
-    multi = []
+        for est, out in ((estimator, single), (old_estimator, old_single)):
+            t0 = time.perf_counter()
+            one(cases[r % len(cases)], est)
+            out.append((time.perf_counter() - t0) * 1e3)
+    multi: list[float] = []
+    old_multi: list[float] = []
     for _ in range(max(args.repeats // 5, 3)):
-        t0 = time.perf_counter()
-        for case in cases[: args.vehicles]:
-            one(case)
-        multi.append((time.perf_counter() - t0) * 1e3)
+        for est, out in ((estimator, multi), (old_estimator, old_multi)):
+            t0 = time.perf_counter()
+            for case in cases[: args.vehicles]:
+                one(case, est)
+            out.append((time.perf_counter() - t0) * 1e3)
+    means_figures: dict[str, float] = {}
+    if grid.mean_offset and args.method != "hsrs":
+        from reach_risk_ros.core.sfrs.moments import mean_start, propagate_means_torch, region_table
+
+        pred, vx, vy = cases[0]
+        params = prediction_tensor(pred, grid.steps, grid.dt_s,
+                                   grid.device)  # type: ignore[arg-type]
+        tables = estimator.psrs_tables(params, betas, belief)
+        start, region = mean_start(grid, vx, vy), region_table(ego, 4.0, 2.0, (0.0, 0.0))
+        fast_ms, torch_ms = [], []
+        for _ in range(max(args.repeats // 3, 3)):
+            t0 = time.perf_counter()
+            fast = estimator.propagate_means(vx, vy, tables, ego)
+            fast_ms.append((time.perf_counter() - t0) * 1e3)
+            t0 = time.perf_counter()
+            ref = propagate_means_torch(grid, start, tables, region)
+            torch_ms.append((time.perf_counter() - t0) * 1e3)
+        means_figures = {
+            "mean_offset_compiled_median_ms": statistics.median(fast_ms),
+            "mean_offset_torch_median_ms": statistics.median(torch_ms),
+            "mean_offset_compiled_vs_torch_max_abs_diff": float(
+                (fast.positions - ref.positions).abs().max()),
+        }
+    figures_new = {
+        "one_vehicle_median_ms": statistics.median(single),
+        "one_vehicle_p90_ms": float(np.percentile(single, 90)),
+        f"vehicles_{args.vehicles}_median_ms": statistics.median(multi),
+        "old_one_vehicle_median_ms": statistics.median(old_single),
+        f"old_vehicles_{args.vehicles}_median_ms": statistics.median(old_multi),
+        "new_over_old_one_vehicle_ratio": statistics.median(single) / statistics.median(
+            old_single),
+        f"new_over_old_vehicles_{args.vehicles}_ratio": statistics.median(multi) / statistics.median(
+            old_multi),
+        **means_figures,
+    }
+    estimator = old_estimator  # the cell propagators' internals below
+    grid = estimator.grid
 
     pred, vx, vy = cases[0]
     with torch.inference_mode():
@@ -157,9 +211,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
                 (compiled.positions[-1] - marginal).abs().max()),
         }
     return {
-        "one_vehicle_median_ms": statistics.median(single),
-        "one_vehicle_p90_ms": float(np.percentile(single, 90)),
-        f"vehicles_{args.vehicles}_median_ms": statistics.median(multi),
+        **figures_new,
         **compiled_figures,
         "torch_sparse_propagation_median_ms": sparse_median,
         "dense_propagation_median_ms": dense_median,
@@ -168,6 +220,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "sparse_states_step4": float(full.states[-1].index.numel()),
         "sparse_vs_dense_max_abs_diff": max_diff,
         "one_vehicle_min_ms": min(single),
+        "position_rounding": grid.config.position_rounding,  # type: ignore[dict-item]
         "threads": float(args.threads),
         "load_average_1min": os.getloadavg()[0],
     }

@@ -51,6 +51,11 @@ from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.inputs import ADMISSIBLE_MASS_FLOOR, InputTables
 
 _INV_SQRT_TWO_PI = 1.0 / math.sqrt(2.0 * math.pi)
+#: An input whose share of a state's eq. (u) row is at most this is skipped and the row is
+#: renormalised over the others: far-tail inputs (1e-30 of mass) would each seed states that
+#: cost as much as the likely ones. It changes the distribution by less than 63 x 1e-12 per
+#: step in total variation (kernel and torch path alike).
+PRUNE_SHARE = 1e-12
 _RHO_LIMIT = 1.0 - 1e-9
 
 
@@ -60,31 +65,6 @@ def _phi(z: float) -> float:
     if abs(z) >= 40.0:
         return 0.0
     return _INV_SQRT_TWO_PI * math.exp(-0.5 * z * z)
-
-
-@njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
-def _first_moment(
-    a1: float, b1: float, a2: float, b2: float, r: float
-) -> float:
-    """E[Z1 1{a1 < Z1 < b1, a2 < Z2 < b2}] of a standard bivariate normal with correlation r
-    (Tallis 1961): the edges of Z1 contribute phi(edge) times the conditional probability of
-    Z2's interval, the edges of Z2 the same times r."""
-    s = math.sqrt(max(1.0 - r * r, 1e-300))
-    total = 0.0
-    fa = _phi(a1)
-    if fa > 0.0:
-        total += fa * (_ndtr((b2 - r * a1) / s) - _ndtr((a2 - r * a1) / s))
-    fb = _phi(b1)
-    if fb > 0.0:
-        total -= fb * (_ndtr((b2 - r * b1) / s) - _ndtr((a2 - r * b1) / s))
-    if r != 0.0:
-        ga = _phi(a2)
-        if ga > 0.0:
-            total += r * ga * (_ndtr((b1 - r * a2) / s) - _ndtr((a1 - r * a2) / s))
-        gb = _phi(b2)
-        if gb > 0.0:
-            total -= r * gb * (_ndtr((b1 - r * b2) / s) - _ndtr((a1 - r * b2) / s))
-    return total
 
 
 @njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
@@ -107,7 +87,10 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
     ``ptilde`` = sum_{m, beta} lambda b P(cell), ``m1x`` / ``m1y`` = sum lambda b E[a; cell]
     [m/s^2 times probability]; ``mean_ax``, ``mean_ay`` [steps]: the mixture means. The
     probabilities are ``fast_inputs``' Genz cell integrals (the bounded cells are the inner
-    cells of an open-ended grid on these edges); the moments are Tallis' closed form.
+    cells of an open-ended grid on these edges); the moments are Tallis' (1961) closed form:
+    for standardised Z with correlation r, E[Z1; a1 < Z1 < b1, a2 < Z2 < b2] =
+    phi(a1) [Phi((b2 - r a1) / s) - Phi((a2 - r a1) / s)] - phi(b1) [...] + r (the same with
+    the roles of Z1 and Z2 swapped), s = sqrt(1 - r^2).
     """
     modes = params.shape[1]
     steps = params.shape[2]
@@ -120,6 +103,8 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
     phx = np.empty(ex)
     phy = np.empty(ey)
     cdf = np.empty((ex + 2, ey + 2))
+    g1 = np.empty((ex, ey))
+    g2 = np.empty((ex, ey))
     sn = np.empty(20)
     inv = np.empty(20)
     for s in range(steps):
@@ -151,6 +136,16 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
                     hy[j] = _standardized(edges_y[j], muy, sy)
                     phy[j] = _ndtr(hy[j])
                 _grid_cdf(hx, hy, phx, phy, r, row, cdf, sn, inv)
+                # Tallis on the edge grid: g1[i, j] = phi(hx_i) Phi((hy_j - r hx_i) / s),
+                # g2[i, j] = phi(hy_j) Phi((hx_i - r hy_j) / s); per cell with A, B their
+                # second differences, E[Z1; cell] = A + r B and E[Z2; cell] = B + r A
+                srt = math.sqrt(max(1.0 - r * r, 1e-300))
+                for i in range(ex):
+                    fx = _phi(hx[i]) if sx > 0.0 else 0.0
+                    for j in range(ey):
+                        fy = _phi(hy[j]) if sy > 0.0 else 0.0
+                        g1[i, j] = fx * _ndtr((hy[j] - r * hx[i]) / srt) if fx > 0.0 else 0.0
+                        g2[i, j] = fy * _ndtr((hx[i] - r * hy[j]) / srt) if fy > 0.0 else 0.0
                 for i in range(ex - 1):
                     for j in range(nay):
                         cell = max(cdf[i + 2, j + 2] - cdf[i + 1, j + 2] - cdf[i + 2, j + 1]
@@ -159,14 +154,10 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
                             continue
                         u = i * nay + j
                         ptilde[s, u] += weight * cell
-                        ex_z = 0.0
-                        ey_z = 0.0
-                        if sx > 0.0:
-                            ex_z = _first_moment(hx[i], hx[i + 1], hy[j], hy[j + 1], r)
-                        if sy > 0.0:
-                            ey_z = _first_moment(hy[j], hy[j + 1], hx[i], hx[i + 1], r)
-                        m1x[s, u] += weight * (mux * cell + sx * ex_z)
-                        m1y[s, u] += weight * (muy * cell + sy * ey_z)
+                        a = g1[i, j + 1] - g1[i, j] - g1[i + 1, j + 1] + g1[i + 1, j]
+                        bb = g2[i + 1, j] - g2[i, j] - g2[i + 1, j + 1] + g2[i, j + 1]
+                        m1x[s, u] += weight * (mux * cell + sx * (a + r * bb))
+                        m1y[s, u] += weight * (muy * cell + sy * (bb + r * a))
 
 
 def _bounded_edges(grid: SfrsGrid) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -337,10 +328,12 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
     x_step, y_min, y_step, vx_min, vx_step, vy_min, vy_step, dt. ``shape`` [4]: nx, ny, nvx,
     nvy. ``admissible`` [nw, nu] (0 / 1); ``ptilde``, ``abar_x``, ``abar_y`` [steps, nu];
     ``fallback`` [3 + 2 steps + 2 nu] as ``kernel._eq_u_row``. ``region`` [steps, 6]: ego x, y,
-    half sizes hx, hy of the Minkowski sum, smoothing bx, by. Scratch: ``acc`` [5, n_states]
+    half sizes hx, hy of the Minkowski sum, smoothing bx, by. Scratch: ``acc`` [n_states, 5]
     (zero on entry and exit), ``mark`` [n_states] (False), ``touched`` [n_states].
     Outputs: ``out_positions`` [steps, nx * ny], ``out_left``, ``out_hit`` [steps],
     ``out_moments`` [steps, 5] (mass, sum p x, sum p y, sum p x^2, sum p y^2 of the states).
+    The last step is not merged into states: its masses are counted where they land (what
+    P_col, the marginal and the moments need).
     """
     nx, ny, nvx, nvy = shape[0], shape[1], shape[2], shape[3]
     x_min, x_step, y_min, y_step = axes[0], axes[1], axes[2], axes[3]
@@ -348,6 +341,9 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
     nu = ptilde.shape[1]
     steps = ptilde.shape[0]
     nw = nvx * nvy
+    w_step = np.full(nw, -1, np.int64)
+    w_total = np.empty(nw)
+    w_only = np.empty(nw, np.int64)
     floor = fallback[0]
     step_ax = fallback[1]
     step_ay = fallback[2]
@@ -360,6 +356,10 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
     for k in range(steps):
         n_t = 0
         left = 0.0
+        last = k == steps - 1
+        ex, ey, hx, hy, bx, by = (region[k, 0], region[k, 1], region[k, 2], region[k, 3],
+                                  region[k, 4], region[k, 5])
+        hit = 0.0
         for s in range(n_src):
             idx = src_i[s]
             p = src[s, 0]
@@ -373,22 +373,36 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
             y = y_min + iy * y_step + src[s, 2]
             vx = vx_min + ivx * vx_step + src[s, 3]
             vy = vy_min + ivy * vy_step + src[s, 4]
-            total = 0.0
-            for u in range(nu):
-                total += admissible[w, u] * ptilde[k, u]
-            only = -1
-            if total <= floor:  # nearest admissible input to the mixture mean (beta -> 0)
-                best = math.inf
-                mx = fallback[3 + k]
-                my = fallback[3 + steps + k]
+            if w_step[w] != k:  # the row of this velocity pair at this step, once
+                w_step[w] = k
+                total = 0.0
                 for u in range(nu):
-                    if admissible[w, u] > 0.0:
-                        dax = (fallback[3 + 2 * steps + u] - mx) / step_ax
-                        day = (fallback[3 + 2 * steps + nu + u] - my) / step_ay
-                        d = dax * dax + day * day
-                        if d < best:
-                            best = d
-                            only = u
+                    total += admissible[w, u] * ptilde[k, u]
+                only = -1
+                if total <= floor:  # nearest admissible input to the mixture mean (beta -> 0)
+                    best = math.inf
+                    mx = fallback[3 + k]
+                    my = fallback[3 + steps + k]
+                    for u in range(nu):
+                        if admissible[w, u] > 0.0:
+                            dax = (fallback[3 + 2 * steps + u] - mx) / step_ax
+                            day = (fallback[3 + 2 * steps + nu + u] - my) / step_ay
+                            d = dax * dax + day * day
+                            if d < best:
+                                best = d
+                                only = u
+                else:
+                    cut = total * PRUNE_SHARE
+                    kept = 0.0
+                    for u in range(nu):
+                        if admissible[w, u] > 0.0 and ptilde[k, u] > cut:
+                            kept += ptilde[k, u]
+                    total = kept
+                w_total[w] = total
+                w_only[w] = only
+            total = w_total[w]
+            only = w_only[w]
+            cut = total * PRUNE_SHARE
             for u in range(nu):
                 if only >= 0:
                     if u != only:
@@ -397,7 +411,7 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
                     ax = fallback[3 + 2 * steps + u]
                     ay = fallback[3 + 2 * steps + nu + u]
                 else:
-                    if admissible[w, u] == 0.0 or ptilde[k, u] <= 0.0:
+                    if admissible[w, u] == 0.0 or ptilde[k, u] <= cut:
                         continue
                     q = p * ptilde[k, u] / total
                     ax = abar_x[k, u]
@@ -416,31 +430,41 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
                 if jx < 0 or jx >= nx or jy < 0 or jy >= ny:
                     left += q
                     continue
+                if last:  # the last step needs no merged states: its masses directly
+                    out_positions[k, jx * ny + jy] += q
+                    hit += q * _overlap(xn, yn, ex, ey, hx, hy, bx, by)
+                    out_moments[k, 0] += q
+                    out_moments[k, 1] += q * xn
+                    out_moments[k, 2] += q * yn
+                    out_moments[k, 3] += q * xn * xn
+                    out_moments[k, 4] += q * yn * yn
+                    continue
                 j = ((jx * ny + jy) * nvx + jvx) * nvy + jvy
                 if not mark[j]:
                     mark[j] = True
                     touched[n_t] = j
                     n_t += 1
-                acc[0, j] += q
-                acc[1, j] += q * (xn - (x_min + jx * x_step))
-                acc[2, j] += q * (yn - (y_min + jy * y_step))
-                acc[3, j] += q * (vxn - (vx_min + jvx * vx_step))
-                acc[4, j] += q * (vyn - (vy_min + jvy * vy_step))
+                acc[j, 0] += q
+                acc[j, 1] += q * (xn - (x_min + jx * x_step))
+                acc[j, 2] += q * (yn - (y_min + jy * y_step))
+                acc[j, 3] += q * (vxn - (vx_min + jvx * vx_step))
+                acc[j, 4] += q * (vyn - (vy_min + jvy * vy_step))
         out_left[k] = left
+        if last:
+            out_hit[k] = hit
+            break
         src_i = np.empty(n_t, np.int64)
         src = np.empty((n_t, 5))
-        ex, ey, hx, hy, bx, by = (region[k, 0], region[k, 1], region[k, 2], region[k, 3],
-                                  region[k, 4], region[k, 5])
         hit = 0.0
         for t in range(n_t):
             j = touched[t]
-            p = acc[0, j]
+            p = acc[j, 0]
             src_i[t] = j
             src[t, 0] = p
             for c in range(1, 5):
-                src[t, c] = acc[c, j] / p if p > 0.0 else 0.0
-                acc[c, j] = 0.0
-            acc[0, j] = 0.0
+                src[t, c] = acc[j, c] / p if p > 0.0 else 0.0
+                acc[j, c] = 0.0
+            acc[j, 0] = 0.0
             mark[j] = False
             pos = j // nw
             jx = pos // ny
@@ -506,7 +530,7 @@ class MeanPropagator:
         self.shift_vx = np.ascontiguousarray(grid.shift_vx.cpu().numpy(), dtype=np.int64)
         self.shift_vy = np.ascontiguousarray(grid.shift_vy.cpu().numpy(), dtype=np.int64)
         self.admissible = np.ascontiguousarray(grid.admissible_f64.cpu().numpy())
-        self.acc = np.zeros((5, grid.n_states))
+        self.acc = np.zeros((grid.n_states, 5))
         self.mark = np.zeros(grid.n_states, dtype=np.bool_)
         self.touched = np.empty(grid.n_states, dtype=np.int64)
 
@@ -566,6 +590,8 @@ def propagate_means_torch(  # noqa: PLR0915 (one algorithm, kept in one place)
         rows = adm[w] * ptilde[k]  # [S, nu]
         total = rows.sum(dim=1)
         usable = total > ADMISSIBLE_MASS_FLOOR
+        rows = torch.where(rows > total[:, None] * PRUNE_SHARE, rows, 0.0)
+        total = rows.sum(dim=1)
         q = rows * (state[:, 0] / torch.where(usable, total, 1.0))[:, None]
         ax = abar_x[k].expand_as(q).clone()
         ay = abar_y[k].expand_as(q).clone()
@@ -590,24 +616,30 @@ def propagate_means_torch(  # noqa: PLR0915 (one algorithm, kept in one place)
                   & (jx >= 0) & (jx < g.nx) & (jy >= 0) & (jy < g.ny))
         used = inside & (q > 0)
         left_all.append((q * (~inside)).sum())
-        j = (((jx * g.ny + jy) * g.nvx + jvx) * g.nvy + jvy)[used]
         qu = q[used]
-        contrib = torch.stack([
-            qu,
-            qu * (xn[used] - (c.x_m.min + jx[used].to(f64) * c.x_m.step)),
-            qu * (yn[used] - (c.y_m.min + jy[used].to(f64) * c.y_m.step)),
-            qu * (vxn[used] - (c.vx_mps.min + jvx[used].to(f64) * c.vx_mps.step)),
-            qu * (vyn[used] - (c.vy_mps.min + jvy[used].to(f64) * c.vy_mps.step)),
-        ], dim=1)
-        idx, inverse = torch.unique(j, return_inverse=True)
-        summed = torch.zeros(len(idx), 5, dtype=f64, device=dev).index_add_(0, inverse, contrib)
-        mass = summed[:, 0]
-        state = torch.cat([mass[:, None], summed[:, 1:] / mass[:, None]], dim=1)
-        pos = idx // g.nw
+        if k == steps - 1:  # as the kernel: the last step's masses where they land, unmerged
+            mass = qu
+            pos = (jx * g.ny + jy)[used]
+            px, py = xn[used], yn[used]
+        else:
+            j = (((jx * g.ny + jy) * g.nvx + jvx) * g.nvy + jvy)[used]
+            contrib = torch.stack([
+                qu,
+                qu * (xn[used] - (c.x_m.min + jx[used].to(f64) * c.x_m.step)),
+                qu * (yn[used] - (c.y_m.min + jy[used].to(f64) * c.y_m.step)),
+                qu * (vxn[used] - (c.vx_mps.min + jvx[used].to(f64) * c.vx_mps.step)),
+                qu * (vyn[used] - (c.vy_mps.min + jvy[used].to(f64) * c.vy_mps.step)),
+            ], dim=1)
+            idx, inverse = torch.unique(j, return_inverse=True)
+            summed = torch.zeros(len(idx), 5, dtype=f64, device=dev).index_add_(
+                0, inverse, contrib)
+            mass = summed[:, 0]
+            state = torch.cat([mass[:, None], summed[:, 1:] / mass[:, None]], dim=1)
+            pos = idx // g.nw
+            px = c.x_m.min + (pos // g.ny).to(f64) * c.x_m.step + state[:, 1]
+            py = c.y_m.min + (pos % g.ny).to(f64) * c.y_m.step + state[:, 2]
         positions.append(torch.bincount(pos, weights=mass, minlength=g.nx * g.ny)
                          .reshape(g.nx, g.ny))
-        px = c.x_m.min + (pos // g.ny).to(f64) * c.x_m.step + state[:, 1]
-        py = c.y_m.min + (pos % g.ny).to(f64) * c.y_m.step + state[:, 2]
         ex, ey, hx, hy, bx, by = (float(v) for v in reg[k])
         fx = (((px + bx).clamp(max=ex + hx) - (px - bx).clamp(min=ex - hx)).clamp(min=0.0)
               / (2 * bx)) if bx > 0 else ((px - ex).abs() < hx).to(f64)
