@@ -28,17 +28,20 @@ Model, per step k = 0..steps-1 and per sample, independently of the previous ste
   P_col = 1 - prod_k (1 - p_k) (the paper's formula, not P(collision at any step)).
 
 Differences from the grid that are part of the grid's discretisation, not of this model: the
-grid applies each input cell's mass at the cell centre and evaluates the constraints there, its
-outermost input cells extend to +-inf (mass beyond the input range saturates at the extreme
-input, whereas here it is conditioned away), its initial velocity is split over the
-neighbouring velocity cells, and its positions are rounded to cells each step.
+grid applies each input cell's mass at the cell centre (or its conditional mean) and evaluates
+the constraints at the cell centre, its initial velocity is split over the neighbouring velocity
+cells, and its positions are kept on cells (``position_rounding``). With ``input_cells: open``
+the grid's outermost input cells also extend to +-inf, so mass beyond the input range saturates
+at the extreme input, whereas here (as with ``bounded``) it is conditioned away.
 
-Monte Carlo noise and cost (measured on the development machine, 2 cores, numpy 2.4): with
-20000 samples and 5 steps the reported delta-method standard error of P_col is 0.0035 for
-P_col around 0.5 (0.0021 at 0.1); the spread over seeds agrees with it (test_reference.py).
-One call with 20000 samples, 5 steps and the paper grid and constraints takes about 10 ms
-(about 25 ms when a wide prediction is truncated at the input range and needs several redraw
-rounds).
+Monte Carlo noise and cost (measured on the development machine, 2 cores, numpy 2.4, the paper
+grid and constraints, the 3-maneuver test prediction with the 5 betas): with 20000 samples and
+5 steps the delta-method standard error of P_col is 0.0035 at P_col = 0.47 and 0.0025 at 0.15
+and at 0.86 (about sqrt(P (1 - P) / n) when one step dominates); the spread of P_col over 40
+seeds agreed with it within 15 % (test_reference.py checks it over 10 seeds). One call takes
+about 27 ms (about 40 ms for a wide prediction, sigma_ax = 2 m/s^2, that the input range and
+the power limit truncate, so that some samples need several redraw rounds); the cost is linear
+in the samples, so halving the standard error costs 4x the time.
 """
 
 from __future__ import annotations
@@ -239,7 +242,8 @@ def draw_accelerations(
 def _validated(
     params: npt.ArrayLike, betas: Sequence[float], belief: Sequence[float], steps: int
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    p = np.array(params, dtype=np.float64)  # a copy: a CPU torch tensor converts too
+    # asarray (a CPU torch tensor converts too), then a copy that the renormalisation may change
+    p = np.asarray(params, dtype=np.float64).copy()
     if p.ndim != 3 or p.shape[0] != 6 or p.shape[1] < 1 or p.shape[2] < steps:
         raise ValueError(f"params must be [6, modes, >= {steps}] (got {p.shape})")
     p = p[:, :, :steps]

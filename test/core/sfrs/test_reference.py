@@ -12,6 +12,7 @@ import math
 import time
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 import torch
 from numpy.typing import NDArray
@@ -58,14 +59,15 @@ def analytic_positions(
     return np.array(out)
 
 
-def run(params: object, grid: GridConfig = GRID, constraints: ConstraintConfig = CONSTRAINTS,
-        vx0: float = 28.0, vy0: float = 0.0, ego: list[tuple[float, float]] | None = None,
-        half: tuple[float, float] = (2.5, 1.0), betas: tuple[float, ...] = ONE[0],
-        belief: tuple[float, ...] = ONE[1], samples: int = 20000, seed: int = 0,
+def run(params: npt.ArrayLike, *, grid: GridConfig = GRID,
+        constraints: ConstraintConfig = CONSTRAINTS, vx0: float = 28.0, vy0: float = 0.0,
+        ego: list[tuple[float, float]] | None = None, half: tuple[float, float] = (2.5, 1.0),
+        betas: tuple[float, ...] = ONE[0], belief: tuple[float, ...] = ONE[1],
+        samples: int = 20000, seed: int = 0,
         ) -> ReferenceResult:
     ego = ego if ego is not None else [(1e3, 0.0)] * grid.steps
     return reference_collision(
-        params, betas, belief, grid, constraints, vx0, vy0, ego, half[0], half[1],  # type: ignore[arg-type]
+        params, betas, belief, grid, constraints, vx0, vy0, ego, half[0], half[1],
         samples=samples, seed=seed,
     )
 
@@ -111,7 +113,8 @@ def test_grazing_boxes_do_not_collide() -> None:
         return run(p, grid=grid, vx0=30.0, vy0=0.5, ego=ego, half=(hx, hy), samples=16)
 
     np.testing.assert_array_equal(p_col(0.0, 0.0).mean_xy, truth)  # exact: no rounding at all
-    assert all(abs(truth[k, 0] + hx - truth[k, 0] - hx) == 0.0 for k in range(5))
+    offset = np.array([hx, hy])
+    assert ((truth + offset) - truth == offset).all()  # the offsets below are exact
     for dx, dy in ((hx, 0.0), (-hx, 0.0), (0.0, hy), (0.0, -hy), (hx, hy)):
         r = p_col(dx, dy)
         assert r.step_probabilities == (0.0,) * 5, (dx, dy)
@@ -133,17 +136,19 @@ def test_one_step_matches_bivariate_normal_rectangle(rho: float) -> None:
     mean = np.array([vx0 * dt + mu_ax * dt * dt / 2, vy0 * dt + mu_ay * dt * dt / 2])
     sx, sy = 0.5 * s_ax * dt * dt / 2, 0.5 * s_ay * dt * dt / 2
     cov = np.array([[sx * sx, rho * sx * sy], [rho * sx * sy, sy * sy]])
-    ego = (float(mean[0] + 0.03), float(mean[1] - 0.01))
-    half = (0.05, 0.02)
+    # a box one sd off the mean in x and the other way in y (x in (0, 2 sd), y in (-2 sd, 0)):
+    # a positive correlation makes it clearly less likely (0.23 for rho 0, 0.15 for 0.6)
+    ego = (float(mean[0] + sx), float(mean[1] - sy))
+    half = (sx, sy)
     lower = np.array([ego[0] - half[0], ego[1] - half[1]])
     upper = np.array([ego[0] + half[0], ego[1] + half[1]])
     expected = float(stats.multivariate_normal(mean, cov).cdf(upper, lower_limit=lower))
-    assert 0.2 < expected < 0.6
+    assert (0.2 < expected < 0.25) if rho == 0.0 else (0.13 < expected < 0.17)
     r = run(p, grid=grid, vx0=vx0, vy0=vy0, ego=[ego], half=half, betas=(0.5,), belief=(1.0,))
     se = r.step_stderr[0]
     assert se == pytest.approx(math.sqrt(expected * (1 - expected) / r.samples), rel=0.05)
     assert abs(r.step_probabilities[0] - expected) < 4 * se
-    assert r.collision_probability == r.step_probabilities[0]
+    assert r.collision_probability == pytest.approx(r.step_probabilities[0], abs=1e-15)
     assert r.fallbacks == 0
     np.testing.assert_allclose(r.mean_xy[0], mean, atol=4 * max(sx, sy) / math.sqrt(r.samples))
     np.testing.assert_allclose(r.std_xy[0], [sx, sy], rtol=0.03)
@@ -198,23 +203,27 @@ def test_rejection_gives_the_truncated_normal(vx0: float, mu_ax: float, upper: f
 def test_inadmissible_point_mass_takes_the_nearest_admissible_input() -> None:
     grid = dataclasses.replace(GRID, steps=2)
     p = params_of([(1.0, 6.0, 0.1, 0.0, 0.0, 0.0)], 2)  # always beyond ax_max + 0.5 = 3.5
-    cx, cy = input_centres(grid)
     for vx0, ax_expected in ((25.0, 3.0), (36.0, 2.0)):  # 3 * 36 > 90 W/kg: next is 2
         r = run(p, grid=grid, vx0=vx0, samples=50)
         assert r.fallbacks == 2 * 50
         truth = analytic_positions(vx0, 0.0, [ax_expected] * 2, [0.0] * 2, grid.dt_s)
         np.testing.assert_allclose(r.mean_xy, truth, atol=1e-12)
-        assert ax_expected in cx and 0.0 in cy
 
 
-def test_admissible_agrees_with_the_grid_tables_on_the_cell_centres() -> None:
+NAMED = ("next_velocity_in_grid", "max_acceleration", "forward_motion", "max_steering_angle")
+
+
+@pytest.mark.parametrize("only", [*NAMED, "all"])
+def test_admissible_agrees_with_the_grid_tables_on_the_cell_centres(only: str) -> None:
     # the grid evaluates the same constraints on its own tables; at the grid's velocities and
-    # input centres both must agree (a grid that reaches below min speed and a tight heading)
+    # input centres both must agree (a grid that reaches below min speed and a tight heading),
+    # each constraint alone and all together
     grid = dataclasses.replace(
         GRID, vx_mps=Axis(0.0, 12.0, 0.4), vy_mps=Axis(-1.1, 1.1, 0.2),
     )
     constraints = dataclasses.replace(
-        CONSTRAINTS, min_speed_mps=1.2, max_heading_deg=4.0, power_per_mass_w_per_kg=12.0
+        CONSTRAINTS, min_speed_mps=0.5, max_heading_deg=6.0, power_per_mass_w_per_kg=12.0,
+        **{name: only in (name, "all") for name in NAMED},
     )
     table = SfrsGrid(grid, constraints).admissible_np  # [nvx * nvy, nu]
     vx = grid.vx_mps.min + np.arange(grid.vx_mps.size) * grid.vx_mps.step
@@ -225,7 +234,7 @@ def test_admissible_agrees_with_the_grid_tables_on_the_cell_centres() -> None:
         cx[None, :], cy[None, :], vxx.reshape(-1, 1), vyy.reshape(-1, 1),
         grid_config=grid, constraints=constraints,
     )
-    assert 0.2 < table.mean() < 0.9  # the constraints do bind
+    assert 0.2 < table.mean() < 0.95  # the constraints do bind
     np.testing.assert_array_equal(mine, table)
 
 
@@ -250,6 +259,9 @@ def test_stderr_matches_the_spread_over_seeds(case: str) -> None:
     reported = float(np.mean([r.collision_probability_stderr for r in results]))
     spread = float(np.std(values, ddof=1))
     assert 0.05 < values.mean() < 0.95
+    for r in results:  # the paper's formula, not P(collision at any step)
+        assert r.collision_probability == pytest.approx(
+            1.0 - math.prod(1.0 - q for q in r.step_probabilities), abs=1e-15)
     assert 0.5 < spread / reported < 2.0
     if case == "one step":
         assert reported == pytest.approx(0.0035, abs=0.0003)  # module docstring
@@ -264,6 +276,32 @@ def test_stderr_matches_the_spread_over_seeds(case: str) -> None:
     assert results[1].step_probabilities != results[0].step_probabilities
 
 
+@pytest.mark.parametrize("same_side", [True, False])
+def test_stderr_uses_the_covariance_of_the_steps(same_side: bool) -> None:
+    # two maneuvers ay = +-1 (sigma 0), redrawn each step: the sign of y_2 = dt^2 (1.5 a_1 +
+    # 0.5 a_2) is that of a_1, so a box on the y > 0 side at both steps is hit by the same
+    # samples (h_2 = h_1), one on the y < 0 side at step 2 by the others (h_2 = 1 - h_1)
+    grid = dataclasses.replace(GRID, steps=2)
+    p = params_of([(0.5, 0.0, 1.0, 0.0, 0.0, 0.0), (0.5, 0.0, -1.0, 0.0, 0.0, 0.0)], 2)
+    y2 = 0.25 if same_side else -0.25
+    ego = [(28.0 * 0.4, 0.25), (28.0 * 0.8, y2)]
+    r = run(p, grid=grid, ego=ego, half=(2.5, 0.25), seed=2)
+    p1, p2 = r.step_probabilities
+    n = r.samples
+    assert abs(p1 - 0.5) < 4 * math.sqrt(0.25 / n)
+    assert p2 == pytest.approx(p1 if same_side else 1.0 - p1, abs=1e-15)
+    assert r.collision_probability == pytest.approx(1.0 - (1.0 - p1) * (1.0 - p2), abs=1e-15)
+    # delta method: score = (1 - p_2) h_1 + (1 - p_1) h_2 per sample
+    if same_side:
+        expected = 2.0 * (1.0 - p1) * math.sqrt(p1 * (1.0 - p1) / n)  # 0.5 / sqrt(n)
+    else:
+        expected = abs(p1 - (1.0 - p1)) * math.sqrt(p1 * (1.0 - p1) / n)  # about 0
+    assert r.collision_probability_stderr == pytest.approx(expected, rel=1e-9, abs=1e-15)
+    # neither is the binomial error of P_col itself
+    binomial = math.sqrt(r.collision_probability * (1 - r.collision_probability) / n)
+    assert abs(r.collision_probability_stderr - binomial) > 0.1 * binomial
+
+
 def test_20000_samples_5_steps_well_under_a_second() -> None:
     t = prediction_tensor(make_prediction(), GRID.steps, GRID.dt_s, torch.device("cpu"))
     betas = (1 / 3, 0.5, 1.0, 2.0, 3.0)
@@ -276,7 +314,8 @@ def test_20000_samples_5_steps_well_under_a_second() -> None:
 
 
 # ------------------------------------------------------------------ 5. mixture and belief
-def test_mixture_moments_of_two_maneuvers_and_two_betas() -> None:
+@pytest.mark.parametrize("belief", [(0.3, 0.7), (1.0, 0.0)])
+def test_mixture_moments_of_two_maneuvers_and_two_betas(belief: tuple[float, float]) -> None:
     steps, dt = GRID.steps, GRID.dt_s
     lam = np.array([0.7, 0.4, 0.5, 0.2, 0.9])
     modes = np.array([  # mu_ax, mu_ay, sigma_ax, sigma_ay, rho
@@ -287,8 +326,8 @@ def test_mixture_moments_of_two_maneuvers_and_two_betas() -> None:
     p[0, 0], p[0, 1] = lam, 1.0 - lam
     for m in range(2):
         p[1:, m, :] = modes[m][:, None]
-    betas, belief = (0.5, 2.0), (0.3, 0.7)
-    e_beta2 = 0.3 * 0.25 + 0.7 * 4.0
+    betas = (0.5, 2.0)
+    e_beta2 = belief[0] * 0.25 + belief[1] * 4.0
     w = np.stack([lam, 1.0 - lam])  # [modes, steps]
     mean_a = w.T @ modes[:, :2]  # [steps, 2] mixture mean per step
     var_a = w.T @ (e_beta2 * modes[:, 2:4] ** 2 + modes[:, :2] ** 2) - mean_a**2
@@ -303,10 +342,14 @@ def test_mixture_moments_of_two_maneuvers_and_two_betas() -> None:
     assert r.left_grid == (0.0,) * steps
     se = np.sqrt(var_x / r.samples)
     assert (np.abs(r.mean_xy - mean_x) < 4 * se).all()
+    # 3 %: about 4 standard errors of a standard deviation from 20000 samples of this mixture
     np.testing.assert_allclose(r.std_xy, np.sqrt(var_x), rtol=0.03)
-    # the belief matters: all weight on beta 0.5 gives a clearly narrower spread
-    narrow = run(p, vx0=28.0, vy0=0.1, betas=betas, belief=(1.0, 0.0), seed=11)
-    assert (narrow.std_xy[1:] < 0.6 * r.std_xy[1:]).all()
+    # the mixture is not a single normal: without the maneuver spread the sd would be smaller
+    single = np.sqrt(var_x - np.array([
+        (np.array([k - j - 0.5 for j in range(k)]) * dt * dt) ** 2
+        @ (w.T @ modes[:, :2] ** 2 - mean_a**2)[:k] for k in range(1, steps + 1)
+    ]))
+    assert (r.std_xy[2:] > 1.1 * single[2:]).all()
 
 
 # ------------------------------------------------------------------ 6. leaving the grid
@@ -338,8 +381,23 @@ def test_samples_that_leave_the_grid_are_dropped() -> None:
     assert free.step_probabilities[3] > r.step_probabilities[3] + 0.05
     assert free.step_probabilities[4] > 0.9
     assert r.step_probabilities[4] == 0.0
-    assert r.mean_xy[3, 0] < 67.0
+    # the moments are those of the samples still in the grid: E[x_4 | x_4 <= 67]
+    kept_mean = float(stats.truncnorm(-np.inf, (67.0 - mean[3]) / sd[0], mean[3], sd[0]).mean())
+    assert abs(r.mean_xy[3, 0] - kept_mean) < 4 * sd[0] / math.sqrt(r.samples)
+    assert kept_mean < mean[3] - 0.05  # clearly below the mean of all samples
     assert np.isnan(r.mean_xy[4]).all()
+
+
+def test_leaving_the_grid_sideways() -> None:
+    # lateral extent [-1.5, 1.5] m; at vy = 1 m/s, y_k = 0.4 k m passes 1.5 m at step 4
+    grid = dataclasses.replace(GRID, y_m=Axis(-1.0, 1.0, 1.0))
+    p = params_of([(1.0, 0.0, 0.0, 0.0, 0.0, 0.0)], 5)
+    ego = [(28.0 * 0.4 * k, 0.4 * k) for k in range(1, 6)]
+    r = run(p, grid=grid, vx0=28.0, vy0=1.0, ego=ego, samples=10)
+    assert r.left_grid == (0.0, 0.0, 0.0, 1.0, 0.0)
+    assert r.step_probabilities == (1.0, 1.0, 1.0, 0.0, 0.0)
+    assert r.mean_xy[2, 1] == pytest.approx(1.2, abs=1e-12)
+    assert np.isnan(r.mean_xy[3:]).all()
 
 
 def test_velocity_leaving_the_axes_leaves_the_grid() -> None:
@@ -352,10 +410,14 @@ def test_velocity_leaving_the_axes_leaves_the_grid() -> None:
     r = run(p, constraints=constraints, vx0=39.0, samples=10)
     assert r.left_grid == (0.0, 1.0, 0.0, 0.0, 0.0)
     assert r.step_probabilities == (0.0,) * 5
+    # with the constraint on, 40.6 m/s is inadmissible from step 2 on: the fallback takes the
+    # admissible input nearest (2, 0), ax = 0 (ax = 1 would give 40.2 m/s), and nothing leaves
     kept = run(p, constraints=dataclasses.replace(constraints, next_velocity_in_grid=True),
-               vx0=39.0, samples=10, ego=[(15.76, 0.0)] * 5)
-    assert kept.left_grid == (0.0,) * 5  # with the constraint on the sample stays (slows)
-    assert kept.fallbacks == 0 or kept.mean_xy[4, 0] > 0
+               vx0=39.0, samples=10)
+    assert kept.left_grid == (0.0,) * 5
+    assert kept.fallbacks == 4 * 10
+    truth = analytic_positions(39.0, 0.0, [2.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 5, GRID.dt_s)
+    np.testing.assert_allclose(kept.mean_xy, truth, atol=1e-12)
 
 
 def test_invalid_inputs_are_rejected() -> None:
