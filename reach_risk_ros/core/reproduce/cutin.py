@@ -97,7 +97,8 @@ def _accuracy_at(run: PipelineRun, scenario: Scenario, res: Resources, t_s: floa
 
 
 def other_rounding(res: Resources) -> tuple[str, SfrsSettings]:
-    """The other SFRS position rounding than the shipped one (nearest <-> split), settings."""
+    """The rounding compared with the shipped one (mean_offset or nearest -> split, split ->
+    nearest), and its settings."""
     other = "nearest" if res.rounding == "split" else "split"
     return other, replace(res.settings, grid=replace(res.settings.grid, position_rounding=other))
 
@@ -105,7 +106,8 @@ def other_rounding(res: Resources) -> tuple[str, SfrsSettings]:
 def rounding_label(name: str) -> str:
     """Human label of a rounding option."""
     return {"nearest": "nearest-cell rounding (DESIGN.md)",
-            "split": "split rounding (mean-preserving)"}[name]
+            "split": "split rounding (mean-preserving)",
+            "mean_offset": "mean-offset cells (mean exact, no invented spread)"}[name]
 
 
 def four_methods_section(res: Resources, out: Path) -> Section:
