@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         params = prediction_tensor(pred, grid.steps, grid.dt_s,
                                    grid.device)  # type: ignore[arg-type]
         tables = estimator.psrs_tables(params, betas, belief)
-        start, region = mean_start(grid, vx, vy), region_table(ego, 4.0, 2.0, (0.0, 0.0))
+        start, region = mean_start(grid, vx, vy), region_table(grid, ego, 4.0, 2.0)
         fast_ms, torch_ms = [], []
         for _ in range(max(args.repeats // 3, 3)):
             t0 = time.perf_counter()

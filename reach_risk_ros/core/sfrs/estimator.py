@@ -22,6 +22,7 @@ from reach_risk_ros.core.sfrs.hsrs import gamma_matrix, hsrs_input_probabilities
 from reach_risk_ros.core.sfrs.inputs import InputTables, input_tables, psrs_input_tables
 from reach_risk_ros.core.sfrs.kernel import CompiledPropagator
 from reach_risk_ros.core.sfrs.moments import (
+    BOX_CAP_CELLS,
     MeanPropagation,
     MeanPropagator,
     mean_start,
@@ -63,13 +64,9 @@ class SfrsEstimator:
 
     def __init__(
         self, settings: SfrsSettings, device: str | torch.device = "cpu", compiled: bool = True,
-        smoothing_m: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         self.settings = settings
         self.grid = SfrsGrid(settings.grid, settings.constraints, device)
-        #: mean-offset scheme: half sizes [m] of the box each state's mass is spread over in
-        #: the collision test (0, 0: the point test at the state's mean position)
-        self.smoothing_m = smoothing_m
         self.propagator = SparsePropagator(self.grid)
         on_cpu = compiled and self.grid.device.type == "cpu"
         self.means: MeanPropagator | None = None
@@ -150,8 +147,9 @@ class SfrsEstimator:
         any step: P_col = 0 exactly, whatever the prediction (``support.py``); OutOfGridError
         like ``propagate``."""
         if self.grid.mean_offset:
-            return self.support.misses_continuous(vx_mps, vy_mps, ego_positions, half,
-                                                  self.smoothing_m)
+            c = self.grid.config
+            caps = (BOX_CAP_CELLS * c.x_m.step, BOX_CAP_CELLS * c.y_m.step)
+            return self.support.misses_continuous(vx_mps, vy_mps, ego_positions, half, caps)
         return self.support.misses(self.grid.initial_state(vx_mps, vy_mps), ego_positions, half)
 
     def propagate(
@@ -172,7 +170,7 @@ class SfrsEstimator:
         """Mean-offset SFRS (``moments.py``) with its collision mass per step; compiled on the
         CPU, torch elsewhere or with ``compiled=False``."""
         start = mean_start(self.grid, vx_mps, vy_mps)
-        region = region_table(ego_positions, half[0], half[1], self.smoothing_m)
+        region = region_table(self.grid, ego_positions, half[0], half[1])
         means = self._thread_means()
         if means is not None:
             return means.propagate(start, tables, region)

@@ -169,6 +169,9 @@ class InputTables:
     #: None: the inputs act at their cell centres
     abar_x: torch.Tensor | None = None
     abar_y: torch.Tensor | None = None
+    #: ``mean_offset`` only: the variance of a within each input cell [(m/s^2)^2], [steps, nu]
+    avar_x: torch.Tensor | None = None
+    avar_y: torch.Tensor | None = None
 
     @property
     def steps(self) -> int:

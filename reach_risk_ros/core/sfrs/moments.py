@@ -8,24 +8,31 @@ and 0.5 m/s^2 cells, a narrow prediction (sigma_ay 0.02 m/s^2) between two input
 the nearer one: a lateral mean error of up to 0.5 m at 2 s.
 
 The scheme. A state is still a cell (ix, iy, ivx, ivy) of the DESIGN.md grid, but besides its
-probability p it carries the probability-weighted mean offset of its mass from the cell
-centre along x, y, vx and vy. Input u of step k moves the mass by the **conditional mean
-acceleration of its input cell** abar_u(k) = E[a | a in cell u] under the eq. u-betas-assist
-mixture (not by the cell centre), by eq. (propagate) on the state's mean velocity:
+probability p it carries the probability-weighted mean of its mass (offsets from the cell
+centre along x, y, vx, vy) and, per axis, the covariance of position and velocity of that mass
+(Cpp, Cpv, Cvv). Input u of step k acts with the **conditional mean and variance of the
+acceleration in its input cell** under the eq. u-betas-assist mixture (abar_u(k), s_u(k)^2),
+not as the cell centre. Eq. (propagate) on the moments, per axis:
 
-    v' = v + abar_u dt,   x' = x + (v + v') dt / 2          (continuous values)
+    v' = v + abar dt,  p' = p + v dt + abar dt^2 / 2,
+    Cvv' = Cvv + s^2 dt^2,  Cpv' = Cpv + Cvv dt + s^2 dt^3 / 2,
+    Cpp' = Cpp + 2 Cpv dt + Cvv dt^2 + s^2 dt^4 / 4
 
 The velocity cell of the successor is ``ivx + shift_vx[u]`` as on every scheme (admissibility
-and the transition structure are unchanged: abar_u dt differs from the cell step by at most half
-a velocity cell per step, and is carried in the offset); the position cell is the nearest cell
-of x'. Masses that meet in one state are merged, first moments summed, so the mean is exact
-(eq. propagate is affine) and no spread is invented; what is lost is the spread of the merged
-masses inside one state (paths with the same final velocity cell and position cell).
+and the transition structure are unchanged; abar dt differs from the cell step by at most half
+a velocity cell per step, which the offset carries); the position cell is the nearest cell of
+the mean p'. Masses that meet in one state are merged with their first and second moments
+(law of total variance), so the mean is exact (eq. propagate is affine) and the spread is
+neither invented (``split``) nor lost (``nearest``, and a cells-only scheme with a narrow
+prediction inside one input cell). What remains approximate: the within-cell variance of an
+input neglects the correlation rho (the mean does not), and the x-y covariance inside a state
+is not tracked.
 
-P_col: each state's mass sits at its mean position; step k counts the mass whose mean lies
-inside the Minkowski sum of the two bodies centred at the ego's exact planned position
-(``collision.BodyPair``), optionally spread over a box of half-size ``smoothing`` (0: the point
-test). No cell snapping of the ego: P_col moves continuously with the relative position.
+P_col: each state's mass is spread uniformly over the box of its own variance (mean +-
+sqrt(3 var), at most half a position cell, ``BOX_CAP_CELLS``) and the share inside the
+Minkowski sum of the two bodies, centred at the ego's exact planned position
+(``collision.half_extents``), is counted (the strict point test where the variance is 0). No
+cell snapping of the ego: P_col moves continuously with the relative position.
 
 Input cells are bounded (``grid.input_cells``): the mixture's mass beyond the input range is
 not admissible, so beta -> infinity tends to the uniform distribution over admissible inputs.
@@ -56,6 +63,9 @@ _INV_SQRT_TWO_PI = 1.0 / math.sqrt(2.0 * math.pi)
 #: cost as much as the likely ones. It changes the distribution by less than 63 x 1e-12 per
 #: step in total variation (kernel and torch path alike).
 PRUNE_SHARE = 1e-12
+#: A state's mass is spread over mean +- sqrt(3 var) in the collision test, at most this many
+#: position cells to each side (keeps the out-of-reach test's widening bounded)
+BOX_CAP_CELLS = 0.5
 _RHO_LIMIT = 1.0 - 1e-9
 
 
@@ -77,15 +87,21 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
     ptilde: NDArray[np.float64],
     m1x: NDArray[np.float64],
     m1y: NDArray[np.float64],
+    m2x: NDArray[np.float64],
+    m2y: NDArray[np.float64],
     mean_ax: NDArray[np.float64],
     mean_ay: NDArray[np.float64],
 ) -> None:
-    """Eq. u-betas-assist on bounded input cells, with each cell's first moments.
+    """Eq. u-betas-assist on bounded input cells, with each cell's first and second moments.
 
     ``params``: [6, modes, steps]; ``betas``, ``belief``: [nbeta]; ``edges_x`` [nax + 1],
     ``edges_y`` [nay + 1]: finite cell edges. Outputs [steps, nax * nay] (u = ix * nay + iy):
     ``ptilde`` = sum_{m, beta} lambda b P(cell), ``m1x`` / ``m1y`` = sum lambda b E[a; cell]
-    [m/s^2 times probability]; ``mean_ax``, ``mean_ay`` [steps]: the mixture means. The
+    [m/s^2 times probability], ``m2x`` / ``m2y`` = sum lambda b P(cell) (var_c + mean_c^2)
+    with mean_c the component's exact conditional mean in the cell and var_c its conditional
+    variance along that axis given only that axis's interval (the 1-D truncated normal; the
+    coupling through rho is neglected in the variance, not in the mean); ``mean_ax``,
+    ``mean_ay`` [steps]: the mixture means. The
     probabilities are ``fast_inputs``' Genz cell integrals (the bounded cells are the inner
     cells of an open-ended grid on these edges); the moments are Tallis' (1961) closed form:
     for standardised Z with correlation r, E[Z1; a1 < Z1 < b1, a2 < Z2 < b2] =
@@ -112,6 +128,8 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
             ptilde[s, u] = 0.0
             m1x[s, u] = 0.0
             m1y[s, u] = 0.0
+            m2x[s, u] = 0.0
+            m2y[s, u] = 0.0
         mean_ax[s] = 0.0
         mean_ay[s] = 0.0
         for m in range(modes):
@@ -156,8 +174,31 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
                         ptilde[s, u] += weight * cell
                         a = g1[i, j + 1] - g1[i, j] - g1[i + 1, j + 1] + g1[i + 1, j]
                         bb = g2[i + 1, j] - g2[i, j] - g2[i + 1, j + 1] + g2[i, j + 1]
-                        m1x[s, u] += weight * (mux * cell + sx * (a + r * bb))
-                        m1y[s, u] += weight * (muy * cell + sy * (bb + r * a))
+                        ex1 = mux * cell + sx * (a + r * bb)  # E[a_x; cell]
+                        ey1 = muy * cell + sy * (bb + r * a)
+                        m1x[s, u] += weight * ex1
+                        m1y[s, u] += weight * ey1
+                        vx_c = sx * sx * _truncated_variance(hx[i], hx[i + 1], phx[i],
+                                                             phx[i + 1])
+                        vy_c = sy * sy * _truncated_variance(hy[j], hy[j + 1], phy[j],
+                                                             phy[j + 1])
+                        m2x[s, u] += weight * (cell * vx_c + ex1 * ex1 / cell)
+                        m2y[s, u] += weight * (cell * vy_c + ey1 * ey1 / cell)
+
+
+@njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
+def _truncated_variance(a: float, b: float, pa: float, pb: float) -> float:
+    """Variance of a standard normal conditioned on (a, b) (``pa``, ``pb`` = Phi(a), Phi(b)),
+    clamped to [0, 1] (truncation only shrinks it); 0 where the interval carries no mass."""
+    mass = pb - pa
+    if mass <= 1e-300:
+        return 0.0
+    fa = _phi(a)
+    fb = _phi(b)
+    ta = a * fa if fa > 0.0 else 0.0
+    tb = b * fb if fb > 0.0 else 0.0
+    mean = (fa - fb) / mass
+    return min(max(1.0 + (ta - tb) / mass - mean * mean, 0.0), 1.0)
 
 
 def _bounded_edges(grid: SfrsGrid) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -172,12 +213,13 @@ def _bounded_edges(grid: SfrsGrid) -> tuple[NDArray[np.float64], NDArray[np.floa
     return np.ascontiguousarray(ex), np.ascontiguousarray(ey)
 
 
-def cell_means(
+def cell_moments(
     grid: SfrsGrid, ptilde: NDArray[np.float64], m1x: NDArray[np.float64],
-    m1y: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """abar_u(k) = m1 / ptilde per step and input [steps, nu], clipped into the cell (the cell
-    centre where the cell carries no mass)."""
+    m1y: NDArray[np.float64], m2x: NDArray[np.float64], m2y: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Per step and input [steps, nu]: abar = E[a | cell] (m1 / ptilde, clipped into the cell;
+    the cell centre where it carries no mass) and the within-cell variance (m2 / ptilde -
+    abar^2, clamped to [0, width^2 / 4], the most any distribution on the cell can have)."""
     ex, ey = _bounded_edges(grid)
     lo_x = np.repeat(ex[:-1], grid.nay)
     hi_x = np.repeat(ex[1:], grid.nay)
@@ -187,16 +229,17 @@ def cell_means(
     safe = np.where(has, ptilde, 1.0)
     abar_x = np.where(has, np.clip(m1x / safe, lo_x, hi_x), grid.input_ax[None, :])
     abar_y = np.where(has, np.clip(m1y / safe, lo_y, hi_y), grid.input_ay[None, :])
-    return abar_x, abar_y
+    var_x = np.where(has, np.clip(m2x / safe - abar_x**2, 0.0, (hi_x - lo_x) ** 2 / 4), 0.0)
+    var_y = np.where(has, np.clip(m2y / safe - abar_y**2, 0.0, (hi_y - lo_y) ** 2 / 4), 0.0)
+    return abar_x, abar_y, var_x, var_y
 
 
 def moment_tables(
     grid: SfrsGrid, params: torch.Tensor | NDArray[np.float64], betas: Sequence[float],
     belief: torch.Tensor | NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-           NDArray[np.float64], NDArray[np.float64]]:
-    """(ptilde, abar_x, abar_y [steps, nu], mean_ax, mean_ay [steps]) of a prediction
-    [6, modes, steps] on the bounded input cells (numpy, compiled)."""
+) -> tuple[NDArray[np.float64], ...]:
+    """(ptilde, abar_x, abar_y, var_x, var_y [steps, nu], mean_ax, mean_ay [steps]) of a
+    prediction [6, modes, steps] on the bounded input cells (numpy, compiled)."""
     p = np.ascontiguousarray(
         params.detach().cpu().numpy() if isinstance(params, torch.Tensor) else params,
         dtype=np.float64)
@@ -205,31 +248,32 @@ def moment_tables(
         dtype=np.float64).reshape(-1)
     steps = p.shape[2]
     ex, ey = _bounded_edges(grid)
-    ptilde = np.empty((steps, grid.nu))
-    m1x = np.empty((steps, grid.nu))
-    m1y = np.empty((steps, grid.nu))
+    out = [np.empty((steps, grid.nu)) for _ in range(5)]
     mean_ax = np.empty(steps)
     mean_ay = np.empty(steps)
     mixture_moment_tables(p, np.asarray(betas, dtype=np.float64).reshape(-1), b, ex, ey,
-                          ptilde, m1x, m1y, mean_ax, mean_ay)
-    abar_x, abar_y = cell_means(grid, ptilde, m1x, m1y)
-    return ptilde, abar_x, abar_y, mean_ax, mean_ay
+                          *out, mean_ax, mean_ay)
+    ptilde = out[0]
+    return (ptilde, *cell_moments(grid, *out), mean_ax, mean_ay)
 
 
 def psrs_mean_tables(
     grid: SfrsGrid, params: torch.Tensor, betas: Sequence[float], belief: torch.Tensor
 ) -> InputTables:
-    """Eq. (u) tables with the cells' conditional mean accelerations (``InputTables.abar_*``)."""
+    """Eq. (u) tables with each cell's conditional mean acceleration and within-cell variance
+    (``InputTables.abar_*``, ``avar_*``)."""
     from reach_risk_ros.core.sfrs.inputs import input_tables  # noqa: PLC0415 (cycle-free)
 
-    ptilde, abar_x, abar_y, mean_ax, mean_ay = moment_tables(grid, params, betas, belief)
+    ptilde, abar_x, abar_y, var_x, var_y, mean_ax, mean_ay = moment_tables(
+        grid, params, betas, belief)
     dev = grid.device
     tables = input_tables(grid, torch.from_numpy(ptilde).to(dev),
                           torch.from_numpy(mean_ax).to(dev), torch.from_numpy(mean_ay).to(dev),
                           build_explicit=False)
     return InputTables(tables.ptilde, {}, tables.mean_ax, tables.mean_ay,
                        tables.fallback_steps, torch.from_numpy(abar_x).to(dev),
-                       torch.from_numpy(abar_y).to(dev))
+                       torch.from_numpy(abar_y).to(dev), torch.from_numpy(var_x).to(dev),
+                       torch.from_numpy(var_y).to(dev))
 
 
 # ---------------------------------------------------------------------------- propagation
@@ -284,21 +328,29 @@ class MeanPropagation:
 
 
 @njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
-def _overlap(x: float, y: float, ex: float, ey: float, hx: float, hy: float,
-             bx: float, by: float) -> float:
-    """Share of a box of half-size (bx, by) at (x, y) inside the rectangle of half-size
-    (hx, hy) at (ex, ey); with bx = by = 0 the strict point test |x - ex| < hx, |y - ey| < hy."""
-    if bx > 0.0:
-        fx = max(0.0, min(x + bx, ex + hx) - max(x - bx, ex - hx)) / (2.0 * bx)
-    else:
-        fx = 1.0 if abs(x - ex) < hx else 0.0
-    if fx == 0.0:
-        return 0.0
-    if by > 0.0:
-        fy = max(0.0, min(y + by, ey + hy) - max(y - by, ey - hy)) / (2.0 * by)
-    else:
-        fy = 1.0 if abs(y - ey) < hy else 0.0
-    return fx * fy
+def _axis_share(m: float, var: float, lo: float, hi: float, cap: float) -> float:
+    """Share of a state's mass inside (lo, hi) along one axis: its mass spread uniformly over
+    the box of its own variance, mean +- sqrt(3 var) (at most ``cap``); the strict point test
+    lo < m < hi where the variance is 0."""
+    half = min(math.sqrt(3.0 * var), cap) if var > 0.0 else 0.0
+    if half <= 1e-12:
+        return 1.0 if lo < m < hi else 0.0
+    return max(0.0, min(m + half, hi) - max(m - half, lo)) / (2.0 * half)
+
+
+@njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
+def _step_state(  # noqa: PLR0917 (numba helper, positional)
+    x: float, v: float, cxx: float, cxv: float, cvv: float, a: float, s2: float, dt: float,
+    out: NDArray[np.float64], o: int,
+) -> None:
+    """Eq. (propagate) for the mean and covariance of (position, velocity) along one axis with
+    an acceleration of mean ``a`` and variance ``s2``, independent of the state; writes x', v',
+    Cxx', Cxv', Cvv' into out[o : o + 5]."""
+    out[o] = x + v * dt + a * dt * dt / 2.0
+    out[o + 1] = v + a * dt
+    out[o + 2] = cxx + 2.0 * dt * cxv + dt * dt * cvv + s2 * dt**4 / 4.0
+    out[o + 3] = cxv + dt * cvv + s2 * dt**3 / 2.0
+    out[o + 4] = cvv + s2 * dt * dt
 
 
 @njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
@@ -310,8 +362,7 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
     shift_vy: NDArray[np.int64],
     admissible: NDArray[np.float64],
     ptilde: NDArray[np.float64],
-    abar_x: NDArray[np.float64],
-    abar_y: NDArray[np.float64],
+    accel: NDArray[np.float64],
     fallback: NDArray[np.float64],
     region: NDArray[np.float64],
     acc: NDArray[np.float64],
@@ -324,16 +375,19 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
 ) -> None:
     """All steps of the mean-offset SFRS (module docstring) in one compiled loop.
 
-    ``start`` [6]: linear state index, probability, offsets x, y, vx, vy. ``axes`` [9]: x_min,
-    x_step, y_min, y_step, vx_min, vx_step, vy_min, vy_step, dt. ``shape`` [4]: nx, ny, nvx,
-    nvy. ``admissible`` [nw, nu] (0 / 1); ``ptilde``, ``abar_x``, ``abar_y`` [steps, nu];
-    ``fallback`` [3 + 2 steps + 2 nu] as ``kernel._eq_u_row``. ``region`` [steps, 6]: ego x, y,
-    half sizes hx, hy of the Minkowski sum, smoothing bx, by. Scratch: ``acc`` [n_states, 5]
-    (zero on entry and exit), ``mark`` [n_states] (False), ``touched`` [n_states].
-    Outputs: ``out_positions`` [steps, nx * ny], ``out_left``, ``out_hit`` [steps],
-    ``out_moments`` [steps, 5] (mass, sum p x, sum p y, sum p x^2, sum p y^2 of the states).
-    The last step is not merged into states: its masses are counted where they land (what
-    P_col, the marginal and the moments need).
+    A state row (``start`` [12] and the sources): linear index, probability, then per axis
+    (x, then y) the mean offsets from the cell centre of position and velocity and the
+    central moments Cpp, Cpv, Cvv of that axis. ``axes`` [9]: x_min, x_step, y_min, y_step,
+    vx_min, vx_step, vy_min, vy_step, dt. ``shape`` [4]: nx, ny, nvx, nvy. ``admissible``
+    [nw, nu] (0 / 1); ``ptilde`` [steps, nu]; ``accel`` [4, steps, nu]: abar_x, abar_y,
+    var_x, var_y of each input cell; ``fallback`` [3 + 2 steps + 2 nu] as
+    ``kernel._eq_u_row``. ``region`` [steps, 6]: ego x, y, Minkowski half sizes hx, hy, and
+    the caps of a state's box half sizes. Scratch: ``acc`` [n_states, 11] (zero on entry and
+    exit: mass and mass-weighted raw moments about the cell centres), ``mark`` [n_states]
+    (False), ``touched`` [n_states]. Outputs: ``out_positions`` [steps, nx * ny], ``out_left``,
+    ``out_hit`` [steps], ``out_moments`` [steps, 5] (mass, sum p x, sum p y, sum p (x^2 +
+    Cxx), sum p (y^2 + Cyy)). The last step is not merged into states: its masses are counted
+    where they land (all that P_col, the marginal and the moments need).
     """
     nx, ny, nvx, nvy = shape[0], shape[1], shape[2], shape[3]
     x_min, x_step, y_min, y_step = axes[0], axes[1], axes[2], axes[3]
@@ -347,18 +401,19 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
     floor = fallback[0]
     step_ax = fallback[1]
     step_ay = fallback[2]
+    nxt = np.empty(10)
     src_i = np.empty(1, np.int64)
-    src = np.empty((1, 5))
+    src = np.empty((1, 11))
     src_i[0] = int(start[0])
-    for c in range(5):
+    for c in range(11):
         src[0, c] = start[1 + c]
     n_src = 1
     for k in range(steps):
         n_t = 0
         left = 0.0
         last = k == steps - 1
-        ex, ey, hx, hy, bx, by = (region[k, 0], region[k, 1], region[k, 2], region[k, 3],
-                                  region[k, 4], region[k, 5])
+        ex, ey, hx, hy, cap_x, cap_y = (region[k, 0], region[k, 1], region[k, 2],
+                                        region[k, 3], region[k, 4], region[k, 5])
         hit = 0.0
         for s in range(n_src):
             idx = src_i[s]
@@ -370,10 +425,10 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
             ivx = w // nvy
             ivy = w % nvy
             x = x_min + ix * x_step + src[s, 1]
-            y = y_min + iy * y_step + src[s, 2]
-            vx = vx_min + ivx * vx_step + src[s, 3]
-            vy = vy_min + ivy * vy_step + src[s, 4]
-            if w_step[w] != k:  # the row of this velocity pair at this step, once
+            vx = vx_min + ivx * vx_step + src[s, 2]
+            y = y_min + iy * y_step + src[s, 6]
+            vy = vy_min + ivy * vy_step + src[s, 7]
+            if w_step[w] != k:  # the eq. (u) row of this velocity pair at this step, once
                 w_step[w] = k
                 total = 0.0
                 for u in range(nu):
@@ -410,74 +465,94 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
                     q = p
                     ax = fallback[3 + 2 * steps + u]
                     ay = fallback[3 + 2 * steps + nu + u]
+                    sx2 = 0.0
+                    sy2 = 0.0
                 else:
                     if admissible[w, u] == 0.0 or ptilde[k, u] <= cut:
                         continue
                     q = p * ptilde[k, u] / total
-                    ax = abar_x[k, u]
-                    ay = abar_y[k, u]
+                    ax = accel[0, k, u]
+                    ay = accel[1, k, u]
+                    sx2 = accel[2, k, u]
+                    sy2 = accel[3, k, u]
                 jvx = ivx + shift_vx[u]
                 jvy = ivy + shift_vy[u]
                 if jvx < 0 or jvx >= nvx or jvy < 0 or jvy >= nvy:
                     left += q
                     continue
-                vxn = vx + ax * dt
-                vyn = vy + ay * dt
-                xn = x + (vx + vxn) * dt / 2.0
-                yn = y + (vy + vyn) * dt / 2.0
-                jx = int(math.floor((xn - x_min) / x_step + 0.5))
-                jy = int(math.floor((yn - y_min) / y_step + 0.5))
+                _step_state(x, vx, src[s, 3], src[s, 4], src[s, 5], ax, sx2, dt, nxt, 0)
+                _step_state(y, vy, src[s, 8], src[s, 9], src[s, 10], ay, sy2, dt, nxt, 5)
+                jx = int(math.floor((nxt[0] - x_min) / x_step + 0.5))
+                jy = int(math.floor((nxt[5] - y_min) / y_step + 0.5))
                 if jx < 0 or jx >= nx or jy < 0 or jy >= ny:
                     left += q
                     continue
                 if last:  # the last step needs no merged states: its masses directly
                     out_positions[k, jx * ny + jy] += q
-                    hit += q * _overlap(xn, yn, ex, ey, hx, hy, bx, by)
+                    hit += q * (_axis_share(nxt[0], nxt[2], ex - hx, ex + hx, cap_x)
+                                * _axis_share(nxt[5], nxt[7], ey - hy, ey + hy, cap_y))
                     out_moments[k, 0] += q
-                    out_moments[k, 1] += q * xn
-                    out_moments[k, 2] += q * yn
-                    out_moments[k, 3] += q * xn * xn
-                    out_moments[k, 4] += q * yn * yn
+                    out_moments[k, 1] += q * nxt[0]
+                    out_moments[k, 2] += q * nxt[5]
+                    out_moments[k, 3] += q * (nxt[0] * nxt[0] + nxt[2])
+                    out_moments[k, 4] += q * (nxt[5] * nxt[5] + nxt[7])
                     continue
                 j = ((jx * ny + jy) * nvx + jvx) * nvy + jvy
                 if not mark[j]:
                     mark[j] = True
                     touched[n_t] = j
                     n_t += 1
+                dx = nxt[0] - (x_min + jx * x_step)
+                dvx = nxt[1] - (vx_min + jvx * vx_step)
+                dy = nxt[5] - (y_min + jy * y_step)
+                dvy = nxt[6] - (vy_min + jvy * vy_step)
                 acc[j, 0] += q
-                acc[j, 1] += q * (xn - (x_min + jx * x_step))
-                acc[j, 2] += q * (yn - (y_min + jy * y_step))
-                acc[j, 3] += q * (vxn - (vx_min + jvx * vx_step))
-                acc[j, 4] += q * (vyn - (vy_min + jvy * vy_step))
+                acc[j, 1] += q * dx
+                acc[j, 2] += q * dvx
+                acc[j, 3] += q * (nxt[2] + dx * dx)
+                acc[j, 4] += q * (nxt[3] + dx * dvx)
+                acc[j, 5] += q * (nxt[4] + dvx * dvx)
+                acc[j, 6] += q * dy
+                acc[j, 7] += q * dvy
+                acc[j, 8] += q * (nxt[7] + dy * dy)
+                acc[j, 9] += q * (nxt[8] + dy * dvy)
+                acc[j, 10] += q * (nxt[9] + dvy * dvy)
         out_left[k] = left
         if last:
             out_hit[k] = hit
             break
         src_i = np.empty(n_t, np.int64)
-        src = np.empty((n_t, 5))
-        hit = 0.0
+        src = np.empty((n_t, 11))
         for t in range(n_t):
             j = touched[t]
             p = acc[j, 0]
             src_i[t] = j
             src[t, 0] = p
-            for c in range(1, 5):
-                src[t, c] = acc[j, c] / p if p > 0.0 else 0.0
+            inv = 1.0 / p if p > 0.0 else 0.0
+            for o in (1, 6):  # x block, y block: means, then central moments
+                mp = acc[j, o] * inv
+                mv = acc[j, o + 1] * inv
+                src[t, o] = mp
+                src[t, o + 1] = mv
+                src[t, o + 2] = max(acc[j, o + 2] * inv - mp * mp, 0.0)
+                src[t, o + 3] = acc[j, o + 3] * inv - mp * mv
+                src[t, o + 4] = max(acc[j, o + 4] * inv - mv * mv, 0.0)
+            for c in range(11):
                 acc[j, c] = 0.0
-            acc[j, 0] = 0.0
             mark[j] = False
             pos = j // nw
             jx = pos // ny
             jy = pos % ny
             out_positions[k, pos] += p
             x = x_min + jx * x_step + src[t, 1]
-            y = y_min + jy * y_step + src[t, 2]
-            hit += p * _overlap(x, y, ex, ey, hx, hy, bx, by)
+            y = y_min + jy * y_step + src[t, 6]
+            hit += p * (_axis_share(x, src[t, 3], ex - hx, ex + hx, cap_x)
+                        * _axis_share(y, src[t, 8], ey - hy, ey + hy, cap_y))
             out_moments[k, 0] += p
             out_moments[k, 1] += p * x
             out_moments[k, 2] += p * y
-            out_moments[k, 3] += p * x * x
-            out_moments[k, 4] += p * y * y
+            out_moments[k, 3] += p * (x * x + src[t, 3])
+            out_moments[k, 4] += p * (y * y + src[t, 8])
         out_hit[k] = hit
         n_src = n_t
 
@@ -490,23 +565,29 @@ def _fallback_data(grid: SfrsGrid, tables: InputTables) -> NDArray[np.float64]:
         grid.input_ax, grid.input_ay]).astype(np.float64)
 
 
-def _abar(grid: SfrsGrid, tables: InputTables) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The tables' conditional means, or the cell centres (HSRS: discrete inputs as such)."""
-    if tables.abar_x is not None and tables.abar_y is not None:
-        return (np.ascontiguousarray(tables.abar_x.detach().cpu().numpy(), dtype=np.float64),
-                np.ascontiguousarray(tables.abar_y.detach().cpu().numpy(), dtype=np.float64))
+def _accel(grid: SfrsGrid, tables: InputTables) -> NDArray[np.float64]:
+    """[4, steps, nu]: abar_x, abar_y, var_x, var_y of the tables; cell centres and variance 0
+    where the tables have none (HSRS: its discrete inputs act as such)."""
     steps = tables.steps
-    return (np.ascontiguousarray(np.broadcast_to(grid.input_ax, (steps, grid.nu))),
-            np.ascontiguousarray(np.broadcast_to(grid.input_ay, (steps, grid.nu))))
+    out = np.zeros((4, steps, grid.nu))
+    out[0] = grid.input_ax[None, :]
+    out[1] = grid.input_ay[None, :]
+    for row, value in enumerate((tables.abar_x, tables.abar_y, tables.avar_x, tables.avar_y)):
+        if value is not None:
+            out[row] = value.detach().cpu().numpy()
+    return out
 
 
 def region_table(
-    ego_positions: Sequence[tuple[float, float]], half_x_m: float, half_y_m: float,
-    smoothing: tuple[float, float],
+    grid: SfrsGrid, ego_positions: Sequence[tuple[float, float]], half_x_m: float,
+    half_y_m: float,
 ) -> NDArray[np.float64]:
-    """[steps, 6] rows (ego x, ego y, hx, hy, bx, by) for ``_propagate_means``."""
-    return np.array([[x, y, half_x_m, half_y_m, smoothing[0], smoothing[1]]
-                     for x, y in ego_positions], dtype=np.float64).reshape(-1, 6)
+    """[steps, 6] rows (ego x, ego y, hx, hy, cap x, cap y) for ``_propagate_means``: the caps
+    of a state's box are half a position cell (``BOX_CAP_CELLS``)."""
+    c = grid.config
+    cap_x, cap_y = BOX_CAP_CELLS * c.x_m.step, BOX_CAP_CELLS * c.y_m.step
+    return np.array([[x, y, half_x_m, half_y_m, cap_x, cap_y] for x, y in ego_positions],
+                    dtype=np.float64).reshape(-1, 6)
 
 
 def _moments_to_stats(moments: NDArray[np.float64]) -> tuple[NDArray[np.float64],
@@ -517,8 +598,14 @@ def _moments_to_stats(moments: NDArray[np.float64]) -> tuple[NDArray[np.float64]
     return mean, np.sqrt(var)
 
 
+def _start_row(grid: SfrsGrid, start: MeanStart) -> NDArray[np.float64]:
+    index = ((start.ix * grid.ny + start.iy) * grid.nvx + start.ivx) * grid.nvy + start.ivy
+    ox, oy, ovx, ovy = start.offsets
+    return np.array([index, 1.0, ox, ovx, 0.0, 0.0, 0.0, oy, ovy, 0.0, 0.0, 0.0])
+
+
 class MeanPropagator:
-    """Compiled mean-offset propagation on one grid (CPU). Owns about 22 MB of scratch: one
+    """Compiled mean-offset propagation on one grid (CPU). Owns about 50 MB of scratch: one
     instance per thread."""
 
     def __init__(self, grid: SfrsGrid) -> None:
@@ -530,7 +617,7 @@ class MeanPropagator:
         self.shift_vx = np.ascontiguousarray(grid.shift_vx.cpu().numpy(), dtype=np.int64)
         self.shift_vy = np.ascontiguousarray(grid.shift_vy.cpu().numpy(), dtype=np.int64)
         self.admissible = np.ascontiguousarray(grid.admissible_f64.cpu().numpy())
-        self.acc = np.zeros((grid.n_states, 5))
+        self.acc = np.zeros((grid.n_states, 11))
         self.mark = np.zeros(grid.n_states, dtype=np.bool_)
         self.touched = np.empty(grid.n_states, dtype=np.int64)
 
@@ -540,22 +627,30 @@ class MeanPropagator:
         """Propagate ``start`` over the steps of ``tables``; ``region`` from ``region_table``."""
         g = self.grid
         steps = tables.steps
-        abar_x, abar_y = _abar(g, tables)
-        first = np.array([((start.ix * g.ny + start.iy) * g.nvx + start.ivx) * g.nvy
-                          + start.ivy, 1.0, *start.offsets], dtype=np.float64)
         out_positions = np.zeros((steps, g.nx * g.ny))
         out_left = np.zeros(steps)
         out_hit = np.zeros(steps)
         out_moments = np.zeros((steps, 5))
         _propagate_means(
-            first, self.axes, self.shape, self.shift_vx, self.shift_vy, self.admissible,
+            _start_row(g, start), self.axes, self.shape, self.shift_vx, self.shift_vy,
+            self.admissible,
             np.ascontiguousarray(tables.ptilde.detach().cpu().numpy(), dtype=np.float64),
-            abar_x, abar_y, _fallback_data(g, tables), np.ascontiguousarray(region),
+            _accel(g, tables), _fallback_data(g, tables), np.ascontiguousarray(region),
             self.acc, self.mark, self.touched, out_positions, out_left, out_hit, out_moments)
         mean, std = _moments_to_stats(out_moments)
         return MeanPropagation(
             torch.from_numpy(out_positions.reshape(steps, g.nx, g.ny)),
             torch.from_numpy(out_left), torch.from_numpy(np.minimum(out_hit, 1.0)), mean, std)
+
+
+def _share_torch(m: torch.Tensor, var: torch.Tensor, lo: float, hi: float,
+                 cap: float) -> torch.Tensor:
+    """``_axis_share`` vectorised."""
+    half = torch.sqrt(3.0 * var.clamp(min=0.0)).clamp(max=cap)
+    point = ((m > lo) & (m < hi)).to(m.dtype)
+    spread = ((m + half).clamp(max=hi) - (m - half).clamp(min=lo)).clamp(min=0.0) / (
+        2.0 * half.clamp(min=1e-300))
+    return torch.where(half <= 1e-12, point, spread)
 
 
 def propagate_means_torch(  # noqa: PLR0915 (one algorithm, kept in one place)
@@ -567,15 +662,14 @@ def propagate_means_torch(  # noqa: PLR0915 (one algorithm, kept in one place)
     c = g.config
     dev = g.device
     f64 = torch.float64
+    dt = c.dt_s
     steps = tables.steps
-    abar_x_np, abar_y_np = _abar(g, tables)
-    abar_x = torch.as_tensor(abar_x_np, device=dev)
-    abar_y = torch.as_tensor(abar_y_np, device=dev)
+    accel = torch.as_tensor(_accel(g, tables), device=dev)
     ptilde = tables.ptilde.to(dev, f64)
     adm = g.admissible_f64
-    idx = torch.tensor([((start.ix * g.ny + start.iy) * g.nvx + start.ivx) * g.nvy + start.ivy],
-                       device=dev)
-    state = torch.tensor([[1.0, *start.offsets]], dtype=f64, device=dev)  # [S, 5]
+    row = torch.as_tensor(_start_row(g, start), dtype=f64, device=dev)
+    idx = row[:1].to(torch.int64)
+    state = row[1:][None, :]  # [S, 11]
     positions, left_all, hits, moments = [], [], [], []
     reg = torch.as_tensor(region, dtype=f64, device=dev)
     for k in range(steps):
@@ -583,18 +677,17 @@ def propagate_means_torch(  # noqa: PLR0915 (one algorithm, kept in one place)
         pos = idx // g.nw
         ix, iy = (pos // g.ny).to(f64), (pos % g.ny).to(f64)  # int * float would be float32
         ivx, ivy = w // g.nvy, w % g.nvy
-        x = c.x_m.min + ix * c.x_m.step + state[:, 1]
-        y = c.y_m.min + iy * c.y_m.step + state[:, 2]
-        vx = c.vx_mps.min + ivx.to(f64) * c.vx_mps.step + state[:, 3]
-        vy = c.vy_mps.min + ivy.to(f64) * c.vy_mps.step + state[:, 4]
+        x = (c.x_m.min + ix * c.x_m.step + state[:, 1])[:, None]
+        vx = (c.vx_mps.min + ivx.to(f64) * c.vx_mps.step + state[:, 2])[:, None]
+        y = (c.y_m.min + iy * c.y_m.step + state[:, 6])[:, None]
+        vy = (c.vy_mps.min + ivy.to(f64) * c.vy_mps.step + state[:, 7])[:, None]
         rows = adm[w] * ptilde[k]  # [S, nu]
         total = rows.sum(dim=1)
         usable = total > ADMISSIBLE_MASS_FLOOR
         rows = torch.where(rows > total[:, None] * PRUNE_SHARE, rows, 0.0)
         total = rows.sum(dim=1)
         q = rows * (state[:, 0] / torch.where(usable, total, 1.0))[:, None]
-        ax = abar_x[k].expand_as(q).clone()
-        ay = abar_y[k].expand_as(q).clone()
+        ax, ay, sx2, sy2 = (accel[i, k].expand_as(q).clone() for i in range(4))
         if not bool(usable.all()):
             dist = (((g.input_ax_t - tables.mean_ax[k]) / c.ax_mps2.step) ** 2
                     + ((g.input_ay_t - tables.mean_ay[k]) / c.ay_mps2.step) ** 2)
@@ -604,12 +697,22 @@ def propagate_means_torch(  # noqa: PLR0915 (one algorithm, kept in one place)
             q[bad, nearest] = state[bad, 0]
             ax[bad, nearest] = g.input_ax_t[nearest]
             ay[bad, nearest] = g.input_ay_t[nearest]
+            sx2[bad, nearest] = 0.0
+            sy2[bad, nearest] = 0.0
+        cxx, cxv, cvv = (state[:, i][:, None] for i in (3, 4, 5))
+        cyy, cyw, cww = (state[:, i][:, None] for i in (8, 9, 10))
+        xn = x + vx * dt + ax * dt * dt / 2
+        vxn = vx + ax * dt
+        cxx_n = cxx + 2 * dt * cxv + dt * dt * cvv + sx2 * dt**4 / 4
+        cxv_n = cxv + dt * cvv + sx2 * dt**3 / 2
+        cvv_n = cvv + sx2 * dt * dt
+        yn = y + vy * dt + ay * dt * dt / 2
+        vyn = vy + ay * dt
+        cyy_n = cyy + 2 * dt * cyw + dt * dt * cww + sy2 * dt**4 / 4
+        cyw_n = cyw + dt * cww + sy2 * dt**3 / 2
+        cww_n = cww + sy2 * dt * dt
         jvx = ivx[:, None] + g.shift_vx[None, :]
         jvy = ivy[:, None] + g.shift_vy[None, :]
-        vxn = vx[:, None] + ax * c.dt_s
-        vyn = vy[:, None] + ay * c.dt_s
-        xn = x[:, None] + (vx[:, None] + vxn) * c.dt_s / 2.0
-        yn = y[:, None] + (vy[:, None] + vyn) * c.dt_s / 2.0
         jx = torch.floor((xn - c.x_m.min) / c.x_m.step + 0.5).to(torch.int64)
         jy = torch.floor((yn - c.y_m.min) / c.y_m.step + 0.5).to(torch.int64)
         inside = ((jvx >= 0) & (jvx < g.nvx) & (jvy >= 0) & (jvy < g.nvy)
@@ -620,34 +723,45 @@ def propagate_means_torch(  # noqa: PLR0915 (one algorithm, kept in one place)
         if k == steps - 1:  # as the kernel: the last step's masses where they land, unmerged
             mass = qu
             pos = (jx * g.ny + jy)[used]
-            px, py = xn[used], yn[used]
+            px, py, vxx, vyy = xn[used], yn[used], cxx_n[used], cyy_n[used]
         else:
             j = (((jx * g.ny + jy) * g.nvx + jvx) * g.nvy + jvy)[used]
+            dx = xn[used] - (c.x_m.min + jx[used].to(f64) * c.x_m.step)
+            dvx = vxn[used] - (c.vx_mps.min + jvx[used].to(f64) * c.vx_mps.step)
+            dy = yn[used] - (c.y_m.min + jy[used].to(f64) * c.y_m.step)
+            dvy = vyn[used] - (c.vy_mps.min + jvy[used].to(f64) * c.vy_mps.step)
             contrib = torch.stack([
-                qu,
-                qu * (xn[used] - (c.x_m.min + jx[used].to(f64) * c.x_m.step)),
-                qu * (yn[used] - (c.y_m.min + jy[used].to(f64) * c.y_m.step)),
-                qu * (vxn[used] - (c.vx_mps.min + jvx[used].to(f64) * c.vx_mps.step)),
-                qu * (vyn[used] - (c.vy_mps.min + jvy[used].to(f64) * c.vy_mps.step)),
+                qu, qu * dx, qu * dvx, qu * (cxx_n[used] + dx * dx),
+                qu * (cxv_n[used] + dx * dvx), qu * (cvv_n[used] + dvx * dvx),
+                qu * dy, qu * dvy, qu * (cyy_n[used] + dy * dy),
+                qu * (cyw_n[used] + dy * dvy), qu * (cww_n[used] + dvy * dvy),
             ], dim=1)
             idx, inverse = torch.unique(j, return_inverse=True)
-            summed = torch.zeros(len(idx), 5, dtype=f64, device=dev).index_add_(
+            summed = torch.zeros(len(idx), 11, dtype=f64, device=dev).index_add_(
                 0, inverse, contrib)
             mass = summed[:, 0]
-            state = torch.cat([mass[:, None], summed[:, 1:] / mass[:, None]], dim=1)
+            raw = summed / mass[:, None]
+            state = torch.empty_like(summed)
+            state[:, 0] = mass
+            for o in (1, 6):
+                mp, mv = raw[:, o], raw[:, o + 1]
+                state[:, o], state[:, o + 1] = mp, mv
+                state[:, o + 2] = (raw[:, o + 2] - mp * mp).clamp(min=0.0)
+                state[:, o + 3] = raw[:, o + 3] - mp * mv
+                state[:, o + 4] = (raw[:, o + 4] - mv * mv).clamp(min=0.0)
             pos = idx // g.nw
             px = c.x_m.min + (pos // g.ny).to(f64) * c.x_m.step + state[:, 1]
-            py = c.y_m.min + (pos % g.ny).to(f64) * c.y_m.step + state[:, 2]
+            py = c.y_m.min + (pos % g.ny).to(f64) * c.y_m.step + state[:, 6]
+            vxx, vyy = state[:, 3], state[:, 8]
         positions.append(torch.bincount(pos, weights=mass, minlength=g.nx * g.ny)
                          .reshape(g.nx, g.ny))
-        ex, ey, hx, hy, bx, by = (float(v) for v in reg[k])
-        fx = (((px + bx).clamp(max=ex + hx) - (px - bx).clamp(min=ex - hx)).clamp(min=0.0)
-              / (2 * bx)) if bx > 0 else ((px - ex).abs() < hx).to(f64)
-        fy = (((py + by).clamp(max=ey + hy) - (py - by).clamp(min=ey - hy)).clamp(min=0.0)
-              / (2 * by)) if by > 0 else ((py - ey).abs() < hy).to(f64)
-        hits.append((mass * fx * fy).sum())
+        ex, ey, hx, hy, cap_x, cap_y = (float(v) for v in reg[k])
+        share = (_share_torch(px, vxx, ex - hx, ex + hx, cap_x)
+                 * _share_torch(py, vyy, ey - hy, ey + hy, cap_y))
+        hits.append((mass * share).sum())
         moments.append(torch.stack([mass.sum(), (mass * px).sum(), (mass * py).sum(),
-                                    (mass * px * px).sum(), (mass * py * py).sum()]))
+                                    (mass * (px * px + vxx)).sum(),
+                                    (mass * (py * py + vyy)).sum()]))
     mean, std = _moments_to_stats(torch.stack(moments).cpu().numpy())
     return MeanPropagation(torch.stack(positions), torch.stack(left_all),
                            torch.stack(hits).clamp(max=1.0), mean, std)

@@ -121,7 +121,9 @@ class SupportBounds:
         mean positions reached by eq. (propagate) with accelerations inside the bounded input
         range [a_min - step/2, a_max + step/2] (merging takes convex combinations, so the
         extreme accelerations bound every mean). True when, at every step, the interval of
-        reachable x or of reachable y (widened by ``smoothing``) misses the open rectangle."""
+        reachable x or of reachable y, widened by ``smoothing`` (the cap of the box a state's
+        mass is spread over in the collision test, ``moments.BOX_CAP_CELLS``), misses the open
+        rectangle."""
         g = self.grid
         c = g.config
         if not all(math.isfinite(v) for v in (vx_mps, vy_mps)):

@@ -64,7 +64,8 @@ def test_cell_moments_match_quadrature(rho: float) -> None:
                                         position_rounding="mean_offset"))
     mu, sd = (-0.3, 0.35), (0.9, 0.4)
     params = _params(((1.0, mu[0], mu[1], sd[0], sd[1], rho),), steps=1)
-    ptilde, abar_x, abar_y, _, _ = moment_tables(grid, params, (1.0,), np.ones(1))
+    ptilde, abar_x, abar_y, var_x, var_y, _, _ = moment_tables(grid, params, (1.0,),
+                                                               np.ones(1))
     for iax, iay in ((5, 3), (5, 4), (4, 2), (8, 6), (0, 0)):
         u = iax * grid.nay + iay
         ax, ay = grid.ax_values[iax], grid.ay_values[iay]
@@ -92,7 +93,7 @@ def test_compiled_kernel_equals_torch_path(estimator: SfrsEstimator) -> None:
         tables = estimator.psrs_tables(_params(modes), BETAS5, belief)
         vx, vy = float(rng.uniform(21, 39)), float(rng.uniform(-1.5, 1.5))
         ego = [(float(rng.uniform(0, 40)), float(rng.uniform(-3, 3))) for _ in range(5)]
-        region = region_table(ego, 4.0, 2.0, (0.0, 0.5) if trial % 2 else (0.0, 0.0))
+        region = region_table(grid, ego, 4.0, 2.0)
         start = mean_start(grid, vx, vy)
         fast = MeanPropagator(grid).propagate(start, tables, region)
         ref = propagate_means_torch(grid, start, tables, region)
@@ -130,9 +131,10 @@ def test_mean_position_is_exact_where_nothing_is_truncated(estimator: SfrsEstima
     assert est.mean_xy is not None and est.std_xy is not None
     expected = _analytic_mean(params, 28.3, 0.13, 0.4)
     np.testing.assert_allclose(est.mean_xy, expected, atol=2e-6)
-    # y spread: the model's lateral sd at 2 s is 0.02 * dt^2 * sqrt(sum (k - 1/2)^2) = 0.02 m;
-    # the grid keeps it that small (split had about 1 m)
-    assert float(est.std_xy[-1, 1]) < 0.05
+    # y spread: the model's lateral sd at 2 s is 0.02 dt^2 sqrt(sum_j (j - 1/2)^2) = 0.0206 m
+    # (independent steps, eq. propagate); split had about 1 m, a cells-only scheme 0
+    expected_sd = 0.02 * 0.4**2 * math.sqrt(sum((j - 0.5) ** 2 for j in range(1, 6)))
+    assert float(est.std_xy[-1, 1]) == pytest.approx(expected_sd, rel=0.05)
 
 
 def test_deterministic_prediction_moves_like_eq_propagate(estimator: SfrsEstimator) -> None:
