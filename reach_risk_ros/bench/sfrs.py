@@ -122,7 +122,11 @@ def run(args: argparse.Namespace) -> dict[str, float]:
             out.append((time.perf_counter() - t0) * 1e3)
     means_figures: dict[str, float] = {}
     if grid.mean_offset and args.method != "hsrs":
-        from reach_risk_ros.core.sfrs.moments import mean_start, propagate_means_torch, region_table
+        from reach_risk_ros.core.sfrs.moments import (
+            mean_start,
+            propagate_means_torch,
+            region_table,
+        )
 
         pred, vx, vy = cases[0]
         params = prediction_tensor(pred, grid.steps, grid.dt_s,
@@ -151,8 +155,8 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         f"old_vehicles_{args.vehicles}_median_ms": statistics.median(old_multi),
         "new_over_old_one_vehicle_ratio": statistics.median(single) / statistics.median(
             old_single),
-        f"new_over_old_vehicles_{args.vehicles}_ratio": statistics.median(multi) / statistics.median(
-            old_multi),
+        f"new_over_old_vehicles_{args.vehicles}_ratio": (
+            statistics.median(multi) / statistics.median(old_multi)),
         **means_figures,
     }
     estimator = old_estimator  # the cell propagators' internals below

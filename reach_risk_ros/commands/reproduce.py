@@ -18,6 +18,9 @@ def register(subparsers: Any) -> None:
                         help="value table (default: the one shipped in the package)")
     parser.add_argument("--models-dir", type=Path, default=None,
                         help="predictor checkpoints (default: the ones shipped)")
+    parser.add_argument("--previous", type=Path, default=None, metavar="CLAIMS_JSON",
+                        help="claims.json of an earlier run: REPORT.md gets a section "
+                        "'Changes against the previous report'")
     parser.add_argument("--seed", type=int, default=0, help="seed of the data selection")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -30,7 +33,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     path, claims = run_all(RunOptions(
         out_dir=args.out, quick=args.quick, table_path=args.brs_table,
-        models_dir=args.models_dir, seed=args.seed,
+        models_dir=args.models_dir, seed=args.seed, previous=args.previous,
         progress=not args.no_progress and not args.json))
     if args.json:
         print_json({"claims": claims, "report": str(path)})

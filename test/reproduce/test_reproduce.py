@@ -44,11 +44,14 @@ def _tables(text: str) -> list[list[str]]:
 
 
 def test_quick_run_writes_a_complete_report(tmp_path: Path) -> None:
-    """The real --quick run (all experiments, small sets): report, figures, claims."""
+    """The real --quick run (all experiments, small sets): report, figures, claims, and the
+    comparison with the committed report's claims (--previous)."""
     out = tmp_path / "repro"
+    previous = REPO / "docs" / "reproduction" / "claims.json"
     proc = subprocess.run(
         [sys.executable, "-m", "reach_risk_ros.cli", "reproduce", "--out", str(out), "--quick",
-         "--json"], capture_output=True, text=True, timeout=390, cwd=REPO, check=False)
+         "--json", "--previous", str(previous)], capture_output=True, text=True, timeout=390,
+        cwd=REPO, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     claims = json.loads(proc.stdout)["claims"]
     text = (out / "REPORT.md").read_text()
@@ -62,8 +65,15 @@ def test_quick_run_writes_a_complete_report(tmp_path: Path) -> None:
                 "all_methods_detect_30_25_crash", "safe_cutin_never_builds_sfrs",
                 "confidence_aware_larger_timeliness", "brs_inside_frs",
                 "confidence_raises_accuracy", "confidence_gain_largest_in_lane_changes",
-                "tlstma_best_overall", "sweep_crash_band"}
+                "tlstma_best_overall", "sweep_crash_band", "predictor_calibrated_within_5pp"}
     assert expected <= set(claims), sorted(claims)
+    assert "## Changes against the previous report" in text
+    assert "## Predictor calibration (no paper counterpart)" in text
+    assert {"first_unverified_s_margin_0", "first_unverified_s_margin_shipped"} <= set(
+        claims["risky_cutin_alert_before_crash"])
+    assert {"unverified_frames_margin_0", "unverified_frames_margin_shipped"} <= set(
+        claims["safe_cutin_never_builds_sfrs"])
+    assert (out / "calibration.png").stat().st_size > 5000
     for name, claim in claims.items():
         assert isinstance(claim["holds"], bool), name
         assert f"`{name}`" in text

@@ -60,6 +60,15 @@ def test_risky_cut_in_30_25(pipeline: NodeProcesses) -> None:
     degraded = [t for t, s, _, _ in rows if s == RiskStatus.DEGRADED]
     assert all(t < 2.0 for t in degraded), degraded
     assert all(s == RiskStatus.ESTIMATED for t, s, _, _ in rows if t >= first_estimated)
+    # what a planner sees into the crash (issue 13): P_col does not fall back while the boxes
+    # close in (non-decreasing within 0.05 over the last 1.5 s) and is >= 0.9 in the last 0.6 s
+    # (before: stairs at every 2 m cell, then 0.74 -> 0.24 in the last 0.6 s)
+    tail = [(t, p) for t, _, p, _ in rows if crash - 1.5 <= t <= crash]
+    running_max = 0.0
+    for t, p in tail:
+        assert p >= running_max - 0.05, (t, p, running_max)
+        running_max = max(running_max, p)
+    assert min(p for t, p in tail if t >= crash - 0.6) >= 0.9, tail
 
 
 @pytest.mark.slow

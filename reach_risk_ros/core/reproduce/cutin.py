@@ -24,6 +24,7 @@ from reach_risk_ros.core.reproduce.scenario import Scenario, scenario_from_recor
 from reach_risk_ros.core.sfrs.config import SfrsSettings
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sim.cutin import CUT_IN_ID, EGO_ID, CutInConfig, simulate_cutin
+from reach_risk_ros.core.types import RiskStatus
 
 THRESHOLD = 0.05
 SNAPSHOT_S = 2.4
@@ -227,13 +228,13 @@ def four_methods_section(res: Resources, out: Path) -> Section:
         "(DESIGN.md) a lateral displacement below half a cell per step (0.5 m per 0.4 s, i.e. "
         "|v_y| < 1.25 m/s) is rounded away at every step. At t = 2.4 s the cut-in vehicle moves "
         f"left at {target_vy:.2f} m/s; the share of the {METHOD_NAMES[m_ref]} SFRS mass of "
-        f"step 5 outside its lateral cell is {lat.get('nearest', float('nan')):.3f} with "
-        f"nearest and {lat.get('split', float('nan')):.3f} with split rounding, and the "
-        f"largest P_col of the 30/25 crash is {pmax.get('nearest', float('nan')):.3f} with "
-        f"nearest and {pmax.get('split', float('nan')):.3f} with split rounding (the shipped "
-        f"setting is {res.rounding}). (2) H(k) (the ego's cell and its 4 neighbours, +-2 m x "
-        "+-1 m) is smaller than the region in which two 4 m x 2 m boxes overlap (+-4 m x +-2 m); "
-        "the diagnostic rows show P_col with the box overlap. (3) The four methods hardly "
+        f"step 5 outside its lateral cell is {lat[res.rounding]:.3f} with {res.rounding} and "
+        f"{lat[other_name]:.3f} with {other_name} rounding, and the largest P_col of the 30/25 "
+        f"crash is {pmax[res.rounding]:.3f} with {res.rounding} and {pmax[other_name]:.3f} "
+        f"with {other_name} rounding (the shipped setting is {res.rounding}). (2) H(k) (the "
+        "ego's cell and its 4 neighbours, +-2 m x +-1 m) is smaller than the region in which "
+        "two 4 m x 2 m boxes overlap (+-4 m x +-2 m); the diagnostic rows show P_col with the "
+        "box overlap. (3) The four methods hardly "
         "differ: the T-LSTMa was trained on small simulated data whose lane changes are all "
         "smooth quintic profiles, its sigmas are narrow and the belief has little to correct; "
         "the paper's highD-trained predictor is less certain. (4) Our simulated crash happens "
@@ -264,6 +265,17 @@ def four_methods_section(res: Resources, out: Path) -> Section:
         {"crash_time_s": crash25, **{f"first_alert_s_{m}": first[m] for m in res.methods}}))
     section.seconds = time.perf_counter() - start
     return section
+
+
+def first_unverified(run: PipelineRun) -> float | None:
+    """Time [s] of the first frame whose target is not SAFE_BY_BRS (None: verified safe in
+    every frame)."""
+    return next((r.t_s for r in run.results if r.risk.status != RiskStatus.SAFE_BY_BRS), None)
+
+
+def unverified_frames(run: PipelineRun) -> int:
+    """Frames in which the target is not SAFE_BY_BRS."""
+    return sum(r.risk.status != RiskStatus.SAFE_BY_BRS for r in run.results)
 
 
 def _timing_rows(run: PipelineRun) -> dict[str, str]:
@@ -317,6 +329,27 @@ def framework_section(res: Resources, out: Path) -> Section:
                                CUT_IN_ID, table=res.table, model=res.model, gated=True,
                                gate_margin_m=res.gate_margin_m)
     split_red = next((r.t_s for r in split_risky.results if r.risk.alert), None)
+    # the same gated runs with the paper's rule V > 0 (margin 0) beside the shipped margin
+    margins = {"shipped": res.gate_margin_m, "0": 0.0}
+    by_margin: dict[str, dict[float, PipelineRun]] = {"shipped": runs}
+    by_margin["0"] = runs if res.gate_margin_m == 0.0 else {
+        vs: run_pipeline(cutin_scenario(30.0, vs)[0], res.settings, method, CUT_IN_ID,
+                         table=res.table, model=res.model, gated=True, gate_margin_m=0.0)
+        for vs in (28.0, 25.0)}
+    exit_s = {k: first_unverified(r[25.0]) for k, r in by_margin.items()}
+    unverified_safe = {k: unverified_frames(r[28.0]) for k, r in by_margin.items()}
+    red_by_margin = {k: next((x.t_s for x in r[25.0].results if x.risk.alert), None)
+                     for k, r in by_margin.items()}
+    n_safe = len(runs[28.0].results)
+
+    def margin_label(key: str) -> str:
+        return (f"margin {margins[key]:g} m (shipped)" if key == "shipped"
+                else "margin 0 m (paper's rule V > 0)")
+
+    def all_verified(key: str) -> str:
+        n = unverified_safe[key]
+        return f"{'yes' if n == 0 else 'no'} ({n_safe - n} of {n_safe} frames)"
+
     section.figures += [
         ("frame_safe_cutin.png", "Fig. frame_safe_cutin: framework on 30/28 (green = safe by "
          "BRS, blue = P_col < 0.05, red = alert)"),
@@ -338,7 +371,18 @@ def framework_section(res: Resources, out: Path) -> Section:
              fmt(split_red)),
             (f"30/25, {other_name} rounding (sensitivity): max P_col", "~1 at the crash",
              fmt(max(split_risky.probabilities()), 3)),
+            *((f"30/25: first frame not verified safe (not SAFE_BY_BRS), {margin_label(k)} "
+               "[s]", "2.0 (V > 0)", fmt(exit_s[k])) for k in margins),
+            *((f"30/28: verified safe in every frame, {margin_label(k)}", "yes (V > 0)",
+               all_verified(k)) for k in margins),
+            *((f"30/25: first red (alert), {margin_label(k)} [s]", "after 2.0",
+               fmt(red_by_margin[k])) for k in margins),
         )))
+    exit_0, crash_25 = exit_s["0"], crashes[25.0]
+    lead_0 = (f", {crash_25 - exit_0:.2f} s before the crash" if exit_0 is not None
+              and crash_25 is not None else "")
+    margin_note = ("; the exit time depends on the margin" if exit_s["0"] != exit_s["shipped"]
+                   else "")
     gate_values = [(r.t_s, r.risk.brs_value) for r in risky.results]
     v_at_2 = min(gate_values, key=lambda tv: abs(tv[0] - 2.0))[1]
     section.intro = (
@@ -352,7 +396,12 @@ def framework_section(res: Resources, out: Path) -> Section:
         "how long the state stays outside the BRS depends on those bounds and on the gate "
         "margin. After that the SFRS decides: the alert comes at "
         f"{fmt(first_red)} s with the shipped rounding and at {fmt(split_red)} s with "
-        f"{other_name} rounding, crash at {fmt(crashes[25.0])} s. Times are CPU times of this "
+        f"{other_name} rounding, crash at {fmt(crashes[25.0])} s. With the paper's rule V > 0 "
+        f"(margin 0) the 30/25 cut-in first leaves the verified-safe set at {fmt(exit_s['0'])} s"
+        f"{lead_0} (shipped margin {res.gate_margin_m:g} m: {fmt(exit_s['shipped'])} s)"
+        f"{margin_note}, and the 30/28 "
+        f"cut-in is verified safe in {n_safe - unverified_safe['0']} of {n_safe} frames "
+        f"(shipped margin: {n_safe - unverified_safe['shipped']}). Times are CPU times of this "
         "machine with one torch thread and other jobs running; the paper's SFRS times assume a "
         "GPU with 2048 x 28 parallel units."
     )
@@ -375,13 +424,19 @@ def framework_section(res: Resources, out: Path) -> Section:
         "safe_cutin_never_builds_sfrs", "in the safe cut-in (30/28) the framework never builds "
         "an SFRS", safe.sfrs_built() == 0,
         {"frames_with_sfrs": safe.sfrs_built(), "frames": len(safe.results),
-         "max_p_col": max_safe}))
+         "max_p_col": max_safe, "gate_margin_shipped_m": res.gate_margin_m,
+         "unverified_frames_margin_shipped": unverified_safe["shipped"],
+         "unverified_frames_margin_0": unverified_safe["0"]}))
     crash = crashes[25.0]
     section.claims.append(Claim(
         "risky_cutin_alert_before_crash", "in the risky cut-in (30/25) the framework is green "
         "first and alerts (red) before the crash", first_not_green is not None
         and first_not_green > 0 and first_red is not None and crash is not None
         and first_red < crash,
-        {"first_not_green_s": first_not_green, "first_red_s": first_red, "crash_s": crash}))
+        {"first_not_green_s": first_not_green, "first_red_s": first_red, "crash_s": crash,
+         "gate_margin_shipped_m": res.gate_margin_m,
+         "first_unverified_s_margin_shipped": exit_s["shipped"],
+         "first_unverified_s_margin_0": exit_s["0"],
+         "first_red_s_margin_0": red_by_margin["0"]}))
     section.seconds = time.perf_counter() - start
     return section

@@ -86,6 +86,93 @@ def claims_json(sections: list[Section]) -> dict[str, dict[str, Any]]:
     return out
 
 
+def load_claims(path: Path) -> dict[str, dict[str, Any]]:
+    """The claims of a previous run's claims.json ({"claims": {name: {...}}}, or the inner
+    dict itself); ReproduceError when the file cannot be read or has another shape."""
+    from reach_risk_ros.core.reproduce.errors import ReproduceError
+
+    try:
+        raw = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise ReproduceError(f"previous claims {path}: {err}") from err
+    claims = raw.get("claims", raw) if isinstance(raw, dict) else None
+    if not isinstance(claims, dict) or not all(
+            isinstance(v, dict) and isinstance(v.get("holds"), bool) for v in claims.values()):
+        raise ReproduceError(f"previous claims {path}: expected {{'claims': {{name: "
+                             "{'holds': bool, ...}}}}")
+    return {str(k): dict(v) for k, v in claims.items()}
+
+
+def _sig3(value: Any) -> str:
+    """A claim number as 3 significant digits (``n/a`` for None, strings as they are)."""
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, int | float):
+        return f"{value:.3g}" if math.isfinite(value) else "n/a"
+    return str(value)
+
+
+def _holds(claim: dict[str, Any] | None) -> str:
+    if claim is None:
+        return "absent"
+    return "yes" if claim.get("holds") else "no"
+
+
+def changed_numbers(previous: dict[str, Any] | None,
+                    current: dict[str, Any] | None) -> list[tuple[str, str, str]]:
+    """(number, previous, now) of every number of one claim that differs at 3 significant
+    digits (a number only on one side shows ``absent`` on the other); ``holds`` is left out."""
+    before = {k: v for k, v in (previous or {}).items() if k != "holds"}
+    after = {k: v for k, v in (current or {}).items() if k != "holds"}
+    out = []
+    for key in sorted(set(before) | set(after)):
+        a = _sig3(before[key]) if key in before else "absent"
+        b = _sig3(after[key]) if key in after else "absent"
+        if a != b:
+            out.append((key, a, b))
+    return out
+
+
+def changes_section(previous: dict[str, dict[str, Any]], current: dict[str, dict[str, Any]],
+                    previous_name: str) -> Section:
+    """Section "Changes against the previous report": one row per claim of either run."""
+    names = list(current) + sorted(set(previous) - set(current))
+    rows = []
+    for name in names:
+        before, after = previous.get(name), current.get(name)
+        now = _holds(after)
+        if before is not None and after is not None and before["holds"] != after["holds"]:
+            now = f"**{now}** (changed)"
+        numbers = changed_numbers(before, after) if before is not None and after is not None \
+            else []
+        cell = "; ".join(f"{k}: {a} -> {b}" for k, a, b in numbers)
+        if before is None:
+            cell = "new claim"
+        elif after is None:
+            cell = "no longer reported"
+        rows.append((f"`{name}`", _holds(before), now, cell or "none"))
+    added = [n for n in current if n not in previous]
+    removed = sorted(n for n in previous if n not in current)
+    flipped = [n for n in current if n in previous
+               and previous[n]["holds"] != current[n]["holds"]]
+
+    def listing(items: list[str]) -> str:
+        return ", ".join(f"`{n}`" for n in items) if items else "none"
+
+    return Section(
+        "Changes against the previous report",
+        intro=f"Previous claims: `{previous_name}` ({len(previous)} claims); this run: "
+        f"{len(current)} claims. Numbers are compared at 3 significant digits.",
+        tables=[Table("Claims, previous report -> this run",
+                      ("paper's claim", "previous holds", "ours: holds now",
+                       "numbers that changed (previous -> now)"), tuple(rows))],
+        text=f"Verdicts that changed: {listing(flipped)}.\n\nClaims that appear (not in the "
+        f"previous report): {listing(added)}.\n\nClaims that disappear (only in the previous "
+        f"report): {listing(removed)}.")
+
+
 def _claim_line(claim: Claim) -> str:
     verdict = "**holds**" if claim.holds else "**does not hold**"
     numbers = ", ".join(f"{k} = {v:.3g}" if isinstance(v, float) else f"{k} = {v}"
@@ -114,7 +201,8 @@ def write_report(out_dir: Path, sections: list[Section], header: str) -> Path:
             parts.append("Claims:\n")
             parts += [_claim_line(c) for c in section.claims]
             parts.append("")
-        parts.append(f"_Section run time: {section.seconds:.1f} s._\n")
+        if section.seconds > 0.0:
+            parts.append(f"_Section run time: {section.seconds:.1f} s._\n")
     path = out_dir / "REPORT.md"
     path.write_text("\n".join(parts), encoding="utf-8")
     (out_dir / "claims.json").write_text(

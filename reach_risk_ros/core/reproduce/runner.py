@@ -8,13 +8,22 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from reach_risk_ros.core.reproduce.report import Claim, Section, claims_json, write_report
+from reach_risk_ros.core.reproduce.report import (
+    Claim,
+    Section,
+    changes_section,
+    claims_json,
+    load_claims,
+    write_report,
+)
 from reach_risk_ros.core.reproduce.resources import Resources, load_resources
 
 
 @dataclass(frozen=True)
 class RunOptions:
-    """What to run; ``quick`` shrinks every data set (same code paths)."""
+    """What to run; ``quick`` shrinks every data set (same code paths); ``previous``: a
+    claims.json of an earlier run to compare with (section "Changes against the previous
+    report")."""
 
     out_dir: Path
     quick: bool = False
@@ -22,6 +31,7 @@ class RunOptions:
     models_dir: Path | None = None
     seed: int = 0
     progress: bool = True
+    previous: Path | None = None
 
 
 HEADER = """# Reproduction of the paper's experiments (section 5)
@@ -50,10 +60,14 @@ def _relative(path: Path) -> str:
 
 
 def run_all(options: RunOptions) -> tuple[Path, dict[str, dict[str, object]]]:
-    """Run the experiments, write REPORT.md, PNGs and claims.json; (report path, claims)."""
+    """Run the experiments, write REPORT.md, PNGs and claims.json; (report path, claims).
+
+    ReproduceError before any experiment runs when ``options.previous`` cannot be read.
+    """
     import torch
 
     from reach_risk_ros.core.reproduce.brs_frs import brs_frs_section
+    from reach_risk_ros.core.reproduce.calibration import calibration_section
     from reach_risk_ros.core.reproduce.cutin import four_methods_section, framework_section
     from reach_risk_ros.core.reproduce.position import position_section
     from reach_risk_ros.core.reproduce.prediction import prediction_section
@@ -61,6 +75,7 @@ def run_all(options: RunOptions) -> tuple[Path, dict[str, dict[str, object]]]:
 
     torch.set_num_threads(1)
     start = time.perf_counter()
+    previous = load_claims(options.previous) if options.previous is not None else None
     res = load_resources(options.table_path, options.models_dir)
     out = options.out_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -71,6 +86,7 @@ def run_all(options: RunOptions) -> tuple[Path, dict[str, dict[str, object]]]:
         ("BRS vs FRS", brs_frs_section),
         ("position accuracy", position_section),
         ("prediction tables", prediction_section),
+        ("predictor calibration", calibration_section),
     ]
     from tqdm import tqdm
 
@@ -88,6 +104,9 @@ def run_all(options: RunOptions) -> tuple[Path, dict[str, dict[str, object]]]:
                 f"\n\n```\n{tail}```",
                 claims=[Claim(f"{name.replace(' ', '_')}_ran", f"the {name} experiment ran",
                               False, {"error": type(err).__name__})]))
+    claims = claims_json(sections)
+    if previous is not None and options.previous is not None:
+        sections.insert(0, changes_section(previous, claims, _relative(options.previous)))
     missing = "".join(f"\n\n**Missing:** {k}: {v}" for k, v in res.missing.items())
     header = HEADER.format(
         quick=" --quick" if options.quick else "",
@@ -98,4 +117,4 @@ def run_all(options: RunOptions) -> tuple[Path, dict[str, dict[str, object]]]:
         missing=missing,
     )
     path = write_report(out, sections, header)
-    return path, claims_json(sections)
+    return path, claims

@@ -91,7 +91,8 @@ class SfrsEstimator:
         params[0] = 1.0
         params[3:5] = 0.5
         vx = float(self.grid.vx_values[len(self.grid.vx_values) // 2])
-        self.estimate(vx, 0.0, self.psrs_tables(params, (1.0,), torch.ones(1, dtype=torch.float64)),
+        one = torch.ones(1, dtype=torch.float64)
+        self.estimate(vx, 0.0, self.psrs_tables(params, (1.0,), one),
                       [(10.0, 0.0)] * self.steps)
 
     def prepare_thread(self) -> None:

@@ -266,7 +266,8 @@ def psrs_input_tables(
     """Eq. (u) tables of a prediction: cell integrals, mixture (eq. u-betas-assist), means.
 
     ``params``: [6, modes, steps] from ``prediction_tensor`` (exactly ``grid.steps`` steps);
-    ``belief``: [nbeta]. On the CPU (open-ended or bounded input cells) the compiled kernel computes ``ptilde`` and the means in one call; otherwise, or with
+    ``belief``: [nbeta]. On the CPU (open-ended or bounded input cells) the compiled kernel
+    computes ``ptilde`` and the means in one call; otherwise, or with
     ``compiled=False``, the torch functions of this module. Both agree to 1e-14 (tests).
     ``build_explicit``: as in ``input_tables``.
     """

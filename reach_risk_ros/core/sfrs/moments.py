@@ -213,7 +213,7 @@ def _bounded_edges(grid: SfrsGrid) -> tuple[NDArray[np.float64], NDArray[np.floa
     return np.ascontiguousarray(ex), np.ascontiguousarray(ey)
 
 
-def cell_moments(
+def cell_moments(  # noqa: PLR0917 (the five tables of mixture_moment_tables, in order)
     grid: SfrsGrid, ptilde: NDArray[np.float64], m1x: NDArray[np.float64],
     m1y: NDArray[np.float64], m2x: NDArray[np.float64], m2y: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -248,13 +248,12 @@ def moment_tables(
         dtype=np.float64).reshape(-1)
     steps = p.shape[2]
     ex, ey = _bounded_edges(grid)
-    out = [np.empty((steps, grid.nu)) for _ in range(5)]
+    ptilde, m1x, m1y, m2x, m2y = (np.empty((steps, grid.nu)) for _ in range(5))
     mean_ax = np.empty(steps)
     mean_ay = np.empty(steps)
     mixture_moment_tables(p, np.asarray(betas, dtype=np.float64).reshape(-1), b, ex, ey,
-                          *out, mean_ax, mean_ay)
-    ptilde = out[0]
-    return (ptilde, *cell_moments(grid, *out), mean_ax, mean_ay)
+                          ptilde, m1x, m1y, m2x, m2y, mean_ax, mean_ay)
+    return (ptilde, *cell_moments(grid, ptilde, m1x, m1y, m2x, m2y), mean_ax, mean_ay)
 
 
 def psrs_mean_tables(
@@ -262,7 +261,7 @@ def psrs_mean_tables(
 ) -> InputTables:
     """Eq. (u) tables with each cell's conditional mean acceleration and within-cell variance
     (``InputTables.abar_*``, ``avar_*``)."""
-    from reach_risk_ros.core.sfrs.inputs import input_tables  # noqa: PLC0415 (cycle-free)
+    from reach_risk_ros.core.sfrs.inputs import input_tables
 
     ptilde, abar_x, abar_y, var_x, var_y, mean_ax, mean_ay = moment_tables(
         grid, params, betas, belief)
@@ -354,7 +353,7 @@ def _step_state(  # noqa: PLR0917 (numba helper, positional)
 
 
 @njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
-def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, positional arrays)
+def _propagate_means(  # noqa: PLR0917 (one compiled loop, positional arrays)
     start: NDArray[np.float64],
     axes: NDArray[np.float64],
     shape: NDArray[np.int64],
@@ -482,8 +481,8 @@ def _propagate_means(  # noqa: PLR0912, PLR0915, PLR0917 (one compiled loop, pos
                     continue
                 _step_state(x, vx, src[s, 3], src[s, 4], src[s, 5], ax, sx2, dt, nxt, 0)
                 _step_state(y, vy, src[s, 8], src[s, 9], src[s, 10], ay, sy2, dt, nxt, 5)
-                jx = int(math.floor((nxt[0] - x_min) / x_step + 0.5))
-                jy = int(math.floor((nxt[5] - y_min) / y_step + 0.5))
+                jx = math.floor((nxt[0] - x_min) / x_step + 0.5)
+                jy = math.floor((nxt[5] - y_min) / y_step + 0.5)
                 if jx < 0 or jx >= nx or jy < 0 or jy >= ny:
                     left += q
                     continue
@@ -653,7 +652,7 @@ def _share_torch(m: torch.Tensor, var: torch.Tensor, lo: float, hi: float,
     return torch.where(half <= 1e-12, point, spread)
 
 
-def propagate_means_torch(  # noqa: PLR0915 (one algorithm, kept in one place)
+def propagate_means_torch(
     grid: SfrsGrid, start: MeanStart, tables: InputTables, region: NDArray[np.float64]
 ) -> MeanPropagation:
     """The same algorithm as ``MeanPropagator`` vectorised in torch on ``grid.device`` (GPUs;

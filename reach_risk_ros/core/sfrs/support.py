@@ -99,10 +99,10 @@ class SupportBounds:
         g = self.grid
         c = g.config
         hx, hy = half
-        for (x_lo, x_hi, y_lo, y_hi), (x, y) in zip(self.boxes(state), ego_positions,
-                                                     strict=True):
-            x_lo, y_lo = max(x_lo, 0), max(y_lo, 0)
-            x_hi, y_hi = min(x_hi, g.nx - 1), min(y_hi, g.ny - 1)
+        for (bx_lo, bx_hi, by_lo, by_hi), (x, y) in zip(self.boxes(state), ego_positions,
+                                                         strict=True):
+            x_lo, y_lo = max(bx_lo, 0), max(by_lo, 0)
+            x_hi, y_hi = min(bx_hi, g.nx - 1), min(by_hi, g.ny - 1)
             if x_lo > x_hi or y_lo > y_hi:
                 continue
             # a cell has positive weight iff its open square meets the open rectangle

@@ -44,7 +44,7 @@ def _params(modes: tuple[tuple[float, float, float, float, float, float], ...],
 
 
 def _quadrature_moments(lo: tuple[float, float], hi: tuple[float, float], mu: tuple[float, float],
-                        sd: tuple[float, float], rho: float, n: int = 1200,
+                        sd: tuple[float, float], rho: float, *, n: int = 1200,
                         ) -> tuple[float, float, float]:
     """Midpoint rule of P, E[a1; cell], E[a2; cell] for a bivariate normal (independent of the
     closed form under test)."""
@@ -58,13 +58,26 @@ def _quadrature_moments(lo: tuple[float, float], hi: tuple[float, float], mu: tu
     return float(f.sum() * da), float((f * x).sum() * da), float((f * y).sum() * da)
 
 
+def _quadrature_variances(lo: tuple[float, float], hi: tuple[float, float],
+                          mu: tuple[float, float], sd: tuple[float, float],
+                          n: int = 1200) -> tuple[float, float]:
+    """Within-cell variances of an uncorrelated bivariate normal (midpoint rule)."""
+    out = []
+    for axis in (0, 1):
+        a = lo[axis] + (np.arange(n) + 0.5) * (hi[axis] - lo[axis]) / n
+        f = np.exp(-0.5 * ((a - mu[axis]) / sd[axis]) ** 2)
+        m = (f * a).sum() / f.sum()
+        out.append(float((f * (a - m) ** 2).sum() / f.sum()))
+    return out[0], out[1]
+
+
 @pytest.mark.parametrize("rho", [0.0, 0.6, -0.9])
 def test_cell_moments_match_quadrature(rho: float) -> None:
     grid = SfrsGrid(dataclasses.replace(GridConfig(), input_cells="bounded",
                                         position_rounding="mean_offset"))
     mu, sd = (-0.3, 0.35), (0.9, 0.4)
     params = _params(((1.0, mu[0], mu[1], sd[0], sd[1], rho),), steps=1)
-    ptilde, abar_x, abar_y, var_x, var_y, _, _ = moment_tables(grid, params, (1.0,),
+    ptilde, abar_x, abar_y, _var_x, _var_y, _, _ = moment_tables(grid, params, (1.0,),
                                                                np.ones(1))
     for iax, iay in ((5, 3), (5, 4), (4, 2), (8, 6), (0, 0)):
         u = iax * grid.nay + iay
@@ -75,7 +88,8 @@ def test_cell_moments_match_quadrature(rho: float) -> None:
         if p > 1e-6:
             assert abar_x[0, u] == pytest.approx(m1 / p, abs=1e-5)
             assert abar_y[0, u] == pytest.approx(m2 / p, abs=1e-5)
-        assert lo[0] <= abar_x[0, u] <= hi[0] and lo[1] <= abar_y[0, u] <= hi[1]
+        assert lo[0] <= abar_x[0, u] <= hi[0]
+        assert lo[1] <= abar_y[0, u] <= hi[1]
     # bounded cells: the total is the mass inside the input range, not 1
     inside = _quadrature_moments((-5.5, -1.75), (3.5, 1.75), mu, sd, rho, n=1500)[0]
     assert float(ptilde.sum()) == pytest.approx(inside, abs=1e-6)
@@ -84,7 +98,7 @@ def test_cell_moments_match_quadrature(rho: float) -> None:
 def test_compiled_kernel_equals_torch_path(estimator: SfrsEstimator) -> None:
     rng = np.random.default_rng(3)
     grid = estimator.grid
-    for trial in range(6):
+    for _trial in range(6):
         modes = tuple((float(rng.uniform(0.1, 1)), float(rng.uniform(-2, 1.5)),
                        float(rng.uniform(-0.8, 0.8)), float(rng.uniform(0.02, 1.5)),
                        float(rng.uniform(0.01, 0.6)), float(rng.uniform(-0.8, 0.8)))
@@ -128,7 +142,8 @@ def test_mean_position_is_exact_where_nothing_is_truncated(estimator: SfrsEstima
     belief = torch.tensor([0.0, 0.0, 1.0, 0.0, 0.0], dtype=torch.float64)
     est = estimator.estimate(28.3, 0.13, estimator.psrs_tables(params, BETAS5, belief),
                              [(100.0, 0.0)] * 5)
-    assert est.mean_xy is not None and est.std_xy is not None
+    assert est.mean_xy is not None
+    assert est.std_xy is not None
     expected = _analytic_mean(params, 28.3, 0.13, 0.4)
     np.testing.assert_allclose(est.mean_xy, expected, atol=2e-6)
     # y spread: the model's lateral sd at 2 s is 0.02 dt^2 sqrt(sum_j (j - 1/2)^2) = 0.0206 m
@@ -142,7 +157,8 @@ def test_deterministic_prediction_moves_like_eq_propagate(estimator: SfrsEstimat
     one = torch.ones(1, dtype=torch.float64)
     est = estimator.estimate(31.1, -0.4, estimator.psrs_tables(params, (1.0,), one),
                              [(200.0, 0.0)] * 5)
-    assert est.mean_xy is not None and est.std_xy is not None
+    assert est.mean_xy is not None
+    assert est.std_xy is not None
     np.testing.assert_allclose(est.mean_xy, _analytic_mean(params, 31.1, -0.4, 0.4), atol=1e-9)
     assert float(np.abs(est.std_xy).max()) < 1e-9
 
@@ -160,7 +176,9 @@ def test_collision_mass_follows_the_geometry(estimator: SfrsEstimator) -> None:
     assert estimator.estimate(25.0, 0.0, tables, ego).collision_probability == 0.0
 
 
-def test_collision_probability_rises_monotonically_as_the_ego_closes_in(estimator: SfrsEstimator) -> None:
+def test_collision_probability_rises_monotonically_as_the_ego_closes_in(
+    estimator: SfrsEstimator,
+) -> None:
     pred = prediction_tensor(make_prediction(), 5, 0.4, torch.device("cpu"))
     belief = torch.full((5,), 0.2, dtype=torch.float64)
     tables = estimator.psrs_tables(pred, BETAS5, belief)
@@ -228,4 +246,5 @@ def test_out_of_reach_is_conservative(estimator: SfrsEstimator) -> None:
             assert est.collision_probability == 0.0
         elif est.collision_probability > 0:
             hits += 1
-    assert misses > 10 and hits > 3  # both branches exercised
+    assert misses > 10
+    assert hits > 3

@@ -1,0 +1,481 @@
+"""Calibration of the shipped acceleration predictor's uncertainty (no paper counterpart).
+
+The SFRS's belief over beta (the factor on the predicted sigmas) exists to correct a
+miscalibrated predictor, so this section measures how miscalibrated the shipped T-LSTMa is.
+
+Data: held-out simulated traffic (the predictor's test seeds of :mod:`.data`, both driving
+directions; frames every 0.2 s, the lowest track id present is the frame's ego and is not
+predicted in that frame) and the simulated cut-in 30/25 (with the framework's 2 s
+constant-velocity warm-up; predictions from t = 0 on). The online predictor
+(:class:`~reach_risk_ros.core.predict.online.OnlinePredictor`) runs frame by frame as in
+:func:`~reach_risk_ros.core.reproduce.framework.run_pipeline`.
+
+For every prediction issued at t_p and every step j = 0..4 (0.4 s each) the observed
+acceleration is a_j = (v(t_p + (j+1) dt) - v(t_p + j dt)) / dt from the tracked velocities
+(as :mod:`reach_risk_ros.core.sfrs.belief` does); a prediction is used only when the vehicle
+is tracked until t_p + 5 dt. It is compared with
+
+* the most probable maneuver of that step (largest lambda_m^j) and its correlated bivariate
+  normal: share of observations inside the 1-sigma region (Mahalanobis d^2 <= 2.2958, the
+  68.27 % ellipse of a 2-D normal) and the 2-sigma region (d^2 <= 6.1801, 95.45 %); per axis
+  the share with |z| <= 1 and |z| <= 2 (marginal normals); the mean negative log-likelihood
+  [nats, density in (m/s^2)^-2]; and the factor on both sigmas that would make the 1-sigma
+  ellipse cover 68.27 % (sqrt of the 68.27 % quantile of d^2 over 2.2958; the beta that
+  would calibrate this step, since the SFRS scales the sigmas by beta);
+* the full maneuver mixture (weights lambda_m^j normalised): per axis the PIT u = F(a) of the
+  mixture's own marginal CDF, coverage = share with |2u - 1| <= 0.6827 and <= 0.9545 (the
+  central 68.27 % / 95.45 % intervals of the marginal), and the mixture's mean NLL.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reach_risk_ros.core.highd.road_frame import (
+    NS_PER_S,
+    RoadTrack,
+    frame_stamp_ns,
+    road_frame_tracks,
+    road_lane_markings,
+)
+from reach_risk_ros.core.reproduce.errors import ReproduceError
+from reach_risk_ros.core.reproduce.report import Claim, Section, Table
+from reach_risk_ros.core.reproduce.resources import Resources
+from reach_risk_ros.core.reproduce.scenario import FRAME_ID
+from reach_risk_ros.core.types import AccelPrediction, Frame, RoadGeometry
+
+if TYPE_CHECKING:
+    from reach_risk_ros.core.predict.online import OnlinePredictor
+    from reach_risk_ros.core.reproduce.runner import RunOptions
+
+FloatArray = NDArray[np.float64]
+
+STEPS = 5
+STEP_S = 0.2  # frame period of the online predictor [s]
+NOMINAL_1 = 0.6827  # probability mass within 1 sigma (1-D) / the 68.27 % 2-D ellipse
+NOMINAL_2 = 0.9545  # within 2 sigma / the 95.45 % 2-D ellipse
+D2_1 = 2.2958  # chi^2_2 quantile of 0.6827: d^2 bound of the 68.27 % ellipse
+D2_2 = 6.1801  # chi^2_2 quantile of 0.9545
+TOLERANCE_PP = 5.0  # the claim's tolerance [percentage points]
+PAPER_NONE = "n/a (paper reports none)"
+
+
+@dataclass
+class CalibrationData:
+    """Predictions and the accelerations observed afterwards, one row per prediction.
+
+    ``params``: (N, modes, 6, steps), rows per mode: maneuver probability, mu_ax, mu_ay [m/s^2],
+    sigma_ax, sigma_ay [m/s^2], rho; ``observed``: (N, steps, 2) observed (ax, ay) [m/s^2].
+    """
+
+    name: str
+    params: list[FloatArray] = field(default_factory=list)
+    observed: list[FloatArray] = field(default_factory=list)
+
+    def add(self, params: FloatArray, observed: FloatArray) -> None:
+        """Append one prediction's (modes, 6, steps) table and its (steps, 2) observations."""
+        self.params.append(params)
+        self.observed.append(observed)
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    def arrays(self) -> tuple[FloatArray, FloatArray]:
+        """(N, modes, 6, steps) and (N, steps, 2) (N = 0: empty arrays of those ranks)."""
+        if not self.params:
+            return np.zeros((0, 3, 6, STEPS)), np.zeros((0, STEPS, 2))
+        return np.stack(self.params), np.stack(self.observed)
+
+
+@dataclass(frozen=True)
+class StepCalibration:
+    """Calibration numbers of one step (or all steps pooled); shares in [0, 1]."""
+
+    n: int
+    ellipse_1: float  # most probable maneuver: share with d^2 <= 2.2958
+    ellipse_2: float  # ... d^2 <= 6.1801
+    ax_1: float  # ... |z_ax| <= 1
+    ax_2: float  # ... |z_ax| <= 2
+    ay_1: float
+    ay_2: float
+    nll: float  # mean NLL of the most probable maneuver's normal [nats]
+    sigma_scale_68: float  # factor on both sigmas giving a 68.27 % 1-sigma ellipse [-]
+    sigma_scale_95: float  # factor on both sigmas giving a 95.45 % 2-sigma ellipse [-]
+    mix_ax_1: float  # mixture PIT: share with |2 F(ax) - 1| <= 0.6827
+    mix_ax_2: float  # ... <= 0.9545
+    mix_ay_1: float
+    mix_ay_2: float
+    mix_nll: float  # mean NLL of the mixture [nats]
+    sigma_ax_median: float  # median sigma_ax of the most probable maneuver [m/s^2]
+    sigma_ay_median: float  # median sigma_ay [m/s^2]
+
+
+def prediction_array(prediction: AccelPrediction, steps: int = STEPS) -> FloatArray:
+    """(modes, 6, steps) table of ``prediction`` (rows as in :class:`CalibrationData`)."""
+    if any(mode.steps < steps for mode in prediction.modes):
+        raise ReproduceError(f"prediction of {prediction.object_id} has fewer than {steps} steps")
+    return np.array([[m.probability[:steps], m.mu_ax[:steps], m.mu_ay[:steps],
+                      m.sigma_ax[:steps], m.sigma_ay[:steps], m.rho[:steps]]
+                     for m in prediction.modes], dtype=np.float64)
+
+
+def observed_accelerations(track: RoadTrack, frame_no: int, dt_s: float, rate_hz: float,
+                           steps: int = STEPS) -> FloatArray | None:
+    """(steps, 2) a_j = (v(t_p + (j+1) dt) - v(t_p + j dt)) / dt [m/s^2] from ``track``'s
+    velocities, t_p = recording frame ``frame_no``; None when the track does not cover
+    t_p .. t_p + steps dt. ``dt_s`` must be a whole number of frames at ``rate_hz`` [Hz]."""
+    every_f = dt_s * rate_hz
+    every = round(every_f)
+    if every < 1 or abs(every - every_f) > 1e-6:
+        raise ReproduceError(f"step {dt_s} s is not a whole number of frames at {rate_hz} Hz")
+    row = int(frame_no) - int(track.frame[0])
+    if row < 0 or row + steps * every >= track.frame.shape[0]:
+        return None
+    idx = row + every * np.arange(steps + 1)
+    v = np.stack([track.vx[idx], track.vy[idx]], axis=1)
+    return np.asarray(np.diff(v, axis=0) / dt_s, dtype=np.float64)
+
+
+def _bivariate(a: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray,
+                                                          FloatArray]:
+    """z_ax, z_ay, d^2 and log-density of observations ``a`` (..., 2) under normals ``p``
+    (..., 5: mu_ax, mu_ay, sigma_ax, sigma_ay, rho), broadcast over the leading axes."""
+    zx = (a[..., 0] - p[..., 0]) / p[..., 2]
+    zy = (a[..., 1] - p[..., 1]) / p[..., 3]
+    rho = np.clip(p[..., 4], -0.999999, 0.999999)
+    one = 1.0 - rho * rho
+    d2 = (zx * zx - 2.0 * rho * zx * zy + zy * zy) / one
+    logpdf = -d2 / 2.0 - np.log(2.0 * math.pi * p[..., 2] * p[..., 3] * np.sqrt(one))
+    return zx, zy, d2, logpdf
+
+
+def _normal_cdf(z: FloatArray) -> FloatArray:
+    import torch
+
+    return np.asarray(torch.special.ndtr(torch.from_numpy(np.ascontiguousarray(z))).numpy(),
+                      dtype=np.float64)
+
+
+def _share(mask: FloatArray | NDArray[np.bool_]) -> float:
+    return float(np.mean(mask)) if mask.size else math.nan
+
+
+def step_calibration(params: FloatArray, observed: FloatArray) -> StepCalibration:
+    """Calibration numbers of one step: ``params`` (N, modes, 6), ``observed`` (N, 2)."""
+    n = params.shape[0]
+    if n == 0:
+        nan = math.nan
+        return StepCalibration(0, *([nan] * 16))
+    weights = np.clip(params[:, :, 0], 0.0, None)
+    weights = weights / np.where(weights.sum(axis=1, keepdims=True) > 0.0,
+                                 weights.sum(axis=1, keepdims=True), 1.0)
+    top = np.argmax(params[:, :, 0], axis=1)
+    best = params[np.arange(n), top, 1:]  # (N, 5)
+    zx, zy, d2, logpdf = _bivariate(observed, best)
+    # the factor s on both sigmas that brings the 68.27 % (95.45 %) quantile of d^2 to 2.2958
+    # (6.1801): scaling both sigmas by s scales d^2 by 1 / s^2
+    scale_68 = math.sqrt(float(np.quantile(d2, NOMINAL_1)) / D2_1)
+    scale_95 = math.sqrt(float(np.quantile(d2, NOMINAL_2)) / D2_2)
+    # mixture: log sum_m w_m N2(a; m) and per-axis marginal CDFs
+    _, _, _, mode_logpdf = _bivariate(observed[:, None, :], params[:, :, 1:])
+    with np.errstate(divide="ignore"):
+        lw = np.log(weights) + mode_logpdf
+    peak = lw.max(axis=1, keepdims=True)
+    mix_logpdf = (peak[:, 0] + np.log(np.exp(lw - peak).sum(axis=1)))
+    pit_x = (weights * _normal_cdf((observed[:, None, 0] - params[:, :, 1]) / params[:, :, 3])
+             ).sum(axis=1)
+    pit_y = (weights * _normal_cdf((observed[:, None, 1] - params[:, :, 2]) / params[:, :, 4])
+             ).sum(axis=1)
+    cx, cy = np.abs(2.0 * pit_x - 1.0), np.abs(2.0 * pit_y - 1.0)
+    return StepCalibration(
+        n=n,
+        ellipse_1=_share(d2 <= D2_1), ellipse_2=_share(d2 <= D2_2),
+        ax_1=_share(np.abs(zx) <= 1.0), ax_2=_share(np.abs(zx) <= 2.0),
+        ay_1=_share(np.abs(zy) <= 1.0), ay_2=_share(np.abs(zy) <= 2.0),
+        nll=float(-np.mean(logpdf)), sigma_scale_68=scale_68, sigma_scale_95=scale_95,
+        mix_ax_1=_share(cx <= NOMINAL_1), mix_ax_2=_share(cx <= NOMINAL_2),
+        mix_ay_1=_share(cy <= NOMINAL_1), mix_ay_2=_share(cy <= NOMINAL_2),
+        mix_nll=float(-np.mean(mix_logpdf)),
+        sigma_ax_median=float(np.median(best[:, 2])),
+        sigma_ay_median=float(np.median(best[:, 3])),
+    )
+
+
+def summarize(data: CalibrationData) -> tuple[list[StepCalibration], StepCalibration]:
+    """Per-step numbers (j = 0..steps-1) and all steps pooled."""
+    params, observed = data.arrays()
+    steps = params.shape[-1]
+    per_step = [step_calibration(params[:, :, :, j], observed[:, j]) for j in range(steps)]
+    pooled = step_calibration(
+        np.concatenate([params[:, :, :, j] for j in range(steps)]),
+        np.concatenate([observed[:, j] for j in range(steps)]))
+    return per_step, pooled
+
+
+def collect(predictor: OnlinePredictor, frames: Sequence[tuple[Frame, int | None]],
+            tracks: Mapping[int, RoadTrack], rate_hz: float, data: CalibrationData) -> None:
+    """Feed ``frames`` (frame, its recording frame number or None for warm-up frames) to
+    ``predictor`` in order; add every prediction with a fully observed future to ``data``."""
+    import torch
+
+    for frame, frame_no in frames:
+        with torch.inference_mode():
+            predictions = predictor.update(frame).predictions.predictions
+        if frame_no is None:
+            continue
+        for prediction in predictions:
+            track = tracks.get(prediction.object_id)
+            if track is None:
+                continue
+            observed = observed_accelerations(track, frame_no, prediction.dt_s, rate_hz)
+            if observed is not None:
+                data.add(prediction_array(prediction), observed)
+
+
+def traffic_frames(tracks: Sequence[RoadTrack], rate_hz: float,
+                   step_s: float = STEP_S) -> Iterator[tuple[Frame, int]]:
+    """Frames every ``step_s`` [s] over ``tracks`` (one driving direction): the lowest id
+    present is the ego, every other present vehicle an object; (frame, frame number)."""
+    every = max(1, round(step_s * rate_hz))
+    first = min(int(t.frame[0]) for t in tracks)
+    last = max(int(t.frame[-1]) for t in tracks)
+    ordered = sorted(tracks, key=lambda t: t.track_id)
+    for frame_no in range(first, last + 1, every):
+        present = [t for t in ordered if t.frame[0] <= frame_no <= t.frame[-1]]
+        if not present:
+            continue
+        ego, *others = (t.track_at(frame_no - int(t.frame[0])) for t in present)
+        yield Frame(frame_stamp_ns(frame_no, rate_hz), FRAME_ID, ego, tuple(others)), frame_no
+
+
+def traffic_calibration(res: Resources, recordings: int, duration_s: float) -> CalibrationData:
+    """Held-out recordings 1..``recordings`` of ``duration_s`` [s], both directions."""
+    from reach_risk_ros.core.predict.online import OnlinePredictor
+    from reach_risk_ros.core.reproduce.data import test_recording
+
+    assert res.model is not None
+    data = CalibrationData("held-out traffic")
+    for index in range(1, recordings + 1):
+        rec = test_recording(index, duration_s)
+        tracks = road_frame_tracks(rec)
+        for direction in (1, 2):
+            mine = [t for t in tracks.values() if t.driving_direction == direction]
+            if not mine:
+                continue
+            predictor = OnlinePredictor(res.model)
+            predictor.set_road(RoadGeometry(0, FRAME_ID, road_lane_markings(rec, direction),
+                                            float(rec.speed_limit_mps)))
+            collect(predictor, list(traffic_frames(mine, rec.frame_rate_hz)),
+                    {t.track_id: t for t in mine}, rec.frame_rate_hz, data)
+    return data
+
+
+def cutin_calibration(res: Resources, ve: float = 30.0, vs: float = 25.0,
+                      warmup_s: float = 2.0) -> CalibrationData:
+    """The simulated cut-in ``ve``/``vs`` [m/s] with the framework's warm-up frames."""
+    from reach_risk_ros.core.predict.online import OnlinePredictor
+    from reach_risk_ros.core.reproduce.cutin import cutin_scenario
+    from reach_risk_ros.core.reproduce.framework import warmup_frames
+    from reach_risk_ros.core.sim.cutin import CutInConfig
+
+    assert res.model is not None
+    scenario, _ = cutin_scenario(ve, vs)
+    rate = CutInConfig().frame_rate_hz
+    offset = round(warmup_s * NS_PER_S) - scenario.frames[0].stamp_ns
+    frames: list[tuple[Frame, int | None]] = [
+        (replace(f, stamp_ns=f.stamp_ns + offset), None)
+        for f in warmup_frames(scenario.frames[0], warmup_s, STEP_S)]
+    frames += [(replace(f, stamp_ns=f.stamp_ns + offset),
+                round(f.stamp_ns * rate / NS_PER_S) + 1) for f in scenario.frames]
+    predictor = OnlinePredictor(res.model)
+    predictor.set_road(scenario.road)
+    data = CalibrationData(f"cut-in {ve:g}/{vs:g}")
+    collect(predictor, frames, scenario.tracks, rate, data)
+    return data
+
+
+def _pct(value: float) -> str:
+    return "n/a" if not math.isfinite(value) else f"{100.0 * value:.1f}"
+
+
+def _num(value: float, digits: int = 2) -> str:
+    return "n/a" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def _step_label(j: int | None, dt_s: float = 0.4) -> str:
+    if j is None:
+        return "all steps"
+    return f"j = {j} ({j * dt_s:.1f}-{(j + 1) * dt_s:.1f} s)"
+
+
+def plot_calibration(summaries: dict[str, list[StepCalibration]], path: Path) -> None:
+    """Coverage [%] per step (and pooled, last group) vs the nominal 68.27 / 95.45 %: per data
+    set the most probable maneuver's 2-D ellipses, its per-axis |z| and the mixture's PIT."""
+    from reach_risk_ros.core.reproduce.plots import pyplot, save
+
+    plt = pyplot()
+    panels: tuple[tuple[str, tuple[tuple[str, str, str], ...]], ...] = (
+        ("most probable maneuver, 2-D ellipse",
+         (("ellipse_1", "1σ (d² ≤ 2.30)", "#1f77b4"), ("ellipse_2", "2σ (d² ≤ 6.18)", "#aec7e8"))),
+        ("most probable maneuver, per axis",
+         (("ax_1", "a_x |z| ≤ 1", "#d62728"), ("ay_1", "a_y |z| ≤ 1", "#ff7f0e"),
+          ("ax_2", "a_x |z| ≤ 2", "#ff9896"), ("ay_2", "a_y |z| ≤ 2", "#ffbb78"))),
+        ("maneuver mixture, per-axis PIT",
+         (("mix_ax_1", "a_x 68 %", "#2ca02c"), ("mix_ay_1", "a_y 68 %", "#9467bd"),
+          ("mix_ax_2", "a_x 95 %", "#98df8a"), ("mix_ay_2", "a_y 95 %", "#c5b0d5"))),
+    )
+    fig, axes = plt.subplots(len(summaries), len(panels),
+                             figsize=(4.6 * len(panels), 2.9 * len(summaries)), squeeze=False)
+    for row, (name, stats) in enumerate(summaries.items()):
+        labels = [f"{0.4 * (j + 1):.1f}" for j in range(len(stats) - 1)] + ["all"]
+        x = np.arange(len(stats))
+        for ax, (title, bars) in zip(axes[row], panels, strict=True):
+            width = 0.8 / len(bars)
+            for b, (attr, label, colour) in enumerate(bars):
+                values = [100.0 * float(getattr(s, attr)) for s in stats]
+                ax.bar(x + (b - (len(bars) - 1) / 2) * width, values, width, color=colour,
+                       label=label)
+            for nominal in (NOMINAL_1, NOMINAL_2):
+                ax.axhline(100.0 * nominal, color="k", ls="--", lw=0.8)
+            ax.set_xticks(x, labels)
+            ax.set(xlabel="end of step [s]", ylabel="coverage [%]", ylim=(0, 105),
+                   title=f"{name} (n = {stats[0].n}): {title}")
+            ax.title.set_fontsize(8)
+            ax.legend(fontsize=6, loc="lower left")
+    fig.suptitle("predictor calibration: coverage of the observed accelerations vs nominal "
+                 "(dashed: 68.27 % and 95.45 %)", fontsize=9)
+    save(fig, path)
+
+
+def calibration_section(res: Resources, out: Path, options: RunOptions) -> Section:
+    """Coverage and NLL of the shipped predictor's acceleration distributions (module doc)."""
+    start = time.perf_counter()
+    section = Section("Predictor calibration (no paper counterpart)")
+    claim_text = (f"the predictor's 1σ and 2σ regions (most probable maneuver, 2-D) cover the "
+                  f"observed accelerations within {TOLERANCE_PP:g} pp of 68.27 % / 95.45 % at "
+                  "every step j = 0..4 (held-out simulated traffic; not a claim of the paper)")
+    if res.model is None:
+        section.intro = f"Not run: no T-LSTMa checkpoint ({res.missing.get('tlstma')})."
+        section.claims.append(Claim("predictor_calibrated_within_5pp", claim_text, False, {},
+                                    "not run: no predictor"))
+        return section
+    recordings, duration = (1, 60.0) if options.quick else (2, 120.0)
+    sets = [traffic_calibration(res, recordings, duration), cutin_calibration(res)]
+    summaries = {d.name: summarize(d) for d in sets}
+    plot_calibration({name: [*steps, pooled] for name, (steps, pooled) in summaries.items()},
+                     out / "calibration.png")
+    section.figures.append(("calibration.png", "Predictor calibration: coverage per step vs "
+                            "nominal (dashed lines)"))
+    top_rows: list[tuple[str, ...]] = []
+    mix_rows: list[tuple[str, ...]] = []
+    for name, (steps, pooled) in summaries.items():
+        for j, s in [*enumerate(steps), (None, pooled)]:
+            label = _step_label(j)
+            top_rows.append((name, label, PAPER_NONE, str(s.n), _pct(s.ellipse_1),
+                             _pct(s.ellipse_2), f"{_pct(s.ax_1)} / {_pct(s.ax_2)}",
+                             f"{_pct(s.ay_1)} / {_pct(s.ay_2)}", _num(s.nll),
+                             f"{_num(s.sigma_scale_68)} / {_num(s.sigma_scale_95)}",
+                             f"{_num(s.sigma_ax_median, 3)} / {_num(s.sigma_ay_median, 3)}"))
+            mix_rows.append((name, label, PAPER_NONE, str(s.n),
+                             f"{_pct(s.mix_ax_1)} / {_pct(s.mix_ax_2)}",
+                             f"{_pct(s.mix_ay_1)} / {_pct(s.mix_ay_2)}", _num(s.mix_nll)))
+    section.tables.append(Table(
+        "Most probable maneuver: coverage [%] of the observed accelerations (nominal 68.3 / "
+        "95.4) and NLL",
+        ("data", "step", "paper", "n", "ours: 2-D 1σ [%]", "ours: 2-D 2σ [%]",
+         "ours: a_x |z| ≤ 1 / ≤ 2 [%]", "ours: a_y |z| ≤ 1 / ≤ 2 [%]", "ours: NLL [nats]",
+         "ours: σ factor for 68 / 95 % [-]", "ours: median σ_ax / σ_ay [m/s²]"),
+        tuple(top_rows),
+        note="n: predictions (pooled row: predictions x steps). 2-D 1σ / 2σ: Mahalanobis d² <= "
+        "2.2958 / 6.1801 under the most probable maneuver's correlated normal of that step. "
+        "σ factor: the factor on both sigmas (= the β of the SFRS) that would make the 1σ "
+        "(2σ) ellipse cover 68.27 % (95.45 %); > 1: over-confident, < 1: under-confident; "
+        "a 68 % factor < 1 with a 95 % factor > 1 means a too wide core with heavy tails. "
+        "NLL: density of (a_x, a_y) in (m/s²)⁻²."))
+    section.tables.append(Table(
+        "Maneuver mixture: per-axis PIT coverage [%] (nominal 68.3 / 95.4) and NLL",
+        ("data", "step", "paper", "n", "ours: a_x 68 / 95 % [%]", "ours: a_y 68 / 95 % [%]",
+         "ours: mixture NLL [nats]"),
+        tuple(mix_rows),
+        note="Coverage = share of observations with |2 F(a) - 1| <= 0.6827 / 0.9545, F the "
+        "mixture's own marginal CDF of that axis (weights: the maneuver probabilities of the "
+        "step)."))
+    traffic_steps, traffic_all = summaries[sets[0].name]
+    cut_steps, cut_all = summaries[sets[1].name]
+
+    def within(s: StepCalibration) -> bool:
+        return (s.n > 0 and abs(100.0 * s.ellipse_1 - 100.0 * NOMINAL_1) <= TOLERANCE_PP
+                and abs(100.0 * s.ellipse_2 - 100.0 * NOMINAL_2) <= TOLERANCE_PP)
+
+    numbers: dict[str, float | int | str | None] = {"predictions_traffic": len(sets[0]),
+                                                    "predictions_cutin": len(sets[1])}
+    for j, s in enumerate(traffic_steps):
+        numbers[f"ellipse_1sigma_pct_j{j}"] = 100.0 * s.ellipse_1
+        numbers[f"ellipse_2sigma_pct_j{j}"] = 100.0 * s.ellipse_2
+    numbers.update({
+        "ellipse_1sigma_pct_all": 100.0 * traffic_all.ellipse_1,
+        "ellipse_2sigma_pct_all": 100.0 * traffic_all.ellipse_2,
+        "sigma_factor_68_all": traffic_all.sigma_scale_68,
+        "sigma_factor_95_all": traffic_all.sigma_scale_95,
+        "sigma_factor_68_j0": traffic_steps[0].sigma_scale_68,
+        "sigma_factor_95_j0": traffic_steps[0].sigma_scale_95,
+        "nll_all": traffic_all.nll,
+        "cutin_ellipse_1sigma_pct_all": 100.0 * cut_all.ellipse_1,
+        "cutin_ellipse_2sigma_pct_all": 100.0 * cut_all.ellipse_2,
+    })
+    section.claims.append(Claim(
+        "predictor_calibrated_within_5pp", claim_text,
+        bool(traffic_steps) and all(within(s) for s in traffic_steps), numbers))
+    betas = res.settings.betas_for("psrs-5beta")
+    factors = [s.sigma_scale_68 for s in traffic_steps if math.isfinite(s.sigma_scale_68)]
+    grid = res.settings.grid
+    window = res.settings.belief.window_steps
+    section.intro = (
+        f"Held-out simulated traffic: {recordings} recording(s) of {duration:.0f} s (seeds "
+        f"1001..), both directions, {len(sets[0])} predictions; cut-in 30/25: {len(sets[1])} "
+        "predictions whose 2 s future lies inside the recording (it ends at the crash). "
+        "Observed a_j from the tracked velocities 0.4 s apart, as the belief update does. "
+        "The paper reports no calibration numbers.")
+    over = traffic_all.ellipse_1 < NOMINAL_1
+    lo = _num(min(factors)) if factors else "n/a"
+    hi = _num(max(factors)) if factors else "n/a"
+    section.text = (
+        "Reading. On held-out traffic the most probable maneuver's 1σ ellipse covers "
+        f"{_pct(traffic_all.ellipse_1)} % (nominal 68.3 %) and the 2σ ellipse "
+        f"{_pct(traffic_all.ellipse_2)} % (95.4 %) of the observed accelerations, pooled over "
+        f"the steps: the predictor is {'over' if over else 'under'}-confident. The factor on "
+        f"both sigmas that would calibrate the 1σ ellipse is {lo} .. {hi} over the steps "
+        f"(pooled {_num(traffic_all.sigma_scale_68)}; for the 2σ ellipse pooled "
+        f"{_num(traffic_all.sigma_scale_95)}, at j = 0 {_num(traffic_steps[0].sigma_scale_68)}"
+        f" for 1σ but {_num(traffic_steps[0].sigma_scale_95)} for 2σ); the PSRS-5β belief can "
+        "scale the sigmas "
+        f"by β in [{min(betas):.3g}, {max(betas):.3g}]. In the cut-in 30/25 the 1σ / 2σ "
+        f"coverage is {_pct(cut_all.ellipse_1)} / {_pct(cut_all.ellipse_2)} % "
+        f"(n = {cut_all.n} step observations; step j = 0: {_pct(cut_steps[0].ellipse_1)} / "
+        f"{_pct(cut_steps[0].ellipse_2)} %). The belief update does not use this continuous "
+        f"likelihood: over the steps j = 0..{window - 1} (window_steps {window}) it takes each "
+        "β's probability of the SFRS input cell that contains the observed acceleration "
+        f"({grid.ax_mps2.step:g} x {grid.ay_mps2.step:g} m/s² cells), while the median "
+        f"predicted sigma at j = 0 is {_num(traffic_steps[0].sigma_ax_median, 3)} (a_x) / "
+        f"{_num(traffic_steps[0].sigma_ay_median, 3)} (a_y) m/s²: an observation in the cell of "
+        "the predicted mean has nearly the same probability under every β, and mainly the "
+        f"tail ({_pct(1.0 - traffic_steps[0].ellipse_2)} % outside the 2σ ellipse at j = 0) "
+        "moves the belief, towards the larger β. Why the sigmas grow with j (median σ_ax "
+        f"{_num(traffic_steps[0].sigma_ax_median, 3)} at j = 0, "
+        f"{_num(traffic_steps[-1].sigma_ax_median, 3)} m/s² at j = {len(traffic_steps) - 1}): "
+        "the T-LSTMa is trained on the NLL of positions whose spread is σ~ = σ dt²/2 of the "
+        "current step only (the paper's section 3.1, core/predict/gaussian.py), so the "
+        "acceleration sigma of step j has to absorb the position error accumulated over steps "
+        "0..j; read as the distribution of that step's acceleration, as the SFRS and the "
+        "belief do, it becomes ever wider than the observed accelerations.")
+    section.seconds = time.perf_counter() - start
+    return section
+
