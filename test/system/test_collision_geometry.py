@@ -75,6 +75,7 @@ def test_geometry_against_the_analytic_overlap(client: PipelineClient, case: str
     overlap = [mx > 0.3 and my > 0.3 for mx, my in margins]
     apart = [mx < -1.0 or my < -1.0 for mx, my in margins]
     p = risk.collision_probability
+    print(f"{case}: P_col {p:.3f}, steps {[round(v, 3) for v in risk.step_probabilities]}")
     if any(overlap):
         assert risk.status == RiskStatus.ESTIMATED, risk
         assert p >= 0.9, (case, p, risk.step_probabilities)
