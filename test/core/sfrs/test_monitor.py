@@ -14,15 +14,18 @@ from reach_risk_ros.core.sfrs.monitor import (
     OUT_OF_REACH_NOTE,
     MonitorConfig,
     RiskMonitor,
+    aligned_prediction,
     monitor_config_from,
 )
 from reach_risk_ros.core.types import (
+    AccelPrediction,
     EgoPlan,
     Frame,
     GateFrame,
     GateResult,
     GateStatus,
     Maneuver,
+    ManeuverAccel,
     PlanPose,
     PredictionFrame,
     RiskStatus,
@@ -354,3 +357,42 @@ def test_cells_only_when_asked(settings: SfrsSettings) -> None:
     assert a.risks == b.risks  # type: ignore[attr-defined]
     assert a.cells  # type: ignore[attr-defined]
     assert b.cells == ()  # type: ignore[attr-defined]
+
+
+def test_aligned_prediction_shifts_by_age_and_holds_the_last_step() -> None:
+    params = torch.arange(6 * 1 * 7, dtype=torch.float64).reshape(6, 1, 7)
+    same, shift = aligned_prediction(params[:, :, :5], 0, 0.4, 5)
+    assert shift == 0
+    assert torch.equal(same, params[:, :, :5])
+    young, shift = aligned_prediction(params, round(0.19 * NS), 0.4, 5)  # < dt / 2: no shift
+    assert shift == 0
+    assert torch.equal(young, params[:, :, :5])
+    old, shift = aligned_prediction(params, round(0.44 * NS), 0.4, 5)
+    assert shift == 1
+    assert torch.equal(old, params[:, :, 1:6])
+    older, shift = aligned_prediction(params[:, :, :5], round(0.8 * NS), 0.4, 5)
+    assert shift == 2  # steps 2, 3, 4 of the prediction, then its last step held twice
+    assert torch.equal(older[0, 0], params[0, 0, [2, 3, 4, 4, 4]])
+
+
+def test_an_older_prediction_is_used_aligned_and_said(settings: SfrsSettings) -> None:
+    # a prediction issued 0.4 s before the frame: its steps 1.. are this frame's steps 0..
+    ramp = AccelPrediction(5, 0.4, tuple(
+        ManeuverAccel(Maneuver.KEEP, (1.0,) * 6, (0.0,) * 6, tuple(0.2 * j for j in range(6)),
+                      (0.8,) * 6, (0.05,) * 6, (0.0,) * 6) for _ in range(1)))
+    monitor = _monitor(settings, prediction_max_age_s=0.6)
+    monitor.add_predictions(PredictionFrame(NS, "road", (ramp,)))
+    frame_ns = NS + 400_000_000
+    out = _run(monitor, frame_ns, (CUT_IN,), (), (_unsafe(5),))[-1]
+    risk = out.risks.risks[0]  # type: ignore[attr-defined]
+    assert risk.status == RiskStatus.ESTIMATED
+    assert f"stamp {NS} ns" in risk.detail
+    assert "aligned by 1 step" in risk.detail
+    # the same numbers as the prediction's steps 1..5 issued for this frame itself
+    shifted = AccelPrediction(5, 0.4, tuple(
+        ManeuverAccel(Maneuver.KEEP, (1.0,) * 5, (0.0,) * 5, tuple(0.2 * j for j in range(1, 6)),
+                      (0.8,) * 5, (0.05,) * 5, (0.0,) * 5) for _ in range(1)))
+    fresh = _run(_monitor(settings), frame_ns, (CUT_IN,), (shifted,), (_unsafe(5),))[-1]
+    want = fresh.risks.risks[0]  # type: ignore[attr-defined]
+    assert risk.collision_probability == pytest.approx(want.collision_probability, abs=1e-12)
+    assert risk.step_probabilities == pytest.approx(want.step_probabilities, abs=1e-12)
