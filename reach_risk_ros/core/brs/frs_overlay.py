@@ -11,6 +11,8 @@ position, ``core/sfrs/collision.py``) at any step. As in the paper the area is l
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 from numpy.typing import NDArray
@@ -38,6 +40,16 @@ def frs_unsafe_mask(
         uniform = torch.full((steps, grid.nu), 1.0 / grid.nu, dtype=torch.float64)
         zero = torch.zeros(steps, dtype=torch.float64)
         tables = input_tables(grid, uniform, zero, zero)
+        if grid.mean_offset:
+            # every input uniform over its cell (mean the centre, variance width^2 / 12), so
+            # the support covers the continuous reachable set, not only the cell centres' paths
+            c = grid.config
+            tables = dataclasses.replace(
+                tables,
+                abar_x=torch.as_tensor(grid.input_ax).expand(steps, -1).clone(),
+                abar_y=torch.as_tensor(grid.input_ay).expand(steps, -1).clone(),
+                avar_x=torch.full((steps, grid.nu), c.ax_mps2.step**2 / 12, dtype=torch.float64),
+                avar_y=torch.full((steps, grid.nu), c.ay_mps2.step**2 / 12, dtype=torch.float64))
         unsafe = np.zeros((len(xs), len(ys)), dtype=bool)
         for i, x0 in enumerate(xs):
             for j, y0 in enumerate(ys):

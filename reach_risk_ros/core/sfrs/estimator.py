@@ -138,7 +138,8 @@ class SfrsEstimator:
         """HSRS eq. (u) tables from the measured acceleration."""
         pi = hsrs_input_probabilities(self.grid, self.gamma, ax_mps2, ay_mps2, self.steps)
         zero = torch.zeros(self.steps, dtype=torch.float64, device=self.grid.device)
-        return input_tables(self.grid, pi, zero, zero, build_explicit=self.compiled is None)
+        explicit = self.compiled is None and not self.grid.mean_offset  # the torch cell path
+        return input_tables(self.grid, pi, zero, zero, build_explicit=explicit)
 
     def out_of_reach(
         self, vx_mps: float, vy_mps: float, ego_positions: Sequence[tuple[float, float]],
