@@ -12,6 +12,17 @@ from typing import Any
 REPO_BAGS = Path(__file__).resolve().parents[2] / "bags"
 
 
+def private_ros_env() -> tuple[int, dict[str, str]]:
+    """A ROS domain of its own for nodes started by a command (``ROS_DOMAIN_ID`` if set, else
+    a random one in 120..200), set in this process too; returns (domain, node environment)."""
+    from reach_risk_ros.ros.launcher import isolated_env
+
+    domain = int(os.environ.get("ROS_DOMAIN_ID", random.Random().randint(120, 200)))
+    env = isolated_env(domain)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    return domain, env
+
+
 def register(subparsers: Any) -> None:
     """Add the ``run``, ``replay`` and ``demo`` subcommands."""
     run = subparsers.add_parser("run", help="start the three nodes with config/reach_risk.yaml")
@@ -112,14 +123,12 @@ def _demo(args: argparse.Namespace) -> int:
         plot_frame_risk,
         timeline_rows,
     )
-    from reach_risk_ros.ros.launcher import NodeProcesses, isolated_env
+    from reach_risk_ros.ros.launcher import NodeProcesses
     from reach_risk_ros.ros.replay import ReplayOptions, replay_bag
 
     if not (args.bag / "metadata.yaml").is_file():
         raise ReachRiskError(f"{args.bag}: no bag there; regenerate the bags (bags/README.md)")
-    domain = int(os.environ.get("ROS_DOMAIN_ID", random.Random().randint(120, 200)))
-    env = isolated_env(domain)
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    domain, env = private_ros_env()
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"demo: starting the three nodes (ROS_DOMAIN_ID={domain}, logs in {args.out}/logs)")
     started = time.monotonic()

@@ -1,0 +1,60 @@
+"""``reach-risk sfrs-reference``: the real nodes replay a bag, the recording is checked against
+the Monte Carlo reference: the plumbing (keys, row count, outputs) and the accuracy target of
+issue 13 (mean |P_published - P_reference| <= 0.03, max <= 0.15 over the ESTIMATED frames;
+measured 0.0044 / 0.054 with 20000 samples, split rounding 0.17 / 0.35)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from rosbags.rosbag2 import Reader
+
+from reach_risk_ros.core.msgdefs import build_typestore
+
+from .conftest import BAGS, REPO
+
+
+def _estimated_psrs(recording: Path) -> int:
+    """ESTIMATED (1) risks with a psrs* method in the recorded /collision_risk."""
+    store = build_typestore()
+    count = 0
+    with Reader(recording) as reader:
+        conns = [c for c in reader.connections if c.topic == "/collision_risk"]
+        for con, _, raw in reader.messages(connections=conns):
+            msg = store.deserialize_cdr(raw, con.msgtype)
+            count += sum(1 for r in msg.risks
+                         if int(r.status) == 1 and str(r.method).startswith("psrs"))
+    return count
+
+
+@pytest.mark.slow
+def test_sfrs_reference_on_the_risky_cut_in(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    out = tmp_path / "ref"
+    proc = subprocess.run(
+        [sys.executable, "-m", "reach_risk_ros.cli", "sfrs-reference",
+         str(BAGS / "cutin_30_25"), "--out", str(out), "--samples", "8000",
+         "--schemes", "mean_offset,split", "--json"],
+        capture_output=True, text=True, timeout=600, cwd=REPO, env=ros_env, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    payload = json.loads(proc.stdout)
+    assert {"frames", "rows", "mean_abs_diff", "max_abs_diff", "schemes"} <= set(payload)
+    assert set(payload["schemes"]) == {"mean_offset", "split"}
+    for scheme in payload["schemes"].values():
+        assert {"mean_abs_diff", "max_abs_diff", "within_0_05"} <= set(scheme)
+    assert payload["frames"] == 122  # bags/README.md
+    rows = _estimated_psrs(out / "recording")
+    assert rows > 0
+    assert payload["rows"] == rows
+    assert (out / "reference.png").stat().st_size > 0
+    report = json.loads((out / "reference.json").read_text())
+    assert len(report["row_details"]) == rows
+    assert report["skipped"] == []
+    # the target, with margin for the reference's own noise (stderr <= 0.006 at 8000 samples)
+    assert payload["mean_abs_diff"] <= 0.03, payload
+    assert payload["max_abs_diff"] <= 0.15, payload
+    # the previous scheme fails it: the check can tell
+    assert payload["schemes"]["split"]["mean_abs_diff"] > 0.1, payload
