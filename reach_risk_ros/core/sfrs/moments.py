@@ -63,6 +63,12 @@ _INV_SQRT_TWO_PI = 1.0 / math.sqrt(2.0 * math.pi)
 #: cost as much as the likely ones. It changes the distribution by less than 63 x 1e-12 per
 #: step in total variation (kernel and torch path alike).
 PRUNE_SHARE = 1e-12
+#: A state lighter than this moves as one mass with its eq. (u) row's mean and variance of the
+#: acceleration (law of total variance over the inputs) instead of once per input: the tails
+#: of wide predictions hold most states (step 4 of a psrs-5beta vehicle: 1287 of 2279 states
+#: under 1e-6, 1.7e-4 of the mass together) and cost as much as the likely ones. Their mean
+#: and variance are kept exactly; only their shape is lost (P_col changes by < 1e-4).
+LIGHT_MASS = 1e-6
 #: A state's mass is spread over mean +- sqrt(3 var) in the collision test, at most this many
 #: position cells to each side (keeps the out-of-reach test's widening bounded)
 BOX_CAP_CELLS = 0.5
@@ -121,6 +127,10 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
     cdf = np.empty((ex + 2, ey + 2))
     g1 = np.empty((ex, ey))
     g2 = np.empty((ex, ey))
+    fhx = np.empty(ex)
+    fhy = np.empty(ey)
+    tvx = np.empty(ex - 1)
+    tvy = np.empty(ey - 1)
     sn = np.empty(20)
     inv = np.empty(20)
     for s in range(steps):
@@ -159,11 +169,22 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
                 # second differences, E[Z1; cell] = A + r B and E[Z2; cell] = B + r A
                 srt = math.sqrt(max(1.0 - r * r, 1e-300))
                 for i in range(ex):
-                    fx = _phi(hx[i]) if sx > 0.0 else 0.0
+                    fhx[i] = _phi(hx[i]) if sx > 0.0 else 0.0
+                for j in range(ey):
+                    fhy[j] = _phi(hy[j]) if sy > 0.0 else 0.0
+                for i in range(ex):
                     for j in range(ey):
-                        fy = _phi(hy[j]) if sy > 0.0 else 0.0
-                        g1[i, j] = fx * _ndtr((hy[j] - r * hx[i]) / srt) if fx > 0.0 else 0.0
-                        g2[i, j] = fy * _ndtr((hx[i] - r * hy[j]) / srt) if fy > 0.0 else 0.0
+                        g1[i, j] = (fhx[i] * _ndtr((hy[j] - r * hx[i]) / srt)
+                                    if fhx[i] > 0.0 else 0.0)
+                        g2[i, j] = (fhy[j] * _ndtr((hx[i] - r * hy[j]) / srt)
+                                    if fhy[j] > 0.0 else 0.0)
+                # 1-D conditional variances per interval (they do not depend on the other axis)
+                for i in range(ex - 1):
+                    tvx[i] = sx * sx * _truncated_variance(hx[i], hx[i + 1], phx[i], phx[i + 1],
+                                                           fhx[i], fhx[i + 1])
+                for j in range(nay):
+                    tvy[j] = sy * sy * _truncated_variance(hy[j], hy[j + 1], phy[j], phy[j + 1],
+                                                           fhy[j], fhy[j + 1])
                 for i in range(ex - 1):
                     for j in range(nay):
                         cell = max(cdf[i + 2, j + 2] - cdf[i + 1, j + 2] - cdf[i + 2, j + 1]
@@ -178,23 +199,20 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
                         ey1 = muy * cell + sy * (bb + r * a)
                         m1x[s, u] += weight * ex1
                         m1y[s, u] += weight * ey1
-                        vx_c = sx * sx * _truncated_variance(hx[i], hx[i + 1], phx[i],
-                                                             phx[i + 1])
-                        vy_c = sy * sy * _truncated_variance(hy[j], hy[j + 1], phy[j],
-                                                             phy[j + 1])
-                        m2x[s, u] += weight * (cell * vx_c + ex1 * ex1 / cell)
-                        m2y[s, u] += weight * (cell * vy_c + ey1 * ey1 / cell)
+                        m2x[s, u] += weight * (cell * tvx[i] + ex1 * ex1 / cell)
+                        m2y[s, u] += weight * (cell * tvy[j] + ey1 * ey1 / cell)
 
 
 @njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
-def _truncated_variance(a: float, b: float, pa: float, pb: float) -> float:
-    """Variance of a standard normal conditioned on (a, b) (``pa``, ``pb`` = Phi(a), Phi(b)),
-    clamped to [0, 1] (truncation only shrinks it); 0 where the interval carries no mass."""
+def _truncated_variance(  # noqa: PLR0917 (numba helper, positional)
+    a: float, b: float, pa: float, pb: float, fa: float, fb: float
+) -> float:
+    """Variance of a standard normal conditioned on (a, b) (``pa``, ``pb`` = Phi(a), Phi(b),
+    ``fa``, ``fb`` = phi(a), phi(b)), clamped to [0, 1] (truncation only shrinks it); 0 where
+    the interval carries no mass."""
     mass = pb - pa
     if mass <= 1e-300:
         return 0.0
-    fa = _phi(a)
-    fb = _phi(b)
     ta = a * fa if fa > 0.0 else 0.0
     tb = b * fb if fb > 0.0 else 0.0
     mean = (fa - fb) / mass
@@ -397,6 +415,7 @@ def _propagate_means(  # noqa: PLR0917 (one compiled loop, positional arrays)
     w_step = np.full(nw, -1, np.int64)
     w_total = np.empty(nw)
     w_only = np.empty(nw, np.int64)
+    w_row = np.zeros((nw, 5))  # collapsed row: staying share, mean ax, ay, var ax, ay
     floor = fallback[0]
     step_ax = fallback[1]
     step_ay = fallback[2]
@@ -448,17 +467,48 @@ def _propagate_means(  # noqa: PLR0917 (one compiled loop, positional arrays)
                 else:
                     cut = total * PRUNE_SHARE
                     kept = 0.0
+                    st = 0.0
+                    m_ax = 0.0
+                    m_ay = 0.0
+                    q_ax = 0.0
+                    q_ay = 0.0
                     for u in range(nu):
                         if admissible[w, u] > 0.0 and ptilde[k, u] > cut:
-                            kept += ptilde[k, u]
+                            pu = ptilde[k, u]
+                            kept += pu
+                            jvx = ivx + shift_vx[u]
+                            jvy = ivy + shift_vy[u]
+                            if 0 <= jvx < nvx and 0 <= jvy < nvy:  # the collapsed row
+                                st += pu
+                                m_ax += pu * accel[0, k, u]
+                                m_ay += pu * accel[1, k, u]
+                                q_ax += pu * (accel[2, k, u] + accel[0, k, u] ** 2)
+                                q_ay += pu * (accel[3, k, u] + accel[1, k, u] ** 2)
                     total = kept
+                    w_row[w, 0] = st / total
+                    if st > 0.0:
+                        w_row[w, 1] = m_ax / st
+                        w_row[w, 2] = m_ay / st
+                        w_row[w, 3] = max(q_ax / st - w_row[w, 1] ** 2, 0.0)
+                        w_row[w, 4] = max(q_ay / st - w_row[w, 2] ** 2, 0.0)
                 w_total[w] = total
                 w_only[w] = only
             total = w_total[w]
             only = w_only[w]
             cut = total * PRUNE_SHARE
-            for u in range(nu):
-                if only >= 0:
+            # a light state moves once, with its row's mean and variance (LIGHT_MASS)
+            light = only < 0 and p < LIGHT_MASS
+            for u in range(nu if light else 0, nu + 1 if light else nu):
+                if u == nu:
+                    q = p * w_row[w, 0]
+                    left += p - q
+                    if q <= 0.0:
+                        continue
+                    ax = w_row[w, 1]
+                    ay = w_row[w, 2]
+                    sx2 = w_row[w, 3]
+                    sy2 = w_row[w, 4]
+                elif only >= 0:
                     if u != only:
                         continue
                     q = p
@@ -474,13 +524,17 @@ def _propagate_means(  # noqa: PLR0917 (one compiled loop, positional arrays)
                     ay = accel[1, k, u]
                     sx2 = accel[2, k, u]
                     sy2 = accel[3, k, u]
-                jvx = ivx + shift_vx[u]
-                jvy = ivy + shift_vy[u]
-                if jvx < 0 or jvx >= nvx or jvy < 0 or jvy >= nvy:
-                    left += q
-                    continue
+                if u < nu:
+                    jvx = ivx + shift_vx[u]
+                    jvy = ivy + shift_vy[u]
+                    if jvx < 0 or jvx >= nvx or jvy < 0 or jvy >= nvy:
+                        left += q
+                        continue
                 _step_state(x, vx, src[s, 3], src[s, 4], src[s, 5], ax, sx2, dt, nxt, 0)
                 _step_state(y, vy, src[s, 8], src[s, 9], src[s, 10], ay, sy2, dt, nxt, 5)
+                if u == nu:  # the velocity cell nearest the mean next velocity
+                    jvx = min(max(math.floor((nxt[1] - vx_min) / vx_step + 0.5), 0), nvx - 1)
+                    jvy = min(max(math.floor((nxt[6] - vy_min) / vy_step + 0.5), 0), nvy - 1)
                 jx = math.floor((nxt[0] - x_min) / x_step + 0.5)
                 jy = math.floor((nxt[5] - y_min) / y_step + 0.5)
                 if jx < 0 or jx >= nx or jy < 0 or jy >= ny:
@@ -686,6 +740,7 @@ def propagate_means_torch(
         rows = torch.where(rows > total[:, None] * PRUNE_SHARE, rows, 0.0)
         total = rows.sum(dim=1)
         q = rows * (state[:, 0] / torch.where(usable, total, 1.0))[:, None]
+        light = usable & (state[:, 0] < LIGHT_MASS)
         ax, ay, sx2, sy2 = (accel[i, k].expand_as(q).clone() for i in range(4))
         if not bool(usable.all()):
             dist = (((g.input_ax_t - tables.mean_ax[k]) / c.ax_mps2.step) ** 2
@@ -698,6 +753,25 @@ def propagate_means_torch(
             ay[bad, nearest] = g.input_ay_t[nearest]
             sx2[bad, nearest] = 0.0
             sy2[bad, nearest] = 0.0
+        jvx = ivx[:, None] + g.shift_vx[None, :]
+        jvy = ivy[:, None] + g.shift_vy[None, :]
+        vel_in = (jvx >= 0) & (jvx < g.nvx) & (jvy >= 0) & (jvy < g.nvy)
+        # light states (LIGHT_MASS): one move with the row's mean and variance, column nu
+        kept = rows * vel_in
+        stay = kept.sum(dim=1)
+        safe = torch.where(stay > 0, stay, 1.0)
+        row_ax = (kept * ax).sum(dim=1) / safe
+        row_ay = (kept * ay).sum(dim=1) / safe
+        row_vx = ((kept * (sx2 + ax * ax)).sum(dim=1) / safe - row_ax**2).clamp(min=0.0)
+        row_vy = ((kept * (sy2 + ay * ay)).sum(dim=1) / safe - row_ay**2).clamp(min=0.0)
+        light_q = torch.where(light, state[:, 0] * stay / torch.where(usable, total, 1.0), 0.0)
+        light_left = torch.where(light, state[:, 0] - light_q, 0.0).sum()
+        q = torch.where(light[:, None], 0.0, q)
+        q = torch.cat([q, light_q[:, None]], dim=1)
+        ax = torch.cat([ax, row_ax[:, None]], dim=1)
+        ay = torch.cat([ay, row_ay[:, None]], dim=1)
+        sx2 = torch.cat([sx2, row_vx[:, None]], dim=1)
+        sy2 = torch.cat([sy2, row_vy[:, None]], dim=1)
         cxx, cxv, cvv = (state[:, i][:, None] for i in (3, 4, 5))
         cyy, cyw, cww = (state[:, i][:, None] for i in (8, 9, 10))
         xn = x + vx * dt + ax * dt * dt / 2
@@ -710,14 +784,18 @@ def propagate_means_torch(
         cyy_n = cyy + 2 * dt * cyw + dt * dt * cww + sy2 * dt**4 / 4
         cyw_n = cyw + dt * cww + sy2 * dt**3 / 2
         cww_n = cww + sy2 * dt * dt
-        jvx = ivx[:, None] + g.shift_vx[None, :]
-        jvy = ivy[:, None] + g.shift_vy[None, :]
+        near_vx = torch.floor((vxn[:, -1] - c.vx_mps.min) / c.vx_mps.step + 0.5).to(
+            torch.int64).clamp(0, g.nvx - 1)
+        near_vy = torch.floor((vyn[:, -1] - c.vy_mps.min) / c.vy_mps.step + 0.5).to(
+            torch.int64).clamp(0, g.nvy - 1)
+        jvx = torch.cat([jvx, near_vx[:, None]], dim=1)
+        jvy = torch.cat([jvy, near_vy[:, None]], dim=1)
         jx = torch.floor((xn - c.x_m.min) / c.x_m.step + 0.5).to(torch.int64)
         jy = torch.floor((yn - c.y_m.min) / c.y_m.step + 0.5).to(torch.int64)
         inside = ((jvx >= 0) & (jvx < g.nvx) & (jvy >= 0) & (jvy < g.nvy)
                   & (jx >= 0) & (jx < g.nx) & (jy >= 0) & (jy < g.ny))
         used = inside & (q > 0)
-        left_all.append((q * (~inside)).sum())
+        left_all.append((q * (~inside)).sum() + light_left)
         qu = q[used]
         if k == steps - 1:  # as the kernel: the last step's masses where they land, unmerged
             mass = qu
