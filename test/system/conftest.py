@@ -45,6 +45,17 @@ def _pipeline(tmp_path_factory: pytest.TempPathFactory,
             os.environ[key] = value
 
 
+@pytest.fixture(scope="module")
+def client(live_pipeline: NodeProcesses) -> Iterator[Any]:
+    """A ``PipelineClient`` of the wall-clock pipeline, connected (``/road`` published)."""
+    from .client import PipelineClient
+
+    c = PipelineClient()
+    c.wait_for_pipeline()
+    yield c
+    c.close()
+
+
 def wait_until(predicate: Any, timeout_s: float, step_s: float = 0.05) -> bool:
     """Poll ``predicate`` until true or ``timeout_s`` passes."""
     deadline = time.monotonic() + timeout_s

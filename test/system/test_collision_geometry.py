@@ -10,12 +10,9 @@ must get P_col >= 0.9, cases that stay at least 1 m apart on an axis P_col <= 0.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import pytest
 
 from reach_risk_ros.core.types import Frame, RiskStatus, Track
-from reach_risk_ros.ros.launcher import NodeProcesses
 
 from .client import PipelineClient, cv_plan
 
@@ -33,14 +30,6 @@ CASES = [
     ("adjacent lane, passing", -6.0, 3.75, 35.0),
     ("same speed, with a gap", 10.0, 0.0, 30.0),
 ]
-
-
-@pytest.fixture(scope="module")
-def client(live_pipeline: NodeProcesses) -> Iterator[PipelineClient]:
-    c = PipelineClient()
-    c.wait_for_pipeline()
-    yield c
-    c.close()
 
 
 def _lane(y: float) -> int:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -21,14 +20,6 @@ from .client import PipelineClient, cv_plan
 from .conftest import wait_until
 
 STEP_NS = 40_000_000  # 25 Hz
-
-
-@pytest.fixture(scope="module")
-def client(live_pipeline: NodeProcesses) -> Iterator[PipelineClient]:
-    c = PipelineClient()
-    c.wait_for_pipeline()
-    yield c
-    c.close()
 
 
 def _ego(t_s: float) -> Track:
