@@ -56,5 +56,11 @@ def test_sfrs_reference_on_the_risky_cut_in(tmp_path: Path, ros_env: dict[str, s
     # the target, with margin for the reference's own noise (stderr <= 0.006 at 8000 samples)
     assert payload["mean_abs_diff"] <= 0.03, payload
     assert payload["max_abs_diff"] <= 0.15, payload
+    # per-step position moments: 5 steps, the last equal to the last-step summary
+    mean_offset = payload["schemes"]["mean_offset"]
+    per_step = mean_offset["per_step_mean_abs_diff_m"]
+    assert len(per_step) == 5
+    assert per_step[-1]["std_x"] == pytest.approx(
+        mean_offset["last_step"]["std_x"]["mean_abs_diff_m"], rel=1e-9)
     # the previous scheme fails it: the check can tell
     assert payload["schemes"]["split"]["mean_abs_diff"] > 0.1, payload

@@ -170,6 +170,8 @@ class SchemeSummary:
     std_x: MomentSummary | None = None
     std_y: MomentSummary | None = None
     max_abs_diff_published: float | None = None
+    #: per step k = 1..steps: mean |difference| [m] of (mean x, mean y, std x, std y)
+    per_step: tuple[tuple[float, float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -444,8 +446,21 @@ def summarize(
 
         vs_pub = p_summary([r.schemes[scheme].collision_probability for r in have],
                            [r.published.collision_probability for r in have]).max_abs_diff
+        steps = int(have[0].reference.mean_xy.shape[0]) if have else 0
+
+        def step_diff(kind: str, axis: int, k: int, have: list[ReferenceRow] = have,
+                      scheme: str = scheme) -> float:
+            d = [abs(float(getattr(r.schemes[scheme], kind)[k, axis])
+                     - float(getattr(r.reference, kind)[k, axis])) for r in have]
+            d = [v for v in d if math.isfinite(v)]
+            return float(np.mean(d)) if d else math.nan
+
+        per_step = tuple(tuple(step_diff(kind, axis, k) for kind, axis in
+                               (("mean_xy", 0), ("mean_xy", 1), ("std_xy", 0), ("std_xy", 1)))
+                         for k in range(steps))
         out[scheme] = SchemeSummary(p, moment("mean_xy", 0), moment("mean_xy", 1),
-                                    moment("std_xy", 0), moment("std_xy", 1), vs_pub)
+                                    moment("std_xy", 0), moment("std_xy", 1), vs_pub,
+                                    per_step)  # type: ignore[arg-type]
     return ReferenceSummary(frames, len(rows), published, out)
 
 
@@ -474,6 +489,9 @@ def summary_payload(summary: ReferenceSummary) -> dict[str, Any]:
                                        else _finite(s.max_abs_diff_published)),
             "last_step": {"mean_x": _moment_dict(s.mean_x), "mean_y": _moment_dict(s.mean_y),
                           "std_x": _moment_dict(s.std_x), "std_y": _moment_dict(s.std_y)},
+            "per_step_mean_abs_diff_m": [
+                dict(zip(("mean_x", "mean_y", "std_x", "std_y"),
+                         (_finite(v) for v in row), strict=True)) for row in s.per_step],
         }
 
     return {
@@ -559,6 +577,12 @@ def format_summary(summary: ReferenceSummary) -> str:
                 elif m is not None:
                     parts.append(f"{label} -")
             lines.append(f"{name:>11}: " + ", ".join(parts))
+        lines.append("per step k, position against the reference: mean |diff| [m] of "
+                     "mean x / mean y / std x / std y")
+        for name, s in summary.schemes.items():
+            cells = [f"k{k + 1} " + "/".join(f"{v:.3f}" for v in row)
+                     for k, row in enumerate(s.per_step)]
+            lines.append(f"{name:>11}: " + "  ".join(cells))
     return "\n".join(lines)
 
 
