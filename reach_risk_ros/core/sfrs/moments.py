@@ -37,6 +37,12 @@ cell snapping of the ego: P_col moves continuously with the relative position.
 Input cells are bounded (``grid.input_cells``): the mixture's mass beyond the input range is
 not admissible, so beta -> infinity tends to the uniform distribution over admissible inputs.
 
+Cost controls (both keep mass, mean and variance exact): inputs whose share of a row is at most
+``PRUNE_SHARE`` are skipped and the row renormalised; a state lighter than ``LIGHT_MASS`` moves
+once, with its row's mean and variance, into the velocity cell nearest its mean. The velocity
+cell of a state is a label: its offset may exceed half a cell (by at most half a cell per step)
+and admissibility is evaluated at the label's centre.
+
 Two implementations of one algorithm: the compiled CPU kernel ``_propagate_means`` and the
 vectorised torch ``propagate_means_torch`` (other devices; the tests compare them to 1e-12).
 """
