@@ -13,8 +13,8 @@ the snapped displacement depends only on (v, a), so it is tabulated per (velocit
 Input cells (integral bounds of eq. u-assist): the boundaries between two discrete
 accelerations are their midpoints. ``input_cells: bounded`` (shipped): the outermost cells end
 half a step beyond the extreme inputs, so density beyond the input range is not admissible and
-beta -> infinity tends to the uniform distribution over the admissible inputs (DESIGN.md
-section 3, the paper). ``open``: the outermost cells extend to -inf and +inf (an acceleration
+beta -> infinity tends to the uniform distribution over the admissible inputs (the paper,
+eq. PDF-beta; README "Decisions"). ``open``: the outermost cells extend to -inf and +inf (an acceleration
 beyond the range saturates at the extreme input; as beta grows the mass piles up there).
 """
 

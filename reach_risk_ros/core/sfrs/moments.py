@@ -7,7 +7,7 @@ of standard deviation along x at 2 s where the model has 0.9 m. And with the inp
 and 0.5 m/s^2 cells, a narrow prediction (sigma_ay 0.02 m/s^2) between two inputs was moved to
 the nearer one: a lateral mean error of up to 0.5 m at 2 s.
 
-The scheme. A state is still a cell (ix, iy, ivx, ivy) of the DESIGN.md grid, but besides its
+The scheme. A state is still a cell (ix, iy, ivx, ivy) of the paper's grid, but besides its
 probability p it carries the probability-weighted mean of its mass (offsets from the cell
 centre along x, y, vx, vy) and, per axis, the covariance of position and velocity of that mass
 (Cpp, Cpv, Cvv). Input u of step k acts with the **conditional mean and variance of the
