@@ -14,8 +14,9 @@ Input cells (integral bounds of eq. u-assist): the boundaries between two discre
 accelerations are their midpoints. ``input_cells: bounded`` (shipped): the outermost cells end
 half a step beyond the extreme inputs, so density beyond the input range is not admissible and
 beta -> infinity tends to the uniform distribution over the admissible inputs (the paper,
-eq. PDF-beta; README "Decisions"). ``open``: the outermost cells extend to -inf and +inf (an acceleration
-beyond the range saturates at the extreme input; as beta grows the mass piles up there).
+eq. PDF-beta; README "Decisions"). ``open``: the outermost cells extend to -inf and +inf (an
+acceleration beyond the range saturates at the extreme input; as beta grows the mass piles up
+there).
 """
 
 from __future__ import annotations
