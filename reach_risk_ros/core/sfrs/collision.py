@@ -1,14 +1,14 @@
 """Collision region H(k), P_col, and the position-prediction accuracy (paper Table 4).
 
-H(k) (README "Decisions"; the paper, section 4.2): the surrounding vehicle's centre positions
-at which its body overlaps the ego's body at step k. For axis-aligned boxes that is the
-Minkowski sum of the two boxes, a rectangle centred at the ego's exact planned position with half sizes
-hx = (L_ego + L_sur) / 2 and hy = (W_ego + W_sur) / 2 (``half_extents``). /tracks carries no
-heading, so the boxes are axis-aligned (the SFRS admits headings up to 5 degrees; a 4 m car
-turned 5 degrees is 0.35 m wider, which is not modelled). On the cell grids (``nearest``,
-``split``) each cell is weighted by the share of its area inside the rectangle
-(``overlap_weights``); the mean-offset scheme tests each state's mean position
-(``moments.py``). Both move continuously with the ego's position.
+H(k) (README "Decisions"; the paper, section 4.2): the surrounding vehicle's centre
+positions at which its body overlaps the ego's body at step k. For axis-aligned boxes that is
+the Minkowski sum of the two boxes, a rectangle centred at the ego's exact planned position
+with half sizes hx = (L_ego + L_sur) / 2 and hy = (W_ego + W_sur) / 2 (``half_extents``).
+/tracks carries no heading, so the boxes are axis-aligned (the SFRS admits headings up to
+5 degrees; a 4 m car turned 5 degrees is 0.35 m wider, which is not modelled). On the cell
+grids (``nearest``, ``split``) each cell is weighted by the share of its area inside the
+rectangle (``overlap_weights``); the mean-offset scheme spreads each state's mass over the box
+of its own variance (``moments.py``). Both move continuously with the ego's position.
 
 The five-cell cross (``occupancy_mask``: the nearest cell and its four neighbours) is the
 paper's occupancy of ONE vehicle for the accuracy metric of Table 4, and only that.
