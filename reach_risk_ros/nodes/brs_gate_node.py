@@ -46,7 +46,9 @@ class BrsGateNode(Node):
         gate_topic = self._declare("gate_topic", "/brs_gate", "output topic", **read_only)
         self._margin_m = float(
             self._declare(
-                "margin_m", 0.0, "verified safe needs V > margin_m [m]",
+                "margin_m", 2.5, "verified safe needs V > margin_m [m] (2.5: the shipped "
+                "table is up to 3.1 m optimistic near the boundary, README 'Decisions'; 0: the "
+                "paper's V > 0)",
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)],
                 **read_only,
             )

@@ -1,0 +1,50 @@
+"""Safe defaults: every node's code default equals its shipped parameter file (issue 15, item 3).
+
+A node started without a parameter file (a bare ``ros2 run``) must behave as the shipped
+configuration: before this test, ``brs_gate_node`` declared ``margin_m`` 0.0 while
+config/brs.yaml ships 2.5 m, so a bare start ran the gate that README "Decisions" calls unsafe.
+Each node is constructed in-process with no overrides, then every scalar parameter of its
+YAML section is compared with the declared value (nested keys are read from the file by the
+core, not declared).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import rclpy
+import yaml
+from rclpy.context import Context
+
+from reach_risk_ros.nodes.brs_gate_node import BrsGateNode
+from reach_risk_ros.nodes.predictor_node import PredictorNode
+from reach_risk_ros.nodes.sfrs_node import SfrsNode
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize(("node_class", "yaml_file"), [
+    (BrsGateNode, "config/brs.yaml"),
+    (PredictorNode, "config/predictor.yaml"),
+    (SfrsNode, "config/sfrs.yaml"),
+])
+def test_code_defaults_equal_the_shipped_yaml(node_class: type, yaml_file: str) -> None:
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = node_class(context=context)
+        try:
+            raw = yaml.safe_load((REPO / yaml_file).read_text())
+            shipped = raw[node.get_name()]["ros__parameters"]
+            scalars = {k: v for k, v in shipped.items() if not isinstance(v, dict | list)}
+            assert scalars, yaml_file
+            for name, value in scalars.items():
+                assert node.has_parameter(name), f"{yaml_file}: {name} is not declared"
+                declared = node.get_parameter(name).value
+                assert declared == value, (f"{node.get_name()}.{name}: code default "
+                                           f"{declared!r}, {yaml_file} {value!r}")
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
