@@ -13,6 +13,10 @@ sfrs_node:
     device: cpu
     config_file: ""               # grid/constraints file; empty: this file (source or share)
     wait_for_inputs: true         # a frame waits for its own /predictions and /brs_gate
+    prediction_wait: auto         # own: ... for its own /predictions; recent: not when every
+                                  # vehicle has one from the previous frame or newer (used
+                                  # aligned by its age); auto: own with use_sim_time (replays,
+                                  # bit-identical), recent on the wall clock (live)
     input_wait_s: 0.2             # ... at most this long (wall clock), then runs with what came
     frame_policy: latest          # when behind: compute the newest frame, skip and count older
                                   # ones (frames_skipped); "all" computes every frame

@@ -36,7 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds before measuring (predictor history fills)")
     parser.add_argument("--rate-hz", type=float, default=25.0)
     parser.add_argument("--seed", type=int, default=7)
-    parser.add_argument("--position-rounding", choices=("config", "nearest", "split"),
+    parser.add_argument("--prediction-wait", choices=("config", "own", "recent"),
+                        default="config",
+                        help="sfrs_node prediction_wait (config: auto = recent, live clock)")
+    parser.add_argument("--position-rounding",
+                        choices=("config", "nearest", "split", "mean_offset"),
                         default="config",
                         help="SFRS position rounding (config: as in config/sfrs.yaml)")
 
@@ -89,6 +93,9 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         extra: dict[str, list[str]] = {}
         if args.position_rounding != "config":
             extra["sfrs_node"] = ["-p", f"config_file:={_sfrs_config(args.position_rounding)}"]
+        if args.prediction_wait != "config":
+            extra.setdefault("sfrs_node", []).extend(
+                ["-p", f"prediction_wait:={args.prediction_wait}"])
         nodes = NodeProcesses(env=env, extra_args=extra)
         nodes.start()
         want_subscribers = 3

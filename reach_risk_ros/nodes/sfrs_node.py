@@ -106,6 +106,14 @@ class SfrsNode(Node):
             "frame_policy", "latest",
             f"one of {FRAME_POLICIES}: when behind, compute the newest complete frame and skip "
             "(and count) the older pending ones, or compute every frame", **ro))
+        wait_mode = str(self._declare(
+            "prediction_wait", "auto",
+            "own: a frame waits for its own /predictions; recent: not when every vehicle has a "
+            "prediction from the previous frame or newer (used aligned by its age); auto: own "
+            "with use_sim_time (replays), recent on the wall clock (live)", **ro))
+        if wait_mode == "auto":
+            sim_time = bool(self.get_parameter("use_sim_time").value)
+            wait_mode = "own" if sim_time else "recent"
         build_all = bool(self._declare(
             "build_out_of_reach", False,
             "build the SFRS (and markers) also for vehicles whose reachable cells miss the ego "
@@ -133,10 +141,11 @@ class SfrsNode(Node):
                                prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
                                marker_min_probability=marker_min, wait_for_inputs=wait,
                                frame_policy=policy, build_out_of_reach=build_all,
-                               threads=threads)
+                               threads=threads, prediction_wait=wait_mode)
         self.monitor = RiskMonitor(settings, config, device)
         self.get_logger().info(
-            f"SFRS {method}: grid {self.monitor.grid.n_states} states x {self.monitor.grid.nu} "
+            f"SFRS {method} ({settings.grid.position_rounding} cells, prediction_wait "
+            f"{wait_mode}): grid {self.monitor.grid.n_states} states x {self.monitor.grid.nu} "
             f"inputs, {self.monitor.grid.steps} steps of {self.monitor.grid.dt_s} s"
         )
         self._risk_pub = self.create_publisher(CollisionRiskArray, topics["collision_risk"],

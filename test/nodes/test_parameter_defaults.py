@@ -48,3 +48,22 @@ def test_code_defaults_equal_the_shipped_yaml(node_class: type, yaml_file: str) 
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize(("sim_time", "expected"), [(False, "recent"), (True, "own")])
+def test_prediction_wait_auto_follows_the_clock(sim_time: bool, expected: str) -> None:
+    """auto: replays (use_sim_time) wait for each frame's own prediction (bit-identical
+    regressions); on the wall clock a one-frame-old prediction is used (issue 14, item 2)."""
+    from rclpy.parameter import Parameter
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = SfrsNode(context=context, parameter_overrides=[
+            Parameter("use_sim_time", Parameter.Type.BOOL, sim_time)])
+        try:
+            assert node.monitor.config.prediction_wait == expected
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

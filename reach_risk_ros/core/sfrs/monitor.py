@@ -64,6 +64,8 @@ _NS = 1_000_000_000
 
 #: ``MonitorConfig.frame_policy`` values: compute the newest due frame / every frame
 FRAME_POLICIES = ("latest", "all")
+#: ``MonitorConfig.prediction_wait`` values
+PREDICTION_WAITS = ("own", "recent")
 #: ``detail`` of a vehicle whose SFRS was not built because the ego is out of its reach
 OUT_OF_REACH_NOTE = ("SFRS not built: H(k) misses every cell the vehicle can reach in the "
                      "horizon, P_col = 0 exactly")
@@ -87,6 +89,11 @@ class MonitorConfig:
     #: worker threads for the vehicles of a frame (the compiled kernels release the GIL); the
     #: outputs do not depend on it
     threads: int = 1
+    #: ``own``: a frame waits for its own /predictions (replays: deterministic); ``recent``: it
+    #: does not wait when every vehicle has a prediction from the previous /tracks frame or
+    #: newer, which is then used aligned by its age (live operation: the SFRS does not run in
+    #: series behind the predictor)
+    prediction_wait: str = "own"
 
     def validate(self) -> None:
         """Raise SfrsConfigError on invalid values."""
@@ -101,6 +108,9 @@ class MonitorConfig:
         if self.frame_policy not in FRAME_POLICIES:
             raise SfrsConfigError(
                 f"frame_policy {self.frame_policy!r} is not one of {FRAME_POLICIES}")
+        if self.prediction_wait not in PREDICTION_WAITS:
+            raise SfrsConfigError(
+                f"prediction_wait {self.prediction_wait!r} is not one of {PREDICTION_WAITS}")
 
 
 @dataclass(frozen=True)
@@ -372,8 +382,23 @@ class RiskMonitor:
     def _ready(self, pending: _Pending) -> bool:
         needs_prediction = self.config.method != "hsrs"
         needs_plan = self._plans_follow_frames
-        return (pending.has_gate and (pending.has_prediction or not needs_prediction)
-                and (pending.has_plan or not needs_plan))
+        predicted = (pending.has_prediction or not needs_prediction
+                     or (self.config.prediction_wait == "recent"
+                         and self._recent_predictions(pending.frame)))
+        return pending.has_gate and predicted and (pending.has_plan or not needs_plan)
+
+    def _recent_predictions(self, frame: Frame) -> bool:
+        """True when every vehicle of ``frame`` has a valid prediction stamped at or after the
+        previous /tracks frame (and not after this one): ``prediction_wait: recent``."""
+        earlier = [t for t in self._frame_stamps if t < frame.stamp_ns]
+        if not earlier or not frame.objects:
+            return False
+        previous = max(earlier)
+        for track in frame.objects:
+            history = self._predictions.get(track.id)
+            if not history or not any(previous <= t <= frame.stamp_ns for t, _ in history):
+                return False
+        return True
 
     def _process_ready(self) -> list[MonitorOutput]:
         return self._schedule()
@@ -654,6 +679,8 @@ def monitor_config_from(settings: SfrsSettings, **overrides: object) -> MonitorC
     node.update(overrides)
     names = MonitorConfig.__dataclass_fields__
     values = {k: v for k, v in node.items() if k in names}
+    if values.get("prediction_wait") == "auto":  # the node's choice by clock; offline: own
+        values["prediction_wait"] = "own"
     return MonitorConfig(**values)  # type: ignore[arg-type]
 
 

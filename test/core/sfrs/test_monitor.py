@@ -396,3 +396,33 @@ def test_an_older_prediction_is_used_aligned_and_said(settings: SfrsSettings) ->
     want = fresh.risks.risks[0]  # type: ignore[attr-defined]
     assert risk.collision_probability == pytest.approx(want.collision_probability, abs=1e-12)
     assert risk.step_probabilities == pytest.approx(want.step_probabilities, abs=1e-12)
+
+
+def test_recent_predictions_let_a_live_frame_go_without_waiting(settings: SfrsSettings) -> None:
+    # prediction_wait "recent": frame 2 is computed as soon as its gate is in, with the
+    # prediction of frame 1 (one frame old, aligned by its age: shift 0), and says so
+    step = 40_000_000
+    for mode, waits in (("own", True), ("recent", False)):
+        monitor = _monitor(settings, prediction_wait=mode)
+        first = _run(monitor, NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))
+        assert len(first) == 1
+        out = monitor.add_tracks(_frame(NS + step, CUT_IN))
+        out += monitor.add_gate(_gate(NS + step, _unsafe(5)))
+        if waits:
+            assert out == []  # own: still waiting for the frame's own /predictions
+            out = monitor.add_predictions(PredictionFrame(NS + step, "road", (CUT_IN_PRED,)))
+            assert "aligned" not in out[0].risks.risks[0].detail  # type: ignore[attr-defined]
+        else:
+            assert len(out) == 1
+            risk = out[0].risks.risks[0]  # type: ignore[attr-defined]
+            assert risk.status == RiskStatus.ESTIMATED
+            assert f"stamp {NS} ns" in risk.detail
+            assert "aligned by 0 step" in risk.detail
+    # a vehicle without any prediction yet: the frame still waits for its own
+    monitor = _monitor(settings, prediction_wait="recent")
+    _run(monitor, NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))
+    out = monitor.add_tracks(_frame(NS + step, CUT_IN, FAR))
+    out += monitor.add_gate(_gate(NS + step, _unsafe(5), _unsafe(6)))
+    assert out == []
+    with pytest.raises(SfrsConfigError, match="prediction_wait"):
+        _monitor(settings, prediction_wait="never")
