@@ -4,7 +4,8 @@ Each module ``reach_risk_ros.bench.<area>`` provides ``add_arguments(parser)`` a
 ``run(args) -> dict[str, float]`` (keys carry their unit: ``_ms``, ``_us``, ``_s``, ``ratio``).
 A module is imported only when its area is run, so the CLI starts fast whatever the benchmarks
 import. Benchmarks are not timed tests: the machine is shared and noisy, so every area reports
-its figures next to a baseline measured in the same run.
+its figures next to a baseline measured in the same run, and every run starts with a fixed
+numpy and pure-Python workload (``bench/machine.py``: ``calib_*`` keys) to compare days.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Any
 from reach_risk_ros import bench as bench_pkg
 
 #: Modules of reach_risk_ros.bench that are helpers, not benchmarks.
-_NOT_AREAS = frozenset({"echo_node"})
+_NOT_AREAS = frozenset({"echo_node", "machine"})
 
 
 def areas() -> list[str]:
@@ -46,7 +47,11 @@ def _run(args: argparse.Namespace) -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     module.add_arguments(parser)
     options = parser.parse_args(args.options)
-    figures: dict[str, Any] = module.run(options)
+    from reach_risk_ros.bench.machine import calibration
+
+    # the machine's speed in this run, so figures can be compared across days
+    figures: dict[str, Any] = calibration()
+    figures.update(module.run(options))
     if options.json:
         print_json(figures)
     else:
