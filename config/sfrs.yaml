@@ -13,6 +13,8 @@ sfrs_node:
     device: cpu
     config_file: ""               # grid/constraints file; empty: this file (source or share)
     wait_for_inputs: true         # a frame waits for its own /predictions and /brs_gate
+    expected_frame_id: road       # /tracks and /ego_plan frame_id (empty: any); /tracks in
+                                  # another frame -> INVALID_INPUT, such a plan is not used
     prediction_wait: auto         # own: ... for its own /predictions; recent: not when every
                                   # vehicle has one from the previous frame or newer (used
                                   # aligned by its age); auto: own with use_sim_time (replays,

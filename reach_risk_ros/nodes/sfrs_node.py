@@ -114,6 +114,10 @@ class SfrsNode(Node):
         if wait_mode == "auto":
             sim_time = bool(self.get_parameter("use_sim_time").value)
             wait_mode = "own" if sim_time else "recent"
+        expected_frame = str(self._declare(
+            "expected_frame_id", "road",
+            "frame_id /tracks and /ego_plan must carry (empty: any); /tracks in another frame: "
+            "INVALID_INPUT, a plan in another frame is not used", **ro))
         build_all = bool(self._declare(
             "build_out_of_reach", False,
             "build the SFRS (and markers) also for vehicles whose reachable cells miss the ego "
@@ -141,7 +145,8 @@ class SfrsNode(Node):
                                prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
                                marker_min_probability=marker_min, wait_for_inputs=wait,
                                frame_policy=policy, build_out_of_reach=build_all,
-                               threads=threads, prediction_wait=wait_mode)
+                               threads=threads, prediction_wait=wait_mode,
+                               expected_frame_id=expected_frame)
         self.monitor = RiskMonitor(settings, config, device)
         self.get_logger().info(
             f"SFRS {method} ({settings.grid.position_rounding} cells, prediction_wait "

@@ -94,6 +94,10 @@ class MonitorConfig:
     #: newer, which is then used aligned by its age (live operation: the SFRS does not run in
     #: series behind the predictor)
     prediction_wait: str = "own"
+    #: the frame every input must be in (/tracks and /ego_plan ``frame_id``); "" accepts any.
+    #: /tracks in another frame: every object INVALID_INPUT; an /ego_plan in another frame is
+    #: not used (constant-velocity ego), said in ``detail``: never silent mixing of frames
+    expected_frame_id: str = "road"
 
     def validate(self) -> None:
         """Raise SfrsConfigError on invalid values."""
@@ -450,6 +454,13 @@ class RiskMonitor:
         """Ego (x, y) [m, road frame] at steps 1..steps and a note on where they came from."""
         known = [t for t in self._plans if t <= frame.stamp_ns]
         plan = self._plans[max(known)] if known else None
+        expected = self.config.expected_frame_id
+        if plan is not None and expected and plan.frame_id != expected:
+            positions, _ = planned_ego_positions(frame, None, self.grid.dt_s, self.grid.steps,
+                                                 self.config.plan_max_age_s)
+            return positions, (f"ego: /ego_plan in frame {plan.frame_id!r} ignored "
+                               f"(expected_frame_id {expected!r}), constant-velocity "
+                               "extrapolation")
         return planned_ego_positions(frame, plan, self.grid.dt_s, self.grid.steps,
                                      self.config.plan_max_age_s)
 
@@ -489,6 +500,11 @@ class RiskMonitor:
             context.frame, context.ego_ok, context.ego_road, context.ego_note
         )
         method = self.config.method
+        expected = self.config.expected_frame_id
+        if expected and frame.frame_id != expected:
+            return self._fixed(track.id, RiskStatus.INVALID_INPUT, method,
+                               f"/tracks frame_id {frame.frame_id!r}, expected {expected!r} "
+                               "(expected_frame_id): not mixed with the road frame"), None
         if not ego_ok or not track.is_physical():
             what = "ego" if not ego_ok else f"object {track.id}"
             return self._fixed(track.id, RiskStatus.INVALID_INPUT, method,

@@ -426,3 +426,26 @@ def test_recent_predictions_let_a_live_frame_go_without_waiting(settings: SfrsSe
     assert out == []
     with pytest.raises(SfrsConfigError, match="prediction_wait"):
         _monitor(settings, prediction_wait="never")
+
+
+def test_inputs_in_another_frame_are_never_mixed(settings: SfrsSettings) -> None:
+    monitor = _monitor(settings)  # expected_frame_id "road"
+    out = monitor.add_tracks(Frame(NS, "map", EGO, (CUT_IN,)))
+    out += monitor.add_predictions(PredictionFrame(NS, "map", (CUT_IN_PRED,)))
+    out += monitor.add_gate(GateFrame(NS, "map", (_unsafe(5),)))
+    risk = out[0].risks.risks[0]
+    assert risk.status == RiskStatus.INVALID_INPUT
+    assert "frame_id 'map', expected 'road'" in risk.detail
+    # a plan in another frame is not used: constant-velocity ego, said in detail
+    monitor = _monitor(settings)
+    poses = tuple(PlanPose(NS + k * 200_000_000, 6.0 * k, 3.0) for k in range(13))
+    monitor.add_plan(EgoPlan(NS, "map", poses))
+    risk = _run(monitor, NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0].risks.risks[0]
+    assert risk.status == RiskStatus.ESTIMATED
+    assert "/ego_plan in frame 'map' ignored" in risk.detail
+    # "" accepts any frame
+    anything = _monitor(settings, expected_frame_id="")
+    out = anything.add_tracks(Frame(NS, "map", EGO, (CUT_IN,)))
+    out += anything.add_predictions(PredictionFrame(NS, "map", (CUT_IN_PRED,)))
+    out += anything.add_gate(GateFrame(NS, "map", (_unsafe(5),)))
+    assert out[0].risks.risks[0].status == RiskStatus.ESTIMATED
