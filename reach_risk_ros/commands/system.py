@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import signal
 import time
 from pathlib import Path
 from typing import Any
 
 REPO_BAGS = Path(__file__).resolve().parents[2] / "bags"
+#: what ``reach-risk run`` forwards to the nodes (a terminal, systemd, docker stop, supervisors)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def private_ros_env() -> tuple[int, dict[str, str]]:
@@ -31,6 +34,16 @@ def register(subparsers: Any) -> None:
     run.add_argument("--use-sim-time", action="store_true",
                      help="nodes follow /clock (what `replay` publishes)")
     run.add_argument("--log-dir", type=Path, default=None, help="write each node's log here")
+    run.add_argument("--max-restarts", type=int, default=3,
+                     help="restart a node that exits at most this often within "
+                          "--restart-window, then stop all and exit 1 (0: no restart)")
+    run.add_argument("--restart-window", type=float, default=60.0,
+                     help="seconds over which --max-restarts counts")
+    run.add_argument("--restart-backoff", type=float, default=1.0,
+                     help="seconds before the first restart, doubling for each further "
+                          "restart within the window (at most 30 s)")
+    run.add_argument("--stop-timeout", type=float, default=10.0,
+                     help="seconds the nodes get to exit after a stop signal before SIGKILL")
     run.set_defaults(func=_run)
 
     replay = subparsers.add_parser("replay", help="feed a bag through the running nodes")
@@ -64,22 +77,51 @@ def _replay_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from reach_risk_ros.ros.launcher import LaunchError, NodeProcesses
+    """Start and supervise the nodes until SIGINT, SIGTERM or SIGHUP (forwarded, then waited
+    for); a node that exits is restarted (--max-restarts ...), exit 1 when that gives up."""
+    from reach_risk_ros.ros.launcher import LaunchError, NodeProcesses, RestartPolicy
+
+    if args.max_restarts < 0 or args.restart_window <= 0 or args.restart_backoff < 0:
+        print("reach-risk run: error: --max-restarts and --restart-backoff must be >= 0 and "
+              "--restart-window > 0")
+        return 2
+
+    def say(message: str) -> None:
+        print(f"reach-risk run: {message}", flush=True)
 
     nodes = NodeProcesses(params_file=args.params_file, use_sim_time=args.use_sim_time,
-                          log_dir=args.log_dir)
-    print("starting: " + ", ".join(nodes.nodes) + " (Ctrl-C stops them)")
+                          log_dir=args.log_dir, on_event=say,
+                          restart=RestartPolicy(max_restarts=args.max_restarts,
+                                                window_s=args.restart_window,
+                                                backoff_s=args.restart_backoff))
+    received: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        if received:  # a second signal while stopping: no more waiting
+            nodes.kill_all()
+        received.append(signum)
+
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, on_signal)
+    say("starting: " + ", ".join(nodes.nodes)
+        + " (Ctrl-C, SIGTERM or SIGHUP stops them; a second one kills them)")
     with nodes:
         try:
-            while True:
+            while not received:
                 nodes.check_alive()
-                time.sleep(0.5)
-        except KeyboardInterrupt:
-            print("stopping")
-            return 0
+                time.sleep(0.1)
         except LaunchError as err:
-            print(f"reach-risk run: error: {err}")
+            say(f"error: {err}; stopping the other nodes")
+            nodes.stop(timeout_s=args.stop_timeout)
             return 1
+        name = signal.Signals(received[0]).name
+        # rclpy shuts down cleanly on SIGINT and SIGTERM; it has no SIGHUP handler
+        forward = signal.SIGTERM if received[0] == signal.SIGHUP else received[0]
+        say(f"{name}: sending {signal.Signals(forward).name} to the nodes")
+        started = time.monotonic()
+        codes = nodes.stop(timeout_s=args.stop_timeout, sig=forward)
+        say(f"stopped in {time.monotonic() - started:.2f} s, exit codes {codes}")
+    return 0
 
 
 def _replay_options(args: argparse.Namespace) -> Any:
