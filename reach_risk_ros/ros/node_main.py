@@ -31,12 +31,18 @@ def run_node(name: str, factory: Callable[[], Node], args: Sequence[str] | None 
         # every 10 s (`bench pipeline`: 2 frames skipped per run).
         gc.collect()
         gc.freeze()
-        rclpy.spin(node)
+        if rclpy.ok():  # a stop signal may have come while the node was being built
+            rclpy.spin(node)
     except ReachRiskError as err:
         print(f"{name}: fatal: {err}", file=sys.stderr)
         code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy raises RCLError (a RuntimeError) from spin when SIGINT/SIGTERM shut the
+        # context down between building the node and spinning it: that is a requested stop
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
