@@ -17,7 +17,10 @@ predictor's forward pass on the same feature batch. Budget: <= 5 ms per frame fo
 from __future__ import annotations
 
 import argparse
+import copy
+import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -103,9 +106,13 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     reference.set_road(road)
     warm = 60  # 2.4 s of history at 25 Hz
     frames = _frames(args.vehicles, warm + args.frames, args.seed)
+    probe = OnlinePredictor(model)  # the timed frames' feature batches, for the candidates
+    probe.set_road(road)
     for f in frames[:warm]:
         online.update(f)  # type: ignore[arg-type]
         reference.update(f)  # type: ignore[arg-type]
+        probe.features(f)  # type: ignore[arg-type]
+    frame_batches: list[object] = []
     times, cpu_times, ref_times, ref_cpu_times = [], [], [], []
     count = 0
     max_diff = 0.0
@@ -117,6 +124,9 @@ def run(args: argparse.Namespace) -> dict[str, float]:
             results[id(predictor)] = predictor.update(f)  # type: ignore[arg-type]
             wall.append(time.perf_counter() - start)
             cpu.append(time.thread_time() - cpu_start)
+        _, features = probe.features(f)  # type: ignore[arg-type]
+        if features is not None and k % 10 == 0:
+            frame_batches.append(TensorBatch.from_features(features))
         result = results[id(online)]
         count = len(result.predictions.predictions)
         max_diff = max(max_diff, _max_abs_diff(result, results[id(reference)]))
@@ -148,6 +158,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     forward_ms = timed(fast)
     reference_forward_ms = timed(model)
     ca_ms = timed(ca)
+    candidates = _candidates(model, online.settings.published_steps, batch, frame_batches)
     return {
         "vehicles": float(args.vehicles),
         "predicted_vehicles": float(count),
@@ -166,4 +177,114 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "baseline_ca_forward_ms": ca_ms,
         "frame_over_ca_ratio": float(ms.mean() / ca_ms),
         "budget_ms": 5.0,
+        **candidates,
     }
+
+
+def _table_diff(a: torch.Tensor, b: torch.Tensor) -> float:
+    return float((a.double() - b.double()).abs().max())
+
+
+def _candidates(
+    model: object, steps: int, batch: object, frame_batches: list[object]
+) -> dict[str, float]:
+    """Mean CPU time [ms] of each forward-pass candidate on ``batch`` and its max |difference|
+    to the model's own forward pass on ``batch`` and ``frame_batches`` (module docstring)."""
+    from reach_risk_ros.core.predict.fast import FastForward
+    from reach_risk_ros.core.predict.models import TensorBatch
+    from reach_risk_ros.core.predict.online import _reference_table
+
+    names = ("target_pos", "target_acc", "maneuver_features", "grid_pos", "grid_mask")
+    batches = [batch, *frame_batches]
+    fns: dict[str, object] = {}
+    fns["torch_fast"] = FastForward(model, steps, backend="torch").acceleration_table  # type: ignore[arg-type]
+    fns["numba"] = FastForward(model, steps, backend="numba").acceleration_table  # type: ignore[arg-type]
+    frozen = copy.deepcopy(model).requires_grad_(False)  # type: ignore[attr-defined]
+    torch_fast = FastForward(frozen, steps, backend="torch")
+
+    class _Traced(torch.nn.Module):
+        def forward(self, *tensors: torch.Tensor) -> torch.Tensor:
+            b = batch  # type: ignore[assignment]
+            tb = TensorBatch(*tensors, b.velocity)  # type: ignore[attr-defined]
+            return torch_fast.acceleration_table(tb)
+
+    class _TracedReference(torch.nn.Module):
+        """The model's own forward pass (ONNX export: FastForward's in-place index_copy_ into
+        a view is not exported faithfully by torch.onnx)."""
+
+        def forward(self, *tensors: torch.Tensor) -> torch.Tensor:
+            b = batch  # type: ignore[assignment]
+            tb = TensorBatch(*tensors, b.velocity)  # type: ignore[attr-defined]
+            return _reference_table(frozen(tb), steps)
+
+    def args_of(b: object) -> tuple[torch.Tensor, ...]:
+        return tuple(getattr(b, n) for n in names)
+
+    figures: dict[str, float] = {}
+    with torch.inference_mode():
+        example = args_of(batch)
+    try:  # traced with neighbours present (the branches are fixed): every timed batch has some
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # tracer and deprecation warnings of torch.jit
+            traced = torch.jit.trace(_Traced(), example, check_trace=False)
+            script = torch.jit.optimize_for_inference(torch.jit.freeze(traced.eval()))
+        fns["torchscript"] = lambda b: script(*args_of(b))
+    except Exception as exc:
+        print(f"torchscript candidate failed: {exc!r}")
+    try:
+        import onnxruntime as ort
+
+        with torch.no_grad(), tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # tracer and deprecation warnings of torch.onnx
+            path = str(Path(tmp) / "fast.onnx")
+            torch.onnx.export(
+                _TracedReference(),
+                example,
+                path,
+                dynamo=False,
+                input_names=list(names),
+                output_names=["table"],
+                dynamic_axes={n: {0: "b"} for n in names} | {"table": {0: "b"}},
+            )
+            options = ort.SessionOptions()
+            options.intra_op_num_threads = 1
+            options.inter_op_num_threads = 1
+            session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
+
+        inputs = [i.name for i in session.get_inputs()]
+        print(f"onnxruntime inputs: {inputs}")
+
+        def ort_fn(b: object) -> torch.Tensor:
+            feed = {n: getattr(b, n).numpy() for n in inputs}
+            return torch.from_numpy(session.run(None, feed)[0])
+
+        fns["onnxruntime"] = ort_fn
+    except ImportError:
+        pass
+    except Exception as exc:
+        print(f"onnxruntime candidate failed: {exc!r}")
+    with torch.inference_mode():
+        refs = [_reference_table(model(b), steps) for b in batches]  # type: ignore[operator]
+        for name, fn in fns.items():
+            figures[f"{name}_max_abs_diff"] = max(
+                _table_diff(fn(b), r)  # type: ignore[operator]
+                for b, r in zip(batches, refs, strict=True)
+            )
+        # interleaved rounds: every candidate sees the same machine load
+        cpu: dict[str, list[float]] = {name: [] for name in fns}
+        for _ in range(5):
+            for fn in fns.values():
+                fn(batch)  # type: ignore[operator]
+        for _ in range(30):
+            for name, fn in fns.items():
+                start = time.thread_time()
+                for _ in range(5):
+                    fn(batch)  # type: ignore[operator]
+                cpu[name].append((time.thread_time() - start) / 5)
+    base = float(np.mean(cpu["torch_fast"]))
+    for name, values in cpu.items():
+        mean = float(np.mean(values))
+        figures[f"{name}_mean_ms"] = 1e3 * mean
+        figures[f"{name}_median_ms"] = 1e3 * float(np.median(values))
+        figures[f"{name}_over_torch_fast_ratio"] = mean / base
+    return figures

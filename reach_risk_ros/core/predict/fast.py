@@ -34,6 +34,7 @@ from torch import nn
 from torch.nn import functional as nnf
 
 from reach_risk_ros.core.predict.errors import PredictError
+from reach_risk_ros.core.predict.fused import FusedForward
 from reach_risk_ros.core.predict.models import (
     MANEUVERS,
     HistoryEncoder,
@@ -43,6 +44,7 @@ from reach_risk_ros.core.predict.models import (
 )
 
 _SLOPE = 0.1  # LeakyReLU negative slope of every layer in models.py
+BACKENDS = ("torch", "numba")
 
 
 def _tensor(module: nn.Module, name: str) -> torch.Tensor:
@@ -95,9 +97,20 @@ class FastForward:
 
     ``fast(batch)`` returns the :class:`PredictorOutput` of ``model(batch)`` restricted to the
     first ``steps`` future steps (default: all ``horizon_steps``), K = ``steps`` in its shapes.
+
+    ``backend``: "torch" (default, what the online predictor runs) is the torch rewrite of this
+    module, on any device. "numba" runs the network as the fused CPU kernels of
+    :mod:`~reach_risk_ros.core.predict.fused` (a float32 model on the CPU; a batch on another
+    device falls back to torch): about 1.6 times as fast for 16 vehicles, but its float32 rounding
+    differs from torch's (other summation orders in every product), up to about 7e-5 on the
+    published sigmas of the shipped checkpoints against the model's own forward pass, where the
+    torch rewrite stays within about 1.5e-5; so it is opt-in (``reach-risk bench predictor``
+    reports both).
     """
 
-    def __init__(self, model: Predictor, steps: int | None = None) -> None:
+    def __init__(self, model: Predictor, steps: int | None = None, backend: str = "torch") -> None:
+        if backend not in BACKENDS:
+            raise PredictError(f"unknown backend {backend!r}; known: {BACKENDS}")
         self.model = model
         self.config = cfg = model.config
         if steps is not None and not 1 <= steps <= cfg.horizon_steps:
@@ -133,6 +146,13 @@ class FastForward:
         self.dec_mode = (self.decoder.w_ih[:, enc_size:].t() + self.decoder.bias).contiguous()
         self.head = motion.head
         self.maneuver_head = motion.maneuver_head
+        on_cpu = all(
+            p.device.type == "cpu" and p.dtype == torch.float32 for p in model.parameters()
+        )
+        if backend == "numba" and not on_cpu:
+            raise PredictError("the numba backend needs a float32 model on the CPU")
+        self.backend = backend
+        self._fused = FusedForward(model, self.steps) if backend == "numba" else None
 
     @staticmethod
     def _encode(encoder: HistoryEncoder, history: torch.Tensor) -> torch.Tensor:
@@ -185,6 +205,20 @@ class FastForward:
 
     def _raw(self, batch: TensorBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """Raw stage-2 outputs (B, M, K, 5) and log P(m) (B, M, K)."""
+        fused = self._fused
+        if fused is not None and batch.target_pos.device.type == "cpu":
+            raw, log_m = fused.raw(
+                batch.target_pos.numpy(),
+                batch.target_acc.numpy(),
+                batch.maneuver_features.numpy(),
+                batch.grid_pos.numpy(),
+                batch.grid_mask.numpy(),
+            )
+            return torch.from_numpy(raw), torch.from_numpy(log_m)
+        return self._raw_torch(batch)
+
+    def _raw_torch(self, batch: TensorBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`_raw` in torch (any device): today's GPU path and the CPU fallback."""
         b = batch.size
         target_in = batch.target_pos / self.pos_scale
         if self.spec.uses_acceleration_input:

@@ -6,6 +6,7 @@ Real inputs: the shipped checkpoints, and /tracks-like frames of the project's t
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
@@ -159,3 +160,124 @@ def test_online_fast_path_equals_reference_path(kind: str) -> None:
                         getattr(mx, name), getattr(my, name), rtol=RTOL, atol=ATOL, err_msg=name
                     )
     assert predicted >= 1000
+
+
+# FastForward's numba backend (fused.py) against the models' own forward pass, on the same
+# inputs. The numba kernels round differently from torch (other summation orders), so they are
+# held to a looser bound than the torch rewrite: 5e-5 relative + 1e-5 absolute. A wrong gate
+# order, a wrong weight or a dropped bias changes the outputs by far more (checked below).
+NUMBA_RTOL, NUMBA_ATOL = 5e-5, 1e-5
+
+
+def _assert_numba_close(fast: PredictorOutput, ref: PredictorOutput, steps: int) -> None:
+    for name in FIELDS:
+        a, b = getattr(fast, name), getattr(ref, name)
+        if b is None:
+            assert a is None
+            continue
+        assert a.shape[2] == steps
+        torch.testing.assert_close(a, b[:, :, :steps], rtol=NUMBA_RTOL, atol=NUMBA_ATOL, msg=name)
+
+
+def _max_diff(fast: PredictorOutput, ref: PredictorOutput) -> float:
+    worst = 0.0
+    for name in FIELDS:
+        a, b = getattr(fast, name), getattr(ref, name)
+        if b is not None:
+            worst = max(worst, float((a - b[:, :, : a.shape[2]]).abs().max()))
+    return worst
+
+
+def _without_neighbours(batch: TensorBatch) -> TensorBatch:
+    return TensorBatch(
+        batch.target_pos,
+        batch.target_acc,
+        batch.maneuver_features,
+        batch.grid_pos,
+        torch.zeros_like(batch.grid_mask),
+        batch.velocity,
+    )
+
+
+@pytest.mark.parametrize("kind", ["tlstma", "slstma", "tlstm", "slstm"])
+def test_numba_backend_equals_reference_on_shipped_checkpoints(kind: str) -> None:
+    model = _shipped(kind)
+    full = FastForward(model, backend="numba")
+    published = FastForward(model, model.config.published_steps, backend="numba")
+    assert full.backend == "numba"
+    batches = list(_batches())
+    big = max(batches, key=lambda b: b.size)
+    assert big.size >= 16
+    extra = [
+        big.index(torch.arange(16)),  # batch size 16
+        big.index(torch.tensor([3])),  # batch size 1
+        _without_neighbours(big.index(torch.tensor([0]))),  # no neighbours at all
+        _without_neighbours(big),
+    ]
+    partial = big.grid_mask.clone()
+    partial[::2] = False  # every other target without neighbours, the rest with
+    extra.append(TensorBatch(*(partial if n == "grid_mask" else v for n, v in vars(big).items())))
+    with torch.inference_mode():
+        for batch in [*batches, *extra]:
+            ref = model(batch)
+            _assert_numba_close(full(batch), ref, model.config.horizon_steps)
+            _assert_numba_close(published(batch), ref, model.config.published_steps)
+            table = (
+                published.acceleration_table(batch) if model.spec.outputs_acceleration else None
+            )
+            if table is not None:
+                torch_table = FastForward(model, model.config.published_steps).acceleration_table(
+                    batch
+                )
+                torch.testing.assert_close(table, torch_table, rtol=NUMBA_RTOL, atol=NUMBA_ATOL)
+
+
+def _swap_if(lstm: torch.nn.LSTM) -> None:
+    """Swap the input and forget gate rows of an LSTM (a wrong gate order)."""
+    h = lstm.hidden_size
+    with torch.no_grad():
+        for name in ("weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0"):
+            p = getattr(lstm, name)
+            p.copy_(torch.cat([p[h : 2 * h], p[:h], p[2 * h :]]))
+
+
+@pytest.mark.parametrize(
+    "break_it",
+    [
+        lambda m: _swap_if(m.motion_net.neighbour_encoder.lstm),
+        lambda m: _swap_if(m.motion_net.target_encoder.lstm),
+        lambda m: _swap_if(m.motion_net.decoder),
+        lambda m: _swap_if(m.maneuver_net.decoder),
+        lambda m: m.motion_net.social.conv1.weight.data.mul_(1.01),
+        lambda m: m.motion_net.social.conv2.bias.data.zero_(),
+        lambda m: m.maneuver_net.encoder.embed.weight.data[0, 0].add_(0.05),
+    ],
+    ids=[
+        "nb-gates",
+        "target-gates",
+        "decoder-gates",
+        "stage1-gates",
+        "conv1",
+        "conv2-bias",
+        "emb",
+    ],
+)
+def test_a_wrong_gate_order_or_weight_is_detected(break_it: object) -> None:
+    """The bound above is tight enough: a model with one thing wrong is far outside it."""
+    model = _shipped("tlstma")
+    broken = copy.deepcopy(model)
+    break_it(broken)  # type: ignore[operator]
+    wrong = FastForward(broken, backend="numba")
+    batch = max(_batches(), key=lambda b: b.size)
+    with torch.inference_mode():
+        diff = _max_diff(wrong(batch), model(batch))
+    assert diff > 100 * NUMBA_ATOL
+
+
+def test_numba_backend_rejects_unknown_backends_and_non_float32_models() -> None:
+    with pytest.raises(PredictError, match="backend"):
+        FastForward(_shipped("tlstma"), backend="onnx")
+    with pytest.raises(PredictError, match="float32"):
+        FastForward(copy.deepcopy(_shipped("tlstma")).double(), backend="numba")
+    with pytest.raises(PredictError, match="steps"):
+        FastForward(_shipped("tlstma"), 0, backend="numba")
