@@ -85,14 +85,15 @@ def _batches() -> Iterator[TensorBatch]:
     assert count >= 5
 
 
-def _assert_same(fast: PredictorOutput, ref: PredictorOutput, steps: int) -> None:
+def _assert_same(fast: PredictorOutput, ref: PredictorOutput, steps: int, *,
+                 rtol: float = RTOL, atol: float = ATOL) -> None:
     for name in FIELDS:
         a, b = getattr(fast, name), getattr(ref, name)
         if b is None:
             assert a is None
             continue
         assert a.shape[2] == steps
-        torch.testing.assert_close(a, b[:, :, :steps], rtol=RTOL, atol=ATOL, msg=name)
+        torch.testing.assert_close(a, b[:, :, :steps], rtol=rtol, atol=atol, msg=name)
 
 
 @pytest.mark.parametrize("kind", ["tlstma", "slstma", "tlstm", "slstm"])
@@ -170,13 +171,7 @@ NUMBA_RTOL, NUMBA_ATOL = 5e-5, 1e-5
 
 
 def _assert_numba_close(fast: PredictorOutput, ref: PredictorOutput, steps: int) -> None:
-    for name in FIELDS:
-        a, b = getattr(fast, name), getattr(ref, name)
-        if b is None:
-            assert a is None
-            continue
-        assert a.shape[2] == steps
-        torch.testing.assert_close(a, b[:, :, :steps], rtol=NUMBA_RTOL, atol=NUMBA_ATOL, msg=name)
+    _assert_same(fast, ref, steps, rtol=NUMBA_RTOL, atol=NUMBA_ATOL)
 
 
 def _max_diff(fast: PredictorOutput, ref: PredictorOutput) -> float:
