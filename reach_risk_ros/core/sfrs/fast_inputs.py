@@ -183,6 +183,36 @@ def _grid_cdf(  # noqa: PLR0917 (numba kernels take positional arrays)
 
 
 @njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
+def component_cdf(  # noqa: PLR0917 (numba kernels take positional arrays)
+    mux: float,
+    muy: float,
+    sx: float,
+    sy: float,
+    r: float,
+    edges_x: NDArray[np.float64],
+    edges_y: NDArray[np.float64],
+    hx: NDArray[np.float64],
+    hy: NDArray[np.float64],
+    phx: NDArray[np.float64],
+    phy: NDArray[np.float64],
+    cdf: NDArray[np.float64],
+    sn: NDArray[np.float64],
+    inv: NDArray[np.float64],
+) -> None:
+    """One bivariate normal (means, sigmas, correlation r) on the finite edges: its
+    standardised edges ``hx``, ``hy``, their Phi ``phx``, ``phy`` and Phi_2 on the padded edge
+    grid ``cdf`` [Ex + 2, Ey + 2] (``_grid_cdf``; Genz's Legendre rule chosen from |r|)."""
+    row = 0 if abs(r) < 0.3 else 1 if abs(r) < 0.75 else 2  # Genz's rule
+    for i in range(edges_x.shape[0]):
+        hx[i] = _standardized(edges_x[i], mux, sx)
+        phx[i] = _ndtr(hx[i])
+    for j in range(edges_y.shape[0]):
+        hy[j] = _standardized(edges_y[j], muy, sy)
+        phy[j] = _ndtr(hy[j])
+    _grid_cdf(hx, hy, phx, phy, r, row, cdf, sn, inv)
+
+
+@njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
 def mixture_tables(  # noqa: PLR0917 (numba kernels take positional arrays)
     params: NDArray[np.float64],
     betas: NDArray[np.float64],
@@ -226,14 +256,8 @@ def mixture_tables(  # noqa: PLR0917 (numba kernels take positional arrays)
                 sx = params[3, m, s] * betas[b]
                 sy = params[4, m, s] * betas[b]
                 r = 0.0 if sx <= 0.0 or sy <= 0.0 else params[5, m, s]
-                row = 0 if abs(r) < 0.3 else 1 if abs(r) < 0.75 else 2  # Genz's rule
-                for i in range(nx):
-                    hx[i] = _standardized(inner_x[i], params[1, m, s], sx)
-                    phx[i] = _ndtr(hx[i])
-                for j in range(ny):
-                    hy[j] = _standardized(inner_y[j], params[2, m, s], sy)
-                    phy[j] = _ndtr(hy[j])
-                _grid_cdf(hx, hy, phx, phy, r, row, cdf, sn, inv)
+                component_cdf(params[1, m, s], params[2, m, s], sx, sy, r, inner_x, inner_y,
+                              hx, hy, phx, phy, cdf, sn, inv)
                 weight = lam * belief[b]
                 for i in range(nx + 1):
                     for j in range(nay):

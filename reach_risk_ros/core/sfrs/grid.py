@@ -53,7 +53,7 @@ def _cell_shift(
     return whole.astype(np.int64)
 
 
-def _edges(axis: Axis, bounded: bool) -> NDArray[np.float64]:
+def input_cell_edges(axis: Axis, bounded: bool) -> NDArray[np.float64]:
     """Input cell edges: midpoints, and the outer edges half a step beyond the extreme inputs
     (``bounded``) or at -inf / +inf."""
     values = axis.min + np.arange(axis.size) * axis.step
@@ -177,8 +177,8 @@ class SfrsGrid:
         #: True when every admissible input keeps the velocity on the axes (no test needed)
         self.admissible_keeps_velocity = not bool((self.admissible_np & ~velocity_inside).any())
         bounded = c.input_cells == "bounded"
-        self.edges_ax = torch.as_tensor(_edges(c.ax_mps2, bounded), device=dev)
-        self.edges_ay = torch.as_tensor(_edges(c.ay_mps2, bounded), device=dev)
+        self.edges_ax = torch.as_tensor(input_cell_edges(c.ax_mps2, bounded), device=dev)
+        self.edges_ay = torch.as_tensor(input_cell_edges(c.ay_mps2, bounded), device=dev)
         self.input_ax_t = torch.as_tensor(self.input_ax, device=dev)
         self.input_ay_t = torch.as_tensor(self.input_ay, device=dev)
 

@@ -58,9 +58,8 @@ import torch
 from numba import njit
 from numpy.typing import NDArray
 
-from reach_risk_ros.core.sfrs.errors import OutOfGridError
-from reach_risk_ros.core.sfrs.fast_inputs import _grid_cdf, _ndtr, _standardized
-from reach_risk_ros.core.sfrs.grid import SfrsGrid
+from reach_risk_ros.core.sfrs.fast_inputs import _ndtr, component_cdf
+from reach_risk_ros.core.sfrs.grid import SfrsGrid, input_cell_edges
 from reach_risk_ros.core.sfrs.inputs import ADMISSIBLE_MASS_FLOOR, InputTables
 
 _INV_SQRT_TWO_PI = 1.0 / math.sqrt(2.0 * math.pi)
@@ -162,14 +161,8 @@ def mixture_moment_tables(  # noqa: PLR0917 (numba kernels take positional array
                 sy = params[4, m, s] * betas[b]
                 r = 0.0 if sx <= 0.0 or sy <= 0.0 else params[5, m, s]
                 r = min(max(r, -_RHO_LIMIT), _RHO_LIMIT)
-                row = 0 if abs(r) < 0.3 else 1 if abs(r) < 0.75 else 2  # Genz's rule
-                for i in range(ex):
-                    hx[i] = _standardized(edges_x[i], mux, sx)
-                    phx[i] = _ndtr(hx[i])
-                for j in range(ey):
-                    hy[j] = _standardized(edges_y[j], muy, sy)
-                    phy[j] = _ndtr(hy[j])
-                _grid_cdf(hx, hy, phx, phy, r, row, cdf, sn, inv)
+                component_cdf(mux, muy, sx, sy, r, edges_x, edges_y, hx, hy, phx, phy, cdf,
+                              sn, inv)
                 # Tallis on the edge grid: g1[i, j] = phi(hx_i) Phi((hy_j - r hx_i) / s),
                 # g2[i, j] = phi(hy_j) Phi((hx_i - r hy_j) / s); per cell with A, B their
                 # second differences, E[Z1; cell] = A + r B and E[Z2; cell] = B + r A
@@ -226,15 +219,10 @@ def _truncated_variance(  # noqa: PLR0917 (numba helper, positional)
 
 
 def _bounded_edges(grid: SfrsGrid) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Finite input-cell edges [nax + 1], [nay + 1]: midpoints, outer cells half a step wide."""
+    """Finite input-cell edges [nax + 1], [nay + 1] (``grid.input_cell_edges``, bounded)."""
     c = grid.config
-    ex = np.concatenate(([grid.ax_values[0] - c.ax_mps2.step / 2],
-                         (grid.ax_values[1:] + grid.ax_values[:-1]) / 2,
-                         [grid.ax_values[-1] + c.ax_mps2.step / 2]))
-    ey = np.concatenate(([grid.ay_values[0] - c.ay_mps2.step / 2],
-                         (grid.ay_values[1:] + grid.ay_values[:-1]) / 2,
-                         [grid.ay_values[-1] + c.ay_mps2.step / 2]))
-    return np.ascontiguousarray(ex), np.ascontiguousarray(ey)
+    return (np.ascontiguousarray(input_cell_edges(c.ax_mps2, True)),
+            np.ascontiguousarray(input_cell_edges(c.ay_mps2, True)))
 
 
 def cell_moments(  # noqa: PLR0917 (the five tables of mixture_moment_tables, in order)
@@ -316,17 +304,10 @@ def mean_start(grid: SfrsGrid, vx_mps: float, vy_mps: float) -> MeanStart:
     exact remainder as its offset. OutOfGridError outside the velocity axes (as
     ``SfrsGrid.initial_state``)."""
     c = grid.config
+    grid.initial_state(vx_mps, vy_mps)  # the origin and the velocity axes: OutOfGridError
     ix, iy = grid.position_cell(0.0, 0.0)
-    if not grid.contains_position(ix, iy):
-        raise OutOfGridError("the SFRS origin (0, 0) is not a cell of the grid")
-    cells = []
-    for name, v, axis, values in (("vx", vx_mps, c.vx_mps, grid.vx_values),
-                                  ("vy", vy_mps, c.vy_mps, grid.vy_values)):
-        lo, hi = float(values[0]), float(values[-1])
-        if not (math.isfinite(v) and lo - 1e-9 <= v <= hi + 1e-9):
-            raise OutOfGridError(f"{name} = {v:.3f} m/s lies outside the SFRS grid [{lo}, {hi}]")
-        cells.append(min(max(math.floor((v - axis.min) / axis.step + 0.5), 0), len(values) - 1))
-    ivx, ivy = cells
+    ivx, ivy = (min(max(math.floor((v - axis.min) / axis.step + 0.5), 0), axis.size - 1)
+                for v, axis in ((vx_mps, c.vx_mps), (vy_mps, c.vy_mps)))
     return MeanStart(ix, iy, ivx, ivy, (0.0 - float(grid.x_values[ix]),
                                         0.0 - float(grid.y_values[iy]),
                                         vx_mps - float(grid.vx_values[ivx]),

@@ -13,15 +13,13 @@ need not be built. ``misses_continuous`` is the same test for the mean-offset sc
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from reach_risk_ros.core.sfrs.collision import DEFAULT_HALF_EXTENTS
-from reach_risk_ros.core.sfrs.errors import OutOfGridError
-from reach_risk_ros.core.sfrs.grid import SfrsGrid, SnappedState
+from reach_risk_ros.core.sfrs.grid import SfrsGrid, SnappedState, input_cell_edges
 
 
 def _axis_ranges(
@@ -126,12 +124,10 @@ class SupportBounds:
         rectangle."""
         g = self.grid
         c = g.config
-        if not all(math.isfinite(v) for v in (vx_mps, vy_mps)):
-            raise OutOfGridError("velocity is not finite")
-        g.initial_state(vx_mps, vy_mps)  # OutOfGridError outside the velocity axes
+        g.initial_state(vx_mps, vy_mps)  # OutOfGridError outside the velocity axes or not finite
         dt = c.dt_s
-        bounds = ((c.ax_mps2.min - c.ax_mps2.step / 2, c.ax_mps2.max + c.ax_mps2.step / 2),
-                  (c.ay_mps2.min - c.ay_mps2.step / 2, c.ay_mps2.max + c.ay_mps2.step / 2))
+        bounds = tuple((float(e[0]), float(e[-1])) for e in (
+            input_cell_edges(c.ax_mps2, True), input_cell_edges(c.ay_mps2, True)))
         hx, hy = half
         for k, (ex, ey) in enumerate(ego_positions, start=1):
             # position after k steps of constant a: v0 k dt + a (k dt)^2 / 2 (eq. propagate is

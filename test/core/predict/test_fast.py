@@ -114,14 +114,7 @@ def test_fast_forward_empty_grid_and_single_target() -> None:
     model = _shipped("tlstma")
     fast = FastForward(model)
     batch = next(_batches()).index(torch.tensor([0]))
-    empty = TensorBatch(
-        batch.target_pos,
-        batch.target_acc,
-        batch.maneuver_features,
-        batch.grid_pos,
-        torch.zeros_like(batch.grid_mask),
-        batch.velocity,
-    )
+    empty = _without_neighbours(batch)
     with torch.inference_mode():
         for b in (batch, empty):
             _assert_same(fast(b), model(b), model.config.horizon_steps)
