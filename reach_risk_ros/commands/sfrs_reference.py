@@ -149,7 +149,8 @@ def _sfrs_reference(args: argparse.Namespace) -> int:
         check = check_reference(
             inputs["/tracks"], inputs["/ego_plan"], recorded["/predictions"],
             recorded["/collision_risk"], settings, schemes=schemes, samples=args.samples,
-            seed=args.seed, plan_max_age_s=config.plan_max_age_s, on_progress=progress)
+            seed=args.seed, plan_max_age_s=config.plan_max_age_s,
+            expected_frame_id=config.expected_frame_id, on_progress=progress)
     payload = summary_payload(check.summary)
     png = args.out / "reference.png"
     plot_reference(check.rows, schemes, png,

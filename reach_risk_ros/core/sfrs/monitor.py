@@ -454,15 +454,8 @@ class RiskMonitor:
         """Ego (x, y) [m, road frame] at steps 1..steps and a note on where they came from."""
         known = [t for t in self._plans if t <= frame.stamp_ns]
         plan = self._plans[max(known)] if known else None
-        expected = self.config.expected_frame_id
-        if plan is not None and expected and plan.frame_id != expected:
-            positions, _ = planned_ego_positions(frame, None, self.grid.dt_s, self.grid.steps,
-                                                 self.config.plan_max_age_s)
-            return positions, (f"ego: /ego_plan in frame {plan.frame_id!r} ignored "
-                               f"(expected_frame_id {expected!r}), constant-velocity "
-                               "extrapolation")
         return planned_ego_positions(frame, plan, self.grid.dt_s, self.grid.steps,
-                                     self.config.plan_max_age_s)
+                                     self.config.plan_max_age_s, self.config.expected_frame_id)
 
     def _process(self, frame: Frame) -> MonitorOutput:
         start = time.perf_counter()
@@ -623,15 +616,22 @@ class RiskMonitor:
         ]
 
 
-def planned_ego_positions(
-    frame: Frame, plan: EgoPlan | None, dt_s: float, steps: int, plan_max_age_s: float
+def planned_ego_positions(  # noqa: PLR0917 (the monitor's and the reference check's inputs)
+    frame: Frame, plan: EgoPlan | None, dt_s: float, steps: int, plan_max_age_s: float,
+    expected_frame_id: str = "",
 ) -> tuple[list[tuple[float, float]], str]:
     """Ego (x, y) [m, road frame] at steps 1..steps after ``frame`` and a note on the source.
 
     From ``plan`` (the newest /ego_plan at or before the frame; linear interpolation in time)
-    when it is at most ``plan_max_age_s`` old and covers the horizon, else a constant-velocity
-    extrapolation of the ego track (said in the note).
+    when it is at most ``plan_max_age_s`` old, covers the horizon and is in
+    ``expected_frame_id`` ("" accepts any), else a constant-velocity extrapolation of the ego
+    track (said in the note).
     """
+    if plan is not None and expected_frame_id and plan.frame_id != expected_frame_id:
+        positions, _ = planned_ego_positions(frame, None, dt_s, steps, plan_max_age_s)
+        return positions, (f"ego: /ego_plan in frame {plan.frame_id!r} ignored "
+                           f"(expected_frame_id {expected_frame_id!r}), constant-velocity "
+                           "extrapolation")
     dt_ns = round(dt_s * _NS)
     times = [frame.stamp_ns + k * dt_ns for k in range(1, steps + 1)]
     max_age_ns = round(plan_max_age_s * _NS)

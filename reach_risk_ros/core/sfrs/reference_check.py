@@ -234,16 +234,20 @@ def build_inputs(
     settings: SfrsSettings,
     *,
     plan_max_age_s: float | None = None,
+    expected_frame_id: str | None = None,
 ) -> tuple[list[tuple[RowInputs, PublishedRisk]], list[SkippedRisk]]:
     """The inputs of every ESTIMATED psrs* risk, as the monitor built them (module docstring).
 
     ``frames``: /tracks; ``plans``: /ego_plan; ``predictions``: /predictions; ``risks``:
     /collision_risk (matched to ``frames`` by stamp; risks are in the frame's object order).
-    ``plan_max_age_s`` [s]: default ``MonitorConfig().plan_max_age_s``. Returns the rows in
+    ``plan_max_age_s`` [s], ``expected_frame_id``: default the ``MonitorConfig()`` ones (as
+    the node's). Returns the rows in
     risk-frame order and the risks whose inputs could not be rebuilt.
     """
     g = settings.grid
-    max_plan = MonitorConfig().plan_max_age_s if plan_max_age_s is None else plan_max_age_s
+    defaults = MonitorConfig()
+    max_plan = defaults.plan_max_age_s if plan_max_age_s is None else plan_max_age_s
+    frame_id = defaults.expected_frame_id if expected_frame_id is None else expected_frame_id
     by_stamp = {f.stamp_ns: f for f in frames}
     t0 = min((f.stamp_ns for f in frames), default=0)
     ordered_plans = sorted(plans, key=lambda p: p.stamp_ns)
@@ -262,7 +266,8 @@ def build_inputs(
                            for _, r in wanted)
             continue
         plan = _latest_plan(ordered_plans, plan_stamps, frame.stamp_ns)
-        ego_road, ego_note = planned_ego_positions(frame, plan, g.dt_s, g.steps, max_plan)
+        ego_road, ego_note = planned_ego_positions(frame, plan, g.dt_s, g.steps, max_plan,
+                                                   frame_id)
         for index, risk in wanted:
             if index >= len(frame.objects) or frame.objects[index].id != risk.object_id:
                 skipped.append(SkippedRisk(frame.stamp_ns, risk.object_id,
@@ -370,6 +375,7 @@ def check_reference(
     samples: int = 20000,
     seed: int = 0,
     plan_max_age_s: float | None = None,
+    expected_frame_id: str | None = None,
     on_progress: Callable[[int, int], None] | None = None,
 ) -> ReferenceCheck:
     """Rows of ``build_inputs`` with the Monte Carlo reference (``samples`` per row, seed
@@ -378,7 +384,8 @@ def check_reference(
     ``on_progress(done, total)`` is called after each row (progress bars).
     """
     built, skipped = build_inputs(frames, plans, predictions, risks, settings,
-                                  plan_max_age_s=plan_max_age_s)
+                                  plan_max_age_s=plan_max_age_s,
+                                  expected_frame_id=expected_frame_id)
     estimators = SchemeEstimators(settings, schemes) if schemes else None
     rows: list[ReferenceRow] = []
     for n, (inputs, published) in enumerate(built):
