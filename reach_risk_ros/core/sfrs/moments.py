@@ -49,6 +49,7 @@ vectorised torch ``propagate_means_torch`` (other devices; the tests compare the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,7 +61,7 @@ from numpy.typing import NDArray
 
 from reach_risk_ros.core.sfrs.fast_inputs import _ndtr, component_cdf
 from reach_risk_ros.core.sfrs.grid import SfrsGrid, input_cell_edges
-from reach_risk_ros.core.sfrs.inputs import ADMISSIBLE_MASS_FLOOR, InputTables
+from reach_risk_ros.core.sfrs.inputs import ADMISSIBLE_MASS_FLOOR, InputTables, input_tables
 
 _INV_SQRT_TWO_PI = 1.0 / math.sqrt(2.0 * math.pi)
 #: An input whose share of a state's eq. (u) row is at most this is skipped and the row is
@@ -273,18 +274,17 @@ def psrs_mean_tables(
 ) -> InputTables:
     """Eq. (u) tables with each cell's conditional mean acceleration and within-cell variance
     (``InputTables.abar_*``, ``avar_*``)."""
-    from reach_risk_ros.core.sfrs.inputs import input_tables
-
     ptilde, abar_x, abar_y, var_x, var_y, mean_ax, mean_ay = moment_tables(
         grid, params, betas, belief)
     dev = grid.device
-    tables = input_tables(grid, torch.from_numpy(ptilde).to(dev),
-                          torch.from_numpy(mean_ax).to(dev), torch.from_numpy(mean_ay).to(dev),
+
+    def tensor(a: NDArray[np.float64]) -> torch.Tensor:
+        return torch.from_numpy(a).to(dev)
+
+    tables = input_tables(grid, tensor(ptilde), tensor(mean_ax), tensor(mean_ay),
                           build_explicit=False)
-    return InputTables(tables.ptilde, {}, tables.mean_ax, tables.mean_ay,
-                       tables.fallback_steps, torch.from_numpy(abar_x).to(dev),
-                       torch.from_numpy(abar_y).to(dev), torch.from_numpy(var_x).to(dev),
-                       torch.from_numpy(var_y).to(dev))
+    return dataclasses.replace(tables, abar_x=tensor(abar_x), abar_y=tensor(abar_y),
+                               avar_x=tensor(var_x), avar_y=tensor(var_y))
 
 
 # ---------------------------------------------------------------------------- propagation
