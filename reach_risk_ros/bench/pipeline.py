@@ -8,16 +8,57 @@ reported in ``frames_skipped`` of a later /collision_risk), lost frames reported
 vanished silently). Baseline in the same run: a transport-only echo process that answers
 /tracks with an empty /collision_risk, i.e. what DDS and (de)serialisation alone cost on this
 machine; ``ratio`` = pipeline p50 / echo p50.
+
+``--burner N`` starts N CPU-burning processes (``while True: pass``) before the echo and keeps
+them running through the pipeline's measurement (the echo baseline then sees the same load);
+the bench starts, stops and reaps them itself, also when the run fails (and the kernel kills
+them should the bench die: PR_SET_PDEATHSIG). The output says ``burner_processes`` and the
+share of a core each one got (``burner_cpu_share``): a burner that did not run is visible.
+
+Where the time goes (issue 14, item 3), per frame, measured from outside the nodes with the DDS
+timestamps every message carries (``source_timestamp``: when the publisher wrote it;
+``received_timestamp``: when this process's reader got it; both on the system clock, on which
+the bench also stamps its /tracks publish) and from /diagnostics:
+
+* ``gate_published`` / ``predictions_published``: /tracks publish -> /brs_gate / /predictions
+  written by their node (the hop in, the executor wake-up, the callback: conversions,
+  computation, message build, and the publish call);
+* ``transport``: source -> received of the messages this process receives (one DDS hop);
+* ``sfrs_waited_for_prediction``: how long after its own /brs_gate the prediction the frame
+  used arrived (0 when it was already there): the time the SFRS waited behind the predictor;
+* ``sfrs_after_inputs``: from the moment the last input *that the frame used* had arrived
+  (its /brs_gate and the /predictions message whose stamp the SFRS used, as reception
+  timestamps of this process's readers, a proxy for sfrs_node's own) to sfrs_node writing
+  /collision_risk: sfrs_node's own time (executor, queue drain, conversions, SFRS compute, risk
+  message build, publish). The prediction used is the frame's own unless the risk's ``detail``
+  names an older stamp (``prediction_wait: recent``); until issue 14 this figure was measured
+  against the frame's *own* prediction, which under ``recent`` often arrives after the risk,
+  and so went negative. ``sfrs_after_inputs_negative_frames`` counts what is left of that
+  (the node got an input before this process did);
+* ``sfrs_compute``: sfrs_node's ``last_compute_ms`` in /diagnostics (1 Hz samples: the
+  monitor's computation of one frame, without conversions, messages and executor);
+* ``risk_transport``: /collision_risk source -> received;
+* ``prediction_own_share``: frames whose SFRS used the frame's own prediction (the rest used
+  the previous frame's, aligned by its age).
+
+The nodes' internal stages (features, forward pass, message build, serialisation) are timed in
+one process on the same traffic by ``reach-risk bench stages``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
+import itertools
+import os
 import random
+import re
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -43,6 +84,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=("config", "nearest", "split", "mean_offset"),
                         default="config",
                         help="SFRS position rounding (config: as in config/sfrs.yaml)")
+    parser.add_argument("--burner", type=int, nargs="?", const=1, default=0, metavar="N",
+                        help="run N CPU-burning processes beside the echo and the pipeline "
+                             "(--burner alone: 1)")
 
 
 def synthetic_frame(index: int, count: int, rate_hz: float, seed: int) -> tuple[Frame, EgoPlan]:
@@ -69,10 +113,175 @@ def synthetic_frame(index: int, count: int, rate_hz: float, seed: int) -> tuple[
     return Frame(stamp_ns, "road", ego, tuple(objects)), plan
 
 
+
+#: what one burner process runs: a pure-Python busy loop, one core's worth of load
+BURNER_CODE = "while True: pass"
+
+
+def _cpu_seconds(pid: int) -> float:
+    """utime + stime of a live process (Linux /proc; nan elsewhere)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as handle:
+            fields = handle.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@dataclass
+class Burners:
+    """The CPU burners of one run; ``cpu_share`` once stopped (mean over the processes)."""
+
+    count: int
+    procs: list[subprocess.Popen[bytes]] = field(default_factory=list)
+    started: float = 0.0
+    cpu_share: float = float("nan")
+
+
+@contextlib.contextmanager
+def burners(count: int) -> Iterator[Burners]:
+    """Start ``count`` busy-loop processes; on exit (also on errors) kill and reap each one.
+
+    They die with this process too (PR_SET_PDEATHSIG, as the nodes): no burner outlives the
+    bench. ``cpu_share``: CPU seconds each got per wall second, averaged (1.0 = a full core).
+    """
+    from reach_risk_ros.ros.launcher import _die_with_parent
+
+    state = Burners(count)
+    try:
+        for _ in range(count):
+            state.procs.append(subprocess.Popen(
+                [sys.executable, "-c", BURNER_CODE], stdin=subprocess.DEVNULL,
+                preexec_fn=_die_with_parent()))  # noqa: PLW1509 (prctl only, see launcher)
+        state.started = time.perf_counter()
+        yield state
+    finally:
+        wall = time.perf_counter() - state.started
+        cpu = [_cpu_seconds(p.pid) for p in state.procs if p.poll() is None]
+        if state.procs:
+            state.cpu_share = (sum(cpu) / len(state.procs) / wall if wall > 0 and
+                               len(cpu) == len(state.procs) else float("nan"))
+        for proc in state.procs:
+            proc.kill()
+        for proc in state.procs:
+            proc.wait()
+
+
+#: the risk detail of a vehicle whose SFRS used an older prediction (monitor.py)
+_OLDER_PREDICTION = re.compile(r"\(stamp (\d+) ns\), aligned by")
+
+
+@dataclass
+class _Arrivals:
+    """Per stamp: this process's receive time (perf clock) and the DDS source / received
+    timestamps (system clock, ns) of one topic."""
+
+    perf: dict[int, float] = field(default_factory=dict)
+    source_ns: dict[int, int] = field(default_factory=dict)
+    received_ns: dict[int, int] = field(default_factory=dict)
+
+    def note(self, stamp: int, info: Any) -> None:
+        if stamp in self.perf:
+            return
+        self.perf[stamp] = time.perf_counter()
+        source, received = _info_ns(info)
+        if source is not None:
+            self.source_ns[stamp] = source
+        if received is not None:
+            self.received_ns[stamp] = received
+
+    def clear(self) -> None:
+        self.perf.clear()
+        self.source_ns.clear()
+        self.received_ns.clear()
+
+
+def _info_ns(info: Any) -> tuple[int | None, int | None]:
+    """(source_timestamp, received_timestamp) of an rclpy MessageInfo; None when unset (0)."""
+    if not isinstance(info, dict):
+        return None, None
+    source = int(info.get("source_timestamp") or 0)
+    received = int(info.get("received_timestamp") or 0)
+    return (source or None), (received or None)
+
+
+def prediction_used(risks: Any, stamp: int) -> int | None:
+    """The /predictions stamp the frame's SFRS used: an older one named in a risk's detail
+    (the newest such), else ``stamp`` when some risk is a PSRS with the frame's own
+    prediction, else None (no prediction used: safe by the BRS, HSRS, invalid)."""
+    older = [int(m.group(1)) for r in risks if (m := _OLDER_PREDICTION.search(r.detail))]
+    if older:
+        return max(older)
+    own = any(r.status == RiskStatus.ESTIMATED and r.method.startswith("psrs") for r in risks)
+    return stamp if own else None
+
+
+def _percentiles(name: str, values: list[float], which: tuple[int, ...] = (50, 99)
+                 ) -> dict[str, float]:
+    if not values:
+        return {}
+    return {f"{name}_p{q}_ms": float(np.percentile(values, q)) for q in which}
+
+
+def stage_breakdown(sent_ns: dict[int, int], *, gate: _Arrivals, predictions: _Arrivals,
+                    risk: _Arrivals, used: dict[int, int | None],
+                    previous: dict[int, int] | None) -> dict[str, float]:
+    """Per-frame stage figures (module docstring), ms, from the DDS timestamps.
+
+    ``sent_ns``: the measured frames' publish times; ``used``: per answered stamp, the
+    prediction stamp its SFRS used (``prediction_used``); ``previous``: each /tracks stamp's
+    predecessor when the node ran with ``prediction_wait: recent`` (a frame that used no
+    prediction then needed its own or the previous frame's, whichever came first), else None.
+    """
+    ms = 1e-6
+    out: dict[str, float] = {}
+    out |= _percentiles("gate_published", [(gate.source_ns[s] - t) * ms for s, t in
+                                           sent_ns.items() if s in gate.source_ns])
+    out |= _percentiles("predictions_published", [
+        (predictions.source_ns[s] - t) * ms for s, t in sent_ns.items()
+        if s in predictions.source_ns])
+    hops = [(table.received_ns[s] - table.source_ns[s]) * ms
+            for table in (gate, predictions) for s in sent_ns
+            if s in table.received_ns and s in table.source_ns]
+    out |= _percentiles("transport", hops)
+    out |= _percentiles("risk_transport", [
+        (risk.received_ns[s] - risk.source_ns[s]) * ms for s in sent_ns
+        if s in risk.received_ns and s in risk.source_ns])
+    after, waited = [], []
+    own = older = 0
+    for s in sent_ns:
+        if s not in risk.source_ns or s not in gate.received_ns:
+            continue
+        gate_at = gate.received_ns[s]
+        pred = used.get(s)
+        if pred is None:
+            candidates = [predictions.received_ns.get(s)]
+            if previous is not None and s in previous:
+                candidates.append(predictions.received_ns.get(previous[s]))
+            known = [c for c in candidates if c is not None]
+            pred_at = min(known) if known else None
+        else:
+            own += pred == s
+            older += pred != s
+            pred_at = predictions.received_ns.get(pred)
+        if pred_at is None:
+            continue
+        ready = max(gate_at, pred_at)
+        after.append((risk.source_ns[s] - ready) * ms)
+        waited.append(max(0.0, (pred_at - gate_at) * ms))
+    out |= _percentiles("sfrs_after_inputs", after)
+    out |= _percentiles("sfrs_waited_for_prediction", waited)
+    if after:
+        out["sfrs_after_inputs_negative_frames"] = float(sum(a < 0 for a in after))
+    if own + older:
+        out["prediction_own_share"] = own / (own + older)
+    return out
+
 def _measure(executable: list[str] | None, counts: list[int], args: argparse.Namespace,
              domain: int) -> dict[int, dict[str, float]]:
     """Start the pipeline (or the echo), stream frames, return latency figures per count."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -84,8 +293,6 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     from reach_risk_ros.ros.qos import qos_for
 
     env = isolated_env(domain)
-    import os
-
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
     echo = None
     nodes = None
@@ -102,27 +309,31 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     else:
         echo = subprocess.Popen(executable, env=env)
         want_subscribers = 1
+    # the live clock: prediction_wait "config" is auto, i.e. recent (sfrs_node)
+    recent = args.prediction_wait in ("recent", "config")
     context = Context()
     rclpy.init(context=context)
     node = Node("bench_pipeline", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    received: dict[int, float] = {}
+    risk = _Arrivals()
     reported: dict[int, tuple[int, int]] = {}  # stamp -> (frames_skipped, frames_lost)
+    used: dict[int, int | None] = {}  # stamp -> the prediction stamp its SFRS used
 
     # what the vehicles got: SAFE_BY_BRS, SFRS not built (out of reach), SFRS built, other
     outcomes = {"safe_by_brs": 0, "not_built": 0, "built": 0, "other": 0}
 
-    def on_risk(msg: CollisionRiskArray) -> None:
+    def on_risk(msg: CollisionRiskArray, info: Any) -> None:
         stamp = conv.stamp_to_ns(msg.header.stamp)
-        received.setdefault(stamp, time.perf_counter())
+        risk.note(stamp, info)
         reported[stamp] = (int(msg.frames_skipped), int(msg.frames_lost))
-        for risk in msg.risks:
-            if risk.status == RiskStatus.SAFE_BY_BRS:
+        used[stamp] = prediction_used(msg.risks, stamp)
+        for r in msg.risks:
+            if r.status == RiskStatus.SAFE_BY_BRS:
                 outcomes["safe_by_brs"] += 1
-            elif risk.status not in (RiskStatus.ESTIMATED, RiskStatus.DEGRADED):
+            elif r.status not in (RiskStatus.ESTIMATED, RiskStatus.DEGRADED):
                 outcomes["other"] += 1
-            elif OUT_OF_REACH_NOTE in risk.detail:
+            elif OUT_OF_REACH_NOTE in r.detail:
                 outcomes["not_built"] += 1
             else:
                 outcomes["built"] += 1
@@ -130,12 +341,20 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     node.create_subscription(CollisionRiskArray, "/collision_risk", on_risk,
                              qos_for("/collision_risk"))
     # stage arrival times (where the latency goes): /predictions and /brs_gate per stamp
-    stages: dict[str, dict[int, float]] = {"predictions": {}, "brs_gate": {}}
+    stages = {"predictions": _Arrivals(), "brs_gate": _Arrivals()}
+    compute_ms: list[float] = []  # sfrs_node's last_compute_ms, from /diagnostics (1 Hz)
 
     def on_stage(name: str) -> Any:
-        def callback(msg: Any) -> None:
-            stages[name].setdefault(conv.stamp_to_ns(msg.header.stamp), time.perf_counter())
+        def callback(msg: Any, info: Any) -> None:
+            stages[name].note(conv.stamp_to_ns(msg.header.stamp), info)
         return callback
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.startswith("sfrs_node"):
+                value = {kv.key: kv.value for kv in status.values}.get("last_compute_ms")
+                if value:
+                    compute_ms.append(float(value))
 
     if nodes is not None:
         from reach_risk_msgs.msg import AccelPredictionArray, BrsGateArray
@@ -144,6 +363,8 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                                  qos_for("/predictions"))
         node.create_subscription(BrsGateArray, "/brs_gate", on_stage("brs_gate"),
                                  qos_for("/brs_gate"))
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics,
+                                 qos_for("/diagnostics"))
     tracks = node.create_publisher(ObjectTrackArray, "/tracks", qos_for("/tracks"))
     from nav_msgs.msg import Path as PathMsg
     from reach_risk_msgs.msg import RoadGeometry as RoadMsg
@@ -167,12 +388,16 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         gc.collect()
         gc.freeze()
         for count in counts:
-            received.clear()
+            received = risk.perf
+            risk.clear()
             reported.clear()
+            used.clear()
             outcomes.update(dict.fromkeys(outcomes, 0))
             for table in stages.values():
                 table.clear()
             sent: dict[int, float] = {}
+            sent_ns: dict[int, int] = {}  # system clock, as the DDS timestamps
+            published: list[int] = []  # every stamp, warm-up included
             period = 1.0 / args.rate_hz
             total = round((args.warmup + args.seconds) * args.rate_hz)
             warm = round(args.warmup * args.rate_hz)
@@ -183,11 +408,15 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 # whose wake-ups would take CPU from the nodes under test
                 while (left := due - time.perf_counter()) > 0:
                     executor.spin_once(timeout_sec=left)
+                if index == warm:
+                    compute_ms.clear()
                 frame, plan = synthetic_frame(index, count, args.rate_hz, args.seed)
                 plan_pub.publish(conv.ego_plan_to_msg(plan))
                 msg = conv.frame_to_msg(frame)
+                published.append(frame.stamp_ns)
                 if index >= warm:
                     sent[frame.stamp_ns] = time.perf_counter()
+                    sent_ns[frame.stamp_ns] = time.time_ns()
                 tracks.publish(msg)
                 executor.spin_once(timeout_sec=0)
             # until every frame is answered or reported (the newest frame's answer carries the
@@ -203,19 +432,16 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
             skipped, lost = _reported_in(sorted(sent), received, reported)
             stage_figures = {}
             for name, table in stages.items():
-                lat = [table[s] - t for s, t in sent.items() if s in table]
+                lat = [table.perf[s] - t for s, t in sent.items() if s in table.perf]
                 if lat:
                     stage_figures[f"{name}_p50_ms"] = float(np.percentile(lat, 50) * 1e3)
-            if stages["predictions"] and stages["brs_gate"]:
-                # SFRS node: from the later of its two inputs to its answer
-                own = [received[s] - max(stages["predictions"][s], stages["brs_gate"][s])
-                       for s in sent if s in received and s in stages["predictions"]
-                       and s in stages["brs_gate"]]
-                if own:
-                    stage_figures["sfrs_after_inputs_p50_ms"] = float(
-                        np.percentile(own, 50) * 1e3)
-                    stage_figures["sfrs_after_inputs_p99_ms"] = float(
-                        np.percentile(own, 99) * 1e3)
+            if nodes is not None:
+                stage_figures |= stage_breakdown(
+                    sent_ns, gate=stages["brs_gate"], predictions=stages["predictions"],
+                    risk=risk, used=used,
+                    previous={b: a for a, b in itertools.pairwise(published)} if recent else None)
+                stage_figures |= _percentiles("sfrs_compute", compute_ms)
+                stage_figures["sfrs_compute_samples"] = float(len(compute_ms))
             figures[count] = {
                 **stage_figures,
                 "p50_ms": float(np.percentile(latencies, 50) * 1e3) if latencies.size else
@@ -263,7 +489,6 @@ def _reported_in(stamps: list[int], received: dict[int, float],
 
 def _sfrs_config(rounding: str) -> str:
     """A copy of config/sfrs.yaml with ``grid.position_rounding`` set to ``rounding``."""
-    import re
     import tempfile
 
     from reach_risk_ros.ros.launcher import config_file
@@ -279,13 +504,19 @@ def _sfrs_config(rounding: str) -> str:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Figures: ``echo_*`` (baseline), ``pipeline_<N>_*`` and ``ratio_<N>``."""
+    """Figures: ``echo_*`` (baseline), ``pipeline_<N>_*``, ``ratio_<N>`` and the burners."""
     counts = [int(c) for c in str(args.vehicles).split(",") if c]
     domain = random.Random().randint(120, 200)
     echo_cmd = [sys.executable, "-m", "reach_risk_ros.bench.echo_node"]
-    echo = _measure(echo_cmd, counts[:1], args, domain)[counts[0]]
-    pipeline = _measure(None, counts, args, domain + 1)
-    out: dict[str, Any] = {"echo_p50_ms": echo["p50_ms"], "echo_p99_ms": echo["p99_ms"]}
+    with burners(max(int(args.burner), 0)) as burning:
+        echo = _measure(echo_cmd, counts[:1], args, domain)[counts[0]]
+        pipeline = _measure(None, counts, args, domain + 1)
+    out: dict[str, Any] = {"burner_processes": float(burning.count)}
+    if burning.count:
+        out["burner_cpu_share"] = burning.cpu_share
+    out |= {"echo_p50_ms": echo["p50_ms"], "echo_p99_ms": echo["p99_ms"]}
+    stage_prefixes = ("predictions_", "brs_gate_", "gate_", "transport_", "risk_", "sfrs_",
+                      "prediction_")
     for count, figs in pipeline.items():
         out[f"pipeline_{count}_p50_ms"] = figs["p50_ms"]
         out[f"pipeline_{count}_p99_ms"] = figs["p99_ms"]
@@ -296,6 +527,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         for key in sorted(k for k in figs if k.startswith("share_")):
             out[f"pipeline_{count}_{key}"] = figs[key]
         out[f"ratio_{count}_p50_vs_echo"] = figs["p50_ms"] / echo["p50_ms"]
-        for key in sorted(k for k in figs if k.startswith(("predictions_", "brs_gate_", "sfrs_"))):
+        for key in sorted(k for k in figs if k.startswith(stage_prefixes)):
             out[f"pipeline_{count}_{key}"] = figs[key]
+    out["load_average_1min"] = os.getloadavg()[0]
     return out
