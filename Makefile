@@ -17,7 +17,7 @@ PKG_SOURCES := setup.py setup.cfg package.xml
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 export AMENT_PREFIX_PATH := $(VENV)
 
-.PHONY: test demo setup lint pytest check-tools clean distclean bags
+.PHONY: test demo setup lint pytest check-tools clean distclean bags bench-table
 
 ## test: set up, lint (ruff everywhere, mypy on core/), run pytest
 test: setup lint pytest
@@ -82,6 +82,10 @@ pytest: setup
 ## demo: set up, start the nodes, replay bags/cutin_30_25, print the timeline, write the figure
 demo: setup
 	$(VENV)/bin/reach-risk demo --out demo_out
+
+## bench-table: fresh run of the benches the README quotes, rewrites its marked performance table
+bench-table: setup
+	$(VENV)/bin/reach-risk bench table --write README.md
 
 ## bags: regenerate the regression bags in bags/ byte for byte
 bags: setup

@@ -324,6 +324,8 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     outcomes = {"safe_by_brs": 0, "not_built": 0, "built": 0, "other": 0}
 
     def on_risk(msg: CollisionRiskArray, info: Any) -> None:
+        if int(getattr(msg, "monitor_status", 0)) != 0:
+            return  # a heartbeat of sfrs_node (no /tracks frame computed), not an answer
         stamp = conv.stamp_to_ns(msg.header.stamp)
         risk.note(stamp, info)
         reported[stamp] = (int(msg.frames_skipped), int(msg.frames_lost))

@@ -1,0 +1,166 @@
+"""Per-stage costs inside the nodes: each step a /tracks frame goes through, timed in one process.
+
+The same seeded traffic as ``reach-risk bench pipeline`` (``synthetic_frame``) goes through the
+same functions the three nodes call in their callbacks, in the order the pipeline runs them, one
+step timed at a time (no DDS, no executor, one process, so no two nodes share the cores here):
+
+* transport side: ``tracks_to_msg`` (conversions.frame_to_msg, the publisher's side),
+  ``*_serialize`` / ``*_deserialize`` (rclpy CDR (de)serialisation of each message: every
+  subscriber deserialises its own copy);
+* brs_gate_node: ``tracks_from_msg``, ``gate_compute`` (gate_frame), ``gate_to_msg``;
+* predictor_node: ``tracks_from_msg``, ``predictor_features`` (histories and features,
+  ``OnlinePredictor.features`` on a twin predictor fed the same frames), ``predictor_update``
+  (the whole ``update``: features, forward pass, AccelPrediction build), ``predictor_forward``
+  (update minus features, the same frame: forward pass and result build), ``predictions_to_msg``;
+* sfrs_node: ``predictions_from_msg`` + ``sfrs_add_predictions`` (validation, tensors, beliefs),
+  ``gate_from_msg`` + ``sfrs_add_gate``, ``sfrs_add_tracks`` (the call that computes the frame:
+  beliefs, SFRS of every vehicle that needs one, P_col), of which ``sfrs_compute`` is the
+  monitor's own ``compute_ms``, ``risk_to_msg``.
+
+``node_*_total``: the sum of a node's steps (its callback's CPU work for one frame, medians
+summed). What ``bench pipeline`` measures end to end beyond the critical path's sum is
+transport, executor wake-ups and the nodes waiting for the two cores. Figures: median and p99
+per step [ms].
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``reach-risk bench stages``."""
+    parser.add_argument("--vehicles", type=int, default=10, help="surrounding vehicles")
+    parser.add_argument("--frames", type=int, default=150, help="timed frames")
+    parser.add_argument("--warmup", type=int, default=60,
+                        help="frames before timing (2 s of predictor history)")
+    parser.add_argument("--rate-hz", type=float, default=25.0)
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--prediction-wait", choices=("own", "recent"), default="recent",
+                        help="the monitor's prediction_wait (recent: as live)")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Median and p99 per stage, and each node's sum."""
+    import torch
+    from rclpy.serialization import deserialize_message, serialize_message
+    from reach_risk_msgs.msg import AccelPredictionArray, BrsGateArray
+    from reach_risk_msgs.msg import ObjectTrackArray as TracksMsg
+
+    from reach_risk_ros.bench.pipeline import MARKINGS, synthetic_frame
+    from reach_risk_ros.core.brs.relative import gate_frame
+    from reach_risk_ros.core.brs.table import default_table_path, load_table
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+    from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
+    from reach_risk_ros.core.sfrs.config import load_sfrs_settings
+    from reach_risk_ros.core.sfrs.monitor import RiskMonitor, monitor_config_from
+    from reach_risk_ros.core.types import RoadGeometry
+    from reach_risk_ros.ros import conversions as conv
+
+    torch.set_num_threads(1)  # as the nodes (torch_threads 1; sfrs_node sets 1)
+    table = load_table(default_table_path())
+    model = load_checkpoint(_default_model()).model
+    settings = OnlineSettings(forget_after_s=1.0, max_gap_s=0.5, published_steps=5)
+    predictor = OnlinePredictor(model, settings)  # type: ignore[arg-type]
+    twin = OnlinePredictor(model, settings)  # type: ignore[arg-type]
+    road = RoadGeometry(0, "road", MARKINGS, -1.0)
+    predictor.set_road(road)
+    twin.set_road(road)
+    sfrs_settings = load_sfrs_settings()
+    monitor = RiskMonitor(sfrs_settings, monitor_config_from(
+        sfrs_settings, prediction_wait=args.prediction_wait))
+    monitor.emit_cells = False  # as the node while nobody subscribes to /risk_markers
+    times: dict[str, list[float]] = {}
+
+    def timed(name: str, call: Callable[[], Any], record: bool) -> Any:
+        start = time.perf_counter()
+        value = call()
+        if record:
+            times.setdefault(name, []).append((time.perf_counter() - start) * 1e3)
+        return value
+
+    built = predicted = 0
+    for index in range(args.warmup + args.frames):
+        rec = index >= args.warmup
+        frame, plan = synthetic_frame(index, args.vehicles, args.rate_hz, args.seed)
+        msg = timed("tracks_to_msg", lambda f=frame: conv.frame_to_msg(f), rec)
+        raw = timed("tracks_serialize", lambda m=msg: serialize_message(m), rec)
+        copy = timed("tracks_deserialize", lambda r=raw: deserialize_message(r, TracksMsg), rec)
+        node_frame = timed("tracks_from_msg", lambda m=copy: conv.frame_from_msg(m), rec)
+        # brs_gate_node
+        gate = timed("gate_compute", lambda f=node_frame: gate_frame(table, f, 2.5, "ego_body"),
+                     rec)
+        gate_msg = timed("gate_to_msg", lambda g=gate: conv.gate_frame_to_msg(g), rec)
+        gate_raw = timed("gate_serialize", lambda m=gate_msg: serialize_message(m), rec)
+        # predictor_node
+        timed("predictor_features", lambda f=node_frame: twin.features(f), rec)
+        result = timed("predictor_update", lambda f=node_frame: predictor.update(f), rec)
+        predicted += len(result.predictions.predictions) if rec else 0
+        if rec:
+            times.setdefault("predictor_forward", []).append(
+                times["predictor_update"][-1] - times["predictor_features"][-1])
+        pred_msg = timed("predictions_to_msg",
+                         lambda r=result: conv.prediction_frame_to_msg(r.predictions), rec)
+        pred_raw = timed("predictions_serialize", lambda m=pred_msg: serialize_message(m), rec)
+        # sfrs_node: inputs in the order they come live (plan, gate, predictions, then the
+        # frame itself was fed first: /tracks is the first to arrive)
+        outputs = []
+        monitor.add_plan(conv.ego_plan_from_msg(conv.ego_plan_to_msg(plan)))
+        outputs += timed("sfrs_add_tracks", lambda f=node_frame: monitor.add_tracks(f), rec)
+        gate_in = timed("gate_deserialize", lambda r=gate_raw: deserialize_message(
+            r, BrsGateArray), rec)
+        gate_core = timed("gate_from_msg", lambda m=gate_in: conv.gate_frame_from_msg(m), rec)
+        outputs += timed("sfrs_add_gate", lambda g=gate_core: monitor.add_gate(g), rec)
+        pred_in = timed("predictions_deserialize", lambda r=pred_raw: deserialize_message(
+            r, AccelPredictionArray), rec)
+        pred_core = timed("predictions_from_msg",
+                          lambda m=pred_in: conv.prediction_frame_from_msg(m), rec)
+        outputs += timed("sfrs_add_predictions",
+                         lambda p=pred_core: monitor.add_predictions(p), rec)
+        outputs += monitor.flush()
+        for output in outputs:
+            if rec:
+                times.setdefault("sfrs_compute", []).append(output.compute_ms)
+                built += sum("SFRS not built" not in r.detail and r.status.name == "ESTIMATED"
+                             for r in output.risks.risks)
+            risk_msg = timed("risk_to_msg", lambda o=output: conv.risk_frame_to_msg(
+                o.risks, o.frames_skipped, o.frames_lost), rec)
+            timed("risk_serialize", lambda m=risk_msg: serialize_message(m), rec)
+        if rec:
+            # the call that computed the frame (under recent: usually add_gate)
+            times.setdefault("sfrs_frame_call", []).append(
+                max(times["sfrs_add_tracks"][-1], times["sfrs_add_gate"][-1],
+                    times["sfrs_add_predictions"][-1]))
+    out: dict[str, Any] = {}
+    medians = {name: float(np.median(v)) for name, v in times.items()}
+    for name in sorted(times):
+        out[f"{name}_median_ms"] = medians[name]
+        out[f"{name}_p99_ms"] = float(np.percentile(times[name], 99))
+    node_steps = {
+        "brs_gate": ("tracks_deserialize", "tracks_from_msg", "gate_compute", "gate_to_msg",
+                     "gate_serialize"),
+        "predictor": ("tracks_deserialize", "tracks_from_msg", "predictor_update",
+                      "predictions_to_msg", "predictions_serialize"),
+        "sfrs": ("tracks_deserialize", "tracks_from_msg", "gate_deserialize", "gate_from_msg",
+                 "predictions_deserialize", "predictions_from_msg", "sfrs_add_tracks",
+                 "sfrs_add_gate", "sfrs_add_predictions", "risk_to_msg", "risk_serialize"),
+    }
+    for node, steps in node_steps.items():
+        out[f"node_{node}_total_median_ms"] = sum(medians[s] for s in steps if s in medians)
+    out["sfrs_built_per_frame"] = built / max(args.frames, 1)
+    out["sfrs_frames_computed"] = float(len(times.get("sfrs_compute", ())))
+    out["predicted_vehicles_per_frame"] = predicted / max(args.frames, 1)
+    out["vehicles"] = float(args.vehicles)
+    out["prediction_wait"] = args.prediction_wait
+    return out
+
+
+def _default_model() -> Any:
+    from reach_risk_ros.bench.predictor import DEFAULT_MODEL
+
+    return DEFAULT_MODEL
