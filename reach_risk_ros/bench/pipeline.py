@@ -39,7 +39,12 @@ the bench also stamps its /tracks publish) and from /diagnostics:
   monitor's computation of one frame, without conversions, messages and executor);
 * ``risk_transport``: /collision_risk source -> received;
 * ``prediction_own_share``: frames whose SFRS used the frame's own prediction (the rest used
-  the previous frame's, aligned by its age).
+  the previous frame's, aligned by its age);
+* ``cpu_<node>_per_frame_ms``: CPU time each node process (and ``cpu_bench``: this process)
+  used over the measured seconds per frame (from /proc: callbacks, executor, timers, DDS
+  threads, all of it); ``cores_machine``: average busy cores of the whole machine meanwhile,
+  ``cores_others`` the part used by neither the nodes nor the bench (other jobs, burners). A
+  stage that takes much longer than its node's CPU per frame waited for a core.
 
 The nodes' internal stages (features, forward pass, message build, serialisation) are timed in
 one process on the same traffic by ``reach-risk bench stages``.
@@ -126,6 +131,48 @@ def _cpu_seconds(pid: int) -> float:
     except OSError:
         return float("nan")
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _machine_busy_seconds() -> float:
+    """CPU seconds all cores spent busy since boot (Linux /proc/stat; nan elsewhere)."""
+    try:
+        with open("/proc/stat", encoding="ascii") as handle:
+            values = [int(v) for v in handle.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return float("nan")
+    idle = values[3] + values[4]  # idle + iowait
+    return (sum(values) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_snapshot(pids: dict[str, int]) -> dict[str, float]:
+    """CPU seconds so far of each named process, this process and the whole machine."""
+    snap = {name: _cpu_seconds(pid) for name, pid in pids.items()}
+    snap["bench"] = _cpu_seconds(os.getpid())
+    snap["machine"] = _machine_busy_seconds()
+    snap["wall"] = time.perf_counter()
+    return snap
+
+
+def cpu_figures(before: dict[str, float], after: dict[str, float], frames: int
+                ) -> dict[str, float]:
+    """Per process: CPU ms per frame between two snapshots; ``cores_*``: average busy cores
+    over the window (``cores_machine`` all processes of the machine, ``cores_others`` what
+    neither the pipeline's processes nor this bench used: other jobs and the burners)."""
+    wall = after["wall"] - before["wall"]
+    out: dict[str, float] = {}
+    ours = 0.0
+    for name, start in before.items():
+        if name in ("machine", "wall"):
+            continue
+        used = after.get(name, float("nan")) - start
+        ours += used
+        out[f"cpu_{name}_per_frame_ms"] = used / max(frames, 1) * 1e3
+    if wall > 0:
+        machine = (after["machine"] - before["machine"]) / wall
+        out["cores_machine"] = machine
+        out["cores_pipeline_and_bench"] = ours / wall
+        out["cores_others"] = machine - ours / wall
+    return out
 
 
 @dataclass
@@ -389,6 +436,8 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         # measured latencies: what exists now is frozen out of the collector's sight
         gc.collect()
         gc.freeze()
+        # node processes whose CPU time is read around each measurement (the echo's too)
+        procs = nodes.pids() if nodes is not None else {"echo": echo.pid}  # type: ignore[union-attr]
         for count in counts:
             received = risk.perf
             risk.clear()
@@ -412,6 +461,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                     executor.spin_once(timeout_sec=left)
                 if index == warm:
                     compute_ms.clear()
+                    cpu_before = _cpu_snapshot(procs)
                 frame, plan = synthetic_frame(index, count, args.rate_hz, args.seed)
                 plan_pub.publish(conv.ego_plan_to_msg(plan))
                 msg = conv.frame_to_msg(frame)
@@ -430,6 +480,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                         a + b for a, b in reported.values()) >= total:
                     break
                 executor.spin_once(timeout_sec=0.01)
+            cpu_after = _cpu_snapshot(procs)
             latencies = np.array([received[s] - t for s, t in sent.items() if s in received])
             skipped, lost = _reported_in(sorted(sent), received, reported)
             stage_figures = {}
@@ -442,6 +493,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                     sent_ns, gate=stages["brs_gate"], predictions=stages["predictions"],
                     risk=risk, used=used,
                     previous={b: a for a, b in itertools.pairwise(published)} if recent else None)
+                stage_figures |= cpu_figures(cpu_before, cpu_after, len(sent))
                 stage_figures |= _percentiles("sfrs_compute", compute_ms)
                 stage_figures["sfrs_compute_samples"] = float(len(compute_ms))
             figures[count] = {
@@ -518,7 +570,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out["burner_cpu_share"] = burning.cpu_share
     out |= {"echo_p50_ms": echo["p50_ms"], "echo_p99_ms": echo["p99_ms"]}
     stage_prefixes = ("predictions_", "brs_gate_", "gate_", "transport_", "risk_", "sfrs_",
-                      "prediction_")
+                      "prediction_", "cpu_", "cores_")
     for count, figs in pipeline.items():
         out[f"pipeline_{count}_p50_ms"] = figs["p50_ms"]
         out[f"pipeline_{count}_p99_ms"] = figs["p99_ms"]

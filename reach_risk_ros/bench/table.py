@@ -64,6 +64,8 @@ def run_area(name: str, options: list[str]) -> dict[str, Any]:
 def _f(value: Any, digits: int = 3) -> str:
     if not isinstance(value, int | float) or not math.isfinite(float(value)):
         return "n/a"
+    if abs(value) >= 10 ** digits:
+        return f"{float(value):.0f}"
     return f"{float(value):.{digits}g}"
 
 
@@ -114,7 +116,13 @@ def _stages_cell(fig: Mapping[str, Any], area: str, n: int) -> str:
             f"inputs {_f(fig.get(f'{p}_sfrs_after_inputs_p50_ms'))} (p99 "
             f"{_f(fig.get(f'{p}_sfrs_after_inputs_p99_ms'))}), of which compute "
             f"{_f(fig.get(f'{p}_sfrs_compute_p50_ms'))}; one DDS hop "
-            f"{_f(fig.get(f'{p}_transport_p50_ms'))} ms (p50s)")
+            f"{_f(fig.get(f'{p}_transport_p50_ms'))} ms (p50s). CPU per frame: predictor_node "
+            f"{_f(fig.get(f'{p}_cpu_predictor_node_per_frame_ms'))}, sfrs_node "
+            f"{_f(fig.get(f'{p}_cpu_sfrs_node_per_frame_ms'))}, brs_gate_node "
+            f"{_f(fig.get(f'{p}_cpu_brs_gate_node_per_frame_ms'))}, bench "
+            f"{_f(fig.get(f'{p}_cpu_bench_per_frame_ms'))}; machine busy "
+            f"{_f(fig.get(f'{p}_cores_machine'), 2)} of 2 cores, "
+            f"{_f(fig.get(f'{p}_cores_others'), 2)} by other jobs")
 
 
 ROWS: list[Row] = [
@@ -152,13 +160,18 @@ ROWS: list[Row] = [
     ("pipeline", "where the 10-vehicle time goes (same run, ms)",
      lambda f: _stages_cell(f, "pipeline", 10), "", lambda f: None,
      "bench pipeline --vehicles 10,30"),
-    ("pipeline", "pipeline, 30 vehicles at 25 Hz", lambda f: _pipeline_cell(f, "pipeline", 30),
+    ("pipeline", "pipeline, 30 vehicles at 25 Hz",
+     lambda f: _pipeline_cell(f, "pipeline", 30) + f"; machine busy "
+     f"{_f(f.get('pipeline.pipeline_30_cores_machine'), 2)} cores, "
+     f"{_f(f.get('pipeline.pipeline_30_cores_others'), 2)} by other jobs",
      "p99 <= 40 ms, 0 skipped / lost / dropped",
      lambda f: _all(_le(f, "pipeline.pipeline_30_p99_ms", 40.0),
                     _clean(f, "pipeline.pipeline_30")), "bench pipeline --vehicles 10,30"),
     ("pipeline_burner", "pipeline, 10 vehicles, 1 CPU burner beside it",
      lambda f: _pipeline_cell(f, "pipeline_burner", 10) +
-     f"; burner got {_f(f.get('pipeline_burner.burner_cpu_share'), 2)} of a core",
+     f"; burner got {_f(f.get('pipeline_burner.burner_cpu_share'), 2)} of a core; machine "
+     f"busy {_f(f.get('pipeline_burner.pipeline_10_cores_machine'), 2)} cores, "
+     f"{_f(f.get('pipeline_burner.pipeline_10_cores_others'), 2)} by others and the burner",
      "p99 <= 40 ms, 0 skipped / lost / dropped",
      lambda f: _all(_le(f, "pipeline_burner.pipeline_10_p99_ms", 40.0),
                     _clean(f, "pipeline_burner.pipeline_10")),

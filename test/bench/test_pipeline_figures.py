@@ -120,3 +120,21 @@ def test_a_frame_that_used_no_prediction_counts_from_the_first_that_sufficed() -
                           previous=None)
     assert own["sfrs_after_inputs_p50_ms"] == pytest.approx(5.0)  # from its own prediction
     assert "prediction_own_share" not in own  # no frame said which prediction it used
+
+
+def test_cpu_figures_see_the_work_done_between_two_snapshots() -> None:
+    from reach_risk_ros.bench.pipeline import _cpu_snapshot, cpu_figures
+
+    with burners(1) as state:
+        before = _cpu_snapshot({"burner": state.procs[0].pid})
+        end = time.perf_counter() + 0.4
+        while time.perf_counter() < end:  # this process busy too
+            pass
+        after = _cpu_snapshot({"burner": state.procs[0].pid})
+    figures = cpu_figures(before, after, frames=4)
+    # 0.4 s busy over 4 frames: about 100 ms per frame for this process (less when the
+    # shared machine took the core away), and the burner got its share as well
+    assert 20.0 < figures["cpu_bench_per_frame_ms"] <= 105.0
+    assert figures["cpu_burner_per_frame_ms"] > 10.0
+    assert figures["cores_pipeline_and_bench"] > 0.3
+    assert figures["cores_machine"] >= figures["cores_pipeline_and_bench"] - 0.1
