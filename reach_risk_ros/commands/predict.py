@@ -1,4 +1,5 @@
-"""``reach-risk predict train | evaluate``: the acceleration predictor and its baselines.
+"""``reach-risk predict train | evaluate | compare | calibrate | calibration``: the
+acceleration predictor and its baselines.
 
 Training and evaluation data are highD-format recordings (``XX_tracks.csv`` ...): real highD
 or the project's traffic simulator (``reach-risk simulate traffic``). The shipped checkpoints
@@ -68,6 +69,35 @@ def register(subparsers: Any) -> None:
     ev.add_argument("--device", default="cpu")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.set_defaults(func=_evaluate)
+
+    cal = sub.add_parser("calibrate", help="fit the sigma calibration of acceleration models "
+                         "on calibration recordings and store it in their checkpoints")
+    cal.add_argument("--models-dir", type=Path, default=DEFAULT_MODELS_DIR)
+    cal.add_argument("--models", default="tlstma,slstma", help="comma-separated kinds")
+    cal.add_argument("--recordings", type=int, default=3, help="calibration recordings "
+                     "(simulated, seeds 2001..)")
+    cal.add_argument("--duration", type=float, default=60.0, help="seconds per recording")
+    cal.add_argument("--max-rows", type=int, default=10000,
+                     help="predictions per step used in the fit (seeded subsample)")
+    cal.add_argument("--remove", action="store_true", help="remove the calibration instead")
+    cal.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    cal.add_argument("--json", action="store_true", help="print one JSON object")
+    cal.set_defaults(func=_calibrate)
+
+    rep = sub.add_parser("calibration", help="calibration report: coverage per step and "
+                         "axis, PIT histograms (PNG), NLL, on held-out recordings and a bag")
+    rep.add_argument("--models-dir", type=Path, default=DEFAULT_MODELS_DIR)
+    rep.add_argument("--models", default="tlstma,slstma", help="comma-separated kinds")
+    rep.add_argument("--schemes", default="fitted,paper",
+                     help="fitted (the checkpoint's calibration), paper (raw sigmas)")
+    rep.add_argument("--recordings", type=int, default=2,
+                     help="held-out recordings (seeds 1001..)")
+    rep.add_argument("--duration", type=float, default=60.0, help="seconds per recording")
+    rep.add_argument("--bag", type=Path, action="append", default=None,
+                     help="rosbag2 bag(s) to replay (default bags/highway_60s when present)")
+    rep.add_argument("--out", type=Path, required=True, help="directory for PNG, JSON, table")
+    rep.add_argument("--json", action="store_true", help="print one JSON object")
+    rep.set_defaults(func=_calibration_report)
 
 
 def _kinds(text: str) -> tuple[str, ...]:
@@ -254,4 +284,119 @@ def _evaluate(args: argparse.Namespace) -> int:
         )
     else:
         print(format_tables(results, config, samples.counts()))
+    return 0
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    """Fit (or remove) the sigma calibration of each acceleration model, in place."""
+    from tqdm import tqdm
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.predict.calibration import describe, fit_calibration
+    from reach_risk_ros.core.predict.calibration_report import fit_data
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint, write_calibration
+    from reach_risk_ros.core.predict.errors import PredictError
+    from reach_risk_ros.core.predict.models import Predictor
+
+    result: dict[str, Any] = {}
+    for kind in _kinds(args.models):
+        path = args.models_dir / f"{kind}.pt"
+        loaded = load_checkpoint(path)
+        if not isinstance(loaded.model, Predictor) or not loaded.model.spec.outputs_acceleration:
+            raise PredictError(f"{path}: {kind} is not an acceleration model; calibrate "
+                               "tlstma or slstma")
+        if args.remove:
+            write_calibration(path, None)
+            result[kind] = None
+            continue
+        quiet = args.no_progress or args.json
+        with tqdm(total=args.recordings, desc=f"{kind}: predict on calibration recordings",
+                  disable=quiet) as bar:
+            data = fit_data(loaded.model, args.recordings, args.duration,
+                            progress=lambda _i: bar.update(1))
+        params, observed = data.arrays()
+        with tqdm(total=params.shape[-1], desc=f"{kind}: fit per step", disable=quiet) as bar:
+            calibration = fit_calibration(
+                params, observed, fitted_on=f"{data.name}, {args.duration:g} s each, "
+                f"{len(data)} predictions", max_rows=args.max_rows,
+                progress=lambda _j: bar.update(1))
+        write_calibration(path, calibration)
+        result[kind] = calibration.to_dict()
+        if not args.json:
+            print(f"{kind}: {path} calibrated on {calibration.fitted_on}")
+            for line in describe(calibration):
+                print(f"  {line}")
+    if args.json:
+        print_json(_clean(result))
+    return 0
+
+
+def _calibration_report(args: argparse.Namespace) -> int:
+    """Coverage, NLL and PIT of each model and scheme on held-out recordings and bags."""
+    import json
+
+    from tqdm import tqdm
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.commands.sfrs_reference import read_topics
+    from reach_risk_ros.core.predict.calibration import resolve
+    from reach_risk_ros.core.predict.calibration_report import (
+        ReportRow,
+        bag_data,
+        coverage_by_step,
+        markdown_table,
+        plot_pit,
+        recordings_data,
+    )
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+    from reach_risk_ros.core.predict.errors import PredictError
+    from reach_risk_ros.core.reproduce.data import test_recording
+
+    schemes = [s.strip() for s in args.schemes.split(",") if s.strip()]
+    bags = args.bag
+    if bags is None:
+        default = Path(__file__).resolve().parents[2] / "bags" / "highway_60s"
+        bags = [default] if default.is_dir() else []
+    recordings = [test_recording(i, args.duration) for i in range(1, args.recordings + 1)]
+    bag_inputs = []
+    for bag in bags:
+        topics = read_topics(bag, ("/tracks", "/road"))
+        if not topics["/tracks"] or not topics["/road"]:
+            raise PredictError(f"bag {bag} has no /tracks or no /road messages")
+        bag_inputs.append((bag.name, topics["/tracks"], topics["/road"][0]))
+    rows: list[ReportRow] = []
+    jobs = [(k, s) for k in _kinds(args.models) for s in schemes]
+    quiet = args.json
+    with tqdm(total=len(jobs) * (1 + len(bag_inputs)), desc="calibration report",
+              disable=quiet) as bar:
+        for kind, scheme in jobs:
+            loaded = load_checkpoint(args.models_dir / f"{kind}.pt")
+            calibration = resolve(scheme, loaded.calibration, str(loaded.path))
+            sets = [recordings_data(loaded.model, recordings, "held-out traffic", calibration)]
+            bar.update(1)
+            for name, frames, road in bag_inputs:
+                sets.append(bag_data(loaded.model, frames, road, f"bag {name}",
+                                     calibration=calibration))
+                bar.update(1)
+            for data in sets:
+                steps, pooled = coverage_by_step(data)
+                rows.append(ReportRow(kind, scheme, data.name, steps, pooled))
+    args.out.mkdir(parents=True, exist_ok=True)
+    plot_pit(rows, args.out / "calibration_pit.png")
+    table = markdown_table(rows)
+    (args.out / "calibration.md").write_text(table + "\n", encoding="utf-8")
+    payload = {"rows": [r.to_dict() for r in rows],
+               "held_out_recordings": [r.recording_id for r in recordings],
+               "duration_s": args.duration, "bags": [str(b) for b in bags],
+               "plot": str(args.out / "calibration_pit.png")}
+    (args.out / "calibration.json").write_text(json.dumps(_clean(payload), indent=1),
+                                               encoding="utf-8")
+    if args.json:
+        print_json(_clean(payload))
+    else:
+        print(table)
+        for r in rows:
+            print(f"{r.model} {r.scheme} {r.data}: "
+                  f"{'within' if r.within_target() else 'NOT within'} 5 pp at every step")
+        print(f"wrote {args.out}/calibration_pit.png, calibration.md, calibration.json")
     return 0

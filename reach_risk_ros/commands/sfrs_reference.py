@@ -63,7 +63,8 @@ def _node_parameters() -> dict[str, Any]:
 
 
 def read_topics(bag: Path, topics: tuple[str, ...]) -> dict[str, list[Any]]:
-    """Core values of ``topics`` in a bag, in bag order: /tracks -> Frame, /ego_plan ->
+    """Core values of ``topics`` in a bag, in bag order: /tracks -> Frame, /road ->
+    RoadGeometry, /ego_plan ->
     EgoPlan, /predictions -> PredictionFrame, /collision_risk -> RiskFrame. The conversions of
     ``ros/conversions.py`` read the rosbags-deserialised messages directly (same fields)."""
     from rosbags.rosbag2 import Reader
@@ -71,7 +72,8 @@ def read_topics(bag: Path, topics: tuple[str, ...]) -> dict[str, list[Any]]:
     from reach_risk_ros.core.msgdefs import build_typestore
     from reach_risk_ros.ros import conversions as conv
 
-    convert = {"/tracks": conv.frame_from_msg, "/ego_plan": conv.ego_plan_from_msg,
+    convert = {"/tracks": conv.frame_from_msg, "/road": conv.road_from_msg,
+               "/ego_plan": conv.ego_plan_from_msg,
                "/predictions": conv.prediction_frame_from_msg,
                "/collision_risk": conv.risk_frame_from_msg}
     store = build_typestore()

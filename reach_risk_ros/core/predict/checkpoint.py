@@ -1,7 +1,9 @@
 """Checkpoints: weights + config + metrics + training info in one ``torch.save`` file.
 
 Layout: ``{"format": FORMAT, "version": VERSION, "kind": str, "config": dict,
-"state_dict": dict, "metrics": dict, "info": dict}``, loaded with ``weights_only=True``.
+"state_dict": dict, "metrics": dict, "info": dict}`` and optionally ``"calibration": dict``
+(a :class:`~reach_risk_ros.core.predict.calibration.SigmaCalibration`, added after training by
+``reach-risk predict calibrate``), loaded with ``weights_only=True``.
 Every load problem raises :class:`CheckpointError` naming the file and the fix.
 """
 
@@ -14,6 +16,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from reach_risk_ros.core.predict.calibration import SigmaCalibration
 from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.kinematic import KINEMATIC_KINDS, KinematicPredictor
@@ -34,6 +37,7 @@ class LoadedModel:
     metrics: dict[str, Any] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
+    calibration: SigmaCalibration | None = None
 
 
 def build_model(kind: str, config: PredictorConfig) -> nn.Module:
@@ -54,10 +58,10 @@ def save_checkpoint(
     *,
     metrics: dict[str, Any] | None = None,
     info: dict[str, Any] | None = None,
+    calibration: SigmaCalibration | None = None,
 ) -> None:
     """Write ``model`` to ``path`` atomically (temporary file, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {
+    payload: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,
         "kind": kind,
@@ -66,9 +70,27 @@ def save_checkpoint(
         "metrics": dict(metrics or {}),
         "info": dict(info or {}),
     }
+    if calibration is not None:
+        payload["calibration"] = calibration.to_dict()
+    _write(path, payload)
+
+
+def _write(path: Path, payload: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
     torch.save(payload, tmp)
     tmp.replace(path)
+
+
+def write_calibration(path: Path, calibration: SigmaCalibration | None) -> None:
+    """Store ``calibration`` in the checkpoint at ``path`` (None removes it); weights, config,
+    metrics and info are kept as they are."""
+    load_checkpoint(path)  # validates the file first
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    payload.pop("calibration", None)
+    if calibration is not None:
+        payload["calibration"] = calibration.to_dict()
+    _write(path, payload)
 
 
 def load_checkpoint(path: Path, device: str = "cpu", kind: str | None = None) -> LoadedModel:
@@ -98,6 +120,8 @@ def load_checkpoint(path: Path, device: str = "cpu", kind: str | None = None) ->
         config = PredictorConfig.from_dict(dict(payload["config"]))
         model = build_model(stored_kind, config)
         model.load_state_dict(payload["state_dict"], strict=True)
+        calibration = (SigmaCalibration.from_dict(dict(payload["calibration"]))
+                       if payload.get("calibration") is not None else None)
     except (KeyError, RuntimeError, PredictError, TypeError) as err:
         raise CheckpointError(
             f"model checkpoint {path} is incompatible with this code ({err}); {RETRAIN_HINT}"
@@ -111,4 +135,5 @@ def load_checkpoint(path: Path, device: str = "cpu", kind: str | None = None) ->
         metrics=dict(payload.get("metrics", {})),
         info=dict(payload.get("info", {})),
         path=path,
+        calibration=calibration,
     )

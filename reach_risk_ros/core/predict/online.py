@@ -22,6 +22,10 @@
 * **Forward pass:** :class:`~reach_risk_ros.core.predict.fast.FastForward` (the model's forward
   pass rewritten for inference, only the published steps); ``reference=True`` runs the model's
   own ``forward`` instead (the previous path, kept as the reference the tests compare with).
+* **Sigma calibration** (``calibration``, from the checkpoint): applied to the forward pass's
+  table, so each maneuver is published as two modes (core and tail of a scale mixture,
+  :mod:`reach_risk_ros.core.predict.calibration`); None publishes the model's sigmas (the
+  paper's rule).
 * **No road yet or a vehicle off the lane markings:** no prediction for it (reasons ``no_road``,
   ``off_road``). Non-finite or non-physical tracks: reason ``invalid``. An id that occurs more
   than once in a frame: the first occurrence is used, the id is listed in ``duplicate_ids``.
@@ -36,6 +40,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from reach_risk_ros.core.predict.calibration import SigmaCalibration
 from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.fast import FastForward
@@ -172,6 +177,7 @@ class OnlinePredictor:
         settings: OnlineSettings | None = None,
         device: str = "cpu",
         reference: bool = False,
+        calibration: SigmaCalibration | None = None,
     ) -> None:
         if not model.spec.outputs_acceleration:
             raise CheckpointError(
@@ -188,6 +194,7 @@ class OnlinePredictor:
             )
         self.device = device
         self.reference = reference
+        self.calibration = calibration
         self._fast = FastForward(self.model, self.settings.published_steps)
         self.lanes: LaneGeometry | None = None
         self._histories: dict[int, _History] = {}
@@ -276,7 +283,9 @@ class OnlinePredictor:
                 table = _reference_table(self.model(tensors), steps)
             else:
                 table = self._fast.acceleration_table(tensors)
-            rows = table.double().tolist()  # (B, M, 6, steps), one copy
+            if self.calibration is not None:
+                table = self.calibration.apply(table)
+            rows = table.double().tolist()  # (B, modes, 6, steps), one copy
         dt = self.config.step_dt_s
         predictions = [
             AccelPrediction(
@@ -284,7 +293,7 @@ class OnlinePredictor:
                 dt_s=dt,
                 modes=tuple(
                     ManeuverAccel(
-                        maneuver=_MANEUVER_ORDER[m],
+                        maneuver=_MANEUVER_ORDER[m % MANEUVERS],
                         probability=tuple(mode[0]),
                         mu_ax=tuple(mode[1]),
                         mu_ay=tuple(mode[2]),

@@ -1,4 +1,4 @@
-"""Predictor calibration measures (core/reproduce/calibration.py) on synthetic normals."""
+"""Predictor coverage measures (core/predict/coverage.py) on synthetic normals."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from reach_risk_ros.core.highd.road_frame import road_frame_tracks
-from reach_risk_ros.core.reproduce.calibration import (
+from reach_risk_ros.core.predict.coverage import (
     NOMINAL_1,
     NOMINAL_2,
     CalibrationData,
@@ -16,7 +16,7 @@ from reach_risk_ros.core.reproduce.calibration import (
     step_calibration,
     summarize,
 )
-from reach_risk_ros.core.reproduce.errors import ReproduceError
+from reach_risk_ros.core.predict.errors import PredictError
 from reach_risk_ros.core.sim.cutin import CUT_IN_ID, CutInConfig, simulate_cutin
 
 MU = (0.3, -0.1)
@@ -102,5 +102,5 @@ def test_observed_accelerations_are_velocity_differences_per_step() -> None:
     assert observed_accelerations(track, last - 50, 0.4, 25.0) is not None  # 5 steps of 10
     assert observed_accelerations(track, last - 49, 0.4, 25.0) is None
     assert observed_accelerations(track, frame0 - 1, 0.4, 25.0) is None
-    with pytest.raises(ReproduceError, match="whole number of frames"):
+    with pytest.raises(PredictError, match="whole number of frames"):
         observed_accelerations(track, frame0, 0.41, 25.0)

@@ -1,0 +1,257 @@
+"""Post-hoc sigma calibration of an acceleration predictor (no paper counterpart).
+
+Why. The T-LSTMa's stage 2 is trained on the NLL of positions whose spread is
+sigma~ = sigma dt^2 / 2 of the current step only (the paper's section 3.1,
+:mod:`reach_risk_ros.core.predict.gaussian`), so the acceleration sigma of step j absorbs the
+position error accumulated over steps 0..j. Read as the distribution of that step's
+acceleration, as the SFRS and the belief do, it is far too wide from step 1 on (the 1-sigma
+interval covers 97-100 % of the observed accelerations), and at step 0 its errors are
+heavy-tailed (lane-change onsets, leaders braking): on held-out traffic the share inside
+|z| <= 1 is ~85 % but inside |z| <= 2 only ~90 %. No single factor on the sigmas calibrates
+both levels (measured: 10 pp off at best for a_y), so a scale alone cannot do it.
+
+What. Per step j the calibration replaces every maneuver mode N(mu, diag(s) Sigma diag(s))
+by a two-component scale mixture with the same mean and correlation:
+
+    p(a) = sum_m lambda_m^j sum_c w_jc N(a; mu_m^j, sigma_m^j * s_jc, rho_m^j),
+
+w_j0 + w_j1 = 1 (a "core" and a "tail"), s_jc = (s_x, s_y) per-axis factors. The output table
+therefore has 2 M modes per step, component-major (modes c M .. c M + M - 1 are the M
+maneuvers with component c); the maneuver of mode i is ``i % M``. Steps beyond the fitted
+ones use the last fitted step.
+
+Fit (:func:`fit_step`, offline, on recordings kept apart from training and testing):
+maximum likelihood of the observed accelerations under the full mixture, then the same NLL
+plus ``penalty`` x the squared misses of the 68.27 % and 95.45 % central-interval coverage of
+each axis's PIT (smoothed with a logistic of width 0.01), started from the ML fit. Both are
+Nelder-Mead from fixed starts, so a fit is deterministic. Measured on a second recording:
+the penalised fit costs ~0.05 nats of NLL against pure ML and brings every step's 1- and
+2-sigma coverage within 5 pp of nominal; pure ML leaves the 1-sigma intervals 4-9 pp too wide.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from reach_risk_ros.core.predict.errors import PredictError
+
+FloatArray = NDArray[np.float64]
+NOMINAL_LEVELS = (0.6827, 0.9545)  # central-interval probability of 1 and 2 sigma (1-D)
+SMOOTH_WIDTH = 0.01  # logistic width of the smoothed coverage in the penalty [-]
+DEFAULT_PENALTY = 100.0  # weight of the squared coverage misses against the NLL [nats]
+SCHEMES = ("fitted", "paper")  # predictor_node sigma_calibration values
+
+
+@dataclass(frozen=True)
+class SigmaCalibration:
+    """Per-step scale-mixture calibration (module docstring).
+
+    ``weights[j][c]``: w_jc (each step sums to 1); ``scales[j][c]``: (s_x, s_y) [-];
+    ``fitted_on``: what data the fit used (recorded in the checkpoint).
+    """
+
+    weights: tuple[tuple[float, ...], ...]
+    scales: tuple[tuple[tuple[float, float], ...], ...]
+    fitted_on: str = ""
+
+    def __post_init__(self) -> None:
+        """Validate shapes, positivity and normalisation."""
+        if not self.weights or len(self.weights) != len(self.scales):
+            raise PredictError("sigma calibration: weights and scales need one entry per step")
+        for w, s in zip(self.weights, self.scales, strict=True):
+            if len(w) != len(s) or not w:
+                raise PredictError("sigma calibration: one scale pair per component")
+            if any(not math.isfinite(v) or v < 0.0 for v in w) or abs(sum(w) - 1.0) > 1e-9:
+                raise PredictError(f"sigma calibration: weights {w} must be >= 0, sum 1")
+            if any(not (math.isfinite(v) and v > 0.0) for pair in s for v in pair):
+                raise PredictError(f"sigma calibration: scales {s} must be finite and > 0")
+
+    @property
+    def components(self) -> int:
+        """Components per maneuver (all steps have the same count)."""
+        return len(self.weights[0])
+
+    def step_arrays(self, steps: int) -> tuple[FloatArray, FloatArray]:
+        """(steps, C) weights and (steps, C, 2) scales; steps past the fit repeat the last."""
+        idx = np.minimum(np.arange(steps), len(self.weights) - 1)
+        w = np.asarray(self.weights, np.float64)[idx]
+        s = np.asarray(self.scales, np.float64)[idx]
+        return w, s
+
+    def apply(self, table: torch.Tensor) -> torch.Tensor:
+        """Calibrated table (B, C M, 6, K) from a model table (B, M, 6, K).
+
+        Rows: probability, mu_ax, mu_ay, sigma_ax, sigma_ay, rho. Mode c M + m is maneuver m
+        with component c: probability lambda_m w_jc, sigmas times s_jc, mean and rho as is.
+        """
+        steps = table.shape[-1]
+        w_np, s_np = self.step_arrays(steps)
+        w = torch.as_tensor(w_np.T, dtype=table.dtype, device=table.device)  # (C, K)
+        s = torch.as_tensor(s_np.transpose(1, 2, 0), dtype=table.dtype,
+                            device=table.device)  # (C, 2, K)
+        parts = []
+        for c in range(self.components):
+            part = table.clone()
+            part[:, :, 0] = table[:, :, 0] * w[c]
+            part[:, :, 3:5] = table[:, :, 3:5] * s[c]
+            parts.append(part)
+        return torch.cat(parts, dim=1)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for the checkpoint."""
+        return {"weights": [list(w) for w in self.weights],
+                "scales": [[list(p) for p in s] for s in self.scales],
+                "fitted_on": self.fitted_on}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SigmaCalibration:
+        """Inverse of :meth:`to_dict` (PredictError on malformed data)."""
+        try:
+            return cls(
+                weights=tuple(tuple(float(v) for v in w) for w in data["weights"]),
+                scales=tuple(tuple((float(p[0]), float(p[1])) for p in s)
+                             for s in data["scales"]),
+                fitted_on=str(data.get("fitted_on", "")),
+            )
+        except (KeyError, TypeError, IndexError, ValueError) as err:
+            raise PredictError(f"malformed sigma calibration ({err})") from err
+
+
+def expand_params(params: FloatArray, weights: FloatArray, scales: FloatArray) -> FloatArray:
+    """Numpy twin of :meth:`SigmaCalibration.apply` for one step's rows.
+
+    ``params`` (N, M, 6); ``weights`` (C,); ``scales`` (C, 2); returns (N, C M, 6).
+    """
+    parts = []
+    for c in range(weights.shape[0]):
+        part = params.copy()
+        part[:, :, 0] = params[:, :, 0] * weights[c]
+        part[:, :, 3:5] = params[:, :, 3:5] * scales[c]
+        parts.append(part)
+    return np.concatenate(parts, axis=1)
+
+
+def mixture_log_density(params: FloatArray, observed: FloatArray) -> FloatArray:
+    """log sum_i w_i N2(a; mode i) [nats, density in (m/s^2)^-2] per row.
+
+    ``params`` (N, modes, 6) (weights normalised here), ``observed`` (N, 2).
+    """
+    w = np.clip(params[:, :, 0], 0.0, None)
+    w = w / np.where(w.sum(axis=1, keepdims=True) > 0.0, w.sum(axis=1, keepdims=True), 1.0)
+    zx = (observed[:, None, 0] - params[:, :, 1]) / params[:, :, 3]
+    zy = (observed[:, None, 1] - params[:, :, 2]) / params[:, :, 4]
+    rho = np.clip(params[:, :, 5], -0.999999, 0.999999)
+    one = 1.0 - rho * rho
+    d2 = (zx * zx - 2.0 * rho * zx * zy + zy * zy) / one
+    with np.errstate(divide="ignore"):
+        lw = np.log(w) - d2 / 2.0 - np.log(2.0 * math.pi * params[:, :, 3] * params[:, :, 4]
+                                            * np.sqrt(one))
+    peak = lw.max(axis=1, keepdims=True)
+    return np.asarray(peak[:, 0] + np.log(np.exp(lw - peak).sum(axis=1)), np.float64)
+
+
+def mixture_pit(params: FloatArray, observed: FloatArray) -> FloatArray:
+    """(N, 2) per-axis PIT u = F(a) of the mixture's marginal CDFs (weights normalised)."""
+    from scipy.special import ndtr
+
+    w = np.clip(params[:, :, 0], 0.0, None)
+    w = w / np.where(w.sum(axis=1, keepdims=True) > 0.0, w.sum(axis=1, keepdims=True), 1.0)
+    ux = (w * ndtr((observed[:, None, 0] - params[:, :, 1]) / params[:, :, 3])).sum(axis=1)
+    uy = (w * ndtr((observed[:, None, 1] - params[:, :, 2]) / params[:, :, 4])).sum(axis=1)
+    return np.stack([ux, uy], axis=1)
+
+
+def _unpack(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """theta = (logit w_tail, log s_core_x, log s_core_y, log s_tail_x, log s_tail_y)."""
+    tail = 1.0 / (1.0 + math.exp(-float(theta[0])))
+    return np.array([1.0 - tail, tail]), np.exp(theta[1:5].reshape(2, 2))
+
+
+def _nll(theta: FloatArray, params: FloatArray, observed: FloatArray) -> float:
+    w, s = _unpack(theta)
+    return -float(np.mean(mixture_log_density(expand_params(params, w, s), observed)))
+
+
+def _coverage_penalty(theta: FloatArray, params: FloatArray, observed: FloatArray) -> float:
+    from scipy.special import expit
+
+    w, s = _unpack(theta)
+    central = np.abs(2.0 * mixture_pit(expand_params(params, w, s), observed) - 1.0)
+    return float(sum((float(np.mean(expit((level - central[:, axis]) / SMOOTH_WIDTH))) - level)
+                     ** 2 for axis in (0, 1) for level in NOMINAL_LEVELS))
+
+
+def fit_step(params: FloatArray, observed: FloatArray,
+             penalty: float = DEFAULT_PENALTY) -> tuple[FloatArray, FloatArray]:
+    """Weights (2,) and scales (2, 2) of one step (module docstring: ML, then penalised).
+
+    ``params`` (N, M, 6) the model's rows of that step, ``observed`` (N, 2) [m/s^2].
+    """
+    from scipy.optimize import minimize
+
+    if params.shape[0] < 100:
+        raise PredictError(f"sigma calibration needs >= 100 observations per step "
+                           f"(got {params.shape[0]})")
+    start = np.array([-2.0, math.log(0.5), math.log(0.5), math.log(2.0), math.log(2.0)])
+    options = {"maxiter": 3000, "xatol": 1e-4, "fatol": 1e-7}
+    ml = minimize(_nll, start, args=(params, observed), method="Nelder-Mead", options=options)
+
+    def objective(theta: FloatArray) -> float:
+        return _nll(theta, params, observed) + penalty * _coverage_penalty(theta, params,
+                                                                           observed)
+
+    best = minimize(objective, ml.x, method="Nelder-Mead", options=options)
+    w, s = _unpack(best.x)
+    order = np.argsort(s.prod(axis=1))  # core (narrower) first
+    return w[order], s[order]
+
+
+def fit_calibration(params: FloatArray, observed: FloatArray, fitted_on: str, *,
+                    penalty: float = DEFAULT_PENALTY, max_rows: int = 10000,
+                    seed: int = 0, progress: Any = None) -> SigmaCalibration:
+    """Fit every step. ``params`` (N, M, 6, K), ``observed`` (N, K, 2); at most ``max_rows``
+    rows (a seeded subsample) per step; ``progress(j)`` is called after each step."""
+    rows = params.shape[0]
+    pick = (np.sort(np.random.default_rng(seed).choice(rows, max_rows, replace=False))
+            if rows > max_rows else np.arange(rows))
+    weights: list[tuple[float, ...]] = []
+    scales: list[tuple[tuple[float, float], ...]] = []
+    for j in range(params.shape[-1]):
+        w, s = fit_step(params[pick, :, :, j], observed[pick, j], penalty)
+        weights.append(tuple(float(v) for v in w))
+        scales.append(tuple((float(p[0]), float(p[1])) for p in s))
+        if progress is not None:
+            progress(j)
+    return SigmaCalibration(tuple(weights), tuple(scales), fitted_on)
+
+
+def resolve(scheme: str, calibration: SigmaCalibration | None,
+            source: str) -> SigmaCalibration | None:
+    """The calibration a node uses for ``scheme`` (``fitted`` or ``paper``); ``source`` names
+    the checkpoint in the error when ``fitted`` is asked of one without a calibration."""
+    if scheme not in SCHEMES:
+        raise PredictError(f"sigma_calibration {scheme!r}: choose one of {list(SCHEMES)}")
+    if scheme == "paper":
+        return None
+    if calibration is None:
+        raise PredictError(
+            f"{source} has no sigma calibration; add one with `reach-risk predict calibrate "
+            f"--models-dir DIR` (docs/predict/README.md) or set sigma_calibration to 'paper'")
+    return calibration
+
+
+def describe(calibration: SigmaCalibration | None) -> Sequence[str]:
+    """One line per step for logs and reports ('paper' rule when None)."""
+    if calibration is None:
+        return ("paper rule: sigmas as the model outputs them",)
+    return tuple(
+        f"step {j}: " + ", ".join(f"w {w:.3f} x ({s[0]:.3f}, {s[1]:.3f})"
+                                  for w, s in zip(ws, ss, strict=True))
+        for j, (ws, ss) in enumerate(zip(calibration.weights, calibration.scales, strict=True)))
