@@ -22,3 +22,16 @@ predictor_node:
     torch_threads: 1
     # Minimum seconds between two warnings
     warn_throttle_s: 5.0
+    # Input staleness ("no data" is never "no risk"): /tracks older than input_warn_after_s is
+    # late (/diagnostics WARN), older than input_stale_after_s stale (/diagnostics ERROR, the
+    # input's status STALE). Ages by the wall clock at arrival, also under use_sim_time
+    # (a paused replay freezes the ROS clock). Read-only. [s]
+    input_warn_after_s: 0.25
+    input_stale_after_s: 0.5
+    # QoS of the inputs (read-only, rclpy QoS overrides; README "Running the system"):
+    # a best-effort tracker needs the reader to be best effort too, e.g.
+    #   qos_overrides:
+    #     /tracks:
+    #       subscription:
+    #         reliability: best_effort    # reliable (default) | best_effort
+    #         depth: 50

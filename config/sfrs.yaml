@@ -26,6 +26,18 @@ sfrs_node:
                                   # kernels release the GIL); outputs do not depend on it
     build_out_of_reach: false     # true: build the SFRS (and markers) also for vehicles that
                                   # cannot reach the ego's H(k) in the horizon (P_col 0 anyway)
+    input_warn_after_s: 0.25      # /tracks (and /predictions, /brs_gate) older than this: late
+                                  # (/diagnostics WARN); wall clock at arrival, read-only [s]
+    input_stale_after_s: 0.5      # older than this: stale: /diagnostics ERROR, the input STALE,
+                                  # and /collision_risk heartbeats (monitor_status INPUT_STALE)
+    heartbeat_period_s: 0.2       # a heartbeat when no /collision_risk went out for this long
+    # QoS of the inputs (read-only, rclpy QoS overrides; README "Running the system"):
+    # a best-effort tracker needs the reader to be best effort too, e.g.
+    #   qos_overrides:
+    #     /tracks:    # also /predictions, /brs_gate, /ego_plan
+    #       subscription:
+    #         reliability: best_effort    # reliable (default) | best_effort
+    #         depth: 50
 
     grid:
       # state (x, y, vx, vy) in a frame whose origin is the surrounding vehicle's current position,

@@ -12,6 +12,10 @@ Parameters (config/brs.yaml, section brs_gate_node):
   margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0, the paper's)
   relative_frame (string, read-only): ego_body | road (core/brs/relative.py)
   warn_throttle_s (double): minimum seconds between two bad-input warnings
+  input_warn_after_s, input_stale_after_s (double, read-only): /tracks older than this (wall
+    clock at arrival) is late (WARN) / stale (ERROR, input status STALE) on /diagnostics
+  qos_overrides./tracks.subscription.reliability|history|depth (read-only): input QoS
+    (``reach_risk_ros.ros.qos``; best_effort for a best-effort tracker)
 """
 
 from __future__ import annotations
@@ -28,9 +32,10 @@ from reach_risk_ros.core.brs.relative import FRAMES, gate_frame
 from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
 from reach_risk_ros.core.types import GateStatus
 from reach_risk_ros.ros.conversions import frame_from_msg, gate_frame_to_msg
-from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher
+from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_limits
+from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
-from reach_risk_ros.ros.qos import qos_for
+from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
 
 
 class BrsGateNode(Node):
@@ -76,15 +81,21 @@ class BrsGateNode(Node):
         self._publisher = self.create_publisher(
             BrsGateArray, str(gate_topic), qos_for("/brs_gate")
         )
-        self._subscription = self.create_subscription(
-            ObjectTrackArray, str(tracks_topic), self._on_tracks, qos_for("/tracks")
+        limits = declare_input_limits(self)
+        self._tracks_watch = InputWatch(str(tracks_topic), limits, Role.REQUIRED)
+        incompatible = IncompatiblePublishers(self, str(tracks_topic), self._throttle_s)
+        self._tracks_watch.details = lambda: {"incompatible_publishers": incompatible.count}
+        self._subscription = create_input_subscription(
+            self, ObjectTrackArray, str(tracks_topic), self._on_tracks, "/tracks",
+            incompatible=incompatible,
         )
         self._table_path = path
         self._frames = 0
         self._counts = {s.name: 0 for s in GateStatus}
         self._verified = 0
         self._invalid_in_period = 0
-        self._diagnostics = DiagnosticsPublisher(self, "brs_gate_node: BRS gate", self._report)
+        self._diagnostics = DiagnosticsPublisher(
+            self, f"{self.get_name()}: BRS gate", self._report, inputs=[self._tracks_watch])
 
     def _report(self) -> tuple[str, str, dict[str, object]]:
         """/diagnostics: WARN while invalid or out-of-domain inputs came in the last period."""
@@ -107,6 +118,7 @@ class BrsGateNode(Node):
     def _on_tracks(self, msg: ObjectTrackArray) -> None:
         frame = frame_from_msg(msg)
         result = gate_frame(self.table, frame, self._margin_m, self._relative_frame)
+        self._tracks_watch.note()
         self._frames += 1
         for r in result.results:
             self._counts[r.status.name] += 1

@@ -22,6 +22,10 @@ Parameters (config/predictor.yaml, section predictor_node):
   device (string, read-only): torch device, "cpu" by default
   torch_threads (int, read-only): torch CPU threads (1 keeps the node on one core)
   warn_throttle_s (double): minimum seconds between two warnings
+  input_warn_after_s, input_stale_after_s (double, read-only): /tracks older than this (wall
+    clock at arrival) is late (WARN) / stale (ERROR, input status STALE) on /diagnostics
+  qos_overrides./tracks.subscription.* and qos_overrides./road.subscription.* (read-only):
+    input QoS (``reach_risk_ros.ros.qos``; best_effort for a best-effort tracker)
 """
 
 from __future__ import annotations
@@ -40,9 +44,10 @@ from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
 from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
-from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher
+from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_limits
+from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
-from reach_risk_ros.ros.qos import qos_for
+from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "data" / "models" / "tlstma.pt"
 
@@ -112,11 +117,21 @@ class PredictorNode(Node):
         self._publisher = self.create_publisher(
             AccelPredictionArray, str(out_topic), qos_for("/predictions")
         )
-        self._road_sub = self.create_subscription(
-            RoadGeometry, str(road_topic), self._on_road, qos_for("/road")
+        limits = declare_input_limits(self)
+        self._watch = {"tracks": InputWatch(str(tracks_topic), limits, Role.REQUIRED),
+                       "road": InputWatch(str(road_topic), limits, Role.ONCE)}
+        incompatible = {name: IncompatiblePublishers(self, str(topic), self._throttle_s)
+                        for name, topic in (("tracks", tracks_topic), ("road", road_topic))}
+        for name, counter in incompatible.items():
+            self._watch[name].details = (
+                lambda c=counter: {"incompatible_publishers": c.count})
+        self._road_sub = create_input_subscription(
+            self, RoadGeometry, str(road_topic), self._on_road, "/road",
+            incompatible=incompatible["road"],
         )
-        self._tracks_sub = self.create_subscription(
-            ObjectTrackArray, str(tracks_topic), self._on_tracks, qos_for("/tracks")
+        self._tracks_sub = create_input_subscription(
+            self, ObjectTrackArray, str(tracks_topic), self._on_tracks, "/tracks",
+            incompatible=incompatible["tracks"],
         )
         self._model_path = str(path)
         self._frames = 0
@@ -124,8 +139,9 @@ class PredictorNode(Node):
         self._resets = 0
         self._has_road = False
         self._skipped_in_period: dict[str, int] = {}
-        self._diagnostics = DiagnosticsPublisher(self, "predictor_node: acceleration predictor",
-                                                 self._report)
+        self._diagnostics = DiagnosticsPublisher(
+            self, f"{self.get_name()}: acceleration predictor", self._report,
+            inputs=list(self._watch.values()))
 
     def _report(self) -> tuple[str, str, dict[str, object]]:
         """/diagnostics: WARN without /road or when vehicles were skipped for bad input."""
@@ -157,10 +173,12 @@ class PredictorNode(Node):
             self.get_logger().error(f"unusable /road message ignored: {err}")
             return
         self._has_road = True
+        self._watch["road"].note()
         self.get_logger().info(f"road: {len(msg.lane_markings)} lane markings")
 
     def _on_tracks(self, msg: ObjectTrackArray) -> None:
         result = self.predictor.update(frame_from_msg(msg))
+        self._watch["tracks"].note()
         self._frames += 1
         self._predicted += len(result.predictions.predictions)
         self._resets += int(result.reset)

@@ -23,24 +23,36 @@ Publishes:
   someone subscribes), /diagnostics (1 Hz, counts per status, the
   compute time, skipped and lost frames and bad input messages: totals and in the last period;
   WARN while the last frame had a degraded status or something was skipped or lost in the last
-  period, see ``diagnostic_reasons``).
+  period, see ``diagnostic_reasons``; ERROR while /tracks is stale; one status per input with
+  its last age and rate, ``reach_risk_ros.ros.diagnostics``).
+
+"No data" is never "no risk" (issue 15): every ``input_check`` (0.1 s) the node compares the
+wall-clock age of the newest usable /tracks with ``input_stale_after_s``; beyond it (or before
+the first /tracks) /diagnostics goes ERROR at once and, while no /collision_risk was published
+for ``heartbeat_period_s``, a heartbeat /collision_risk is published (no risks,
+``monitor_status`` MONITOR_INPUT_STALE or MONITOR_NO_INPUT_YET, ``tracks_age_s``, node-clock
+stamp). Before calling /tracks stale the check takes what waits in the queues (a long
+computation delays the timer, not the input). Every computed frame carries MONITOR_OK (and
+``tracks_age_s`` 0, so replays stay bit-identical).
 
 Parameters (config/sfrs.yaml, section sfrs_node): method (hsrs | psrs | psrs-3beta |
 psrs-5beta), alert_threshold, prediction_max_age_s, plan_max_age_s, marker_min_probability,
 wait_for_inputs, input_wait_s, frame_policy (latest | all), device, config_file (grid,
 constraints, betas, HSRS heuristics; empty = config/sfrs.yaml of the package), the topic names
-(read-only), warn_throttle_s.
+(read-only), input_warn_after_s, input_stale_after_s, heartbeat_period_s, warn_throttle_s; the
+input QoS overrides ``qos_overrides.<topic>.subscription.reliability|history|depth``
+(``reach_risk_ros.ros.qos``).
 """
 
 from __future__ import annotations
 
+import math
 import pathlib
 import sys
 import time
 from typing import Any
 
 import torch
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
@@ -66,15 +78,31 @@ from reach_risk_ros.ros.conversions import (
     ego_plan_from_msg,
     frame_from_msg,
     gate_frame_from_msg,
+    heartbeat_msg,
     prediction_frame_from_msg,
     risk_cells_to_markers,
     risk_frame_to_msg,
 )
+from reach_risk_ros.ros.diagnostics import (
+    DiagnosticsPublisher,
+    declare_input_limits,
+    steady_clock,
+)
+from reach_risk_ros.ros.input_watch import CHECK_PERIOD_S, InputState, InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
-from reach_risk_ros.ros.qos import STREAM_DEPTH, qos_for
+from reach_risk_ros.ros.qos import (
+    STREAM_DEPTH,
+    IncompatiblePublishers,
+    create_input_subscription,
+    qos_for,
+)
 
 _DEGRADED = ("DEGRADED", "INVALID_INPUT", "OUT_OF_GRID")
 _INPUTS = ("tracks", "predictions", "brs_gate", "ego_plan")
+#: how much each input matters to the node's /diagnostics level (input_watch.Role)
+_ROLES = {"tracks": Role.REQUIRED, "predictions": Role.SECONDARY, "brs_gate": Role.SECONDARY,
+          "ego_plan": Role.OPTIONAL}
+HEARTBEAT_PERIOD_S = 0.2
 
 
 class SfrsNode(Node):
@@ -140,6 +168,13 @@ class SfrsNode(Node):
             for name in ("tracks", "predictions", "brs_gate", "ego_plan", "collision_risk",
                          "collision_alert", "risk_markers")
         }
+        limits = declare_input_limits(self)
+        self._heartbeat_s = float(self._declare(
+            "heartbeat_period_s", HEARTBEAT_PERIOD_S,
+            "while /tracks is stale: a /collision_risk heartbeat (no risks, monitor_status "
+            "INPUT_STALE / NO_INPUT_YET) when none was published for this long [s]",
+            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=10.0)], **ro))
+        self._expected_frame = expected_frame
         settings = load_sfrs_settings(config_file or _installed_config())
         config = MonitorConfig(method=method, alert_threshold=threshold,
                                prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
@@ -159,8 +194,6 @@ class SfrsNode(Node):
                                                 qos_for("/collision_alert"))
         self._marker_pub = self.create_publisher(MarkerArray, topics["risk_markers"],
                                                  qos_for("/risk_markers"))
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
-                                               qos_for("/diagnostics"))
         self._pending_since: float | None = None
         self._last: MonitorOutput | None = None
         self._errors = 0
@@ -170,13 +203,29 @@ class SfrsNode(Node):
         self._period = PeriodCounts(3)
         types = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
                  "brs_gate": BrsGateArray, "ego_plan": Path}
+        self._watch = {name: InputWatch(topics[name], limits, _ROLES[name]) for name in _INPUTS}
+        self._incompatible = {name: IncompatiblePublishers(self, topics[name], self._throttle_s)
+                              for name in _INPUTS}
         self._subs = {
-            name: self.create_subscription(types[name], topics[name], self._callback(name),
-                                           qos_for(f"/{name}"))
+            name: create_input_subscription(self, types[name], topics[name],
+                                            self._callback(name), f"/{name}",
+                                            incompatible=self._incompatible[name])
             for name in _INPUTS
         }
+        for name in _INPUTS:
+            self._watch[name].details = self._incompatible_details(name)
+        self._last_output_at = time.monotonic()
+        self._heartbeats = 0
         self._wait_timer = self.create_timer(max(self._input_wait_s / 4.0, 0.01), self._on_wait)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._diagnostics = DiagnosticsPublisher(
+            self, f"{self.get_name()}: collision risk", self._report,
+            inputs=[self._watch[n] for n in _INPUTS], check_period_s=None)
+        self._input_timer = self.create_timer(CHECK_PERIOD_S, self._on_input_check,
+                                              clock=steady_clock())
+
+    def _incompatible_details(self, name: str) -> Any:
+        counter = self._incompatible[name]
+        return lambda: {"incompatible_publishers": counter.count}
 
     def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
         value = self.declare_parameter(
@@ -192,12 +241,17 @@ class SfrsNode(Node):
 
     def _on_message(self, name: str, msg: Any, info: dict[str, Any]) -> None:
         """One message came: under ``latest`` with everything else that waits, then decide."""
+        self._process([(name, msg, info)])
+
+    def _process(self, first: list[tuple[str, Any, dict[str, Any]]]) -> None:
+        """``first`` (taken by the executor) and, under ``latest``, everything that waits."""
         self.monitor.emit_cells = self._markers_wanted()
         if self.monitor.config.frame_policy == "all":
-            outputs = self._feed(name, msg, info)
+            outputs = [o for item in first for o in self._feed(*item)]
         else:
-            batch = [(name, msg, info)] + [(n, *taken) for n in _INPUTS
-                                            for taken in self._drain(n)]
+            batch = first + [(n, *taken) for n in _INPUTS for taken in self._drain(n)]
+            if not batch:
+                return
             batch.sort(key=lambda item: int(item[2].get("received_timestamp", 0)))
             self.monitor.hold()
             try:
@@ -210,12 +264,12 @@ class SfrsNode(Node):
             (self._pending_since or time.monotonic()) if self.monitor.has_pending else None
         )
 
-    def _drain(self, name: str) -> list[tuple[Any, dict[str, Any]]]:
-        """Everything waiting in a subscription's queue (at most twice its depth)."""
+    def _drain(self, name: str, limit: int = 2 * STREAM_DEPTH) -> list[tuple[Any, dict[str, Any]]]:
+        """Everything waiting in a subscription's queue (at most ``limit``, twice its depth)."""
         sub = self._subs[name]
         taken: list[tuple[Any, dict[str, Any]]] = []
         with sub.handle:
-            while len(taken) < 2 * STREAM_DEPTH:
+            while len(taken) < limit:
                 item = sub.handle.take_message(sub.msg_type, sub.raw)
                 if item is None:
                     break
@@ -230,17 +284,20 @@ class SfrsNode(Node):
             self.monitor.note_lost(lost)
         try:
             if name == "tracks":
-                return self.monitor.add_tracks(frame_from_msg(msg))
-            if name == "predictions":
-                return self.monitor.add_predictions(prediction_frame_from_msg(msg))
-            if name == "brs_gate":
-                return self.monitor.add_gate(gate_frame_from_msg(msg))
-            return self.monitor.add_plan(ego_plan_from_msg(msg))
+                outputs = self.monitor.add_tracks(frame_from_msg(msg))
+            elif name == "predictions":
+                outputs = self.monitor.add_predictions(prediction_frame_from_msg(msg))
+            elif name == "brs_gate":
+                outputs = self.monitor.add_gate(gate_frame_from_msg(msg))
+            else:
+                outputs = self.monitor.add_plan(ego_plan_from_msg(msg))
         except (ReachRiskError, ValueError, TypeError) as err:
             self._errors += 1
             self.get_logger().warning(f"bad /{name} message skipped: {err}",
                                       throttle_duration_sec=self._throttle_s)
             return []
+        self._watch[name].note()  # a usable message: the input is alive
+        return outputs
 
     def _on_wait(self) -> None:
         if self._pending_since is not None and (
@@ -251,13 +308,38 @@ class SfrsNode(Node):
             for output in self.monitor.flush():
                 self._publish(output)
 
+    def _on_input_check(self) -> None:
+        """Every CHECK_PERIOD_S: is /tracks stale? (heartbeat, /diagnostics at once)."""
+        tracks = self._watch["tracks"]
+        if tracks.age_s() > tracks.limits.stale_after_s:
+            # the executor runs ready timers before ready subscriptions: after a long
+            # computation a frame may wait in the queue although the timer fired first
+            if self.monitor.config.frame_policy == "all":
+                self._process([("tracks", *t) for t in self._drain("tracks", limit=1)])
+            else:
+                self._process([])
+        state = tracks.state()
+        if (state in (InputState.STALE, InputState.NO_INPUT_YET)
+                and time.monotonic() - self._last_output_at >= self._heartbeat_s):
+            self._publish_heartbeat(state is InputState.NO_INPUT_YET, tracks.age_s())
+        self._diagnostics.check()
+
     # ------------------------------------------------------------------ output
+    def _publish_heartbeat(self, no_input_yet: bool, age_s: float) -> None:
+        """/collision_risk says "risk unknown: /tracks is stale" (never an empty "no risk")."""
+        frame_id = self._expected_frame or (self._last.risks.frame_id if self._last else "")
+        self._risk_pub.publish(heartbeat_msg(self.get_clock().now().nanoseconds, frame_id,
+                                             no_input_yet, age_s))
+        self._heartbeats += 1
+        self._last_output_at = time.monotonic()
+
     def _publish(self, output: MonitorOutput) -> None:
         self._frames += 1
         self._last = output
         risks = output.risks
         self._risk_pub.publish(risk_frame_to_msg(risks, output.frames_skipped,
                                                  output.frames_lost))
+        self._last_output_at = time.monotonic()
         self._alert_pub.publish(Bool(data=risks.alert))
         if self._markers_wanted():  # nobody looking: not built at all
             self._marker_pub.publish(self._markers(output))
@@ -287,36 +369,32 @@ class SfrsNode(Node):
         return risk_cells_to_markers(output.cells, output.risks.stamp_ns, output.risks.frame_id,
                                      (g.x_m.step, g.y_m.step))
 
-    def _publish_diagnostics(self) -> None:
+    def _report(self) -> tuple[str, str, dict[str, object]]:
+        """The node's own /diagnostics status (the inputs' are added by DiagnosticsPublisher,
+        which also raises it to ERROR while /tracks is stale)."""
         last = self._last
         counts = last.status_counts if last else {}
         skipped, lost = self.monitor.frames_skipped, self.monitor.frames_lost
         recent = self._period.advance((skipped, lost, self._errors))
         recent_skipped, recent_lost, _ = recent
         reasons = diagnostic_reasons(counts, *recent)
-        level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
         gaps = self._gaps
         detection = ("unsupported by the RMW (no sequence numbers)" if gaps.unsupported
                      else "paused: several /tracks publishers" if gaps.paused else "on")
-        values = [KeyValue(key="method", value=self.monitor.config.method),
-                  KeyValue(key="frames", value=str(self._frames)),
-                  KeyValue(key="bad_messages", value=str(self._errors)),
-                  KeyValue(key="bad_messages_last_period", value=str(recent[2])),
-                  KeyValue(key="last_compute_ms", value=f"{last.compute_ms:.3f}" if last else ""),
-                  KeyValue(key="frame_policy", value=self.monitor.config.frame_policy),
-                  KeyValue(key="frames_skipped", value=str(skipped)),
-                  KeyValue(key="frames_skipped_last_period", value=str(recent_skipped)),
-                  KeyValue(key="frames_lost", value=str(lost)),
-                  KeyValue(key="frames_lost_last_period", value=str(recent_lost)),
-                  KeyValue(key="lost_frame_detection", value=detection),
-                  KeyValue(key="pending_frames", value=str(self.monitor.pending_frames))]
-        values += [KeyValue(key=f"status_{k}", value=str(v)) for k, v in sorted(counts.items())]
-        status = DiagnosticStatus(level=level, name="sfrs_node: collision risk",
-                                  hardware_id="reach_risk_ros",
-                                  message="; ".join(reasons) or "ok", values=values)
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+        age = self._watch["tracks"].age_s()
+        values: dict[str, object] = {
+            "method": self.monitor.config.method, "frames": self._frames,
+            "bad_messages": self._errors, "bad_messages_last_period": recent[2],
+            "last_compute_ms": f"{last.compute_ms:.3f}" if last else "",
+            "frame_policy": self.monitor.config.frame_policy,
+            "frames_skipped": skipped, "frames_skipped_last_period": recent_skipped,
+            "frames_lost": lost, "frames_lost_last_period": recent_lost,
+            "lost_frame_detection": detection, "pending_frames": self.monitor.pending_frames,
+            "tracks_age_s": "never" if math.isinf(age) else f"{age:.3f}",
+            "heartbeats": self._heartbeats,
+        }
+        values.update({f"status_{k}": v for k, v in sorted(counts.items())})
+        return ("warn" if reasons else "ok"), "; ".join(reasons) or "ok", values
 
 
 class PeriodCounts:

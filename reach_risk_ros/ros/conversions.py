@@ -7,6 +7,7 @@ core never sees ROS time types and outputs carry their input's stamp exactly.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
@@ -269,7 +270,8 @@ def risk_frame_from_msg(msg: rr.CollisionRiskArray) -> RiskFrame:
 
 def risk_frame_to_msg(frame: RiskFrame, frames_skipped: int = 0,
                       frames_lost: int = 0) -> rr.CollisionRiskArray:
-    """``RiskFrame`` -> ``CollisionRiskArray`` with ``alert`` and the maximum filled in.
+    """``RiskFrame`` -> ``CollisionRiskArray`` with ``alert`` and the maximum filled in
+    (``monitor_status`` MONITOR_OK and ``tracks_age_s`` 0: a computed frame).
 
     ``frames_skipped`` / ``frames_lost``: /tracks frames not computed / lost before the node
     since the previous output (``MonitorOutput`` fields of the same names).
@@ -279,7 +281,26 @@ def risk_frame_to_msg(frame: RiskFrame, frames_skipped: int = 0,
         max_collision_probability=frame.max_collision_probability,
         risks=[risk_result_to_msg(r) for r in frame.risks],
         frames_skipped=frames_skipped, frames_lost=frames_lost,
+        monitor_status=rr.CollisionRiskArray.MONITOR_OK, tracks_age_s=0.0,
     )
+
+
+def heartbeat_msg(stamp_ns: int, frame_id: str, no_input_yet: bool,
+                  tracks_age_s: float) -> rr.CollisionRiskArray:
+    """The /collision_risk heartbeat while /tracks is stale: no risks, ``alert`` false,
+    ``max_collision_probability`` NaN (unknown, not 0), ``monitor_status``
+    MONITOR_NO_INPUT_YET or MONITOR_INPUT_STALE."""
+    status = (rr.CollisionRiskArray.MONITOR_NO_INPUT_YET if no_input_yet
+              else rr.CollisionRiskArray.MONITOR_INPUT_STALE)
+    return rr.CollisionRiskArray(
+        header=make_header(stamp_ns, frame_id), alert=False,
+        max_collision_probability=math.nan, risks=[], frames_skipped=0, frames_lost=0,
+        monitor_status=status, tracks_age_s=float(tracks_age_s))
+
+
+def is_heartbeat(msg: rr.CollisionRiskArray) -> bool:
+    """True for a heartbeat (not computed from a /tracks frame): ``monitor_status`` != OK."""
+    return int(msg.monitor_status) != rr.CollisionRiskArray.MONITOR_OK
 
 
 def risk_cells_to_markers(

@@ -4,11 +4,35 @@ Streams are RELIABLE / VOLATILE / KEEP_LAST: a risk monitor must not lose a fram
 between its own nodes, and replays must be deterministic. A consumer that prefers best effort
 can still subscribe (best-effort readers match reliable writers). `/road` is latched
 (TRANSIENT_LOCAL, depth 1): it is published once and late joiners still get it.
+
+Inputs can be overridden per node at start (issue 15, item 7): every input subscription is
+created with ``QoSOverridingOptions.with_default_policies()``, so rclpy declares the read-only
+parameters ``qos_overrides.<topic>.subscription.{reliability,history,depth}`` (``<topic>`` the
+fully resolved name, e.g. ``/tracks`` or ``/ns/tracks`` under a namespace). A tracker that
+publishes best effort cannot reach a reliable reader (DDS: the reader asks for more than the
+writer offers); ``-p qos_overrides./tracks.subscription.reliability:=best_effort`` makes the
+reader best effort, which matches reliable and best-effort writers alike. An incompatible
+publisher is counted (``incompatible_publishers`` on the input's ``/diagnostics`` status) and
+logged with the parameter to set.
 """
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+import copy
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_policy_name_from_kind,
+)
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.subscription import Subscription
 
 STREAM_DEPTH = 50
 
@@ -48,3 +72,48 @@ def qos_for(topic: str) -> QoSProfile:
     if topic == "/diagnostics":
         return DIAGNOSTICS_QOS
     return STREAM_QOS
+
+
+def override_parameter(topic: str, policy: str = "reliability") -> str:
+    """Name of the QoS override parameter of an input subscription (resolved topic name)."""
+    return f"qos_overrides.{topic}.subscription.{policy}"
+
+
+class IncompatiblePublishers:
+    """Counts publishers whose QoS cannot match an input subscription, logs the fix."""
+
+    def __init__(self, node: Node, topic: str, throttle_s: float) -> None:
+        self.count = 0
+        self.last_policy = ""
+        self._node = node
+        self._topic = topic
+        self._throttle_s = throttle_s
+
+    def __call__(self, event: QoSRequestedIncompatibleQoSInfo) -> None:
+        self.count = int(event.total_count)
+        self.last_policy = qos_policy_name_from_kind(event.last_policy_kind)
+        topic = self._node.resolve_topic_name(self._topic)
+        hint = (f" (a best-effort publisher? start the node with -p "
+                f"{override_parameter(topic)}:=best_effort)"
+                if self.last_policy == "RELIABILITY" else "")
+        self._node.get_logger().warning(
+            f"{self.count} publisher(s) on {topic} offer an incompatible QoS "
+            f"({self.last_policy}): nothing from them is received{hint}",
+            throttle_duration_sec=self._throttle_s)
+
+
+def create_input_subscription(node: Node, msg_type: Any, topic: str,
+                              callback: Callable[..., None], qos_topic: str, *,
+                              incompatible: IncompatiblePublishers | None = None,
+                              ) -> Subscription:
+    """An input subscription with the package's QoS for ``qos_topic``, overridable by the
+    ``qos_overrides.<topic>.subscription.*`` parameters; ``incompatible`` counts mismatches.
+
+    The profile is copied: rclpy writes the overrides into the profile it is given, which
+    would otherwise change the shared module-level profiles for every later publisher.
+    """
+    events = SubscriptionEventCallbacks(incompatible_qos=incompatible) if incompatible else None
+    return node.create_subscription(
+        msg_type, topic, callback, copy.copy(qos_for(qos_topic)),
+        event_callbacks=events,
+        qos_overriding_options=QoSOverridingOptions.with_default_policies())

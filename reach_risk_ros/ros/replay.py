@@ -12,6 +12,10 @@ that frame's tracks arrive. Timing:
 Recording (``record``): ``/collision_risk``, ``/brs_gate`` and ``/predictions`` are re-encoded by
 rosbags and written, sorted by (stamp, topic), with the message's header stamp as the bag time,
 so that two replays of one bag give identical recordings when the pipeline is deterministic.
+Heartbeats of sfrs_node (``monitor_status`` != MONITOR_OK: no risks, published while /tracks is
+stale, e.g. before the first frame or between two replays) answer no frame: they are counted
+in ``heartbeats`` and neither matched to a frame nor recorded (their number depends on the
+wall clock, which would make two recordings of one bag differ).
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ class ReplayResult:
     input_frames: list[Frame] = field(default_factory=list)
     risk_frames: list[RiskFrame] = field(default_factory=list)
     recorded_messages: int = 0
+    heartbeats: int = 0
 
 
 @dataclass(frozen=True)
@@ -137,6 +142,9 @@ def replay_bag(bag: Path, options: ReplayOptions = ReplayOptions(),
     risk_stamps: set[int] = set()
 
     def on_risk(msg: CollisionRiskArray) -> None:
+        if conv.is_heartbeat(msg):
+            result.heartbeats += 1
+            return
         frame = conv.risk_frame_from_msg(msg)
         risk_stamps.add(frame.stamp_ns)
         result.risk_frames.append(frame)

@@ -40,6 +40,7 @@ from reach_risk_ros.core.types import (  # noqa: E402
 from reach_risk_ros.ros.conversions import (  # noqa: E402
     frame_to_msg,
     gate_frame_to_msg,
+    is_heartbeat,
     prediction_frame_to_msg,
 )
 from reach_risk_ros.ros.qos import qos_for  # noqa: E402
@@ -94,7 +95,9 @@ def test_node_publishes_the_monitor_risks(
             "gate": node.create_publisher(BrsGateArray, "/brs_gate", qos_for("/brs_gate")),
         }
         subs = [
-            node.create_subscription(CollisionRiskArray, "/collision_risk", risks.append,
+            # computed frames only: heartbeats (no /tracks yet) are test_input_staleness's
+            node.create_subscription(CollisionRiskArray, "/collision_risk",
+                                     lambda m: None if is_heartbeat(m) else risks.append(m),
                                      qos_for("/collision_risk")),
             node.create_subscription(Bool, "/collision_alert", alerts.append,
                                      qos_for("/collision_alert")),
@@ -170,7 +173,11 @@ def test_node_publishes_the_monitor_risks(
 
         _spin_until(executor, diagnosed, process, "/diagnostics")
         last = next(s for d in reversed(diagnostics) for s in d.status)
-        assert last.level == DiagnosticStatus.WARN  # the last frame was DEGRADED
+        assert last.name == "sfrs_node: collision risk"  # the node's status comes first
+        # the last frame was DEGRADED: WARN, or ERROR once /tracks (stopped here) is stale
+        assert "degraded: last frame {'DEGRADED': 2}" in last.message
+        assert last.level == DiagnosticStatus.WARN or (
+            last.level == DiagnosticStatus.ERROR and "/tracks stale" in last.message), last
         assert {v.key: v.value for v in last.values}["status_DEGRADED"] == "2"
         node.destroy_node()
     finally:

@@ -39,6 +39,7 @@ from reach_risk_ros.core.types import (  # noqa: E402
 from reach_risk_ros.ros.conversions import (  # noqa: E402
     frame_to_msg,
     gate_frame_to_msg,
+    is_heartbeat,
     prediction_frame_to_msg,
     stamp_to_ns,
 )
@@ -94,12 +95,14 @@ class _Driver:
         self.executor.add_node(n)
 
     def _on_risk(self, msg: CollisionRiskArray) -> None:
+        if is_heartbeat(msg):  # /tracks stale (before the first frame): no frame computed
+            return
         stamp = stamp_to_ns(msg.header.stamp)
         self.outputs.append((stamp, msg.frames_skipped, msg.frames_lost))
         self.arrival[stamp] = time.monotonic()
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
-        self.diagnostics += [s for s in msg.status if s.name.startswith("sfrs_node")]
+        self.diagnostics += [s for s in msg.status if s.name == "sfrs_node: collision risk"]
 
     def spin_until(self, condition: Any, timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s
@@ -189,7 +192,11 @@ def test_latest_skips_older_frames_and_reports_them(
                 if {v.key: v.value for v in s.values}.get("frames_skipped_last_period", "0")
                 != "0"]
         assert warn, "no /diagnostics reported skipping in a period"
-        assert all(s.level == DiagnosticStatus.WARN and "behind" in s.message for s in warn)
+        # WARN, or ERROR once /tracks is stale after the burst (the reason still said)
+        assert all(s.level in (DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
+                   and "behind" in s.message for s in warn)
+        assert all("/tracks stale" in s.message for s in warn
+                   if s.level == DiagnosticStatus.ERROR)
         values = {v.key: v.value for v in driver.diagnostics[-1].values}
         assert values["frame_policy"] == "latest"
         assert values["lost_frame_detection"] == "on"

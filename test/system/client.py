@@ -44,6 +44,8 @@ class PipelineClient:
         self.gates: dict[int, GateFrame] = {}
         self.prediction_stamps: set[int] = set()
         self.diagnostics: dict[str, list[Any]] = defaultdict(list)
+        # /collision_risk heartbeats (monitor_status != OK: no frame computed), in arrival order
+        self.heartbeats: list[tuple[float, CollisionRiskArray]] = []
         n = self.node
         n.create_subscription(CollisionRiskArray, "/collision_risk", self._on_risk,
                               qos_for("/collision_risk"))
@@ -62,6 +64,9 @@ class PipelineClient:
         self.road = n.create_publisher(RoadGeometry, "/road", qos_for("/road"))
 
     def _on_risk(self, msg: CollisionRiskArray) -> None:
+        if conv.is_heartbeat(msg):
+            self.heartbeats.append((time.monotonic(), msg))
+            return
         frame = conv.risk_frame_from_msg(msg)
         self.risks[frame.stamp_ns] = frame
         self.skip_counts[frame.stamp_ns] = (int(msg.frames_skipped), int(msg.frames_lost))
