@@ -188,6 +188,8 @@ def test_sfrs_node_says_when_tracks_stop(ros_env: dict[str, str],
 
         driver.spin_until(lambda: stale_heartbeat() and error_and_stale(),
                           "heartbeat and ERROR after the stop", timeout_s=10.0)
+        print(f"\nafter the last /tracks: stale heartbeat {stale_heartbeat() - stopped_at:.3f} s,"
+              f" ERROR + STALE {error_and_stale() - stopped_at:.3f} s")
         assert stale_heartbeat() - stopped_at < STOP_REPORT_S
         assert error_and_stale() - stopped_at < STOP_REPORT_S
         beat = next(m for t, m in driver.risks if t > stopped_at and m.monitor_status

@@ -1,8 +1,9 @@
 """A separate process on one end of a DDS test: ``dds_peer.py pub|sub KIND [COUNT]``.
 
-``pub`` publishes sample ``KIND`` (tracks or risk) every 50 ms, frame i stamped i * 40 ms, until
-killed. ``sub`` prints each received message as one JSON line (the core value, via the
-conversions) and exits after COUNT messages. Not a test module: test_dds_exchange.py runs it.
+``pub`` publishes sample ``KIND`` (tracks, risk or heartbeat) every 50 ms, frame i stamped
+i * 40 ms, until killed. ``sub`` prints each received message as one JSON line (the core
+value, via the conversions) and exits after COUNT messages.
+Not a test module: test_dds_exchange.py and test_planner_example.py run it.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from reach_risk_ros.ros import conversions as conv
 TOPICS = {
     "tracks": ("/tracks", ObjectTrackArray),
     "risk": ("/collision_risk", CollisionRiskArray),
+    # sfrs_node's heartbeat while /tracks is stale (no risks, monitor_status INPUT_STALE)
+    "heartbeat": ("/collision_risk", CollisionRiskArray),
 }
 
 
@@ -41,6 +44,8 @@ def sample(kind: str, index: int) -> Any:
                        "psrs-5beta", (0.2,) * 5, -0.3),
         )
         return RiskFrame(stamp_ns=stamp_ns, frame_id="road", risks=risks)
+    if kind == "heartbeat":
+        return stamp_ns
     raise ValueError(f"unknown kind {kind!r}")
 
 
@@ -52,8 +57,10 @@ def as_json(value: Any) -> str:
 def main(argv: list[str]) -> int:
     mode, kind = argv[1], argv[2]
     topic, msg_type = TOPICS[kind]
-    to_msg = {"tracks": conv.frame_to_msg, "risk": conv.risk_frame_to_msg}[kind]
-    from_msg = {"tracks": conv.frame_from_msg, "risk": conv.risk_frame_from_msg}[kind]
+    to_msg = {"tracks": conv.frame_to_msg, "risk": conv.risk_frame_to_msg,
+              "heartbeat": lambda stamp: conv.heartbeat_msg(stamp, "road", False, 0.75)}[kind]
+    from_msg = {"tracks": conv.frame_from_msg, "risk": conv.risk_frame_from_msg,
+                "heartbeat": conv.risk_frame_from_msg}[kind]
     qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
     rclpy.init(args=argv)
     node = Node(f"dds_peer_{mode}_{kind}")
