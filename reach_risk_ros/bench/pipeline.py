@@ -33,8 +33,12 @@ the bench also stamps its /tracks publish) and from /diagnostics:
   message build, publish). The prediction used is the frame's own unless the risk's ``detail``
   names an older stamp (``prediction_wait: recent``); until issue 14 this figure was measured
   against the frame's *own* prediction, which under ``recent`` often arrives after the risk,
-  and so went negative. ``sfrs_after_inputs_negative_frames`` counts what is left of that
-  (the node got an input before this process did);
+  and so went negative. A frame that used no prediction counts from its /brs_gate, or from
+  the first prediction that would have let it run if one came before its risk: a frame that
+  waited for a prediction that never came in time (predictor behind: it then ran on
+  ``input_wait_s`` or a newer frame) has that wait in this figure.
+  ``sfrs_after_inputs_negative_frames`` counts the frames whose used prediction reached this
+  process after sfrs_node wrote the risk (the node got it first: the proxy's error);
 * ``sfrs_compute``: sfrs_node's ``last_compute_ms`` in /diagnostics (1 Hz samples: the
   monitor's computation of one frame, without conversions, messages and executor);
 * ``risk_transport``: /collision_risk source -> received;
@@ -300,21 +304,25 @@ def stage_breakdown(sent_ns: dict[int, int], *, gate: _Arrivals, predictions: _A
         if s not in risk.source_ns or s not in gate.received_ns:
             continue
         gate_at = gate.received_ns[s]
+        written = risk.source_ns[s]
         pred = used.get(s)
         if pred is None:
+            # no prediction used: the frame needed its own (or, under recent, the previous
+            # frame's) if one came before the risk was written; none did: it ran without
+            # (input_wait_s ran out, or a newer frame superseded it), so only the gate counts
             candidates = [predictions.received_ns.get(s)]
             if previous is not None and s in previous:
                 candidates.append(predictions.received_ns.get(previous[s]))
-            known = [c for c in candidates if c is not None]
-            pred_at = min(known) if known else None
+            known = [c for c in candidates if c is not None and c <= written]
+            pred_at = min(known) if known else gate_at
         else:
             own += pred == s
             older += pred != s
             pred_at = predictions.received_ns.get(pred)
-        if pred_at is None:
-            continue
+            if pred_at is None:
+                continue
         ready = max(gate_at, pred_at)
-        after.append((risk.source_ns[s] - ready) * ms)
+        after.append((written - ready) * ms)
         waited.append(max(0.0, (pred_at - gate_at) * ms))
     out |= _percentiles("sfrs_after_inputs", after)
     out |= _percentiles("sfrs_waited_for_prediction", waited)

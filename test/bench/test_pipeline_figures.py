@@ -138,3 +138,17 @@ def test_cpu_figures_see_the_work_done_between_two_snapshots() -> None:
     assert figures["cpu_burner_per_frame_ms"] > 10.0
     assert figures["cores_pipeline_and_bench"] > 0.3
     assert figures["cores_machine"] >= figures["cores_pipeline_and_bench"] - 0.1
+
+
+def test_a_frame_that_ran_without_a_prediction_counts_from_its_gate() -> None:
+    # the predictor is behind: frame 2's own prediction comes 900 ms after its risk, and the
+    # previous frame's too; the SFRS ran without (HSRS) 200 ms after its gate (input_wait_s)
+    sent = {2: 0}
+    gate = _arrivals({2: 2.0}, {2: 3.0})
+    predictions = _arrivals({1: 1000.0, 2: 1100.0}, {1: 1001.0, 2: 1101.0})
+    risk = _arrivals({2: 203.0}, {2: 203.5})
+    figures = stage_breakdown(sent, gate=gate, predictions=predictions, risk=risk,
+                              used={2: None}, previous={2: 1})
+    assert figures["sfrs_after_inputs_p50_ms"] == pytest.approx(200.0)
+    assert figures["sfrs_after_inputs_negative_frames"] == 0.0
+    assert figures["sfrs_waited_for_prediction_p50_ms"] == 0.0
