@@ -49,6 +49,8 @@ the bench also stamps its /tracks publish) and from /diagnostics:
   threads, all of it); ``cores_machine``: average busy cores of the whole machine meanwhile,
   ``cores_others`` the part used by neither the nodes nor the bench (other jobs, burners). A
   stage that takes much longer than its node's CPU per frame waited for a core.
+  ``echo_cpu_per_frame_ms``: the same for the echo process, i.e. what rclpy, its executor and
+  the DDS threads cost a node per frame for one message in and one out.
 
 The nodes' internal stages (features, forward pass, message build, serialisation) are timed in
 one process on the same traffic by ``reach-risk bench stages``.
@@ -496,12 +498,12 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 lat = [table.perf[s] - t for s, t in sent.items() if s in table.perf]
                 if lat:
                     stage_figures[f"{name}_p50_ms"] = float(np.percentile(lat, 50) * 1e3)
+            stage_figures |= cpu_figures(cpu_before, cpu_after, len(sent))
             if nodes is not None:
                 stage_figures |= stage_breakdown(
                     sent_ns, gate=stages["brs_gate"], predictions=stages["predictions"],
                     risk=risk, used=used,
                     previous={b: a for a, b in itertools.pairwise(published)} if recent else None)
-                stage_figures |= cpu_figures(cpu_before, cpu_after, len(sent))
                 stage_figures |= _percentiles("sfrs_compute", compute_ms)
                 stage_figures["sfrs_compute_samples"] = float(len(compute_ms))
             figures[count] = {
@@ -576,7 +578,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {"burner_processes": float(burning.count)}
     if burning.count:
         out["burner_cpu_share"] = burning.cpu_share
-    out |= {"echo_p50_ms": echo["p50_ms"], "echo_p99_ms": echo["p99_ms"]}
+    out |= {"echo_p50_ms": echo["p50_ms"], "echo_p99_ms": echo["p99_ms"],
+            # what one subscription, one callback and one publish cost a node process per
+            # frame (rclpy, executor, DDS threads): the floor under each node's CPU figure
+            "echo_cpu_per_frame_ms": echo.get("cpu_echo_per_frame_ms", float("nan")),
+            "echo_cores_others": echo.get("cores_others", float("nan"))}
     stage_prefixes = ("predictions_", "brs_gate_", "gate_", "transport_", "risk_", "sfrs_",
                       "prediction_", "cpu_", "cores_")
     for count, figs in pipeline.items():
