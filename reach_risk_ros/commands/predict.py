@@ -67,6 +67,10 @@ def register(subparsers: Any) -> None:
     ev.add_argument("--seed", type=int, default=0, help="seed of the balanced subsampling")
     ev.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     ev.add_argument("--device", default="cpu")
+    ev.add_argument("--per-recording", action="store_true",
+                    help="evaluate each recording (simulator seed) on its own and report the "
+                         "mean, spread and paired differences to --reference at 2 s")
+    ev.add_argument("--reference", default="tlstma", help="model the differences are to")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.set_defaults(func=_evaluate)
 
@@ -262,6 +266,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         if args.recordings
         else find_recording_ids(args.data)
     )
+    if args.per_recording:
+        return _evaluate_per_recording(args, paths, config, ids)
     samples = build_samples(
         args.data,
         ids,
@@ -284,6 +290,48 @@ def _evaluate(args: argparse.Namespace) -> int:
         )
     else:
         print(format_tables(results, config, samples.counts()))
+    return 0
+
+
+def _evaluate_per_recording(args: argparse.Namespace, paths: dict[str, Path], config: Any,
+                            ids: list[int]) -> int:
+    """Each recording alone (balanced within it), then mean, spread and paired differences."""
+    from tqdm import tqdm
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.predict.dataset import build_samples
+    from reach_risk_ros.core.predict.errors import PredictError
+    from reach_risk_ros.core.predict.pipeline import (
+        display_name,
+        evaluate_models,
+        format_spread_table,
+        spread_summaries,
+    )
+
+    if len(ids) < 2:
+        raise PredictError(f"--per-recording needs at least 2 recordings (got {ids})")
+    if args.reference not in paths:
+        raise PredictError(f"--reference {args.reference} is not among --models")
+    per: dict[str, list[dict[str, float]]] = {}
+    for rid in tqdm(ids, desc="evaluate per recording", disable=args.json):
+        samples = build_samples(args.data, [rid], config, balance=not args.natural,
+                                seed=args.seed,
+                                max_samples_per_recording=args.max_samples_per_recording)
+        for name, metrics in evaluate_models(paths, samples, device=args.device).items():
+            per.setdefault(name, []).append(metrics)
+    reference = display_name(args.reference)
+    summaries = spread_summaries(per, reference)
+    if args.json:
+        print_json(_clean({
+            "recordings": ids, "reference": reference,
+            "models": {name: {metric: {"values": list(s.values), "mean": s.mean, "sd": s.sd,
+                                       "diff_mean": s.diff_mean,
+                                       "diff_half_width_95": s.diff_half_width_95,
+                                       "difference_resolved": s.difference_resolved()}
+                              for metric, s in m.items()}
+                       for name, m in summaries.items()}}))
+    else:
+        print(format_spread_table(summaries, reference, ids))
     return 0
 
 

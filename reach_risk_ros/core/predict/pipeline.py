@@ -252,3 +252,100 @@ def format_tables(
 def default_model_paths(models_dir: Path, kinds: Sequence[str] = ALL_KINDS) -> dict[str, Path]:
     """kind -> ``models_dir/<kind>.pt``."""
     return {k: models_dir / f"{k}.pt" for k in kinds}
+
+
+SPREAD_METRICS = (("ade_m", "ADE (m)", 3), ("fde_m", "FDE (m)", 3), ("nll", "NLL", 2),
+                  ("lc_f1_pct", "LC-F1 (%)", 1))
+
+
+@dataclass(frozen=True)
+class SpreadSummary:
+    """One metric of one model over the recordings (each a simulator seed) at 2 s, overall.
+
+    ``values``: per recording; ``diff_*``: paired difference to the reference model per
+    recording (this model minus the reference), its mean, sample standard deviation and the
+    95 % Student-t half-width of the mean (``nan`` with fewer than 2 recordings).
+    """
+
+    values: tuple[float, ...]
+    diff_mean: float
+    diff_sd: float
+    diff_half_width_95: float
+
+    @property
+    def mean(self) -> float:
+        """Mean over the recordings."""
+        return float(sum(self.values) / len(self.values)) if self.values else math.nan
+
+    @property
+    def sd(self) -> float:
+        """Sample standard deviation over the recordings (nan with fewer than 2)."""
+        n = len(self.values)
+        if n < 2:
+            return math.nan
+        m = self.mean
+        return math.sqrt(sum((v - m) ** 2 for v in self.values) / (n - 1))
+
+    def difference_resolved(self) -> bool:
+        """True when the 95 % interval of the paired mean difference excludes 0."""
+        return math.isfinite(self.diff_half_width_95) and abs(self.diff_mean) > \
+            self.diff_half_width_95
+
+
+def spread_summaries(per_recording: Mapping[str, Sequence[Mapping[str, float]]],
+                     reference: str) -> dict[str, dict[str, SpreadSummary]]:
+    """Model display name -> metric -> :class:`SpreadSummary` (2 s, overall) from the metrics
+    of each recording (same recording order for every model)."""
+    from scipy.stats import t as student_t
+
+    if reference not in per_recording:
+        raise PredictError(f"reference model {reference!r} was not evaluated")
+    out: dict[str, dict[str, SpreadSummary]] = {}
+    for name, rows in per_recording.items():
+        out[name] = {}
+        for metric, _, _ in SPREAD_METRICS:
+            key = metric_key(metric, 2.0, "overall")
+            values = tuple(float(r.get(key, math.nan)) for r in rows)
+            ref = tuple(float(r.get(key, math.nan)) for r in per_recording[reference])
+            diffs = [a - b for a, b in zip(values, ref, strict=True)]
+            n = len(diffs)
+            mean = sum(diffs) / n if n else math.nan
+            sd = (math.sqrt(sum((d - mean) ** 2 for d in diffs) / (n - 1)) if n > 1
+                  else math.nan)
+            half = (float(student_t.ppf(0.975, n - 1)) * sd / math.sqrt(n) if n > 1
+                    else math.nan)
+            out[name][metric] = SpreadSummary(values, mean, sd, half)
+    return out
+
+
+def format_spread_table(summaries: Mapping[str, Mapping[str, SpreadSummary]], reference: str,
+                        recordings: Sequence[int]) -> str:
+    """Markdown: mean +- sd over the recordings, and the paired difference to ``reference``
+    with its 95 % interval (marked when the interval excludes 0)."""
+    head = "| model | " + " | ".join(label for _, label, _ in SPREAD_METRICS) + " |"
+    lines = [f"2 s, overall, over {len(recordings)} held-out recordings (simulator seeds; ids "
+             f"{list(recordings)}): mean ± sd across recordings; below it the paired difference "
+             f"to {reference} (mean ± 95 % half-width; * = the interval excludes 0, i.e. the "
+             "difference is larger than the seed-to-seed spread).", "", head,
+             "|---|" + "---:|" * len(SPREAD_METRICS)]
+    for name, per in summaries.items():
+        cells = []
+        for metric, _, digits in SPREAD_METRICS:
+            s = per[metric]
+            cells.append(f"{s.mean:.{digits}f} ± {s.sd:.{digits}f}" if math.isfinite(s.mean)
+                         else "n/a")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", f"| model − {reference} | " + " | ".join(label for _, label, _ in
+                                                          SPREAD_METRICS) + " |",
+              "|---|" + "---:|" * len(SPREAD_METRICS)]
+    for name, per in summaries.items():
+        if name == reference:
+            continue
+        cells = []
+        for metric, _, digits in SPREAD_METRICS:
+            s = per[metric]
+            mark = " *" if s.difference_resolved() else ""
+            cells.append(f"{s.diff_mean:+.{digits}f} ± {s.diff_half_width_95:.{digits}f}{mark}"
+                         if math.isfinite(s.diff_mean) else "n/a")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -79,3 +79,32 @@ def test_empty_group_is_nan() -> None:
     )
     assert math.isnan(r[metric_key("ade_m", 2.0, "left")])
     assert r[metric_key("ade_m", 2.0, "keep")] == 0.0
+
+
+def test_spread_summaries_match_hand_computed_paired_t_interval() -> None:
+    from scipy.stats import t as student_t
+
+    from reach_risk_ros.core.predict.pipeline import format_spread_table, spread_summaries
+
+    key = "ade_m_2s_overall"
+    ref = [0.10, 0.12, 0.11]
+    other = [0.13, 0.16, 0.12]  # differences 0.03, 0.04, 0.01
+    noisy = [0.09, 0.14, 0.10]  # differences -0.01, 0.02, -0.01: interval contains 0
+    per = {"A": [{key: v} for v in ref], "B": [{key: v} for v in other],
+           "C": [{key: v} for v in noisy]}
+    out = spread_summaries(per, "A")
+    b = out["B"]["ade_m"]
+    assert b.mean == pytest.approx(np.mean(other))
+    assert b.sd == pytest.approx(np.std(other, ddof=1))
+    d = np.array(other) - np.array(ref)
+    assert b.diff_mean == pytest.approx(d.mean())
+    half = student_t.ppf(0.975, 2) * d.std(ddof=1) / np.sqrt(3)
+    assert b.diff_half_width_95 == pytest.approx(half)
+    assert b.difference_resolved() == (abs(d.mean()) > half)
+    assert not out["C"]["ade_m"].difference_resolved()
+    assert out["A"]["ade_m"].diff_mean == 0.0
+    assert not math.isfinite(out["B"]["nll"].mean)  # metric missing -> nan, shown as n/a
+    table = format_spread_table(out, "A", [1, 2, 3])
+    assert "| C | +0.000 ± 0.043 | n/a |" in table
+    with pytest.raises(PredictError, match="reference"):
+        spread_summaries(per, "Z")
