@@ -46,7 +46,10 @@ def register(subparsers: Any) -> None:
     traffic.add_argument("--seed", type=int, required=True, help="random seed")
     traffic.add_argument("--out", type=Path, required=True, help="output directory")
     traffic.add_argument("--recording", type=int, default=1, help="highD recording id (XX_)")
-    traffic.add_argument("--noise", action="store_true", help="add measurement noise to positions")
+    traffic.add_argument("--noise", action="store_true",
+                         help="add tracking noise N(0, sigma^2) to the positions (highD size)")
+    traffic.add_argument("--noise-sigma", type=float, default=0.05,
+                         help="sigma of --noise [m] (default 0.05: highD's typical error < 0.1 m)")
     traffic.add_argument(
         "--plot", type=Path, default=None, help="write kinematics histograms to this PNG"
     )
@@ -210,6 +213,7 @@ def _run_traffic(args: argparse.Namespace) -> int:
         seed=args.seed,
         recording_id=args.recording,
         measurement_noise=args.noise,
+        position_noise_m=args.noise_sigma,
         section_length_m=args.road_length,
         flow_per_lane_vph=args.flow,
     )

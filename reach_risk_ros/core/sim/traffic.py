@@ -24,7 +24,6 @@ positions first, so noise does not create spurious lane-change labels.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +31,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from reach_risk_ros.core.highd.noise import HIGHD_POSITION_SIGMA_M, add_position_noise
 from reach_risk_ros.core.highd.reader import Recording
 from reach_risk_ros.core.sim.errors import SimulationError
 from reach_risk_ros.core.sim.idm import idm_accel
@@ -76,7 +76,7 @@ class TrafficConfig:
     lateral_wander_m: tuple[float, float] = (0.0, 0.12)
     lateral_wander_period_s: tuple[float, float] = (8.0, 25.0)
     measurement_noise: bool = False
-    position_noise_m: float = 0.05
+    position_noise_m: float = HIGHD_POSITION_SIGMA_M
     layout: RoadLayout | None = None
     max_vehicles: int = 100_000
 
@@ -491,12 +491,7 @@ def simulate_traffic(config: TrafficConfig, progress: bool = False) -> TrafficRe
         config.recording_id, sim.layout, tracks, config.frame_rate_hz, config.speed_limit_mps
     )
     if config.measurement_noise:  # after laneId and neighbours were derived from the truth
-        noisy = dict(recording.tracks)
-        for column in ("x", "y"):
-            noisy[column] = noisy[column] + sim.rng.normal(
-                0.0, config.position_noise_m, noisy[column].shape
-            )
-        recording = dataclasses.replace(recording, tracks=noisy)
+        recording = add_position_noise(recording, config.position_noise_m, sim.rng)
     lane_changes = int(sum(float(m["numLaneChanges"]) for m in recording.tracks_meta.values()))
     return TrafficResult(
         config=config,
