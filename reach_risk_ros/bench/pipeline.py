@@ -360,7 +360,12 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         if args.prediction_wait != "config":
             extra.setdefault("sfrs_node", []).extend(
                 ["-p", f"prediction_wait:={args.prediction_wait}"])
-        nodes = NodeProcesses(env=env, extra_args=extra)
+        import tempfile
+        from pathlib import Path
+
+        # node logs kept for a failed run (a node that died is named with its log file)
+        log_dir = Path(tempfile.mkdtemp(prefix="bench_pipeline_logs_"))
+        nodes = NodeProcesses(env=env, extra_args=extra, log_dir=log_dir)
         nodes.start()
         want_subscribers = 3
     else:
@@ -491,6 +496,10 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                     break
                 executor.spin_once(timeout_sec=0.01)
             cpu_after = _cpu_snapshot(procs)
+            if nodes is not None:
+                # a node that died during the measurement makes its figures meaningless (every
+                # frame "dropped"): fail loudly, naming it and its log
+                nodes.check_alive()
             latencies = np.array([received[s] - t for s, t in sent.items() if s in received])
             skipped, lost = _reported_in(sorted(sent), received, reported)
             stage_figures = {}
