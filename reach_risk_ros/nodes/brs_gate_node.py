@@ -11,7 +11,8 @@ Parameters (config/brs.yaml, section brs_gate_node):
   tracks_topic, gate_topic (string, read-only): topic names
   margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0, the paper's)
   relative_frame (string, read-only): ego_body | road (core/brs/relative.py)
-  warn_throttle_s (double): minimum seconds between two bad-input warnings
+  warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
+    bad-input warnings; every other parameter is read-only (a set is refused)
   input_warn_after_s, input_stale_after_s (double, read-only): /tracks older than this (wall
     clock at arrival) is late (WARN) / stale (ERROR, input status STALE) on /diagnostics
   qos_overrides./tracks.subscription.reliability|history|depth (read-only): input QoS
@@ -36,6 +37,7 @@ from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_l
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
+from reach_risk_ros.ros.writable import WarnThrottle
 
 
 class BrsGateNode(Node):
@@ -66,12 +68,7 @@ class BrsGateNode(Node):
         )
         if self._relative_frame not in FRAMES:
             raise BrsError(f"relative_frame must be one of {FRAMES}, got {self._relative_frame}")
-        self._throttle_s = float(
-            self._declare(
-                "warn_throttle_s", 5.0, "minimum seconds between bad-input warnings",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)],
-            )
-        )
+        self._warn = WarnThrottle(self)  # the one writable parameter
         path = str(table_path) or str(default_table_path())
         self.table: ValueTable = load_table(path)
         self.get_logger().info(
@@ -83,7 +80,7 @@ class BrsGateNode(Node):
         )
         limits = declare_input_limits(self)
         self._tracks_watch = InputWatch(str(tracks_topic), limits, Role.REQUIRED)
-        incompatible = IncompatiblePublishers(self, str(tracks_topic), self._throttle_s)
+        incompatible = IncompatiblePublishers(self, str(tracks_topic), self._warn.warn)
         self._tracks_watch.details = lambda: {"incompatible_publishers": incompatible.count}
         self._subscription = create_input_subscription(
             self, ObjectTrackArray, str(tracks_topic), self._on_tracks, "/tracks",
@@ -126,10 +123,9 @@ class BrsGateNode(Node):
             self._invalid_in_period += int(r.status != GateStatus.IN_DOMAIN)
         bad = [r.object_id for r in result.results if r.status == GateStatus.INVALID_INPUT]
         if bad:
-            self.get_logger().warning(
-                f"INVALID_INPUT for objects {bad} (non-finite or non-physical track or ego)",
-                throttle_duration_sec=self._throttle_s,
-            )
+            self._warn.warn(
+                "invalid", f"INVALID_INPUT for objects {bad} (non-finite or non-physical track "
+                "or ego)")
         self._publisher.publish(gate_frame_to_msg(result))
 
 

@@ -21,7 +21,8 @@ Parameters (config/predictor.yaml, section predictor_node):
   max_gap_s (double, read-only): longest input gap bridged by interpolation [s]
   device (string, read-only): torch device, "cpu" by default
   torch_threads (int, read-only): torch CPU threads (1 keeps the node on one core)
-  warn_throttle_s (double): minimum seconds between two warnings
+  warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
+    warnings; every other parameter is read-only (a set is refused)
   input_warn_after_s, input_stale_after_s (double, read-only): /tracks older than this (wall
     clock at arrival) is late (WARN) / stale (ERROR, input status STALE) on /diagnostics
   qos_overrides./tracks.subscription.* and qos_overrides./road.subscription.* (read-only):
@@ -48,6 +49,7 @@ from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_l
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
+from reach_risk_ros.ros.writable import WarnThrottle
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "data" / "models" / "tlstma.pt"
 
@@ -90,12 +92,7 @@ class PredictorNode(Node):
                 integer_range=[IntegerRange(from_value=1, to_value=64, step=1)], **ro,
             )
         )  # fmt: skip
-        self._throttle_s = float(
-            self._declare(
-                "warn_throttle_s", 5.0, "minimum seconds between warnings",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)],
-            )
-        )  # fmt: skip
+        self._warn = WarnThrottle(self)  # the one writable parameter
         torch.set_num_threads(threads)
         path = Path(str(model_path) or str(DEFAULT_MODEL))
         loaded = load_checkpoint(path, device=device)
@@ -120,7 +117,7 @@ class PredictorNode(Node):
         limits = declare_input_limits(self)
         self._watch = {"tracks": InputWatch(str(tracks_topic), limits, Role.REQUIRED),
                        "road": InputWatch(str(road_topic), limits, Role.ONCE)}
-        incompatible = {name: IncompatiblePublishers(self, str(topic), self._throttle_s)
+        incompatible = {name: IncompatiblePublishers(self, str(topic), self._warn.warn)
                         for name, topic in (("tracks", tracks_topic), ("road", road_topic))}
         for name, counter in incompatible.items():
             self._watch[name].details = (
@@ -189,14 +186,11 @@ class PredictorNode(Node):
         reasons = sorted(set(result.skipped.values()) - {"history"})
         if reasons:
             detail = {r: [i for i, why in result.skipped.items() if why == r] for r in reasons}
-            self.get_logger().warning(
-                f"no prediction for {detail}", throttle_duration_sec=self._throttle_s
-            )
+            self._warn.warn("no prediction", f"no prediction for {detail}")
         if result.duplicate_ids:
-            self.get_logger().warning(
-                f"duplicate object ids {list(result.duplicate_ids)}: first occurrence used",
-                throttle_duration_sec=self._throttle_s,
-            )
+            self._warn.warn(
+                "duplicates",
+                f"duplicate object ids {list(result.duplicate_ids)}: first occurrence used")
         self._publisher.publish(prediction_frame_to_msg(result.predictions))
 
 

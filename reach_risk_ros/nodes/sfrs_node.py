@@ -39,9 +39,11 @@ Parameters (config/sfrs.yaml, section sfrs_node): method (hsrs | psrs | psrs-3be
 psrs-5beta), alert_threshold, prediction_max_age_s, plan_max_age_s, marker_min_probability,
 wait_for_inputs, input_wait_s, frame_policy (latest | all), device, config_file (grid,
 constraints, betas, HSRS heuristics; empty = config/sfrs.yaml of the package), the topic names
-(read-only), input_warn_after_s, input_stale_after_s, heartbeat_period_s, warn_throttle_s; the
-input QoS overrides ``qos_overrides.<topic>.subscription.reliability|history|depth``
-(``reach_risk_ros.ros.qos``).
+(read-only), input_warn_after_s, input_stale_after_s, heartbeat_period_s, warn_throttle_s (the
+only writable one: takes effect at once; a set of any other is refused); the effective SFRS
+settings read from config_file, declared read-only under their YAML names (``grid.x_m.step``,
+``betas.psrs-5beta``, ..., ``reach_risk_ros.ros.sfrs_parameters``); the input QoS overrides
+``qos_overrides.<topic>.subscription.reliability|history|depth`` (``reach_risk_ros.ros.qos``).
 """
 
 from __future__ import annotations
@@ -96,6 +98,8 @@ from reach_risk_ros.ros.qos import (
     create_input_subscription,
     qos_for,
 )
+from reach_risk_ros.ros.sfrs_parameters import declare_settings
+from reach_risk_ros.ros.writable import WarnThrottle
 
 _DEGRADED = ("DEGRADED", "INVALID_INPUT", "OUT_OF_GRID")
 _INPUTS = ("tracks", "predictions", "brs_gate", "ego_plan")
@@ -159,10 +163,7 @@ class SfrsNode(Node):
         # needs)
         torch.set_num_threads(1)
         config_file = str(self._declare("config_file", "", "grid/constraints YAML", **ro))
-        self._throttle_s = float(self._declare("warn_throttle_s", 5.0,
-                                               "minimum seconds between warnings",
-                                               floating_point_range=[FloatingPointRange(
-                                                   from_value=0.0, to_value=3600.0)]))
+        self._warn = WarnThrottle(self)  # the one writable parameter
         topics = {
             name: str(self._declare(f"{name}_topic", f"/{name}", f"topic /{name}", **ro))
             for name in ("tracks", "predictions", "brs_gate", "ego_plan", "collision_risk",
@@ -175,7 +176,13 @@ class SfrsNode(Node):
             "INPUT_STALE / NO_INPUT_YET) when none was published for this long [s]",
             floating_point_range=[FloatingPointRange(from_value=0.05, to_value=10.0)], **ro))
         self._expected_frame = expected_frame
-        settings = load_sfrs_settings(config_file or _installed_config())
+        source = config_file or _installed_config()
+        settings = load_sfrs_settings(source)
+        # the effective grid, constraints, betas, belief and HSRS settings, read-only, under
+        # their config/sfrs.yaml names (visible to `ros2 param dump`, refused when a parameter
+        # file says otherwise)
+        declare_settings(self, settings, source or "config/sfrs.yaml of the installed package",
+                         explicit_file=bool(config_file))
         config = MonitorConfig(method=method, alert_threshold=threshold,
                                prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
                                marker_min_probability=marker_min, wait_for_inputs=wait,
@@ -204,7 +211,7 @@ class SfrsNode(Node):
         types = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
                  "brs_gate": BrsGateArray, "ego_plan": Path}
         self._watch = {name: InputWatch(topics[name], limits, _ROLES[name]) for name in _INPUTS}
-        self._incompatible = {name: IncompatiblePublishers(self, topics[name], self._throttle_s)
+        self._incompatible = {name: IncompatiblePublishers(self, topics[name], self._warn.warn)
                               for name in _INPUTS}
         self._subs = {
             name: create_input_subscription(self, types[name], topics[name],
@@ -293,8 +300,7 @@ class SfrsNode(Node):
                 outputs = self.monitor.add_plan(ego_plan_from_msg(msg))
         except (ReachRiskError, ValueError, TypeError) as err:
             self._errors += 1
-            self.get_logger().warning(f"bad /{name} message skipped: {err}",
-                                      throttle_duration_sec=self._throttle_s)
+            self._warn.warn(f"bad {name}", f"bad /{name} message skipped: {err}")
             return []
         self._watch[name].note()  # a usable message: the input is alive
         return outputs
@@ -345,19 +351,18 @@ class SfrsNode(Node):
             self._marker_pub.publish(self._markers(output))
         bad = {k: v for k, v in output.status_counts.items() if k in _DEGRADED}
         if bad:
-            self.get_logger().warning(f"frame {risks.stamp_ns}: {bad}",
-                                      throttle_duration_sec=self._throttle_s)
+            self._warn.warn("degraded", f"frame {risks.stamp_ns}: {bad}")
         if output.frames_skipped:
-            self.get_logger().warning(
+            self._warn.warn(
+                "skipped",
                 f"behind /tracks: skipped {output.frames_skipped} frame(s) before frame "
                 f"{risks.stamp_ns} ({self.monitor.frames_skipped} in all; frame_policy "
-                f"{self.monitor.config.frame_policy} computes the newest)",
-                throttle_duration_sec=self._throttle_s)
+                f"{self.monitor.config.frame_policy} computes the newest)")
         if output.frames_lost:
-            self.get_logger().warning(
+            self._warn.warn(
+                "lost",
                 f"{output.frames_lost} /tracks frame(s) lost before this node before frame "
-                f"{risks.stamp_ns} (DDS sequence gap; {self.monitor.frames_lost} in all)",
-                throttle_duration_sec=self._throttle_s)
+                f"{risks.stamp_ns} (DDS sequence gap; {self.monitor.frames_lost} in all)")
 
     def _markers_wanted(self) -> bool:
         """True while someone subscribes to /risk_markers (else cells are neither collected

@@ -82,12 +82,12 @@ def override_parameter(topic: str, policy: str = "reliability") -> str:
 class IncompatiblePublishers:
     """Counts publishers whose QoS cannot match an input subscription, logs the fix."""
 
-    def __init__(self, node: Node, topic: str, throttle_s: float) -> None:
+    def __init__(self, node: Node, topic: str, warn: Callable[[str, str], bool]) -> None:
         self.count = 0
         self.last_policy = ""
         self._node = node
         self._topic = topic
-        self._throttle_s = throttle_s
+        self._warn = warn  # WarnThrottle.warn: throttled by the current warn_throttle_s
 
     def __call__(self, event: QoSRequestedIncompatibleQoSInfo) -> None:
         self.count = int(event.total_count)
@@ -96,10 +96,9 @@ class IncompatiblePublishers:
         hint = (f" (a best-effort publisher? start the node with -p "
                 f"{override_parameter(topic)}:=best_effort)"
                 if self.last_policy == "RELIABILITY" else "")
-        self._node.get_logger().warning(
-            f"{self.count} publisher(s) on {topic} offer an incompatible QoS "
-            f"({self.last_policy}): nothing from them is received{hint}",
-            throttle_duration_sec=self._throttle_s)
+        self._warn(f"incompatible_qos {topic}",
+                   f"{self.count} publisher(s) on {topic} offer an incompatible QoS "
+                   f"({self.last_policy}): nothing from them is received{hint}")
 
 
 def create_input_subscription(node: Node, msg_type: Any, topic: str,

@@ -3,14 +3,15 @@
 A node started without a parameter file (a bare ``ros2 run``) must behave as the shipped
 configuration: before this test, ``brs_gate_node`` declared ``margin_m`` 0.0 while
 config/brs.yaml ships 2.5 m, so a bare start ran the gate that README "Decisions" calls unsafe.
-Each node is constructed in-process with no overrides, then every scalar parameter of its
-YAML section is compared with the declared value (nested keys are read from the file by the
-core, not declared).
+Each node is constructed in-process with no overrides, then every parameter of its YAML
+section is compared with the declared value, nested keys (sfrs_node's SFRS settings, read by
+the core from ``config_file`` and declared read-only) under their dotted names.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 import rclpy
@@ -22,6 +23,17 @@ from reach_risk_ros.nodes.predictor_node import PredictorNode
 from reach_risk_ros.nodes.sfrs_node import SfrsNode
 
 REPO = Path(__file__).resolve().parents[2]
+
+
+def _leaves(section: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"grid": {"x_m": {"min": -4.0}}}`` -> ``{"grid.x_m.min": -4.0}``."""
+    out: dict[str, Any] = {}
+    for key, value in section.items():
+        if isinstance(value, dict):
+            out.update(_leaves(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 @pytest.mark.parametrize(("node_class", "yaml_file"), [
@@ -39,7 +51,12 @@ def test_code_defaults_equal_the_shipped_yaml(node_class: type, yaml_file: str) 
             shipped = raw[node.get_name()]["ros__parameters"]
             scalars = {k: v for k, v in shipped.items() if not isinstance(v, dict | list)}
             assert scalars, yaml_file
-            for name, value in scalars.items():
+            # nested keys (sfrs_node's grid, constraints, betas, belief, hsrs) are read from
+            # config_file by the core and declared read-only with their effective values
+            # (issue 15, item 6): the same walk covers them under their dotted names
+            leaves = _leaves(shipped)
+            assert len(leaves) >= len(scalars), yaml_file
+            for name, value in leaves.items():
                 assert node.has_parameter(name), f"{yaml_file}: {name} is not declared"
                 declared = node.get_parameter(name).value
                 assert declared == value, (f"{node.get_name()}.{name}: code default "
