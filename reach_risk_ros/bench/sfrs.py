@@ -224,7 +224,9 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "sparse_states_step4": float(full.states[-1].index.numel()),
         "sparse_vs_dense_max_abs_diff": max_diff,
         "one_vehicle_min_ms": min(single),
-        "position_rounding": grid.config.position_rounding,  # type: ignore[dict-item]
+        # the scheme of the headline figures (not that of the internals, timed on the old one)
+        "position_rounding": settings.grid.position_rounding,  # type: ignore[dict-item]
+        "old_position_rounding": grid.config.position_rounding,  # type: ignore[dict-item]
         "threads": float(args.threads),
         "load_average_1min": os.getloadavg()[0],
     }
