@@ -124,7 +124,6 @@ def synthetic_frame(index: int, count: int, rate_hz: float, seed: int) -> tuple[
     return Frame(stamp_ns, "road", ego, tuple(objects)), plan
 
 
-
 #: what one burner process runs: a pure-Python busy loop, one core's worth of load
 BURNER_CODE = "while True: pass"
 
