@@ -17,6 +17,11 @@ predictor_node:
     forget_after_s: 1.0
     # Longest gap between two inputs of a vehicle that is bridged by interpolation [s]
     max_gap_s: 0.5
+    # fitted: the checkpoint's sigma calibration (`reach-risk predict calibrate`; per step a
+    # core/tail scale mixture, two modes per maneuver; per-step accelerations calibrated
+    # within 5 pp on held-out traffic, docs/predict/README.md); paper: the model's raw sigmas
+    # (the paper's rule sigma~ = sigma dt^2/2: far too wide from step 1 on). Read-only.
+    sigma_calibration: fitted
     # torch device and CPU threads (1 keeps the node on one core)
     device: cpu
     torch_threads: 1

@@ -78,10 +78,10 @@ def register(subparsers: Any) -> None:
                          "on calibration recordings and store it in their checkpoints")
     cal.add_argument("--models-dir", type=Path, default=DEFAULT_MODELS_DIR)
     cal.add_argument("--models", default="tlstma,slstma", help="comma-separated kinds")
-    cal.add_argument("--recordings", type=int, default=3, help="calibration recordings "
+    cal.add_argument("--recordings", type=int, default=6, help="calibration recordings "
                      "(simulated, seeds 2001..)")
-    cal.add_argument("--duration", type=float, default=60.0, help="seconds per recording")
-    cal.add_argument("--max-rows", type=int, default=10000,
+    cal.add_argument("--duration", type=float, default=120.0, help="seconds per recording")
+    cal.add_argument("--max-rows", type=int, default=20000,
                      help="predictions per step used in the fit (seeded subsample)")
     cal.add_argument("--remove", action="store_true", help="remove the calibration instead")
     cal.add_argument("--no-progress", action="store_true", help="hide the progress bars")

@@ -3,8 +3,12 @@
 Per /tracks message it appends every vehicle to its history, predicts all surrounding vehicles
 with enough history in one batched forward pass of the acceleration model (T-LSTMa by default)
 under ``torch.inference_mode()``, and publishes one AccelPrediction per predicted vehicle (in
-input order, ``dt`` = 0.4 s, three ManeuverAccel modes keep / left / right with
-``published_steps`` entries each) with the input's header stamp. The history rules (too little
+input order, ``dt`` = 0.4 s, ManeuverAccel modes with ``published_steps`` entries each) with
+the input's header stamp. With ``sigma_calibration`` fitted (the default) every maneuver is
+published as two modes, a core and a tail of the checkpoint's scale-mixture calibration
+(modes 0..2 keep / left / right core, 3..5 the same maneuvers' tails; a maneuver's probability
+is the sum over its modes); with ``paper`` three modes keep / left / right with the model's own
+sigmas (the paper's rule). The history rules (too little
 history, vanishing vehicles, time going backwards) are those of
 :class:`reach_risk_ros.core.predict.online.OnlinePredictor`; vehicles without a prediction are
 left out of the message and logged (throttled) with the reason. /road is transient local; until
@@ -19,6 +23,8 @@ Parameters (config/predictor.yaml, section predictor_node):
   published_steps (int, read-only): steps of 0.4 s per mode (default 5 = 2 s, the SFRS horizon)
   forget_after_s (double, read-only): history of a vanished vehicle is kept this long [s]
   max_gap_s (double, read-only): longest input gap bridged by interpolation [s]
+  sigma_calibration (string, read-only): fitted (the checkpoint's calibration; a checkpoint
+    without one stops the node with the command that adds it) | paper (raw sigmas)
   device (string, read-only): torch device, "cpu" by default
   torch_threads (int, read-only): torch CPU threads (1 keeps the node on one core)
   warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
@@ -40,6 +46,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from reach_risk_msgs.msg import AccelPredictionArray, ObjectTrackArray, RoadGeometry
 
+from reach_risk_ros.core.predict.calibration import resolve
 from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
@@ -85,6 +92,9 @@ class PredictorNode(Node):
                 floating_point_range=seconds, **ro,
             )
         )  # fmt: skip
+        scheme = str(self._declare(
+            "sigma_calibration", "fitted",
+            "fitted: the checkpoint's sigma calibration; paper: the model's raw sigmas", **ro))
         device = str(self._declare("device", "cpu", "torch device", **ro))
         threads = int(
             self._declare(
@@ -104,12 +114,17 @@ class PredictorNode(Node):
             settings = OnlineSettings(
                 forget_after_s=forget_s, max_gap_s=gap_s, published_steps=steps
             )
-            self.predictor = OnlinePredictor(loaded.model, settings, device=device)
+            calibration = resolve(scheme, loaded.calibration, str(path))
+            self.predictor = OnlinePredictor(loaded.model, settings, device=device,
+                                             calibration=calibration)
         except PredictError as err:
-            raise CheckpointError(f"{path}: {err}") from err
+            raise CheckpointError(f"{path}: {err}" if str(path) not in str(err)
+                                  else str(err)) from err
         self.get_logger().info(
             f"model {path}: {loaded.model.spec.display_name}, {steps} steps of "
             f"{loaded.config.step_dt_s} s, trained on {loaded.info.get('data', 'unknown data')}"
+            f"; sigmas: {scheme}"
+            + (f" (calibrated on {calibration.fitted_on})" if calibration is not None else "")
         )
         self._publisher = self.create_publisher(
             AccelPredictionArray, str(out_topic), qos_for("/predictions")

@@ -22,6 +22,7 @@ from reach_risk_msgs.msg import (  # noqa: E402
     RoadGeometry,
 )
 
+from reach_risk_ros.core.predict.calibration import SigmaCalibration  # noqa: E402
 from reach_risk_ros.core.predict.checkpoint import save_checkpoint  # noqa: E402
 from reach_risk_ros.core.predict.config import PredictorConfig  # noqa: E402
 from reach_risk_ros.core.predict.models import Predictor  # noqa: E402
@@ -30,9 +31,13 @@ from reach_risk_ros.ros.qos import qos_for  # noqa: E402
 WAIT_S = 30.0  # guards against a hang only
 
 
-def _checkpoint(path: Path, kind: str = "tlstma") -> Path:
+CALIBRATION = SigmaCalibration(weights=((0.8, 0.2),), scales=(((0.5, 0.5), (2.0, 2.0)),))
+
+
+def _checkpoint(path: Path, kind: str = "tlstma", calibrated: bool = True) -> Path:
     torch.manual_seed(0)
-    save_checkpoint(path, kind, Predictor(kind, PredictorConfig()), PredictorConfig())
+    save_checkpoint(path, kind, Predictor(kind, PredictorConfig()), PredictorConfig(),
+                    calibration=CALIBRATION if calibrated else None)
     return path
 
 
@@ -107,7 +112,12 @@ def test_node_predicts_with_the_input_stamp(
         assert [p.object_id for p in out.predictions] == [1, 2, 3]
         for p in out.predictions:
             assert p.dt == pytest.approx(0.4)
-            assert [m.maneuver for m in p.modes] == [0, 1, 2]
+            # sigma_calibration fitted (default): core then tail mode of each maneuver
+            assert [m.maneuver for m in p.modes] == [0, 1, 2, 0, 1, 2]
+            for core, tail in zip(p.modes[:3], p.modes[3:], strict=True):
+                assert tail.sigma_ax[0] == pytest.approx(4.0 * core.sigma_ax[0], rel=1e-5)
+                assert tail.probability[0] == pytest.approx(core.probability[0] / 4.0,
+                                                            rel=1e-5, abs=1e-12)
             assert all(len(m.mu_ax) == 5 and len(m.probability) == 5 for m in p.modes)
             assert sum(m.probability[0] for m in p.modes) == pytest.approx(1.0, abs=1e-6)
         # time goes backwards (replay restart): histories reset, no predictions
@@ -123,7 +133,7 @@ def test_node_predicts_with_the_input_stamp(
         process.wait(timeout=10)
 
 
-@pytest.mark.parametrize("kind", ["missing", "incompatible", "trajectory"])
+@pytest.mark.parametrize("kind", ["missing", "incompatible", "trajectory", "uncalibrated"])
 def test_bad_checkpoint_stops_the_node_at_start(
     kind: str, tmp_path: Path, ros_env: dict[str, str]
 ) -> None:
@@ -132,6 +142,8 @@ def test_bad_checkpoint_stops_the_node_at_start(
         path.write_bytes(b"\x80\x04 definitely not a torch checkpoint")
     elif kind == "trajectory":
         _checkpoint(path, "tlstm")
+    elif kind == "uncalibrated":  # sigma_calibration fitted (default) needs a calibration
+        _checkpoint(path, calibrated=False)
     process = _start(str(path), ros_env)
     try:
         _, err = process.communicate(timeout=WAIT_S)
@@ -140,3 +152,6 @@ def test_bad_checkpoint_stops_the_node_at_start(
         pytest.fail("the node kept running with a bad checkpoint")
     assert process.returncode == 1
     assert str(path) in err
+    if kind == "uncalibrated":
+        assert "reach-risk predict calibrate" in err
+        assert "sigma_calibration" in err

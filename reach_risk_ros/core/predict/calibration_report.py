@@ -240,3 +240,47 @@ def fit_data(model: Predictor, recordings: int, duration_s: float,
             progress(i)
     return recordings_data(model, recs, f"fit recordings (seeds {FIT_SEED_BASE + 1}.."
                                         f"{FIT_SEED_BASE + recordings})")
+
+
+def independent_position_coverage(data: CalibrationData, samples: int = 200,
+                                  seed: int = 0) -> list[tuple[tuple[float, float],
+                                                               tuple[float, float]]]:
+    """Per step k: per-axis central 68.27 / 95.45 % coverage of the observed displacement at
+    the end of step k when the per-step accelerations are drawn **independently** from the
+    published distributions, as the SFRS's Markov chain composes them (Monte Carlo,
+    ``samples`` draws per prediction, seeded).
+
+    With constant acceleration a_j over step j (dt = 0.4 s) the displacement at (k + 1) dt
+    relative to constant velocity is sum_{j <= k} a_j dt^2 (k - j + 1/2); the observed one uses
+    the observed a_j. Returns ``[k][axis] = (share within 68.27 %, share within 95.45 %)``.
+    """
+    params, observed = data.arrays()  # (N, modes, 6, K), (N, K, 2)
+    n, _, _, steps = params.shape
+    if n == 0:
+        return []
+    rng = np.random.default_rng(seed)
+    dt = 0.4
+    weights = np.array([[(k - j + 0.5) * dt * dt if j <= k else 0.0 for j in range(steps)]
+                        for k in range(steps)])
+    draws = np.empty((n, samples, steps, 2))
+    for j in range(steps):
+        p = params[:, :, :, j]
+        w = np.clip(p[:, :, 0], 0.0, None)
+        cum = np.cumsum(w / w.sum(axis=1, keepdims=True), axis=1)
+        mode = np.minimum((rng.random((n, samples, 1)) > cum[:, None, :]).sum(axis=2),
+                          p.shape[1] - 1)
+        chosen = np.take_along_axis(p, mode[:, :, None], axis=1)  # (N, S, 6)
+        z1, z2 = rng.standard_normal((2, n, samples))
+        rho = np.clip(chosen[..., 5], -0.999999, 0.999999)
+        draws[:, :, j, 0] = chosen[..., 1] + chosen[..., 3] * z1
+        draws[:, :, j, 1] = chosen[..., 2] + chosen[..., 4] * (rho * z1 + np.sqrt(1 - rho ** 2)
+                                                               * z2)
+    predicted = np.einsum("kj,nsjc->nskc", weights, draws)
+    actual = np.einsum("kj,njc->nkc", weights, observed)
+    out = []
+    for k in range(steps):
+        u = (predicted[:, :, k, :] < actual[:, None, k, :]).mean(axis=1)  # (N, 2)
+        central = np.abs(2.0 * u - 1.0)
+        out.append(tuple((float(np.mean(central[:, a] <= NOMINAL_LEVELS[0])),
+                          float(np.mean(central[:, a] <= NOMINAL_LEVELS[1]))) for a in (0, 1)))
+    return out  # type: ignore[return-value]

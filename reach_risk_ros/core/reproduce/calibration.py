@@ -25,6 +25,14 @@ is tracked until t_p + 5 dt. It is compared with
 * the full maneuver mixture (weights lambda_m^j normalised): per axis the PIT u = F(a) of the
   mixture's own marginal CDF, coverage = share with |2u - 1| <= 0.6827 and <= 0.9545 (the
   central 68.27 % / 95.45 % intervals of the marginal), and the mixture's mean NLL.
+
+Both sigma schemes are measured: the paper's rule (the model's raw sigmas; the two tables
+above) and the checkpoint's fitted calibration (:mod:`reach_risk_ros.core.predict.calibration`,
+two modes per maneuver, so only the mixture measures apply). The claim is on the scheme
+predictor_node ships (config/predictor.yaml ``sigma_calibration``). A last table composes the
+per-step distributions independently, as the SFRS does, and measures the coverage of the
+observed displacement (:func:`~reach_risk_ros.core.predict.calibration_report.
+independent_position_coverage`).
 """
 
 from __future__ import annotations
@@ -42,6 +50,8 @@ from reach_risk_ros.core.highd.road_frame import (
     road_frame_tracks,
     road_lane_markings,
 )
+from reach_risk_ros.core.predict.calibration import SigmaCalibration
+from reach_risk_ros.core.predict.calibration_report import coverage_by_step
 from reach_risk_ros.core.predict.coverage import (
     NOMINAL_1,
     NOMINAL_2,
@@ -64,8 +74,10 @@ TOLERANCE_PP = 5.0  # the claim's tolerance [percentage points]
 PAPER_NONE = "n/a (paper reports none)"
 
 
-def traffic_calibration(res: Resources, recordings: int, duration_s: float) -> CalibrationData:
-    """Held-out recordings 1..``recordings`` of ``duration_s`` [s], both directions."""
+def traffic_calibration(res: Resources, recordings: int, duration_s: float,
+                        calibration: SigmaCalibration | None = None) -> CalibrationData:
+    """Held-out recordings 1..``recordings`` of ``duration_s`` [s], both directions, with the
+    predictor's sigmas calibrated by ``calibration`` (None: the paper's rule)."""
     from reach_risk_ros.core.predict.online import OnlinePredictor
     from reach_risk_ros.core.reproduce.data import test_recording
 
@@ -78,7 +90,7 @@ def traffic_calibration(res: Resources, recordings: int, duration_s: float) -> C
             mine = [t for t in tracks.values() if t.driving_direction == direction]
             if not mine:
                 continue
-            predictor = OnlinePredictor(res.model)
+            predictor = OnlinePredictor(res.model, calibration=calibration)
             predictor.set_road(RoadGeometry(0, FRAME_ID, road_lane_markings(rec, direction),
                                             float(rec.speed_limit_mps)))
             collect(predictor, list(traffic_frames(mine, rec.frame_rate_hz)),
@@ -87,7 +99,8 @@ def traffic_calibration(res: Resources, recordings: int, duration_s: float) -> C
 
 
 def cutin_calibration(res: Resources, ve: float = 30.0, vs: float = 25.0,
-                      warmup_s: float = 2.0) -> CalibrationData:
+                      warmup_s: float = 2.0,
+                      calibration: SigmaCalibration | None = None) -> CalibrationData:
     """The simulated cut-in ``ve``/``vs`` [m/s] with the framework's warm-up frames."""
     from reach_risk_ros.core.predict.online import OnlinePredictor
     from reach_risk_ros.core.reproduce.cutin import cutin_scenario
@@ -103,7 +116,7 @@ def cutin_calibration(res: Resources, ve: float = 30.0, vs: float = 25.0,
         for f in warmup_frames(scenario.frames[0], warmup_s, STEP_S)]
     frames += [(replace(f, stamp_ns=f.stamp_ns + offset),
                 round(f.stamp_ns * rate / NS_PER_S) + 1) for f in scenario.frames]
-    predictor = OnlinePredictor(res.model)
+    predictor = OnlinePredictor(res.model, calibration=calibration)
     predictor.set_road(scenario.road)
     data = CalibrationData(f"cut-in {ve:g}/{vs:g}")
     collect(predictor, frames, scenario.tracks, rate, data)
@@ -167,9 +180,10 @@ def calibration_section(res: Resources, out: Path, options: RunOptions) -> Secti
     """Coverage and NLL of the shipped predictor's acceleration distributions (module doc)."""
     start = time.perf_counter()
     section = Section("Predictor calibration (no paper counterpart)")
-    claim_text = (f"the predictor's 1σ and 2σ regions (most probable maneuver, 2-D) cover the "
-                  f"observed accelerations within {TOLERANCE_PP:g} pp of 68.27 % / 95.45 % at "
-                  "every step j = 0..4 (held-out simulated traffic; not a claim of the paper)")
+    claim_text = (f"the shipped predictor's per-axis central 1σ and 2σ intervals (full "
+                  f"predictive mixture, sigma scheme {res.sigma_scheme!r}) cover the observed "
+                  f"accelerations within {TOLERANCE_PP:g} pp of 68.27 % / 95.45 % at every step "
+                  "j = 0..4 (held-out simulated traffic; not a claim of the paper)")
     if res.model is None:
         section.intro = f"Not run: no T-LSTMa checkpoint ({res.missing.get('tlstma')})."
         section.claims.append(Claim("predictor_calibrated_within_5pp", claim_text, False, {},
@@ -177,6 +191,9 @@ def calibration_section(res: Resources, out: Path, options: RunOptions) -> Secti
         return section
     recordings, duration = (1, 60.0) if options.quick else (2, 120.0)
     sets = [traffic_calibration(res, recordings, duration), cutin_calibration(res)]
+    fitted_sets = ([traffic_calibration(res, recordings, duration, res.fitted_calibration),
+                    cutin_calibration(res, calibration=res.fitted_calibration)]
+                   if res.fitted_calibration is not None else [])
     summaries = {d.name: summarize(d) for d in sets}
     plot_calibration({name: [*steps, pooled] for name, (steps, pooled) in summaries.items()},
                      out / "calibration.png")
@@ -196,8 +213,8 @@ def calibration_section(res: Resources, out: Path, options: RunOptions) -> Secti
                              f"{_pct(s.mix_ax_1)} / {_pct(s.mix_ax_2)}",
                              f"{_pct(s.mix_ay_1)} / {_pct(s.mix_ay_2)}", _num(s.mix_nll)))
     section.tables.append(Table(
-        "Most probable maneuver: coverage [%] of the observed accelerations (nominal 68.3 / "
-        "95.4) and NLL",
+        "Paper's rule (raw sigmas), most probable maneuver: coverage [%] of the observed "
+        "accelerations (nominal 68.3 / 95.4) and NLL",
         ("data", "step", "paper", "n", "ours: 2-D 1σ [%]", "ours: 2-D 2σ [%]",
          "ours: a_x |z| ≤ 1 / ≤ 2 [%]", "ours: a_y |z| ≤ 1 / ≤ 2 [%]", "ours: NLL [nats]",
          "ours: σ factor for 68 / 95 % [-]", "ours: median σ_ax / σ_ay [m/s²]"),
@@ -209,7 +226,8 @@ def calibration_section(res: Resources, out: Path, options: RunOptions) -> Secti
         "a 68 % factor < 1 with a 95 % factor > 1 means a too wide core with heavy tails. "
         "NLL: density of (a_x, a_y) in (m/s²)⁻²."))
     section.tables.append(Table(
-        "Maneuver mixture: per-axis PIT coverage [%] (nominal 68.3 / 95.4) and NLL",
+        "Paper's rule (raw sigmas), maneuver mixture: per-axis PIT coverage [%] (nominal "
+        "68.3 / 95.4) and NLL",
         ("data", "step", "paper", "n", "ours: a_x 68 / 95 % [%]", "ours: a_y 68 / 95 % [%]",
          "ours: mixture NLL [nats]"),
         tuple(mix_rows),
@@ -219,29 +237,30 @@ def calibration_section(res: Resources, out: Path, options: RunOptions) -> Secti
     traffic_steps, traffic_all = summaries[sets[0].name]
     cut_steps, cut_all = summaries[sets[1].name]
 
-    def within(s: StepCalibration) -> bool:
-        return (s.n > 0 and abs(100.0 * s.ellipse_1 - 100.0 * NOMINAL_1) <= TOLERANCE_PP
-                and abs(100.0 * s.ellipse_2 - 100.0 * NOMINAL_2) <= TOLERANCE_PP)
-
+    shipped = fitted_sets if res.sigma_scheme == "fitted" and fitted_sets else sets
+    shipped_steps, shipped_all = coverage_by_step(shipped[0])
     numbers: dict[str, float | int | str | None] = {"predictions_traffic": len(sets[0]),
-                                                    "predictions_cutin": len(sets[1])}
-    for j, s in enumerate(traffic_steps):
-        numbers[f"ellipse_1sigma_pct_j{j}"] = 100.0 * s.ellipse_1
-        numbers[f"ellipse_2sigma_pct_j{j}"] = 100.0 * s.ellipse_2
+                                                    "predictions_cutin": len(sets[1]),
+                                                    "sigma_scheme": res.sigma_scheme}
+    for j, c in enumerate(shipped_steps):
+        numbers[f"ax_central_68_pct_j{j}"] = 100.0 * c.central[0][0]
+        numbers[f"ax_central_95_pct_j{j}"] = 100.0 * c.central[0][1]
+        numbers[f"ay_central_68_pct_j{j}"] = 100.0 * c.central[1][0]
+        numbers[f"ay_central_95_pct_j{j}"] = 100.0 * c.central[1][1]
     numbers.update({
-        "ellipse_1sigma_pct_all": 100.0 * traffic_all.ellipse_1,
-        "ellipse_2sigma_pct_all": 100.0 * traffic_all.ellipse_2,
-        "sigma_factor_68_all": traffic_all.sigma_scale_68,
-        "sigma_factor_95_all": traffic_all.sigma_scale_95,
-        "sigma_factor_68_j0": traffic_steps[0].sigma_scale_68,
-        "sigma_factor_95_j0": traffic_steps[0].sigma_scale_95,
-        "nll_all": traffic_all.nll,
+        "worst_miss_pp": max(c.worst_miss_pp() for c in shipped_steps),
+        "mixture_nll_all": shipped_all.nll,
+        "paper_rule_ellipse_1sigma_pct_all": 100.0 * traffic_all.ellipse_1,
+        "paper_rule_ellipse_2sigma_pct_all": 100.0 * traffic_all.ellipse_2,
+        "paper_rule_sigma_factor_68_all": traffic_all.sigma_scale_68,
+        "paper_rule_sigma_factor_95_all": traffic_all.sigma_scale_95,
         "cutin_ellipse_1sigma_pct_all": 100.0 * cut_all.ellipse_1,
         "cutin_ellipse_2sigma_pct_all": 100.0 * cut_all.ellipse_2,
     })
     section.claims.append(Claim(
         "predictor_calibrated_within_5pp", claim_text,
-        bool(traffic_steps) and all(within(s) for s in traffic_steps), numbers))
+        bool(shipped_steps) and all(c.n > 0 and c.worst_miss_pp() <= TOLERANCE_PP
+                                    for c in shipped_steps), numbers))
     betas = res.settings.betas_for("psrs-5beta")
     factors = [s.sigma_scale_68 for s in traffic_steps if math.isfinite(s.sigma_scale_68)]
     grid = res.settings.grid
@@ -256,7 +275,8 @@ def calibration_section(res: Resources, out: Path, options: RunOptions) -> Secti
     lo = _num(min(factors)) if factors else "n/a"
     hi = _num(max(factors)) if factors else "n/a"
     section.text = (
-        "Reading. On held-out traffic the most probable maneuver's 1σ ellipse covers "
+        "Reading, paper's rule (raw sigmas). On held-out traffic the most probable maneuver's "
+        "1σ ellipse covers "
         f"{_pct(traffic_all.ellipse_1)} % (nominal 68.3 %) and the 2σ ellipse "
         f"{_pct(traffic_all.ellipse_2)} % (95.4 %) of the observed accelerations, pooled over "
         f"the steps: the predictor is {'over' if over else 'under'}-confident. The factor on "
@@ -284,6 +304,70 @@ def calibration_section(res: Resources, out: Path, options: RunOptions) -> Secti
         "acceleration sigma of step j has to absorb the position error accumulated over steps "
         "0..j; read as the distribution of that step's acceleration, as the SFRS and the "
         "belief do, it becomes ever wider than the observed accelerations.")
+    _scheme_tables(section, sets, fitted_sets)
     section.seconds = time.perf_counter() - start
     return section
 
+
+
+def _scheme_tables(section: Section, paper_sets: list[CalibrationData],
+                   fitted_sets: list[CalibrationData]) -> None:
+    """The side-by-side tables: per-axis mixture coverage per step, and the displacement
+    coverage of independently composed steps (what the SFRS assumes)."""
+    from reach_risk_ros.core.predict.calibration_report import independent_position_coverage
+
+    if not fitted_sets:
+        section.text += " The checkpoint has no fitted sigma calibration: no side-by-side table."
+        return
+    rows: list[tuple[str, ...]] = []
+    pos_rows: list[tuple[str, ...]] = []
+    for paper, fitted in zip(paper_sets, fitted_sets, strict=True):
+        p_steps, p_all = coverage_by_step(paper)
+        f_steps, f_all = coverage_by_step(fitted)
+        for j, (p, f) in enumerate([*zip(p_steps, f_steps, strict=True), (p_all, f_all)]):
+            label = _step_label(None if j == len(p_steps) else j)
+            rows.append((paper.name, label, PAPER_NONE, str(p.n),
+                         *(f"{100 * c.central[a][0]:.1f} / {100 * c.central[a][1]:.1f}"
+                           for c in (f, p) for a in (0, 1)),
+                         f"{f.nll:.2f} / {p.nll:.2f}"))
+        p_pos = independent_position_coverage(paper)
+        f_pos = independent_position_coverage(fitted)
+        if paper is paper_sets[0]:
+            worst_f = max(c.worst_miss_pp() for c in f_steps)
+            worst_p = max(c.worst_miss_pp() for c in p_steps)
+            section.text += (
+                f" Fitted calibration ({paper.name}): every step's per-axis 1σ / 2σ coverage "
+                f"within {worst_f:.1f} pp of nominal (paper's rule: {worst_p:.1f} pp), mixture "
+                f"NLL {f_all.nll:.2f} vs {p_all.nll:.2f} nats. Composed independently over the "
+                f"steps as the SFRS does, the 2 s displacement's 68 / 95 % intervals cover "
+                f"{100 * f_pos[-1][0][0]:.1f} / {100 * f_pos[-1][0][1]:.1f} % along x and "
+                f"{100 * f_pos[-1][1][0]:.1f} / {100 * f_pos[-1][1][1]:.1f} % along y with the "
+                f"fitted sigmas (too narrow), {100 * p_pos[-1][0][0]:.1f} / "
+                f"{100 * p_pos[-1][0][1]:.1f} % and {100 * p_pos[-1][1][0]:.1f} / "
+                f"{100 * p_pos[-1][1][1]:.1f} % with the paper's (far too wide): the SFRS "
+                "ignores the strong correlation of the acceleration errors across steps.")
+        for k, (pp, ff) in enumerate(zip(p_pos, f_pos, strict=True)):
+            pos_rows.append((paper.name, f"end of step {k} ({0.4 * (k + 1):.1f} s)", PAPER_NONE,
+                             *(f"{100 * c[a][0]:.1f} / {100 * c[a][1]:.1f}"
+                               for c in (ff, pp) for a in (0, 1))))
+    section.tables.append(Table(
+        "Sigma schemes side by side: per-axis central 68.27 / 95.45 % coverage [%] of the "
+        "observed accelerations under the full predictive mixture, and its NLL",
+        ("data", "step", "paper", "n", "ours, fitted: a_x [%]", "ours, fitted: a_y [%]",
+         "ours, paper's rule: a_x [%]", "ours, paper's rule: a_y [%]",
+         "ours: NLL fitted / paper's rule [nats]"),
+        tuple(rows),
+        note="fitted: the checkpoint's scale-mixture calibration (reach-risk predict calibrate; "
+        "fitted on simulator seeds 2001..2006, disjoint from training and from these test "
+        "seeds); paper's rule: the model's raw sigmas. Nominal 68.3 / 95.4."))
+    section.tables.append(Table(
+        "Displacement coverage [%] when the per-step accelerations are composed independently "
+        "(as the SFRS's Markov chain does), 68.27 / 95.45 % central intervals",
+        ("data", "horizon", "paper", "ours, fitted: x [%]", "ours, fitted: y [%]",
+         "ours, paper's rule: x [%]", "ours, paper's rule: y [%]"),
+        tuple(pos_rows),
+        note="Monte Carlo, 200 independent draws of the 5 steps per prediction (seeded). The "
+        "observed per-step acceleration errors are strongly correlated across steps (0.5-0.95 "
+        "between neighbouring steps on held-out traffic), which independent steps ignore: with "
+        "calibrated per-step accelerations the composed displacement is too narrow at 2 s, with "
+        "the paper's sigmas it is far too wide."))

@@ -123,9 +123,11 @@ def four_methods_section(res: Resources, out: Path) -> Section:
     for vs in (25.0, 27.0):
         scenario, crash = cutin_scenario(30.0, vs)
         scenarios[vs], crashes[vs] = scenario, crash
-        runs[vs] = {m: run_pipeline(scenario, res.settings, m, CUT_IN_ID, model=res.model)
+        runs[vs] = {m: run_pipeline(scenario, res.settings, m, CUT_IN_ID, model=res.model,
+                                    calibration=res.calibration)
                     for m in res.methods}
-        split[vs] = {m: run_pipeline(scenario, split_settings, m, CUT_IN_ID, model=res.model)
+        split[vs] = {m: run_pipeline(scenario, split_settings, m, CUT_IN_ID, model=res.model,
+                                     calibration=res.calibration)
                      for m in res.methods}
     for vs, name in ((25.0, "col_compare.png"), (27.0, "col_compare_added.png")):
         plot_collision_curves(
@@ -314,7 +316,8 @@ def framework_section(res: Resources, out: Path) -> Section:
         scenario, crash = cutin_scenario(30.0, vs)
         crashes[vs] = crash
         runs[vs] = run_pipeline(scenario, res.settings, method, CUT_IN_ID, table=res.table,
-                                model=res.model, gated=True, gate_margin_m=res.gate_margin_m)
+                                model=res.model, calibration=res.calibration, gated=True,
+                                gate_margin_m=res.gate_margin_m)
         rows = [TimelineRow(r.t_s, r.frame.ego.x, r.frame.ego.y,
                             *next((o.x, o.y) for o in r.frame.objects if o.id == CUT_IN_ID),
                             r.risk) for r in runs[vs].results]
@@ -326,7 +329,8 @@ def framework_section(res: Resources, out: Path) -> Section:
             first_not_green = next((r.t_s for r in rows if r.colour != "green"), None)
     other_name, other_settings = other_rounding(res)
     split_risky = run_pipeline(cutin_scenario(30.0, 25.0)[0], other_settings, method,
-                               CUT_IN_ID, table=res.table, model=res.model, gated=True,
+                               CUT_IN_ID, table=res.table, model=res.model,
+                               calibration=res.calibration, gated=True,
                                gate_margin_m=res.gate_margin_m)
     split_red = next((r.t_s for r in split_risky.results if r.risk.alert), None)
     # the same gated runs with the paper's rule V > 0 (margin 0) beside the shipped margin
@@ -334,7 +338,8 @@ def framework_section(res: Resources, out: Path) -> Section:
     by_margin: dict[str, dict[float, PipelineRun]] = {"shipped": runs}
     by_margin["0"] = runs if res.gate_margin_m == 0.0 else {
         vs: run_pipeline(cutin_scenario(30.0, vs)[0], res.settings, method, CUT_IN_ID,
-                         table=res.table, model=res.model, gated=True, gate_margin_m=0.0)
+                         table=res.table, model=res.model, calibration=res.calibration,
+                         gated=True, gate_margin_m=0.0)
         for vs in (28.0, 25.0)}
     exit_s = {k: first_unverified(r[25.0]) for k, r in by_margin.items()}
     unverified_safe = {k: unverified_frames(r[28.0]) for k, r in by_margin.items()}

@@ -22,6 +22,7 @@ import torch
 from reach_risk_ros.core.brs.relative import gate_frame
 from reach_risk_ros.core.brs.table import ValueTable
 from reach_risk_ros.core.highd.road_frame import NS_PER_S
+from reach_risk_ros.core.predict.calibration import SigmaCalibration
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor
 from reach_risk_ros.core.reproduce.scenario import Scenario
@@ -144,8 +145,11 @@ def run_pipeline(
     alert_threshold: float = 0.05,
     warmup_s: float = 2.0,
     step_s: float = 0.2,
+    calibration: SigmaCalibration | None = None,
 ) -> PipelineRun:
     """Run ``method`` over ``scenario``; the results of ``target_id`` per frame.
+
+    ``calibration``: the predictor's sigma calibration (None: the paper's rule, raw sigmas).
 
     ``gated`` needs ``table``; methods other than hsrs need ``model`` (an acceleration model).
     """
@@ -158,7 +162,8 @@ def run_pipeline(
             warmup_frames(scenario.frames[0], warmup_s, step_s)]
     real = [(_shift(f, offset_ns), _shift_plan(p, offset_ns))
             for f, p in zip(scenario.frames, scenario.plans, strict=True)]
-    predictor = OnlinePredictor(model) if model is not None and method != "hsrs" else None
+    predictor = (OnlinePredictor(model, calibration=calibration)
+                 if model is not None and method != "hsrs" else None)
     if predictor is not None:
         predictor.set_road(scenario.road)
     # every frame's SFRS is kept for the accuracy figures, also when the ego is out of reach

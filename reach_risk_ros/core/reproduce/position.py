@@ -102,7 +102,7 @@ def _evaluate_recording(res: Resources, points: list[Point], tracks: dict[int, R
 
     assert res.model is not None
     grid = estimator.grid
-    predictor = OnlinePredictor(res.model)
+    predictor = OnlinePredictor(res.model, calibration=res.calibration)
     predictor.set_road(road)
     every = round(STEP_S * rate)
     hist = round(HISTORY_S * rate)

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
+from reach_risk_ros.core.predict.calibration import SigmaCalibration, resolve
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.sfrs.config import SfrsSettings, load_sfrs_settings
 
@@ -32,6 +33,12 @@ class Resources:
     models_dir: Path
     missing: dict[str, str] = field(default_factory=dict)
     gate_margin_m: float = 0.0
+    #: the T-LSTMa's sigma calibration as predictor_node uses it by default (config/
+    #: predictor.yaml ``sigma_calibration``); None: the paper's rule (raw sigmas)
+    calibration: SigmaCalibration | None = None
+    #: the checkpoint's calibration whatever the node default (for the side-by-side section)
+    fitted_calibration: SigmaCalibration | None = None
+    sigma_scheme: str = "paper"
 
     @property
     def rounding(self) -> str:
@@ -58,17 +65,35 @@ def load_resources(table_path: Path | None = None, models_dir: Path | None = Non
         missing["brs_table"] = f"{path}: {err}"
     models_dir = models_dir or default_models_dir()
     model = None
+    fitted = None
     ckpt = models_dir / "tlstma.pt"
     try:
         loaded = load_checkpoint(ckpt, kind="tlstma")
         if isinstance(loaded.model, Predictor):
             model = loaded.model
+            fitted = loaded.calibration
         else:
             missing["tlstma"] = f"{ckpt}: not a learned predictor"
     except (ReachRiskError, OSError) as err:
         missing["tlstma"] = f"{ckpt}: {err}"
+    scheme = sigma_scheme()
+    calibration = resolve(scheme, fitted, str(ckpt)) if model is not None else None
     return Resources(load_sfrs_settings(), table, model, models_dir, missing,
-                     gate_margin_m=gate_margin())
+                     gate_margin_m=gate_margin(), calibration=calibration,
+                     fitted_calibration=fitted, sigma_scheme=scheme)
+
+
+def sigma_scheme() -> str:
+    """``sigma_calibration`` of ``predictor_node`` in config/predictor.yaml (``paper`` when
+    absent)."""
+    import yaml
+
+    path = Path(__file__).resolve().parents[3] / "config" / "predictor.yaml"
+    if not path.exists():
+        return "paper"
+    raw = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    params = raw.get("predictor_node", {}).get("ros__parameters", {})
+    return str(params.get("sigma_calibration", "paper"))
 
 
 def gate_margin() -> float:

@@ -64,7 +64,8 @@ def sweep_section(res: Resources, out: Path, options: RunOptions) -> Section:
         scenario, _ = cutin_scenario(ve, vs)
         for variant, settings in variants.items():
             for m in res.methods:
-                run = run_pipeline(scenario, settings, m, CUT_IN_ID, model=res.model)
+                run = run_pipeline(scenario, settings, m, CUT_IN_ID, model=res.model,
+                                   calibration=res.calibration)
                 for h in THRESHOLDS:
                     first = first_time_at_or_above(run, h)
                     timeliness[variant][m][h].append(
