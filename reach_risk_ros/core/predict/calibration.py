@@ -24,9 +24,11 @@ Fit (:func:`fit_step`, offline, on recordings kept apart from training and testi
 maximum likelihood of the observed accelerations under the full mixture, then the same NLL
 plus ``penalty`` x the squared misses of the 68.27 % and 95.45 % central-interval coverage of
 each axis's PIT (smoothed with a logistic of width 0.01), started from the ML fit. Both are
-Nelder-Mead from fixed starts, so a fit is deterministic. Measured on a second recording:
-the penalised fit costs ~0.05 nats of NLL against pure ML and brings every step's 1- and
-2-sigma coverage within 5 pp of nominal; pure ML leaves the 1-sigma intervals 4-9 pp too wide.
+Nelder-Mead from fixed starts on a seeded subsample, so a fit is deterministic. Measured: the
+penalised fit costs ~0.05 nats of NLL against pure ML, whose 1-sigma intervals came out 4-9 pp
+too wide; the shipped fit (6 recordings x 120 s) puts every step and axis within 4.4 pp of
+nominal on 2 held-out recordings and within 8.5 pp on bags/highway_60s (one simulator seed;
+docs/predict/README.md).
 """
 
 from __future__ import annotations

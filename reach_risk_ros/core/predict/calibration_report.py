@@ -1,7 +1,8 @@
 """Calibration of the shipped acceleration predictors: data, fitting and the report
 (``reach-risk predict calibrate`` and ``reach-risk predict calibration``; no paper counterpart).
 
-Data sets (all simulated, none used in training: the checkpoints were trained on seeds 1..12):
+Data sets (all simulated, none used in training: the checkpoints were trained on seeds 1..36,
+docs/predict/README.md):
 
 * **fit**: calibration recordings, seeds 2001.. (ids 71..), where ``predict calibrate`` fits the
   :class:`~reach_risk_ros.core.predict.calibration.SigmaCalibration`;
@@ -230,16 +231,19 @@ def plot_pit(rows: Sequence[ReportRow], path: Path) -> None:
 
 def fit_data(model: Predictor, recordings: int, duration_s: float,
              progress: Callable[[int], None] | None = None) -> CalibrationData:
-    """The model's raw predictions on the calibration recordings 1..``recordings``."""
+    """The model's raw predictions on the calibration recordings 1..``recordings``;
+    ``progress(i)`` after recording i is simulated and predicted."""
     if recordings < 1:
         raise PredictError("need at least one calibration recording")
-    recs = []
+    data = CalibrationData(f"fit recordings (seeds {FIT_SEED_BASE + 1}.."
+                           f"{FIT_SEED_BASE + recordings})")
     for i in range(1, recordings + 1):
-        recs.append(fit_recording(i, duration_s))
+        part = recordings_data(model, [fit_recording(i, duration_s)], data.name)
+        data.params.extend(part.params)
+        data.observed.extend(part.observed)
         if progress is not None:
             progress(i)
-    return recordings_data(model, recs, f"fit recordings (seeds {FIT_SEED_BASE + 1}.."
-                                        f"{FIT_SEED_BASE + recordings})")
+    return data
 
 
 def independent_position_coverage(data: CalibrationData, samples: int = 200,
