@@ -10,13 +10,13 @@ rosbag2_bagfile_information:
     message_count: 245
     path: cutin_30_25.mcap
     starting_time:
-      nanoseconds_since_epoch: 0
+      nanoseconds_since_epoch: 1716422400000000000
   message_count: 245
   relative_file_paths:
   - cutin_30_25.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 0
+    nanoseconds_since_epoch: 1716422400000000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 1

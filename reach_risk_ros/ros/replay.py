@@ -10,8 +10,9 @@ that frame's tracks arrive. Timing:
   the machine's speed and the replay runs as fast as the pipeline allows.
 
 Recording (``record``): ``/collision_risk``, ``/brs_gate`` and ``/predictions`` are re-encoded by
-rosbags and written, sorted by (stamp, topic), with the message's header stamp as the bag time,
-so that two replays of one bag give identical recordings when the pipeline is deterministic.
+rosbags and written (as rosbag2 Jazzy writes MCAP bags: ``JazzyWriter``), sorted by (stamp,
+topic), with the message's header stamp as the bag time, so that two replays of one bag give
+identical recordings when the pipeline is deterministic.
 Heartbeats of sfrs_node (``monitor_status`` != MONITOR_OK: no risks, published while /tracks is
 stale, e.g. before the first frame or between two replays) answer no frame: they are counted
 in ``heartbeats`` and neither matched to a frame nor recorded (their number depends on the
@@ -32,9 +33,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from reach_risk_msgs.msg import AccelPredictionArray, BrsGateArray, CollisionRiskArray
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import Reader, StoragePlugin
 from rosgraph_msgs.msg import Clock
 
+from reach_risk_ros.core.bagio.writer import JazzyWriter
 from reach_risk_ros.core.errors import ReachRiskError
 from reach_risk_ros.core.msgdefs import build_typestore
 from reach_risk_ros.core.types import Frame, RiskFrame
@@ -257,7 +259,7 @@ def _write_recording(path: Path, recorded: list[tuple[int, str, str, bytes]],
         raise ReplayError(f"{path}: exists; rosbag2 bags are written to a new directory")
     order = {topic: i for i, topic in enumerate(RECORD_TOPICS)}
     recorded.sort(key=lambda r: (r[0], order[r[1]], r[3]))
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer = JazzyWriter(path, version=9, storage_plugin=StoragePlugin.MCAP)
     with writer:
         connections = {}
         for topic in RECORD_TOPICS:

@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 
 from reach_risk_ros.core.bagio.errors import BagError, ConversionError
-from reach_risk_ros.core.bagio.highd_bag import ConvertOptions, choose_ego, convert_recording
+from reach_risk_ros.core.bagio.highd_bag import (
+    RECORDING_START_NS,
+    ConvertOptions,
+    choose_ego,
+    convert_recording,
+)
 from reach_risk_ros.core.highd.reader import read_recording, write_recording
 from reach_risk_ros.core.highd.road_frame import road_frame_tracks
 from reach_risk_ros.core.sim.recording import SimTrack, build_recording
@@ -116,7 +121,7 @@ def test_bag_coordinates_both_directions(  # noqa: PLR0917
     plan = plans[0]
     assert len(plan.poses) == 11  # t, t+0.2, ..., t+2.0
     stamps = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in plan.poses]
-    assert stamps == [k * 200_000_000 for k in range(11)]
+    assert stamps == [RECORDING_START_NS + k * 200_000_000 for k in range(11)]
     assert plan.poses[-1].pose.position.x == pytest.approx(expected_x0 + 2.0 * vx, abs=1e-3)
     assert plan.poses[0].pose.orientation.w == pytest.approx(1.0)
     assert len(plans[-1].poses) == 1  # the last frame has no recorded future
@@ -134,9 +139,21 @@ def test_stamps_come_from_frame_numbers(data_dir: Path, tmp_path: Path, read_ros
     convert_recording(rec, 1, bag, ConvertOptions(start_frame=11, duration_s=1.0))
     _, messages = read_rosbags(bag)
     times = [t for topic, t, _ in messages if topic == "/tracks"]
-    assert times == [(f - 1) * 40_000_000 for f in range(11, 36)]
+    # frame 1 is the recording start, 2024-05-23T00:00:00Z, never the "unset" stamp 0
+    assert RECORDING_START_NS == 1_716_422_400_000_000_000
+    assert times == [RECORDING_START_NS + (f - 1) * 40_000_000 for f in range(11, 36)]
     headers = [m.header.stamp for topic, _, m in messages if topic == "/tracks"]
     assert [h.sec * 10**9 + h.nanosec for h in headers] == times
+    # another recording start moves every stamp by the same amount
+    other = tmp_path / "other"
+    convert_recording(rec, 1, other, ConvertOptions(start_frame=11, duration_s=1.0,
+                                                    recording_start_ns=5 * 10**9))
+    _, shifted = read_rosbags(other)
+    assert [t for topic, t, _ in shifted if topic == "/tracks"] == [
+        t - RECORDING_START_NS + 5 * 10**9 for t in times
+    ]
+    with pytest.raises(ConversionError, match="recording_start_ns"):
+        convert_recording(rec, 1, tmp_path / "neg", ConvertOptions(recording_start_ns=-1))
 
 
 def test_ego_choice_and_errors(data_dir: Path, tmp_path: Path) -> None:

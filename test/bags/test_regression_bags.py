@@ -10,7 +10,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
+from mcap.reader import make_reader
 
+from reach_risk_ros.core.bagio.highd_bag import RECORDING_START_NS
 from reach_risk_ros.core.bagio.regression import REGRESSION_BAGS, regenerate
 from reach_risk_ros.core.sim.cutin import CUT_IN_ID, EGO_ID
 
@@ -82,13 +85,46 @@ def test_bag_decodes_and_is_consistent(name: str, read_rosbags: Any, read_mcap: 
 def test_crash_bag_ends_at_the_crash(read_rosbags: Any) -> None:
     _, messages = read_rosbags(BAGS / "cutin_30_25")
     tracks = [(t, m) for topic, t, m in messages if topic == "/tracks"]
+    assert tracks[0][0] == RECORDING_START_NS  # the paper's t = 0
     last_time, last = tracks[-1]
-    assert 4.5e9 <= last_time <= 5.5e9
+    assert 4.5e9 <= last_time - RECORDING_START_NS <= 5.5e9
     (cut,) = last.objects
     assert abs(cut.x - last.ego.x) < 4.0
     assert abs(cut.y - last.ego.y) < 2.0
     _, messages = read_rosbags(BAGS / "cutin_30_27")
-    assert max(t for topic, t, _ in messages if topic == "/tracks") == 10_000_000_000
+    last_27 = max(t for topic, t, _ in messages if topic == "/tracks")
+    assert last_27 - RECORDING_START_NS == 10_000_000_000
+
+
+@pytest.mark.parametrize("name", sorted(REGRESSION_BAGS))
+def test_bag_metadata_is_what_rosbag2_jazzy_writes(name: str) -> None:
+    """ros_distro jazzy, a non-zero start, and each channel's topic_type_hash (rosbag2 Jazzy's
+    MCAPStorage::create_topic) equal to the type_description_hash of metadata.yaml."""
+    bag = BAGS / name
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["ros_distro"] == "jazzy"
+    assert info["version"] == 9
+    assert info["starting_time"]["nanoseconds_since_epoch"] == RECORDING_START_NS
+    assert info["files"][0]["starting_time"]["nanoseconds_since_epoch"] == RECORDING_START_NS
+    hashes = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+        for t in info["topics_with_message_count"]
+    }
+    assert set(hashes) == set(TYPES)
+    assert all(h.startswith("RIHS01_") and len(h) == 7 + 64 for h in hashes.values())
+    (mcap_file,) = sorted(bag.glob("*.mcap"))
+    with mcap_file.open("rb") as handle:
+        summary = make_reader(handle).get_summary()
+        assert summary is not None
+        channels = {c.topic: c.metadata for c in summary.channels.values()}
+        handle.seek(0)
+        records = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}
+    assert {t: m["topic_type_hash"] for t, m in channels.items()} == hashes
+    assert all(set(m) == {"offered_qos_profiles", "topic_type_hash"} for m in channels.values())
+    assert summary.statistics is not None
+    assert summary.statistics.message_start_time == RECORDING_START_NS
+    embedded = yaml.safe_load(records["rosbag2"]["serialized_metadata"])
+    assert embedded["ros_distro"] == "jazzy"
 
 
 @pytest.mark.parametrize("name", ["cutin_30_25", "cutin_30_28"])

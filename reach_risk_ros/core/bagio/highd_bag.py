@@ -17,9 +17,14 @@ Works unchanged on real highD files and on the project's simulated recordings.
   orientation = heading atan2(vy, vx) about z. Near the end of the ego's track the plan is
   shorter (only recorded frames are used).
 
-Stamps come from frame numbers only: stamp = (frame - 1) / frameRate [s] (highD frames count
-from 1, so the first frame of a recording is t = 0, as in the simulators). Header stamp = bag
-log time. At one stamp the messages are written in the order /road, /ego_plan, /tracks.
+Stamps come from frame numbers only: stamp = recording start + (frame - 1) / frameRate [s]
+(highD frames count from 1, so the first frame of a recording is at the recording start; the
+simulators' and the paper's time axis is stamp - recording start). highD files carry no
+date, so the recording start is a fixed, made-up one, :data:`RECORDING_START_NS`
+(2024-05-23 00:00:00 UTC, the day ROS 2 Jazzy was released): a stamp of 0 means "unset" in ROS
+(``rclpy.time.Time()``, a ``/clock`` that has not started), and a bag should look like a
+recording, whose stamps are wall-clock times. Header stamp = bag log time. At one stamp the
+messages are written in the order /road, /ego_plan, /tracks.
 ``frame_id`` of every header and pose is :data:`ROAD_FRAME_ID`.
 """
 
@@ -45,6 +50,7 @@ from reach_risk_ros.core.highd.road_frame import (
 )
 
 ROAD_FRAME_ID = "road"
+RECORDING_START_NS = 1_716_422_400 * NS_PER_S  # 2024-05-23T00:00:00Z: stamp of highD frame 1
 TRACKS_TOPIC = "/tracks"
 ROAD_TOPIC = "/road"
 PLAN_TOPIC = "/ego_plan"
@@ -70,6 +76,7 @@ class ConvertOptions:
     plan_step_s: float = 0.2
     max_distance_m: float | None = None
     overwrite: bool = False
+    recording_start_ns: int = RECORDING_START_NS
 
 
 @dataclass(frozen=True)
@@ -181,6 +188,8 @@ def recording_messages(
             f"ego {ego_id} exists in frames {ego.frame[0]}..{ego.frame[-1]}; the requested range "
             f"{options.start_frame}..{options.end_frame} does not overlap it"
         )
+    if options.recording_start_ns < 0:
+        raise ConversionError("recording_start_ns must be >= 0")
     if options.plan_step_s <= 0 or options.plan_horizon_s < 0:
         raise ConversionError("plan_step_s must be > 0 and plan_horizon_s >= 0")
     rate = recording.frame_rate_hz
@@ -193,9 +202,13 @@ def recording_messages(
     ]
     markings = np.asarray(road_lane_markings(recording, ego.driving_direction), dtype=np.float64)
     build = _Builder(typestore)
+    start_ns = options.recording_start_ns
+
+    def stamp_of(frame: int) -> int:
+        return start_ns + frame_stamp_ns(frame, rate)
 
     def generate() -> Iterator[tuple[str, int, Any]]:
-        first_stamp = frame_stamp_ns(first, rate)
+        first_stamp = stamp_of(first)
         yield (
             ROAD_TOPIC,
             first_stamp,
@@ -206,10 +219,10 @@ def recording_messages(
             ),
         )
         for frame in range(first, last + 1):
-            stamp = frame_stamp_ns(frame, rate)
+            stamp = stamp_of(frame)
             row = ego.index_of_frame(frame)
             future = range(row, min(row + horizon_frames, ego.frame.shape[0] - 1) + 1, step_frames)
-            poses = [build.pose(ego, r, frame_stamp_ns(int(ego.frame[r]), rate)) for r in future]
+            poses = [build.pose(ego, r, stamp_of(int(ego.frame[r]))) for r in future]
             yield PLAN_TOPIC, stamp, build.Path(header=build.header(stamp), poses=poses)
             objects = []
             for other in same_direction:

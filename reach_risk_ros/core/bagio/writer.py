@@ -13,18 +13,36 @@ metadata's ``compression_mode`` stays empty, as for rosbag2's own MCAP storage p
 Topics are written with the offered QoS a ROS 2 recorder would store: RELIABLE, KEEP_LAST,
 VOLATILE for streams; TRANSIENT_LOCAL depth 1 for latched topics (``/road``); deadline,
 lifespan and liveliness lease infinite (RMW_DURATION_INFINITE).
+
+What rosbag2 Jazzy's MCAP storage writes and rosbags 0.11.9 leaves out or names differently,
+:class:`JazzyWriter` adds (everything else is rosbags' writer unchanged):
+
+- ``ros_distro: jazzy`` in ``metadata.yaml`` and in the serialized metadata of the MCAP file's
+  ``rosbag2`` metadata record (rosbags writes ``rosbags`` in both);
+- ``topic_type_hash`` (the RIHS01 type hash, the same string as ``type_description_hash`` in
+  ``metadata.yaml``) in every channel's metadata, beside ``offered_qos_profiles``: rosbag2's
+  ``MCAPStorage::create_topic`` writes both keys and its reader takes
+  ``type_description_hash`` from ``topic_type_hash`` when there is no ``metadata.yaml``.
+
+Not imitated: rosbag2 puts a ``ROS_DISTRO`` key into the ``rosbag2`` metadata record of the MCAP
+file; rosbags' record holds only ``serialized_metadata`` and cannot take a second key without
+rewriting its summary code. rosbag2 reads ``metadata.yaml`` first, so only a bare ``.mcap``
+without its ``metadata.yaml`` lacks the distro (rosbag2 then logs that the key is missing).
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 from rosbags.interfaces import (
+    Connection,
+    ConnectionExtRosbag2,
     Qos,
     QosDurability,
     QosHistory,
@@ -33,6 +51,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
 from rosbags.typesys.store import Typestore
 
 from reach_risk_ros.core.bagio.errors import BagError
@@ -40,6 +59,59 @@ from reach_risk_ros.core.bagio.errors import BagError
 ROSBAG2_VERSION: Literal[9] = 9
 INFINITE = QosTime(sec=9223372036, nsec=854775807)
 STREAM_DEPTH = 50  # matches reach_risk_ros.ros.qos.STREAM_QOS
+ROS_DISTRO = "jazzy"
+_ROSBAGS_DISTRO_LINE = "ros_distro: rosbags"
+
+
+def _with_distro(metadata_yaml: str) -> str:
+    """``metadata_yaml`` (rosbags' dump) with ``ros_distro: jazzy``; exactly one line changes."""
+    if metadata_yaml.count(_ROSBAGS_DISTRO_LINE) != 1:
+        raise BagError(
+            f"rosbags wrote {metadata_yaml.count(_ROSBAGS_DISTRO_LINE)} '{_ROSBAGS_DISTRO_LINE}' "
+            "lines (expected 1): the pinned rosbags version changed, check JazzyWriter"
+        )
+    return metadata_yaml.replace(_ROSBAGS_DISTRO_LINE, f"ros_distro: {ROS_DISTRO}")
+
+
+class _JazzyMcapWriter(McapWriter):
+    """rosbags' MCAP storage writer with rosbag2 Jazzy's channel metadata and distro."""
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        metadata = BytesIO()
+        for key, value in (
+            ("offered_qos_profiles", offered_qos_profiles),
+            ("topic_type_hash", connection.digest),
+        ):
+            write_string(metadata, key)
+            write_string(metadata, value)
+        ext = cast(ConnectionExtRosbag2, connection.ext)
+        self.channels.append(
+            Channel(
+                connection.id,
+                connection.msgtype,
+                connection.topic,
+                ext.serialization_format,
+                metadata.getvalue(),
+            )
+        )
+        self.channel_stats[connection.id] = 0
+        write_channel(self.chunk.bio, self.channels[-1], self.schemas)
+
+    def close(self, version: int, metadata: str) -> None:
+        super().close(version, _with_distro(metadata))
+
+
+class JazzyWriter(Writer):
+    """rosbags' rosbag2 writer, writing what rosbag2 Jazzy writes (module docstring)."""
+
+    STORAGE_PLUGINS: Mapping[StoragePlugin, Any] = {
+        **Writer.STORAGE_PLUGINS,
+        StoragePlugin.MCAP: _JazzyMcapWriter,
+    }
+
+    def close(self) -> None:
+        super().close()
+        self.metapath.write_text(_with_distro(self.metapath.read_text("utf8")), "utf8")
 
 
 @dataclass(frozen=True)
@@ -97,7 +169,7 @@ def write_bag(
     tmp = tmp_parent / path.name  # same name: the .mcap file inside is named after it
     counts = {t.name: 0 for t in topics}
     try:
-        writer = Writer(tmp, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP)
+        writer = JazzyWriter(tmp, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP)
         if compress:
             writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         writer.open()
