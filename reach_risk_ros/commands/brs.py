@@ -1,4 +1,5 @@
-"""``reach-risk brs compute | query | plot``: the offline HJI solve and the value table."""
+"""``reach-risk brs compute | query | plot | accuracy | refinement-study``: the offline HJI solve
+and the value table."""
 
 from __future__ import annotations
 
@@ -46,6 +47,24 @@ def register(subparsers: Any) -> None:
     accuracy.add_argument("--json", action="store_true", help="print one JSON object")
     accuracy.set_defaults(func=_accuracy)
 
+    refine = sub.add_parser(
+        "refinement-study",
+        help="schemes x grid levels against the two exact cases (reduced domain, minutes each)",
+    )
+    refine.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="config/brs.yaml")
+    refine.add_argument("--levels", default="x1-v1,x1-v1-p3",
+                        help="comma-separated level names of core/brs/refinement.py LEVELS")
+    refine.add_argument("--schemes", default="lf,sl_speed,sl_speed+gpsi",
+                        help="comma-separated: lf, sl_speed, lf+gpsi, sl_speed+gpsi (+gpsi: "
+                        "Godunov's flux along psi_rel)")
+    refine.add_argument("--cases", default="aligned,crossing",
+                        help="comma-separated: aligned, crossing")
+    refine.add_argument("--out", type=Path, default=None, help="JSON lines file, one per run")
+    refine.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
+    refine.add_argument("--compile", action="store_true", help="torch.compile the time step")
+    refine.add_argument("--json", action="store_true", help="print one JSON object")
+    refine.set_defaults(func=_refinement_study)
+
     query = sub.add_parser("query", help="look one relative state up in a value table")
     query.add_argument("x", type=float, help="x_rel [m]")
     query.add_argument("y", type=float, help="y_rel [m]")
@@ -90,6 +109,58 @@ def _boundary_study(args: argparse.Namespace) -> int:
         for name, row in figures.items():
             print(name, row)
     return 0
+
+
+def _refinement_study(args: argparse.Namespace) -> int:
+    import json
+
+    import torch
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.brs.config import load_config
+    from reach_risk_ros.core.brs.errors import BrsConfigError
+    from reach_risk_ros.core.brs.refinement import CASES, LEVELS, STUDY_SCHEMES, run_refinement
+
+    levels = [v for v in args.levels.split(",") if v]
+    schemes = [v for v in args.schemes.split(",") if v]
+    cases = [v for v in args.cases.split(",") if v]
+    for kind, names, known in (("level", levels, LEVELS), ("scheme", schemes, STUDY_SCHEMES),
+                               ("case", cases, CASES)):
+        unknown = [n for n in names if n not in known]
+        if unknown or not names:
+            raise BrsConfigError(f"unknown {kind} {unknown} (known: {', '.join(known)})")
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text("")
+
+    def on_row(row: dict[str, Any]) -> None:
+        if args.out is not None:
+            with args.out.open("a") as handle:
+                handle.write(json.dumps(row, sort_keys=True) + "\n")
+        if not args.json:
+            print(_study_line(row), flush=True)
+
+    rows = run_refinement(load_config(args.config), levels, schemes, cases, progress=True,
+                          compile_step=args.compile, on_row=on_row)
+    if args.json:
+        print_json({"runs": rows})
+    return 0
+
+
+def _study_line(row: dict[str, Any]) -> str:
+    return (
+        f"{row['case']:8s} {row['scheme']:8s} {row['level']:11s} "
+        f"max optimistic {row['max_optimistic_error_m']:6.3f} m, "
+        f"mean near boundary {row['mean_abs_error_near_boundary_m']:6.3f} m, false safe "
+        + ", ".join(
+            f"{row[f'false_safe_share_margin_{m}m']:.2%} "
+            f"({int(row[f'false_safe_nodes_margin_{m}m'])}) @{m}"
+            for m in ("0", "0.5", "1", "2.5")
+        )
+        + f" of {int(row['nodes'])}, solve {row['solve_s']:.0f} s"
+    )
 
 
 def _accuracy(args: argparse.Namespace) -> int:

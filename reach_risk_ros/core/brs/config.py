@@ -16,6 +16,11 @@ from reach_risk_ros.core.brs.grid import Grid
 from reach_risk_ros.core.brs.solver import SolverSettings
 
 STORAGE_DTYPES: tuple[str, ...] = ("float16", "float32")
+SCHEME_TEXT: dict[str, str] = {
+    "lf": "ENO2 + Lax-Friedrichs, TVD-RK, min with target (BRT)",
+    "sl_speed": "Strang split: ENO2 + Lax-Friedrichs on x, y, psi; semi-Lagrangian speed step; "
+    "min with target (BRT)",
+}
 GRID_KEYS: tuple[str, ...] = ("x_rel_m", "y_rel_m", "psi_rel_deg", "v_ego_mps", "v_sur_mps")
 
 
@@ -88,7 +93,7 @@ class BrsConfig:
             "horizon_s": self.horizon_s,
             "solver": {
                 **self.solver.as_dict(),
-                "scheme": "ENO2 + Lax-Friedrichs, TVD-RK, min with target (BRT)",
+                "scheme_text": SCHEME_TEXT[self.solver.scheme],
             },
             "storage_dtype": self.storage_dtype,
         }
@@ -150,6 +155,7 @@ def config_from_dict(raw: dict[str, Any]) -> BrsConfig:
                 device=str(sol["device"]),
                 compile=bool(sol.get("compile", False)),
                 checkpoint_every_steps=int(sol.get("checkpoint_every_steps", 0)),
+                scheme=str(sol.get("scheme", "lf")),
             ),
             storage_dtype=str(raw.get("storage_dtype", "float16")),
         )

@@ -143,18 +143,48 @@ class RelativeProblem:
 
     def hamiltonian(self, c: dict[str, Tensor], p: Sequence[Tensor]) -> Tensor:
         """H(x, p) = max_u min_d p . f(x, u, d), shape of ``p[0]`` (module doc)."""
-        p1, p2, p3, p4, p5 = p
+        p4, p5 = p[3], p[4]
+        ham = self.position_hamiltonian(c, p)
+        ham = ham + torch.maximum(p4 * c["ae_lo"], p4 * c["ae_hi"])
+        return ham + torch.minimum(p5 * c["as_lo"], p5 * c["as_hi"])
+
+    def position_hamiltonian(self, c: dict[str, Tensor], p: Sequence[Tensor]) -> Tensor:
+        """The part of H without the speed terms (p4, p5 unused): the (x, y, psi) sub-problem
+        of the speed splitting (``solver`` scheme ``sl_speed``), speeds frozen at the node's."""
+        p1, p2, p3 = p[0], p[1], p[2]
         inv_lr = 1.0 / self.bounds.l_r
         a_coef = (p1 * c["y"] - p2 * c["x"] - p3) * inv_lr - p2
         b_coef = -p1
         inside = (b_coef > 0) & (a_coef.abs() <= b_coef * c["tan_beta_max"])
         at_end = a_coef.abs() * c["sin_beta_max"] + b_coef * c["cos_beta_max"]
         g_max = torch.where(inside, torch.hypot(a_coef, b_coef), at_end)
-        ham = c["v_ego"] * g_max
-        ham = ham + c["v_sur"] * (p1 * c["cos_psi"] + p2 * c["sin_psi"])
-        ham = ham + torch.maximum(p4 * c["ae_lo"], p4 * c["ae_hi"])
-        ham = ham + torch.minimum(p5 * c["as_lo"], p5 * c["as_hi"])
+        ham = c["v_ego"] * g_max + c["v_sur"] * (p1 * c["cos_psi"] + p2 * c["sin_psi"])
         return ham - c["omega_max"] * p3.abs()
+
+    def flux_kinks(self, c: dict[str, Tensor], p: Sequence[Tensor], axis: int) -> list[Tensor]:
+        """Where H is not smooth in p_axis with the other components fixed (for Godunov's
+        flux, ``solver.godunov_along_axis``); only psi_rel (axis 2) is supported.
+
+        In p3, H = v_ego g(A(p3), B) - omega_max |p3| + (terms without p3), A linear in p3:
+        g is convex in A (a max of linear functions) with its kink or minimum at A = 0, i.e.
+        p3 = p1 y - p2 (x + l_r), and -omega_max |p3| has its kink at p3 = 0. Between these
+        two points H is convex in p3, so its max over an interval is at an end or a kink; its
+        min is too except inside the narrow band |A| <= B tan(beta_max) (beta_max <= 0.0066 rad),
+        where g = hypot(A, B) deviates from its end-point value by at most B (1 - cos beta_max).
+        """
+        if axis != 2:
+            raise BrsConfigError(f"Godunov's flux is implemented for psi_rel (axis 2), not {axis}")
+        p1, p2 = p[0], p[1]
+        return [torch.zeros_like(p1), p1 * c["y"] - p2 * (c["x"] + self.bounds.l_r)]
+
+    def speed_accelerations(self) -> tuple[tuple[FloatArray, FloatArray], ...]:
+        """((a_lo, a_hi) per v_ego node, (a_lo, a_hi) per v_sur node) [m/s^2], saturated at
+        the faces like the Hamiltonian (``speed_boundary``); used by the speed sub-step."""
+        b = self.bounds
+        return (
+            self._accel_limits(3, b.a_ego_min, b.a_ego_max),
+            self._accel_limits(4, b.a_sur_min, b.a_sur_max),
+        )
 
     def dissipation(self, c: dict[str, Tensor]) -> tuple[Tensor, ...]:
         """Per-axis bounds alpha_i >= max_{u,d} |f_i| (broadcastable) for Lax-Friedrichs."""

@@ -35,7 +35,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
 import torch
@@ -46,6 +46,7 @@ from reach_risk_ros.core.brs.grid import Grid
 
 Tensor = torch.Tensor
 INTEGRATORS: tuple[str, ...] = ("rk2", "rk3")
+SCHEMES: tuple[str, ...] = ("lf", "sl_speed")
 DTYPES: dict[str, torch.dtype] = {"float32": torch.float32, "float64": torch.float64}
 
 
@@ -73,7 +74,11 @@ class SolverSettings:
     """Solver options. ``cfl`` in (0, 1]; ``integrator`` rk2 | rk3; ``dtype`` float32 | float64;
     ``device`` a torch device string; ``checkpoint_every_steps`` (0 = never); ``compile``: fuse
     one time step with ``torch.compile`` (about 30 s to compile, about 7x faster per step on the
-    paper grid on CPU; needs a C++ compiler)."""
+    paper grid on CPU; needs a C++ compiler). ``scheme``: ``lf`` (ENO2 + Lax-Friedrichs on every
+    axis, this module) or ``sl_speed`` (Strang splitting: ENO2 + Lax-Friedrichs on the position
+    axes, an exact semi-Lagrangian step along the two speed axes, ``core/brs/split.py``).
+    ``godunov_axis``: an axis that gets Godunov's flux instead of Lax-Friedrichs dissipation
+    (``lax_friedrichs_rate``; the relative model supports 2, psi_rel), None = none."""
 
     cfl: float = 0.75
     integrator: str = "rk2"
@@ -81,6 +86,8 @@ class SolverSettings:
     device: str = "cpu"
     checkpoint_every_steps: int = 25
     compile: bool = False
+    scheme: str = "lf"
+    godunov_axis: int | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 < self.cfl <= 1.0:
@@ -89,6 +96,10 @@ class SolverSettings:
             raise BrsConfigError(f"integrator must be one of {INTEGRATORS}, got {self.integrator}")
         if self.dtype not in DTYPES:
             raise BrsConfigError(f"dtype must be one of {tuple(DTYPES)}, got {self.dtype}")
+        if self.scheme not in SCHEMES:
+            raise BrsConfigError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if self.godunov_axis is not None and self.godunov_axis < 0:
+            raise BrsConfigError(f"godunov_axis must be an axis index, got {self.godunov_axis}")
         if self.checkpoint_every_steps < 0:
             raise BrsConfigError("checkpoint_every_steps must be >= 0")
 
@@ -134,22 +145,71 @@ def eno2_derivatives(phi: Tensor, axis: int, h: float) -> tuple[Tensor, Tensor]:
     return d_minus, d_plus
 
 
+def godunov_along_axis(
+    hamiltonian: Callable[[Sequence[Tensor]], Tensor],
+    kinks: Sequence[Tensor],
+    centred: Sequence[Tensor],
+    *,
+    axis: int,
+    d_minus: Tensor,
+    d_plus: Tensor,
+) -> Tensor:
+    """Godunov's numerical Hamiltonian along one axis, the other components centred.
+
+    For V_tau = H(p) (H = -Hhat of phi_t + Hhat = 0): max of H over p_axis in [D-, D+] where
+    D- <= D+, min over [D+, D-] otherwise (Osher & Fedkiw section 5.3.3). ``kinks`` are the
+    points where H is not smooth in p_axis (the candidates besides the two ends); between them
+    H must be convex or concave (then the extremum is at an end or a kink).
+    """
+    lo = torch.minimum(d_minus, d_plus)
+    hi = torch.maximum(d_minus, d_plus)
+    upper: Tensor | None = None
+    lower: Tensor | None = None
+    for candidate in (d_minus, d_plus, *(torch.clamp(k, lo, hi) for k in kinks)):
+        p = list(centred)
+        p[axis] = candidate
+        value = hamiltonian(p)
+        upper = value if upper is None else torch.maximum(upper, value)
+        lower = value if lower is None else torch.minimum(lower, value)
+    assert upper is not None
+    assert lower is not None
+    return torch.where(d_minus <= d_plus, upper, lower)
+
+
 def lax_friedrichs_rate(
     problem: HamiltonianProblem,
     coefficients: dict[str, Tensor],
     alphas: Sequence[Tensor],
     phi: Tensor,
     steps: Sequence[float],
+    *,
+    godunov_axis: int | None = None,
 ) -> Tensor:
-    """dV/dtau on the grid: H(x, (D+ + D-)/2) + sum_i alpha_i (D+_i - D-_i) / 2."""
+    """dV/dtau on the grid: H(x, (D+ + D-)/2) + sum_i alpha_i (D+_i - D-_i) / 2.
+
+    With ``godunov_axis`` that axis gets Godunov's flux (``godunov_along_axis``, kinks from
+    ``problem.flux_kinks``) instead of the Lax-Friedrichs dissipation (the other axes keep it;
+    the mixed flux stays monotone because alpha_i bounds |dH/dp_i| at every p_axis).
+    """
     centred = []
     dissipation = torch.zeros_like(phi)
+    one_sided: tuple[Tensor, Tensor] | None = None
     for axis, h in enumerate(steps):
         d_minus, d_plus = eno2_derivatives(phi, axis, h)
         centred.append(0.5 * (d_minus + d_plus))
-        dissipation = dissipation + alphas[axis] * (0.5 * (d_plus - d_minus))
+        if axis == godunov_axis:
+            one_sided = (d_minus, d_plus)
+        else:
+            dissipation = dissipation + alphas[axis] * (0.5 * (d_plus - d_minus))
         del d_minus, d_plus
-    return problem.hamiltonian(coefficients, centred) + dissipation
+    if godunov_axis is None or one_sided is None:
+        return problem.hamiltonian(coefficients, centred) + dissipation
+    kinks = cast(Any, problem).flux_kinks(coefficients, centred, godunov_axis)
+    flux = godunov_along_axis(
+        lambda p: problem.hamiltonian(coefficients, p), kinks, centred, axis=godunov_axis,
+        d_minus=one_sided[0], d_plus=one_sided[1],
+    )
+    return flux + dissipation
 
 
 def cfl_time_step(alphas: Sequence[Tensor], steps: Sequence[float], cfl: float) -> float:
@@ -209,11 +269,25 @@ def solve(
     """
     from tqdm import tqdm
 
+    if settings.godunov_axis is not None and not hasattr(problem, "flux_kinks"):
+        raise BrsConfigError("godunov_axis needs a problem with flux_kinks (RelativeProblem)")
+    if settings.scheme == "sl_speed":
+        from reach_risk_ros.core.brs.split import solve_split
+
+        if not hasattr(problem, "position_hamiltonian"):
+            raise BrsConfigError("scheme sl_speed needs the 5D relative problem (RelativeProblem)")
+        return solve_split(
+            cast(Any, problem), target, horizon_s, settings, snapshot_taus=snapshot_taus,
+            checkpoint_path=checkpoint_path, fingerprint=fingerprint, progress=progress,
+            on_step=on_step,
+        )
     grid = problem.grid
     if tuple(target.shape) != grid.shape:
         raise BrsConfigError(f"target shape {target.shape} != grid shape {grid.shape}")
     if not horizon_s > 0.0:
         raise BrsConfigError(f"horizon must be > 0 s, got {horizon_s}")
+    if settings.godunov_axis is not None and not hasattr(problem, "flux_kinks"):
+        raise BrsConfigError("godunov_axis needs a problem with flux_kinks (RelativeProblem)")
     dtype = DTYPES[settings.dtype]
     device = torch.device(settings.device)
     started = time.perf_counter()
@@ -237,7 +311,10 @@ def solve(
             snapshots[0] = target_t.cpu().double().numpy()
 
         def rate(values: Tensor) -> Tensor:
-            return lax_friedrichs_rate(problem, coefficients, alphas, values, steps_h)
+            return lax_friedrichs_rate(
+                problem, coefficients, alphas, values, steps_h,
+                godunov_axis=settings.godunov_axis,
+            )
 
         def time_step(values: Tensor) -> Tensor:
             """One TVD-RK step of size dt followed by the min with the target."""
@@ -254,7 +331,7 @@ def solve(
 
         step_fn: Callable[[Tensor], Tensor] = time_step
         if settings.compile:
-            step_fn = torch.compile(time_step, dynamic=False)  # type: ignore[assignment]
+            step_fn = torch.compile(time_step, dynamic=False)
 
         bar = tqdm(
             total=n_steps, initial=start_step, desc="HJI solve", unit="step", disable=not progress

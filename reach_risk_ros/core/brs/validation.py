@@ -53,6 +53,10 @@ class IntegratorPursuit:
         """(a_ego - a_sur) |p|."""
         return (self.a_ego - self.a_sur) * torch.hypot(p[0], p[1])
 
+    def flux_kinks(self, c: dict[str, Tensor], p: Sequence[Tensor], axis: int) -> list[Tensor]:
+        """(a_ego - a_sur) |p| is concave in p_axis with its kink at p_axis = 0."""
+        return [torch.zeros_like(p[axis])]
+
     def dissipation(self, c: dict[str, Tensor]) -> tuple[Tensor, ...]:
         """|f_i| <= a_ego + a_sur."""
         bound = torch.as_tensor(self.a_ego + self.a_sur, dtype=c["x"].dtype)
