@@ -101,7 +101,12 @@ def _bag_messages(bag: Path, topics: tuple[str, ...]) -> tuple[list[tuple[int, s
     except ReplayError:
         raise
     except Exception as err:  # rosbags raises several reader errors
-        raise ReplayError(f"{bag}: cannot read bag: {err}") from err
+        hint, reason = "", str(err).rstrip(".")
+        if "magic" in reason.lower() or "truncated" in reason.lower():
+            hint = ("; the MCAP file is truncated or was never closed (a recorder that was "
+                    "killed?): `mcap recover` rebuilds the readable part")
+        raise ReplayError(f"{bag}: cannot read bag: {reason}{hint}; nothing was published") \
+            from err
     if "/tracks" not in types:
         raise ReplayError(f"{bag}: has no /tracks topic (topics: {sorted(types)})")
     rows.sort(key=lambda r: (r[0], _TOPIC_ORDER.get(r[1], 5), r[1]))
