@@ -17,3 +17,9 @@ class PredictionError(SfrsError):
 
 class OutOfGridError(SfrsError):
     """A vehicle's initial state lies outside the SFRS grid."""
+
+
+class EmptyFrameError(SfrsError):
+    """A /tracks frame with no objects whose ego or frame is invalid (a broken tracker's empty
+    message): it has no object to carry INVALID_INPUT, and answering it with no risks would
+    read as "nothing around, no risk"."""

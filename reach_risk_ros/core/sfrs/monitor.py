@@ -44,7 +44,12 @@ import torch
 from reach_risk_ros.core.sfrs.belief import BeliefTracker
 from reach_risk_ros.core.sfrs.collision import half_extents
 from reach_risk_ros.core.sfrs.config import METHODS, SfrsSettings
-from reach_risk_ros.core.sfrs.errors import OutOfGridError, PredictionError, SfrsConfigError
+from reach_risk_ros.core.sfrs.errors import (
+    EmptyFrameError,
+    OutOfGridError,
+    PredictionError,
+    SfrsConfigError,
+)
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimate, SfrsEstimator
 from reach_risk_ros.core.sfrs.inputs import InputTables, prediction_tensor
 from reach_risk_ros.core.types import (
@@ -281,7 +286,23 @@ class RiskMonitor:
         Time going backwards (a replay restarting) first processes the frames still waiting,
         then forgets everything newer than the frame and every belief, so that a replay gives
         the same output as on a freshly started node.
+
+        A frame without objects whose ego is not physical or whose ``frame_id`` is not
+        ``expected_frame_id`` (e.g. a default-constructed message: stamp 0, frame "", all-zero
+        ego) raises :class:`EmptyFrameError` and changes nothing: no object could carry its
+        INVALID_INPUT, and an answer without risks would read as "no risk".
         """
+        if not frame.objects:
+            expected = self.config.expected_frame_id
+            problems = [
+                *([] if frame.ego.is_physical() else ["its ego is not a physical track"]),
+                *([f"frame_id {frame.frame_id!r} is not {expected!r}"]
+                  if expected and frame.frame_id != expected else []),
+            ]
+            if problems:
+                raise EmptyFrameError(
+                    f"/tracks frame {frame.stamp_ns} has no objects and "
+                    + " and ".join(problems) + ": not answered (it would read as no risk)")
         outputs: list[MonitorOutput] = []
         if self._last_tracks_ns is not None and frame.stamp_ns < self._last_tracks_ns:
             outputs.extend(self.flush())
