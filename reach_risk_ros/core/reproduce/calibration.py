@@ -189,7 +189,7 @@ def calibration_section(res: Resources, out: Path, options: RunOptions) -> Secti
         section.claims.append(Claim("predictor_calibrated_within_5pp", claim_text, False, {},
                                     "not run: no predictor"))
         return section
-    recordings, duration = (1, 60.0) if options.quick else (2, 120.0)
+    recordings, duration = (1, 30.0) if options.quick else (2, 120.0)
     sets = [traffic_calibration(res, recordings, duration), cutin_calibration(res)]
     fitted_sets = ([traffic_calibration(res, recordings, duration, res.fitted_calibration),
                     cutin_calibration(res, calibration=res.fitted_calibration)]
