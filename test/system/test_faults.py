@@ -18,6 +18,7 @@ import json
 import math
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -363,3 +364,73 @@ def _value(status: Any, key: str) -> float:
         if kv.key == key:
             return float(kv.value)
     return -1.0
+
+
+@pytest.mark.slow
+def test_a_publisher_that_sends_an_empty_frame(client: Any, live_pipeline: Any) -> None:
+    """A broken tracker sends ObjectTrackArray() (stamp 0, frame_id "", all-zero ego, no
+    objects) at 25 Hz for 1.5 s between good frames."""
+    from .test_reliability import Stream, _cut_in, _far
+
+    stream = Stream(client, start_s=1000.0)
+    stream.warm_up()
+    last_good = time.monotonic()
+    beats = len(client.heartbeats)
+    diag_mark = len(client.diagnostics["sfrs_node: collision risk"])
+    for _ in range(38):
+        client.tracks.publish(ObjectTrackArray())
+        client.spin_for(0.04)
+    client.spin_for(0.3)
+    assert 0 not in client.risks  # never answered with "no risks"
+    stale = [(t, m) for t, m in client.heartbeats[beats:]
+             if m.monitor_status == CollisionRiskArray.MONITOR_INPUT_STALE]
+    assert stale, "the planner was not told that no usable /tracks came"
+    beat_after = stale[0][0] - last_good
+    statuses_ = client.diagnostics["sfrs_node: collision risk"][diag_mark:]
+    bad = max(int(_value(st, "bad_messages")) for st in statuses_)
+    assert bad >= 30  # counted (the first few may fall in the previous 1 s period)
+    assert any("bad input message" in st.message for st in statuses_), \
+        [st.message for st in statuses_]
+    live_pipeline.check_alive()
+    # good frames again: answered at once; ESTIMATED once the predictor has history again
+    # (its stamp-0 frames went back in time: histories reset)
+    resumed = time.monotonic()
+    first = stream.send(_cut_in(stream.t()), _far(stream.t(), 10))
+    answered_after = client.risk_arrival[first] - resumed
+    estimated_after = None
+    for _ in range(100):
+        t = stream.t()
+        stamp = stream.send(_cut_in(t), _far(t, 10))
+        if client.risks[stamp].risks[0].status == RiskStatus.ESTIMATED:
+            estimated_after = (stamp - first) / 1e9
+            break
+    print(f"\nfault: empty frames: not answered; heartbeat INPUT_STALE {beat_after:.2f} s after "
+          f"the last good frame; sfrs_node bad_messages {bad}; good frames answered again "
+          f"after {answered_after:.3f} s, ESTIMATED after {estimated_after} s of frames")
+    assert estimated_after is not None
+    assert estimated_after <= 3.0
+    live_pipeline.check_alive()
+
+
+@pytest.mark.parametrize("cut", ["header", "half", "footer"])
+def test_a_truncated_bag_is_refused_before_publishing(cut: str, tmp_path: Path) -> None:
+    """`reach-risk replay` of a cut-off MCAP file: a clear error, exit 1, nothing published
+    (no nodes are needed: the bag is read completely before anything is published)."""
+    bag = tmp_path / "cutin_30_25"
+    shutil.copytree(BAGS / "cutin_30_25", bag)
+    mcap = bag / "cutin_30_25.mcap"
+    data = mcap.read_bytes()
+    size = {"header": 40, "half": len(data) // 2, "footer": len(data) - 10}[cut]
+    mcap.write_bytes(data[:size])
+    started = time.monotonic()
+    done = subprocess.run([str(REACH_RISK), "replay", str(bag), "--connect-timeout", "2"],
+                          capture_output=True, text=True, timeout=60, check=False,
+                          env=isolated_env(178))
+    took = time.monotonic() - started
+    print(f"\nfault: truncated bag ({cut}, {size} of {len(data)} bytes): exit "
+          f"{done.returncode} after {took:.2f} s: {done.stderr.strip().splitlines()[-1]}")
+    assert done.returncode == 1
+    assert "cannot read bag" in done.stderr
+    assert "truncated" in done.stderr
+    assert "nothing was published" in done.stderr
+    assert "Traceback" not in done.stderr
