@@ -95,6 +95,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=("config", "nearest", "split", "mean_offset"),
                         default="config",
                         help="SFRS position rounding (config: as in config/sfrs.yaml)")
+    parser.add_argument("--sigma-calibration", choices=("config", "fitted", "paper"),
+                        default="config",
+                        help="predictor_node sigma_calibration (config: as in "
+                             "config/predictor.yaml; fitted publishes 2 modes per maneuver)")
     parser.add_argument("--burner", type=int, nargs="?", const=1, default=0, metavar="N",
                         help="run N CPU-burning processes beside the echo and the pipeline "
                              "(--burner alone: 1)")
@@ -359,6 +363,8 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         if args.prediction_wait != "config":
             extra.setdefault("sfrs_node", []).extend(
                 ["-p", f"prediction_wait:={args.prediction_wait}"])
+        if args.sigma_calibration != "config":
+            extra["predictor_node"] = ["-p", f"sigma_calibration:={args.sigma_calibration}"]
         import tempfile
         from pathlib import Path
 
