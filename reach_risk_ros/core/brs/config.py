@@ -117,6 +117,13 @@ def _pads(grid_raw: dict[str, Any]) -> tuple[tuple[int, int], ...]:
     return tuple((int(b), int(a)) for b, a in zip(below, above, strict=True))
 
 
+def _godunov_axis(value: Any) -> int | None:
+    """``solver.godunov_axis`` of the YAML: -1 (none; ROS parameter files have no null) or an
+    axis index."""
+    axis = int(value)
+    return None if axis < 0 else axis
+
+
 def config_from_dict(raw: dict[str, Any]) -> BrsConfig:
     """Build a ``BrsConfig`` from the ``brs_compute.ros__parameters`` mapping."""
     try:
@@ -156,6 +163,7 @@ def config_from_dict(raw: dict[str, Any]) -> BrsConfig:
                 compile=bool(sol.get("compile", False)),
                 checkpoint_every_steps=int(sol.get("checkpoint_every_steps", 0)),
                 scheme=str(sol.get("scheme", "lf")),
+                godunov_axis=_godunov_axis(sol.get("godunov_axis", -1)),
             ),
             storage_dtype=str(raw.get("storage_dtype", "float16")),
         )
