@@ -207,8 +207,6 @@ def _kill_and_watch(obs: Observer, launcher: Launcher, node: str, topic: str | N
     assert obs.wait(lambda: shows(obs.computed()[-1][1]), 20.0), \
         f"no frame shows {node}'s contribution before the kill"
     before = launcher.pids()
-    last_tracks = max(s for _, s in obs.outputs["/tracks"])
-    last_output = max(s for _, s in obs.outputs[topic]) if topic else last_tracks
     os.kill(before[node], signal.SIGKILL)
     killed = time.monotonic()
     restarted = obs.wait(lambda: launcher.pids()[node] != before[node], 30.0)
@@ -235,10 +233,15 @@ def _kill_and_watch(obs: Observer, launcher: Launcher, node: str, topic: str | N
     assert all(alive(p) for p in after.values())
     assert re.search(rf"{node} \(pid {before[node]}\) exited with code -9 \(SIGKILL\)",
                      launcher.output())
-    # Frames sent after the kill and answered before a new process could publish (it was
-    # spawned 0.5 s earlier at most): computed without the killed node.
-    without = [m for t, m in obs.computed(killed) if t < restarted + 0.5
-               and conv.stamp_to_ns(m.header.stamp) > last_tracks]
+    # Frames newer than the killed process's last output, answered before a new process could
+    # publish (spawned 0.5 s earlier at most): computed without the killed node. (What the old
+    # process sent has arrived by the restart, more than 1 s after the kill.)
+    if topic is None:
+        without = [m for t, m in obs.computed(killed + 0.3) if t < restarted + 0.5]
+    else:
+        last_output = max(s for t, s in obs.outputs[topic] if t < restarted)
+        without = [m for t, m in obs.computed(killed) if t < restarted + 0.5
+                   and conv.stamp_to_ns(m.header.stamp) > last_output]
     if node == "brs_gate_node":  # never verified safe without a gate
         assert without, "no frame was computed without /brs_gate"
         assert not any(_gated(m) or _safe_by_brs(m) for m in without)
@@ -434,3 +437,46 @@ def test_a_truncated_bag_is_refused_before_publishing(cut: str, tmp_path: Path) 
     assert "truncated" in done.stderr
     assert "nothing was published" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", ["corrupt_table", "missing_model"])
+def test_bad_table_or_model_at_start_under_the_launcher(
+        fault: str, domain_env: dict[str, str], launchers: list[Launcher],
+        observer: Observer, tmp_path: Path) -> None:
+    """A deployment error (missing or corrupt file): the node stops at start naming the file;
+    the launcher restarts it (here once, 0.5 s backoff), the other nodes run meanwhile, then it
+    gives up: exit 1, every node stopped. The per-node messages for missing and corrupt files
+    are tested in test/nodes (test_bad_table_stops_the_node_at_start,
+    test_bad_checkpoint_stops_the_node_at_start)."""
+    node, key = {"corrupt_table": ("brs_gate_node", "table_path"),
+                 "missing_model": ("predictor_node", "model_path")}[fault]
+    path = tmp_path / ("table.npz" if fault == "corrupt_table" else "missing.pt")
+    if fault == "corrupt_table":
+        path.write_bytes(b"PK\x03\x04 a value table cut off here")
+    params = tmp_path / "params.yaml"
+    params.write_text(f"{node}:\n  ros__parameters:\n    {key}: {path}\n")
+    started = time.monotonic()
+    launcher = Launcher(domain_env, tmp_path / "logs", "--params-file", str(params),
+                        "--max-restarts", "1", "--restart-backoff", "0.5")
+    launchers.append(launcher)
+    first = launcher.wait_started()
+    exited = observer.wait(lambda: f"{node} (pid" in launcher.output()
+                           and "exited with code 1" in launcher.output(), 90.0)
+    assert exited is not None, launcher.output()
+    others = [p for n, p in first.items() if n != node]
+    assert all(alive(p) for p in others)  # the others were not taken down by the fault
+    observer.wait(lambda: launcher.proc.poll() is not None, 90.0)
+    gave_up = time.monotonic()
+    assert launcher.proc.wait(timeout=10.0) == 1, launcher.output()
+    out = launcher.output()
+    assert re.search(rf"error: {node} .* giving up .* stopping the other nodes", out), out
+    log = (tmp_path / "logs" / f"{node}.log").read_text(errors="replace")
+    assert str(path) in log, log
+    pids = set(first.values()) | set(launcher.pids().values())
+    assert not any(alive(p) for p in pids)
+    heartbeats = [m for _, m in observer.risks if conv.is_heartbeat(m)]
+    print(f"\nfault: {fault} at start: {node} exited (code 1) {exited - started:.2f} s after "
+          f"the launcher started, launcher exit 1 after {gave_up - started:.2f} s; "
+          f"sfrs_node heartbeats meanwhile {len(heartbeats)}; log: "
+          + next(line for line in log.splitlines() if str(path) in line)[:200])

@@ -139,8 +139,10 @@ def test_time_going_backwards_and_a_100_hz_burst(client: PipelineClient,
                     cv_plan(stamp, _ego(t)))
         stamps.append(stamp)
         client.spin_for(0.01)
+    burst_end = time.monotonic()
     # frame_policy latest: a frame is answered, or counted (skipped / lost) in the next answer
     assert wait_until(lambda: (client.spin_for(0.05), stamps[-1] in client.risks)[1], 30.0)
+    caught_up = client.risk_arrival[stamps[-1]] - burst_end
     answered = [s for s in stamps if s in client.risks]
     assert all(len(client.risks[s].risks) == 3 for s in answered)
     previous = -1
@@ -149,6 +151,10 @@ def test_time_going_backwards_and_a_100_hz_burst(client: PipelineClient,
         assert stamps.index(s) - previous - 1 == skipped + lost, (s, skipped, lost)
         previous = stamps.index(s)
     assert len(answered) + sum(sum(client.skip_counts[s]) for s in answered) == len(stamps)
+    print(f"\n100 Hz burst: {len(answered)} of {len(stamps)} frames answered, "
+          f"{sum(client.skip_counts[s][0] for s in answered)} skipped, "
+          f"{sum(client.skip_counts[s][1] for s in answered)} lost (counted); the last one "
+          f"answered {caught_up:.2f} s after the burst")
     live_pipeline.check_alive()
 
 
