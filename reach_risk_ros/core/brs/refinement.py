@@ -130,14 +130,16 @@ def _solve(problem: RelativeProblem, config: BrsConfig, pads: tuple[tuple[int, i
 
 
 def aligned_case(
-    base: BrsConfig, level: Level, settings: SolverSettings, progress: bool = True
+    base: BrsConfig, level: Level, settings: SolverSettings, progress: bool = True,
+    compare: Level = COMPARE,
 ) -> dict[str, float]:
-    """Solve the full model on ``level`` and compare on the exact aligned slice."""
+    """Solve the full model on ``level`` and compare on the exact aligned slice at the nodes
+    of ``compare`` (must be nodes of ``level``)."""
     grid, pads = study_grid(level, ALIGNED_PSI_DEG)
     config = replace(base, grid=grid, pad_cells=pads, speed_boundary="saturate")
     problem = config.problem()
     values, seconds = _solve(problem, config, pads, settings, progress)
-    cmp_grid, _ = study_grid(COMPARE, ALIGNED_PSI_DEG)
+    cmp_grid, _ = study_grid(compare, ALIGNED_PSI_DEG)
     xs = cmp_grid.axis(0)[cmp_grid.axis(0) > 4.5]
     ve, vs = cmp_grid.axis(3), cmp_grid.axis(4)
     ix, iy, ip, ie, js = _nodes(grid, (xs, np.zeros(1), np.zeros(1), ve, vs))
@@ -154,15 +156,17 @@ def aligned_case(
 
 
 def crossing_case(
-    base: BrsConfig, level: Level, settings: SolverSettings, progress: bool = True
+    base: BrsConfig, level: Level, settings: SolverSettings, progress: bool = True,
+    compare: Level = COMPARE,
 ) -> dict[str, float]:
-    """Solve the model without lateral inputs on ``level``; compare where the bounds agree."""
+    """Solve the model without lateral inputs on ``level``; compare where the bounds agree,
+    at the nodes of ``compare`` with psi_rel = 9 deg."""
     grid, pads = study_grid(level, (0.0, 18.0))
     config = replace(base, grid=grid, pad_cells=pads, speed_boundary="saturate")
     problem = RelativeProblem(replace(config.bounds, a_lat_max=0.0), config.compute_grid,
                               "saturate")
     values, seconds = _solve(problem, config, pads, settings, progress)
-    cmp_grid, _ = study_grid(COMPARE, (0.0, 18.0))
+    cmp_grid, _ = study_grid(compare, (0.0, 18.0))
     coords = (cmp_grid.axis(0), cmp_grid.axis(1), np.array([math.radians(CROSSING_PSI_DEG)]),
               cmp_grid.axis(3), cmp_grid.axis(4))
     stored = values[np.ix_(*_nodes(grid, coords))].reshape(-1)

@@ -17,7 +17,7 @@ from reach_risk_ros.core.brs.config import load_config
 from reach_risk_ros.core.brs.dynamics import RelativeProblem, target_values
 from reach_risk_ros.core.brs.errors import BrsConfigError
 from reach_risk_ros.core.brs.grid import Grid
-from reach_risk_ros.core.brs.refinement import crossing_exact, error_figures
+from reach_risk_ros.core.brs.refinement import Level, aligned_case, crossing_exact, error_figures
 from reach_risk_ros.core.brs.solver import SolverSettings, solve
 from reach_risk_ros.core.brs.split import _Shift, shift_candidates, speed_step_length
 
@@ -106,3 +106,32 @@ def test_sl_speed_refuses_a_problem_without_speed_axes() -> None:
     with pytest.raises(BrsConfigError, match="sl_speed"):
         solve(IntegratorPursuit(grid, 0.5, 1.0), disk_target(grid, (0.0, 0.0), 1.0), 1.0,
               SolverSettings(scheme="sl_speed"), progress=False)
+
+
+def test_split_with_godunov_psi_is_less_optimistic_on_the_aligned_slice() -> None:
+    # a coarse level of the refinement study (x 2 m): the shipped scheme against the new one
+    # on the exact aligned slice; docs/brs/refinement.md has the finer levels
+    base = load_config(DEFAULT_CONFIG)
+    level = Level("test", 2.0, 0.8, 1.0)
+    lf = aligned_case(base, level, SolverSettings(), progress=False, compare=level)
+    new = aligned_case(base, level, SolverSettings(scheme="sl_speed", godunov_axis=2),
+                       progress=False, compare=level)
+    assert lf["nodes"] == new["nodes"] > 1500
+    assert lf["max_optimistic_error_m"] > 2.5, lf  # the dissipation issue 16 is about
+    assert new["max_optimistic_error_m"] < lf["max_optimistic_error_m"] - 0.8, (new, lf)
+    assert new["mean_abs_error_near_boundary_m"] < 0.5 * lf["mean_abs_error_near_boundary_m"]
+    assert new["false_safe_nodes_margin_0m"] < 0.5 * lf["false_safe_nodes_margin_0m"]
+    assert new["false_safe_nodes_margin_2.5m"] == lf["false_safe_nodes_margin_2.5m"] == 0.0
+
+
+def test_refinement_study_command_refuses_unknown_names() -> None:
+    import argparse
+
+    from reach_risk_ros.commands.brs import register
+
+    parser = argparse.ArgumentParser(prog="reach-risk")
+    register(parser.add_subparsers(dest="command"))
+    for argv in (["--schemes", "lf,weno9"], ["--levels", "x7"], ["--cases", "spiral"]):
+        args = parser.parse_args(["brs", "refinement-study", *argv])
+        with pytest.raises(BrsConfigError, match="unknown"):
+            args.func(args)
