@@ -154,7 +154,7 @@ def test_time_going_backwards_and_a_100_hz_burst(client: PipelineClient,
     print(f"\n100 Hz burst: {len(answered)} of {len(stamps)} frames answered, "
           f"{sum(client.skip_counts[s][0] for s in answered)} skipped, "
           f"{sum(client.skip_counts[s][1] for s in answered)} lost (counted); the last one "
-          f"answered {caught_up:.2f} s after the burst")
+          f"answered {max(caught_up, 0.0):.2f} s after the burst")
     live_pipeline.check_alive()
 
 
