@@ -190,9 +190,9 @@ def markdown_table(rows: Sequence[ReportRow]) -> str:
     lines = ["| model | sigmas | data | step | n | a_x 68 / 95 % | a_y 68 / 95 % | NLL [nats] "
              "| worst miss [pp] |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        for j, s in [*enumerate(r.steps), ("all", r.pooled)]:
-            label = (f"{j}" if j == "all"
-                     else f"{j} ({0.4 * int(j):.1f}-{0.4 * (int(j) + 1):.1f} s)")
+        labelled = [(f"{j} ({0.4 * j:.1f}-{0.4 * (j + 1):.1f} s)", s)
+                    for j, s in enumerate(r.steps)] + [("all", r.pooled)]
+        for label, s in labelled:
             lines.append(
                 f"| {r.model} | {r.scheme} | {r.data} | {label} | {s.n} | "
                 f"{100 * s.central[0][0]:.1f} / {100 * s.central[0][1]:.1f} | "
