@@ -29,7 +29,7 @@ from typing import Any
 
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -242,6 +242,9 @@ def _kill_and_watch(obs: Observer, launcher: Launcher, node: str, topic: str | N
         last_output = max(s for t, s in obs.outputs[topic] if t < restarted)
         without = [m for t, m in obs.computed(killed) if t < restarted + 0.5
                    and conv.stamp_to_ns(m.header.stamp) > last_output]
+    if topic is not None:  # sfrs_node's /diagnostics says the input stopped
+        assert any(st.name == f"sfrs_node: input {topic}" and st.level == DiagnosticStatus.STALE
+                   for t, st in obs.diagnostics if killed <= t <= back), f"{topic} never STALE"
     if node == "brs_gate_node":  # never verified safe without a gate
         assert without, "no frame was computed without /brs_gate"
         assert not any(_gated(m) or _safe_by_brs(m) for m in without)
