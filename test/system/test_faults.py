@@ -382,8 +382,16 @@ def test_a_publisher_that_sends_an_empty_frame(client: Any, live_pipeline: Any) 
     stream.warm_up()
     last_good = time.monotonic()
     beats = len(client.heartbeats)
-    diag_mark = len(client.diagnostics["sfrs_node: collision risk"])
-    for _ in range(38):
+    main = "sfrs_node: collision risk"
+    diag_mark = len(client.diagnostics[main])
+
+    def bad_messages() -> int:
+        return max((int(_value(st, "bad_messages")) for st in client.diagnostics[main]),
+                   default=0)
+
+    bad_before = bad_messages()
+    sent = 38
+    for _ in range(sent):
         client.tracks.publish(ObjectTrackArray())
         client.spin_for(0.04)
     client.spin_for(0.3)
@@ -392,9 +400,13 @@ def test_a_publisher_that_sends_an_empty_frame(client: Any, live_pipeline: Any) 
              if m.monitor_status == CollisionRiskArray.MONITOR_INPUT_STALE]
     assert stale, "the planner was not told that no usable /tracks came"
     beat_after = stale[0][0] - last_good
-    statuses_ = client.diagnostics["sfrs_node: collision risk"][diag_mark:]
-    bad = max(int(_value(st, "bad_messages")) for st in statuses_)
-    assert bad >= 30  # counted (the first few may fall in the previous 1 s period)
+    # every one counted (the 1 Hz status may come up to 1 s later)
+    deadline = time.monotonic() + 3.0
+    while bad_messages() - bad_before < sent and time.monotonic() < deadline:
+        client.spin_for(0.1)
+    bad = bad_messages() - bad_before
+    assert bad == sent
+    statuses_ = client.diagnostics[main][diag_mark:]
     assert any("bad input message" in st.message for st in statuses_), \
         [st.message for st in statuses_]
     live_pipeline.check_alive()
