@@ -49,3 +49,34 @@ def test_rclpy_decodes_every_message(name: str) -> None:
     if name == "cutin_30_25":
         assert {f.ego.id for f in frames} == {EGO_ID}
         assert {o.id for f in frames for o in f.objects} == {CUT_IN_ID}
+
+
+def test_channel_type_hashes_are_the_ones_rclpy_reports(monkeypatch: pytest.MonkeyPatch) -> None:
+    """rosbag2 Jazzy's recorder stores the topic_type_hash of the publishers it sees; the hashes
+    in the bags (computed by rosbags) are the ones rclpy reports for these types."""
+    import rclpy
+    from mcap.reader import make_reader
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    from reach_risk_ros.ros.launcher import isolated_env
+
+    env = isolated_env(176)
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, env[key])
+    with (BAGS / "highway_60s" / "highway_60s.mcap").open("rb") as handle:
+        summary = make_reader(handle).get_summary()
+    assert summary is not None
+    in_bag = {c.topic: c.metadata["topic_type_hash"] for c in summary.channels.values()}
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = Node("type_hash_probe", context=context)
+        for topic, cls in CLASSES.items():
+            node.create_publisher(cls, topic, 1)
+        reported = {topic: str(node.get_publishers_info_by_topic(topic)[0].topic_type_hash)
+                    for topic in CLASSES}
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert reported == in_bag
