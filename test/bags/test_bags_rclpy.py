@@ -61,7 +61,7 @@ def test_channel_type_hashes_are_the_ones_rclpy_reports(monkeypatch: pytest.Monk
 
     from reach_risk_ros.ros.launcher import isolated_env
 
-    env = isolated_env(176)
+    env = isolated_env(189)
     for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
         monkeypatch.setenv(key, env[key])
     with (BAGS / "highway_60s" / "highway_60s.mcap").open("rb") as handle:

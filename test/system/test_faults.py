@@ -443,7 +443,7 @@ def test_a_truncated_bag_is_refused_before_publishing(cut: str, tmp_path: Path) 
     started = time.monotonic()
     done = subprocess.run([str(REACH_RISK), "replay", str(bag), "--connect-timeout", "2"],
                           capture_output=True, text=True, timeout=60, check=False,
-                          env=isolated_env(178))
+                          env=isolated_env(188))
     took = time.monotonic() - started
     print(f"\nfault: truncated bag ({cut}, {size} of {len(data)} bytes): exit "
           f"{done.returncode} after {took:.2f} s: {done.stderr.strip().splitlines()[-1]}")
