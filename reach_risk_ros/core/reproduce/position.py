@@ -296,7 +296,8 @@ def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
         {f"acc_2s_{k}_{m}": mean[(m, k, 5)] for m in METHODS for k in ("LK", "LC")}))
     section.claims.append(Claim(
         "confidence_gain_largest_in_lane_changes", "the gain of PSRS-5β over PSRS at 2.0 s is "
-        "larger in lane changes than in lane keeping", gain("LC") > gain("LK"),
+        "positive and larger in lane changes than in lane keeping (paper: +8.11 vs +7.37 pp)",
+        gain("LC") > 0.0 and gain("LC") > gain("LK"),
         {"gain_pp_LK": gain("LK"), "gain_pp_LC": gain("LC"), "paper_gain_pp_LK": 7.37,
          "paper_gain_pp_LC": 8.11}))
     section.claims.append(Claim(
