@@ -84,6 +84,7 @@ def register(subparsers: Any) -> None:
     cal.add_argument("--max-rows", type=int, default=20000,
                      help="predictions per step used in the fit (seeded subsample)")
     cal.add_argument("--remove", action="store_true", help="remove the calibration instead")
+    cal.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     cal.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     cal.add_argument("--json", action="store_true", help="print one JSON object")
     cal.set_defaults(func=_calibrate)
@@ -100,6 +101,7 @@ def register(subparsers: Any) -> None:
     rep.add_argument("--bag", type=Path, action="append", default=None,
                      help="rosbag2 bag(s) to replay (default bags/highway_60s when present)")
     rep.add_argument("--out", type=Path, required=True, help="directory for PNG, JSON, table")
+    rep.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.set_defaults(func=_calibration_report)
 
@@ -337,6 +339,7 @@ def _evaluate_per_recording(args: argparse.Namespace, paths: dict[str, Path], co
 
 def _calibrate(args: argparse.Namespace) -> int:
     """Fit (or remove) the sigma calibration of each acceleration model, in place."""
+    import torch
     from tqdm import tqdm
 
     from reach_risk_ros.cli import print_json
@@ -346,6 +349,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     from reach_risk_ros.core.predict.errors import PredictError
     from reach_risk_ros.core.predict.models import Predictor
 
+    torch.set_num_threads(max(args.threads, 1))  # more threads than free cores: 100x slower
     result: dict[str, Any] = {}
     for kind in _kinds(args.models):
         path = args.models_dir / f"{kind}.pt"
@@ -383,6 +387,7 @@ def _calibration_report(args: argparse.Namespace) -> int:
     """Coverage, NLL and PIT of each model and scheme on held-out recordings and bags."""
     import json
 
+    import torch
     from tqdm import tqdm
 
     from reach_risk_ros.cli import print_json
@@ -400,6 +405,7 @@ def _calibration_report(args: argparse.Namespace) -> int:
     from reach_risk_ros.core.predict.errors import PredictError
     from reach_risk_ros.core.reproduce.data import test_recording
 
+    torch.set_num_threads(max(args.threads, 1))
     schemes = [s.strip() for s in args.schemes.split(",") if s.strip()]
     bags = args.bag
     if bags is None:
