@@ -152,7 +152,9 @@ def _refinement_study(args: argparse.Namespace) -> int:
 def _study_line(row: dict[str, Any]) -> str:
     return (
         f"{row['case']:8s} {row['scheme']:8s} {row['level']:11s} "
-        f"max optimistic {row['max_optimistic_error_m']:6.3f} m, "
+        f"max optimistic {row['max_optimistic_error_m']:6.3f} m "
+        f"({row['max_optimistic_error_exact_above_-1m_m']:.3f} where V_exact >= -1 m), "
+        f"margin needed {row['margin_needed_m']:.3f} m, "
         f"mean near boundary {row['mean_abs_error_near_boundary_m']:6.3f} m, false safe "
         + ", ".join(
             f"{row[f'false_safe_share_margin_{m}m']:.2%} "

@@ -106,12 +106,21 @@ def _nodes(grid: Grid, coords: Sequence[FloatArray]) -> tuple[NDArray[np.int64],
 
 
 def error_figures(stored: FloatArray, exact: FloatArray) -> dict[str, float]:
-    """Largest optimistic error, mean |error| near the boundary and false-safe shares/counts."""
+    """Largest optimistic error (over all nodes, and over those with V_exact >= -1 m, where an
+    error can decide the gate), mean |error| near the boundary, false-safe shares/counts and
+    ``margin_needed_m``: the largest V_solver where V_exact <= 0, i.e. the smallest gate
+    margin with no false-safe node (0 if none is positive)."""
     error = stored - exact
     near = np.abs(exact) < 3.0
+    relevant = exact >= -1.0
+    unsafe = exact <= 0.0
     out = {
         "nodes": float(error.size),
         "max_optimistic_error_m": float(error.max()),
+        "max_optimistic_error_exact_above_-1m_m": (
+            float(error[relevant].max()) if relevant.any() else 0.0
+        ),
+        "margin_needed_m": max(0.0, float(stored[unsafe].max())) if unsafe.any() else 0.0,
         "max_pessimistic_error_m": float(-error.min()),
         "mean_abs_error_near_boundary_m": float(np.abs(error[near]).mean()) if near.any() else 0.0,
     }

@@ -135,3 +135,14 @@ def test_refinement_study_command_refuses_unknown_names() -> None:
         args = parser.parse_args(["brs", "refinement-study", *argv])
         with pytest.raises(BrsConfigError, match="unknown"):
             args.func(args)
+
+
+def test_error_figures_count_what_decides_the_gate() -> None:
+    stored = np.array([1.0, 0.3, -0.5, 2.0, -1.0])
+    exact = np.array([0.5, -0.1, -1.0, 3.0, -2.0])
+    figures = error_figures(stored, exact)
+    assert figures["margin_needed_m"] == 0.3  # the largest solver value where exact <= 0
+    assert figures["false_safe_nodes_margin_0m"] == 1.0
+    assert figures["false_safe_nodes_margin_0.5m"] == 0.0
+    assert figures["max_optimistic_error_m"] == 1.0  # at the deep node exact -2
+    assert figures["max_optimistic_error_exact_above_-1m_m"] == 0.5
