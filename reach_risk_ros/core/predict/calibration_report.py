@@ -58,11 +58,9 @@ STEPS = 5
 @lru_cache(maxsize=8)
 def fit_recording(index: int, duration_s: float) -> Recording:
     """Calibration recording ``index`` (1-based): seed 2000 + index, id 70 + index."""
-    from reach_risk_ros.core.sim.traffic import TrafficConfig, simulate_traffic
+    from reach_risk_ros.core.sim.traffic import traffic_recording
 
-    config = TrafficConfig(duration_s=duration_s, seed=FIT_SEED_BASE + index,
-                           recording_id=FIT_ID_BASE + index)
-    return simulate_traffic(config).recording
+    return traffic_recording(duration_s, FIT_SEED_BASE + index, FIT_ID_BASE + index)
 
 
 def recordings_data(model: Predictor, recordings: Sequence[Recording], name: str,

@@ -10,24 +10,12 @@ constant-velocity warm-up; predictions from t = 0 on). The online predictor
 (:class:`~reach_risk_ros.core.predict.online.OnlinePredictor`) runs frame by frame as in
 :func:`~reach_risk_ros.core.reproduce.framework.run_pipeline`.
 
-For every prediction issued at t_p and every step j = 0..4 (0.4 s each) the observed
-acceleration is a_j = (v(t_p + (j+1) dt) - v(t_p + j dt)) / dt from the tracked velocities
-(as :mod:`reach_risk_ros.core.sfrs.belief` does); a prediction is used only when the vehicle
-is tracked until t_p + 5 dt. It is compared with
+The measures (coverage of the most probable maneuver's ellipses and per-axis intervals, the
+mixture's PIT coverage, NLL, sigma factors) are those of
+:mod:`reach_risk_ros.core.predict.coverage`.
 
-* the most probable maneuver of that step (largest lambda_m^j) and its correlated bivariate
-  normal: share of observations inside the 1-sigma region (Mahalanobis d^2 <= 2.2958, the
-  68.27 % ellipse of a 2-D normal) and the 2-sigma region (d^2 <= 6.1801, 95.45 %); per axis
-  the share with |z| <= 1 and |z| <= 2 (marginal normals); the mean negative log-likelihood
-  [nats, density in (m/s^2)^-2]; and the factor on both sigmas that would make the 1-sigma
-  ellipse cover 68.27 % (sqrt of the 68.27 % quantile of d^2 over 2.2958; the beta that
-  would calibrate this step, since the SFRS scales the sigmas by beta);
-* the full maneuver mixture (weights lambda_m^j normalised): per axis the PIT u = F(a) of the
-  mixture's own marginal CDF, coverage = share with |2u - 1| <= 0.6827 and <= 0.9545 (the
-  central 68.27 % / 95.45 % intervals of the marginal), and the mixture's mean NLL.
-
-Both sigma schemes are measured: the paper's rule (the model's raw sigmas; the two tables
-above) and the checkpoint's fitted calibration (:mod:`reach_risk_ros.core.predict.calibration`,
+Both sigma schemes are measured: the paper's rule (the model's raw sigmas; the section's first
+two tables) and the checkpoint's fitted calibration (:mod:`reach_risk_ros.core.predict.calibration`,
 two modes per maneuver, so only the mixture measures apply). The claim is on the scheme
 predictor_node ships (config/predictor.yaml ``sigma_calibration``). A last table composes the
 per-step distributions independently, as the SFRS does, and measures the coverage of the

@@ -10,7 +10,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from reach_risk_ros.core.highd.reader import Recording, write_recording
-from reach_risk_ros.core.sim.traffic import TrafficConfig, simulate_traffic
+from reach_risk_ros.core.sim.traffic import traffic_recording
 
 TEST_SEED_BASE = 1000
 TEST_ID_BASE = 50
@@ -19,9 +19,7 @@ TEST_ID_BASE = 50
 @lru_cache(maxsize=8)
 def test_recording(index: int, duration_s: float) -> Recording:
     """Held-out recording ``index`` (1-based): seed 1000 + index, id 50 + index."""
-    config = TrafficConfig(duration_s=duration_s, seed=TEST_SEED_BASE + index,
-                           recording_id=TEST_ID_BASE + index)
-    return simulate_traffic(config).recording
+    return traffic_recording(duration_s, TEST_SEED_BASE + index, TEST_ID_BASE + index)
 
 
 def write_test_recordings(data_dir: Path, count: int, duration_s: float) -> list[int]:

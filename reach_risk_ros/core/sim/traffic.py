@@ -541,3 +541,10 @@ def plot_kinematics(recording: Recording, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90, metadata={"Software": None})
     plt.close(fig)
+
+
+def traffic_recording(duration_s: float, seed: int, recording_id: int) -> Recording:
+    """The recording of :func:`simulate_traffic` with the default configuration, ``duration_s``
+    [s], ``seed`` and ``recording_id`` (the held-out and calibration recordings)."""
+    config = TrafficConfig(duration_s=duration_s, seed=seed, recording_id=recording_id)
+    return simulate_traffic(config).recording
