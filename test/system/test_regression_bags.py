@@ -19,7 +19,10 @@ from reach_risk_ros.ros.replay import ReplayOptions, ReplayResult, replay_bag
 from .conftest import BAGS
 
 CUT_IN_ID = 2  # the cut-in vehicle of the simulated scenario (core/sim/cutin.py)
-OPTIONS = ReplayOptions(lockstep=True, wait_for_subscribers=3, connect_timeout_s=120.0)
+# frame_timeout_s: a guard against a hang only (lockstep results do not depend on timing); the
+# default 5 s was once exceeded by a frame under heavy load (a clean-clone CI beside 3 jobs)
+OPTIONS = ReplayOptions(lockstep=True, wait_for_subscribers=3, connect_timeout_s=120.0,
+                        frame_timeout_s=30.0)
 
 
 def _statuses(result: ReplayResult) -> list[tuple[float, RiskStatus, float, bool]]:
@@ -96,7 +99,8 @@ def test_two_replays_give_bit_identical_collision_risk(pipeline: NodeProcesses,
     for run in range(2):
         out = tmp_path / f"run{run}"
         result = replay_bag(BAGS / "cutin_30_25", ReplayOptions(
-            lockstep=True, record=out, wait_for_subscribers=3, connect_timeout_s=120.0))
+            lockstep=True, record=out, wait_for_subscribers=3, connect_timeout_s=120.0,
+            frame_timeout_s=30.0))
         assert result.dropped == 0
         with Reader(out) as reader:
             conns = [c for c in reader.connections if c.topic == "/collision_risk"]
