@@ -15,8 +15,9 @@ mixture's PIT coverage, NLL, sigma factors) are those of
 :mod:`reach_risk_ros.core.predict.coverage`.
 
 Both sigma schemes are measured: the paper's rule (the model's raw sigmas; the section's first
-two tables) and the checkpoint's fitted calibration (:mod:`reach_risk_ros.core.predict.calibration`,
-two modes per maneuver, so only the mixture measures apply). The claim is on the scheme
+two tables) and the checkpoint's fitted calibration
+(:mod:`reach_risk_ros.core.predict.calibration`, two modes per maneuver, so only the mixture
+measures apply). The claim is on the scheme
 predictor_node ships (config/predictor.yaml ``sigma_calibration``). A last table composes the
 per-step distributions independently, as the SFRS does, and measures the coverage of the
 observed displacement (:func:`~reach_risk_ros.core.predict.calibration_report.
