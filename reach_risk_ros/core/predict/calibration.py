@@ -42,6 +42,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from reach_risk_ros.core.predict.coverage import mixture_log_density, mixture_pit
 from reach_risk_ros.core.predict.errors import PredictError
 
 FloatArray = NDArray[np.float64]
@@ -138,36 +139,6 @@ def expand_params(params: FloatArray, weights: FloatArray, scales: FloatArray) -
         part[:, :, 3:5] = params[:, :, 3:5] * scales[c]
         parts.append(part)
     return np.concatenate(parts, axis=1)
-
-
-def mixture_log_density(params: FloatArray, observed: FloatArray) -> FloatArray:
-    """log sum_i w_i N2(a; mode i) [nats, density in (m/s^2)^-2] per row.
-
-    ``params`` (N, modes, 6) (weights normalised here), ``observed`` (N, 2).
-    """
-    w = np.clip(params[:, :, 0], 0.0, None)
-    w = w / np.where(w.sum(axis=1, keepdims=True) > 0.0, w.sum(axis=1, keepdims=True), 1.0)
-    zx = (observed[:, None, 0] - params[:, :, 1]) / params[:, :, 3]
-    zy = (observed[:, None, 1] - params[:, :, 2]) / params[:, :, 4]
-    rho = np.clip(params[:, :, 5], -0.999999, 0.999999)
-    one = 1.0 - rho * rho
-    d2 = (zx * zx - 2.0 * rho * zx * zy + zy * zy) / one
-    with np.errstate(divide="ignore"):
-        lw = np.log(w) - d2 / 2.0 - np.log(2.0 * math.pi * params[:, :, 3] * params[:, :, 4]
-                                            * np.sqrt(one))
-    peak = lw.max(axis=1, keepdims=True)
-    return np.asarray(peak[:, 0] + np.log(np.exp(lw - peak).sum(axis=1)), np.float64)
-
-
-def mixture_pit(params: FloatArray, observed: FloatArray) -> FloatArray:
-    """(N, 2) per-axis PIT u = F(a) of the mixture's marginal CDFs (weights normalised)."""
-    from scipy.special import ndtr
-
-    w = np.clip(params[:, :, 0], 0.0, None)
-    w = w / np.where(w.sum(axis=1, keepdims=True) > 0.0, w.sum(axis=1, keepdims=True), 1.0)
-    ux = (w * ndtr((observed[:, None, 0] - params[:, :, 1]) / params[:, :, 3])).sum(axis=1)
-    uy = (w * ndtr((observed[:, None, 1] - params[:, :, 2]) / params[:, :, 4])).sum(axis=1)
-    return np.stack([ux, uy], axis=1)
 
 
 def _unpack(theta: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -30,16 +30,13 @@ from numpy.typing import NDArray
 
 from reach_risk_ros.core.highd.reader import Recording
 from reach_risk_ros.core.highd.road_frame import road_frame_tracks, road_lane_markings
-from reach_risk_ros.core.predict.calibration import (
-    NOMINAL_LEVELS,
-    SigmaCalibration,
-    mixture_log_density,
-    mixture_pit,
-)
+from reach_risk_ros.core.predict.calibration import NOMINAL_LEVELS, SigmaCalibration
 from reach_risk_ros.core.predict.coverage import (
     FRAME_ID,
     CalibrationData,
     collect,
+    mixture_log_density,
+    mixture_pit,
     prediction_array,
     traffic_frames,
 )
@@ -135,8 +132,8 @@ def axis_coverage(params: FloatArray, observed: FloatArray) -> AxisCoverage:
     if n == 0:
         nan = (math.nan, math.nan)
         return AxisCoverage(0, (nan, nan), math.nan, ((), ()))
-    central = np.abs(2.0 * mixture_pit(params, observed) - 1.0)
     pit = mixture_pit(params, observed)
+    central = np.abs(2.0 * pit - 1.0)
     cov = tuple(tuple(float(np.mean(central[:, a] <= level)) for level in NOMINAL_LEVELS)
                 for a in (0, 1))
     hist = tuple(tuple(float(h) for h in np.histogram(pit[:, a], bins=PIT_BINS,

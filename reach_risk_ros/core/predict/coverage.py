@@ -139,11 +139,34 @@ def _bivariate(a: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray, Fl
     return zx, zy, d2, logpdf
 
 
-def _normal_cdf(z: FloatArray) -> FloatArray:
-    import torch
+def _mixture_weights(params: FloatArray) -> FloatArray:
+    """(N, modes) mode probabilities of ``params`` (N, modes, 6), clipped at 0 and normalised
+    per row (a row summing to 0 is left as is)."""
+    w = np.clip(params[:, :, 0], 0.0, None)
+    total = w.sum(axis=1, keepdims=True)
+    return np.asarray(w / np.where(total > 0.0, total, 1.0), np.float64)
 
-    return np.asarray(torch.special.ndtr(torch.from_numpy(np.ascontiguousarray(z))).numpy(),
-                      dtype=np.float64)
+
+def mixture_log_density(params: FloatArray, observed: FloatArray) -> FloatArray:
+    """log sum_i w_i N2(a; mode i) [nats, density in (m/s^2)^-2] per row.
+
+    ``params`` (N, modes, 6) (weights normalised here), ``observed`` (N, 2).
+    """
+    _, _, _, mode_logpdf = _bivariate(observed[:, None, :], params[:, :, 1:])
+    with np.errstate(divide="ignore"):
+        lw = np.log(_mixture_weights(params)) + mode_logpdf
+    peak = lw.max(axis=1, keepdims=True)
+    return np.asarray(peak[:, 0] + np.log(np.exp(lw - peak).sum(axis=1)), np.float64)
+
+
+def mixture_pit(params: FloatArray, observed: FloatArray) -> FloatArray:
+    """(N, 2) per-axis PIT u = F(a) of the mixture's marginal CDFs (weights normalised)."""
+    from scipy.special import ndtr
+
+    w = _mixture_weights(params)
+    ux = (w * ndtr((observed[:, None, 0] - params[:, :, 1]) / params[:, :, 3])).sum(axis=1)
+    uy = (w * ndtr((observed[:, None, 1] - params[:, :, 2]) / params[:, :, 4])).sum(axis=1)
+    return np.stack([ux, uy], axis=1)
 
 
 def _share(mask: FloatArray | NDArray[np.bool_]) -> float:
@@ -156,9 +179,6 @@ def step_calibration(params: FloatArray, observed: FloatArray) -> StepCalibratio
     if n == 0:
         nan = math.nan
         return StepCalibration(0, *([nan] * 16))
-    weights = np.clip(params[:, :, 0], 0.0, None)
-    weights = weights / np.where(weights.sum(axis=1, keepdims=True) > 0.0,
-                                 weights.sum(axis=1, keepdims=True), 1.0)
     top = np.argmax(params[:, :, 0], axis=1)
     best = params[np.arange(n), top, 1:]  # (N, 5)
     zx, zy, d2, logpdf = _bivariate(observed, best)
@@ -167,16 +187,9 @@ def step_calibration(params: FloatArray, observed: FloatArray) -> StepCalibratio
     scale_68 = math.sqrt(float(np.quantile(d2, NOMINAL_1)) / D2_1)
     scale_95 = math.sqrt(float(np.quantile(d2, NOMINAL_2)) / D2_2)
     # mixture: log sum_m w_m N2(a; m) and per-axis marginal CDFs
-    _, _, _, mode_logpdf = _bivariate(observed[:, None, :], params[:, :, 1:])
-    with np.errstate(divide="ignore"):
-        lw = np.log(weights) + mode_logpdf
-    peak = lw.max(axis=1, keepdims=True)
-    mix_logpdf = (peak[:, 0] + np.log(np.exp(lw - peak).sum(axis=1)))
-    pit_x = (weights * _normal_cdf((observed[:, None, 0] - params[:, :, 1]) / params[:, :, 3])
-             ).sum(axis=1)
-    pit_y = (weights * _normal_cdf((observed[:, None, 1] - params[:, :, 2]) / params[:, :, 4])
-             ).sum(axis=1)
-    cx, cy = np.abs(2.0 * pit_x - 1.0), np.abs(2.0 * pit_y - 1.0)
+    mix_logpdf = mixture_log_density(params, observed)
+    central = np.abs(2.0 * mixture_pit(params, observed) - 1.0)
+    cx, cy = central[:, 0], central[:, 1]
     return StepCalibration(
         n=n,
         ellipse_1=_share(d2 <= D2_1), ellipse_2=_share(d2 <= D2_2),

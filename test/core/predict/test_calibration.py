@@ -15,8 +15,6 @@ from reach_risk_ros.core.predict.calibration import (
     SigmaCalibration,
     expand_params,
     fit_step,
-    mixture_log_density,
-    mixture_pit,
     resolve,
 )
 from reach_risk_ros.core.predict.checkpoint import (
@@ -25,6 +23,7 @@ from reach_risk_ros.core.predict.checkpoint import (
     write_calibration,
 )
 from reach_risk_ros.core.predict.config import PredictorConfig
+from reach_risk_ros.core.predict.coverage import mixture_log_density, mixture_pit
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor
