@@ -201,7 +201,7 @@ KILLS: tuple[tuple[str, str | None, Callable[[CollisionRiskArray], bool]], ...] 
 
 def _kill_and_watch(obs: Observer, launcher: Launcher, node: str, topic: str | None,
                     shows: Callable[[CollisionRiskArray], bool]
-                    ) -> tuple[dict[str, float], tuple[float, float]]:
+                    ) -> tuple[dict[str, Any], tuple[float, float]]:
     """kill -9 ``node`` once a frame shows its contribution; wait until the planner sees it
     back. Returns the measured times (s after the kill) and the (kill, back) window."""
     assert obs.wait(lambda: shows(obs.computed()[-1][1]), 20.0), \
@@ -226,6 +226,9 @@ def _kill_and_watch(obs: Observer, launcher: Launcher, node: str, topic: str | N
     assert recovered is not None, f"{node}: the planner never saw it back"
     arrivals = [t for t, _ in obs.risks if killed - 1.0 <= t <= recovered]
     silence = max(b - a for a, b in itertools.pairwise(arrivals))
+    # where the planner waited longest (s after the kill, gap): the failure message names it
+    long_gaps = [(round(a - killed, 2), round(b - a, 2))
+                 for a, b in itertools.pairwise(arrivals) if b - a > 0.2]
     during = [m for t, m in obs.computed(killed + 1.0) if t < back]
     after = launcher.pids()
     assert launcher.proc.poll() is None, launcher.output()
@@ -265,6 +268,7 @@ def _kill_and_watch(obs: Observer, launcher: Launcher, node: str, topic: str | N
         "frames_during": len(during),
         "degraded_frames_during": sum(RiskStatus.DEGRADED in statuses(m) for m in during),
         "safe_by_brs_frames_during": sum(_safe_by_brs(m) for m in during),
+        "gaps_over_0.2_s": long_gaps,
     }, (killed, back)
 
 
@@ -280,7 +284,7 @@ def test_kill_each_node_during_a_replay_then_replay_twice(
     try:
         assert obs.wait(lambda: bool(obs.computed()), 150.0), launcher.output()
         obs.spin_for(3.0)  # the predictor's 2 s of history
-        measured: dict[str, dict[str, float]] = {}
+        measured: dict[str, dict[str, Any]] = {}
         windows: dict[str, tuple[float, float]] = {}
         for node, topic, shows in KILLS:
             measured[node], windows[node] = _kill_and_watch(obs, launcher, node, topic, shows)
@@ -300,8 +304,8 @@ def test_kill_each_node_during_a_replay_then_replay_twice(
     # What the planner saw while each node was gone (see also _kill_and_watch): frames kept
     # coming while brs_gate_node or predictor_node was down; silence, longer than its timeout
     # (so it says "risk unknown"), while sfrs_node was down
-    assert measured["brs_gate_node"]["longest_silence_s"] < PLANNER_TIMEOUT_S
-    assert measured["predictor_node"]["longest_silence_s"] < PLANNER_TIMEOUT_S
+    assert measured["brs_gate_node"]["longest_silence_s"] < PLANNER_TIMEOUT_S, measured
+    assert measured["predictor_node"]["longest_silence_s"] < PLANNER_TIMEOUT_S, measured
     assert measured["sfrs_node"]["longest_silence_s"] > PLANNER_TIMEOUT_S
     assert measured["sfrs_node"]["frames_during"] == 0
 
