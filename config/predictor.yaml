@@ -39,4 +39,6 @@ predictor_node:
     #     /tracks:
     #       subscription:
     #         reliability: best_effort    # reliable (default) | best_effort
-    #         depth: 50
+    #         depth: 1    # default 1 here: a busy node predicts the newest frame, not a
+    #                     # backlog (the replaced frames are counted, frames_not_received);
+    #                     # 50 predicts every frame in order however late (the old default)

@@ -14,6 +14,18 @@ history, vanishing vehicles, time going backwards) are those of
 left out of the message and logged (throttled) with the reason. /road is transient local; until
 it arrives the node publishes empty prediction arrays (still one per /tracks message).
 
+Newest frame first: the /tracks subscription keeps one message (KEEP_LAST depth 1,
+``TRACKS_QUEUE_DEPTH``), so a node that is still busy with a frame when the next ones arrive
+predicts only the newest of them when it is free again, instead of working through a backlog
+of ever older frames (at 30 vehicles under load it fell 1-2 s behind with depth 50). The
+replaced frames are missing from the histories (resampled at 0.2 s, gaps up to ``max_gap_s``
+interpolated) and get no /predictions; sfrs_node then uses the newest prediction aligned by its
+age (``prediction_wait: recent``, the default under wall-clock time). They never vanish
+silently: the publisher's DDS sequence numbers count them (``frames_not_received`` on
+/diagnostics, with WARN while it grows, while one publisher is matched). Lockstep replays send
+one frame at a time and lose none. ``qos_overrides./tracks.subscription.depth`` restores a
+deeper queue (every frame predicted, in order, however late).
+
 A missing or incompatible checkpoint stops the node at start (exit code 1, the message names
 the file and the fix).
 
@@ -51,6 +63,7 @@ from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
+from reach_risk_ros.core.sfrs.monitor import SequenceGaps
 from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
 from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_limits
 from reach_risk_ros.ros.input_watch import InputWatch, Role
@@ -59,6 +72,8 @@ from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscrip
 from reach_risk_ros.ros.writable import WarnThrottle
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "data" / "models" / "tlstma.pt"
+#: KEEP_LAST depth of the /tracks subscription: the newest frame first (module docstring)
+TRACKS_QUEUE_DEPTH = 1
 
 
 class PredictorNode(Node):
@@ -143,8 +158,10 @@ class PredictorNode(Node):
         )
         self._tracks_sub = create_input_subscription(
             self, ObjectTrackArray, str(tracks_topic), self._on_tracks, "/tracks",
-            incompatible=incompatible["tracks"],
+            incompatible=incompatible["tracks"], depth=TRACKS_QUEUE_DEPTH,
         )
+        self._gaps = SequenceGaps()  # /tracks frames the node never saw
+        self._not_received_in_period = 0
         self._model_path = str(path)
         self._frames = 0
         self._predicted = 0
@@ -160,15 +177,25 @@ class PredictorNode(Node):
         skipped = self._skipped_in_period
         self._skipped_in_period = {}
         bad = {k: v for k, v in skipped.items() if k != "history"}
+        not_received, self._not_received_in_period = self._not_received_in_period, 0
         if not self._has_road:
             level, message = "warn", "no /road yet: lane features unavailable"
         elif bad:
             level, message = "warn", f"vehicles without prediction in the last period: {bad}"
+        elif not_received:
+            level, message = "warn", (
+                f"behind: {not_received} /tracks frame(s) not received in the last period "
+                "(replaced in the queue while busy, newest first; or lost before the node)")
         else:
             level, message = "ok", "ok"
+        gaps = self._gaps
         values: dict[str, object] = {"model": self._model_path, "frames": self._frames,
                                      "predicted_vehicles": self._predicted,
-                                     "time_resets": self._resets}
+                                     "time_resets": self._resets,
+                                     "frames_not_received": gaps.lost,
+                                     "frames_not_received_counting": (
+                                         "unsupported by the RMW" if gaps.unsupported else
+                                         "paused: several publishers" if gaps.paused else "yes")}
         values.update({f"skipped_{k}": v for k, v in sorted(skipped.items())})
         return level, message, values
 
@@ -188,7 +215,11 @@ class PredictorNode(Node):
         self._watch["road"].note()
         self.get_logger().info(f"road: {len(msg.lane_markings)} lane markings")
 
-    def _on_tracks(self, msg: ObjectTrackArray) -> None:
+    def _on_tracks(self, msg: ObjectTrackArray, info: dict[str, Any]) -> None:
+        """One /tracks frame -> /predictions (rclpy passes the MessageInfo as ``info``)."""
+        lost = self._gaps.observe(info.get("publication_sequence_number"),
+                                  self._tracks_sub.get_publisher_count())
+        self._not_received_in_period += lost
         result = self.predictor.update(frame_from_msg(msg))
         self._watch["tracks"].note()
         self._frames += 1

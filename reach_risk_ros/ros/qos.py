@@ -104,15 +104,19 @@ class IncompatiblePublishers:
 def create_input_subscription(node: Node, msg_type: Any, topic: str,
                               callback: Callable[..., None], qos_topic: str, *,
                               incompatible: IncompatiblePublishers | None = None,
-                              ) -> Subscription:
+                              depth: int | None = None) -> Subscription:
     """An input subscription with the package's QoS for ``qos_topic``, overridable by the
-    ``qos_overrides.<topic>.subscription.*`` parameters; ``incompatible`` counts mismatches.
+    ``qos_overrides.<topic>.subscription.*`` parameters; ``incompatible`` counts mismatches;
+    ``depth`` replaces the profile's KEEP_LAST depth (the default of the override parameter).
 
     The profile is copied: rclpy writes the overrides into the profile it is given, which
     would otherwise change the shared module-level profiles for every later publisher.
     """
     events = SubscriptionEventCallbacks(incompatible_qos=incompatible) if incompatible else None
+    profile = copy.copy(qos_for(qos_topic))
+    if depth is not None:
+        profile.depth = depth
     return node.create_subscription(
-        msg_type, topic, callback, copy.copy(qos_for(qos_topic)),
+        msg_type, topic, callback, profile,
         event_callbacks=events,
         qos_overriding_options=QoSOverridingOptions.with_default_policies())

@@ -7,6 +7,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,7 @@ import torch
 rclpy = pytest.importorskip("rclpy")
 reach_risk_msgs = pytest.importorskip("reach_risk_msgs")
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from reach_risk_msgs.msg import (  # noqa: E402
     AccelPredictionArray,
     ObjectTrack,
@@ -49,8 +51,8 @@ def _start(model: str, env: dict[str, str]) -> subprocess.Popen[str]:
     )  # fmt: skip
 
 
-def _tracks(k: int) -> ObjectTrackArray:
-    """Frame k at 25 Hz: ego in the middle lane, three vehicles at constant speed."""
+def _tracks(k: float) -> ObjectTrackArray:
+    """Frame k at 25 Hz (t = k / 25 s): ego in the middle lane, three vehicles at 28 m/s."""
     t = k / 25.0
     msg = ObjectTrackArray()
     msg.header.frame_id = "road"
@@ -126,6 +128,93 @@ def test_node_predicts_with_the_input_stamp(
         received.pop(stamp(3) + 1, None)
         send_until_answered(back, stamp(3) + 1, repeat=False)
         assert len(received[stamp(3) + 1].predictions) == 0
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        process.terminate()
+        process.wait(timeout=10)
+
+
+def test_a_busy_node_predicts_the_newest_frame_and_counts_the_others(
+    tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A burst of 200 frames while the node is busy: it predicts the burst's last frame, not a
+    backlog; every frame it did not see is counted in ``frames_not_received`` (WARN)."""
+    process = _start(str(_checkpoint(tmp_path / "m.pt")), ros_env)
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, ros_env[key])
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    received: list[int] = []
+    vehicles: dict[int, int] = {}  # stamp -> predicted vehicles
+    diagnostics: list[DiagnosticStatus] = []
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        diagnostics.extend(s for s in msg.status
+                           if s.name == "predictor_node: acceleration predictor")
+
+    def on_predictions(msg: AccelPredictionArray) -> None:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        received.append(stamp)
+        vehicles[stamp] = len(msg.predictions)
+
+    try:
+        node = rclpy.create_node("predictor_burst_driver", context=context)
+        road_pub = node.create_publisher(RoadGeometry, "/road", qos_for("/road"))
+        pub = node.create_publisher(ObjectTrackArray, "/tracks", qos_for("/tracks"))
+        node.create_subscription(AccelPredictionArray, "/predictions", on_predictions,
+                                 qos_for("/predictions"))
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics,
+                                 qos_for("/diagnostics"))
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        road = RoadGeometry(lane_markings=[-5.625, -1.875, 1.875, 5.625], speed_limit=-1.0)
+        road.header.frame_id = "road"
+        road_pub.publish(road)
+
+        def stamp(k: float) -> int:
+            return round(k / 25.0 * 1e9)
+
+        def spin_until(done: Callable[[], bool], what: str) -> None:
+            deadline = time.monotonic() + WAIT_S
+            while not done():
+                assert process.poll() is None, process.communicate()[1]
+                assert time.monotonic() < deadline, what
+                executor.spin_once(timeout_sec=0.05)
+
+        for _ in range(int(WAIT_S / 0.1)):  # discovery: frame 0 again until the node answers
+            pub.publish(_tracks(0))
+            executor.spin_once(timeout_sec=0.1)
+            if received:
+                break
+        assert received, "no /predictions at all"
+        for k in range(1, 52):  # lockstep: 2 s of history, every frame predicted
+            pub.publish(_tracks(k))
+            spin_until(lambda k=k: stamp(k) in received, f"no /predictions for frame {k}")
+        assert vehicles[stamp(51)] == 3  # /road came: the burst runs the real forward pass
+
+        def values() -> dict[str, str]:
+            return {v.key: v.value for v in diagnostics[-1].values} if diagnostics else {}
+
+        spin_until(lambda: int(values().get("frames", -1)) == len(received),
+                   "no /diagnostics after the lockstep frames")
+        before = int(values()["frames_not_received"])  # repeats of frame 0 during discovery
+        # 200 frames 2 ms apart (0.4 s of track time, within max_gap_s: the histories bridge
+        # the frames the node does not see), published as fast as this process can
+        burst = [51 + 0.05 * j for j in range(1, 201)]
+        for k in burst:
+            pub.publish(_tracks(k))
+        spin_until(lambda: stamp(burst[-1]) in received, "the burst's last frame never predicted")
+        assert vehicles[stamp(burst[-1])] == 3
+        predicted = [t for t in received if t >= stamp(burst[0])]
+        assert predicted == sorted(predicted)
+        assert len(predicted) < len(burst) // 2, "the node worked through the backlog"
+
+        missed = len(burst) - len(predicted)
+        spin_until(lambda: int(values().get("frames_not_received", -1)) == before + missed,
+                   f"frames_not_received never {before} + {missed}: {values()}")
+        assert any(s.level >= DiagnosticStatus.WARN and "behind" in s.message
+                   for s in diagnostics)
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
