@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-REPO_BAGS = Path(__file__).resolve().parents[2] / "bags"
+#: ``reach-risk demo``'s bag, installed with the package (share/reach_risk_ros/bags/)
+DEMO_BAG = "cutin_30_25"
 #: what ``reach-risk run`` forwards to the nodes (a terminal, systemd, docker stop, supervisors)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -44,6 +45,10 @@ def register(subparsers: Any) -> None:
                           "restart within the window (at most 30 s)")
     run.add_argument("--stop-timeout", type=float, default=10.0,
                      help="seconds the nodes get to exit after a stop signal before SIGKILL")
+    run.add_argument("--diagnostics-period", type=float, default=1.0,
+                     help="publish each node's supervision status (state, restarts, last "
+                          "exit) on /diagnostics this often [s], and at once on a change "
+                          "(0: not at all)")
     run.set_defaults(func=_run)
 
     replay = subparsers.add_parser("replay", help="feed a bag through the running nodes")
@@ -54,7 +59,8 @@ def register(subparsers: Any) -> None:
 
     demo = subparsers.add_parser(
         "demo", help="start the nodes, replay bags/cutin_30_25, print the timeline, plot it")
-    demo.add_argument("--bag", type=Path, default=REPO_BAGS / "cutin_30_25")
+    demo.add_argument("--bag", type=Path, default=None,
+                      help="rosbag2 directory (default: the package's bags/cutin_30_25)")
     demo.add_argument("--out", type=Path, default=Path("demo_out"))
     demo.add_argument("--object-id", type=int, default=None,
                       help="object to show (default: the one with the highest P_col)")
@@ -103,25 +109,46 @@ def _run(args: argparse.Namespace) -> int:
 
     for sig in STOP_SIGNALS:
         signal.signal(sig, on_signal)
+    from reach_risk_ros.core import resources
+
+    say("resources: " + ", ".join(f"{k} {v}" for k, v in resources.describe().items()))
     say("starting: " + ", ".join(nodes.nodes)
         + " (Ctrl-C, SIGTERM or SIGHUP stops them; a second one kills them)")
-    with nodes:
-        try:
-            while not received:
-                nodes.check_alive()
-                time.sleep(0.1)
-        except LaunchError as err:
-            say(f"error: {err}; stopping the other nodes")
-            nodes.stop(timeout_s=args.stop_timeout)
-            return 1
-        name = signal.Signals(received[0]).name
-        # rclpy shuts down cleanly on SIGINT and SIGTERM; it has no SIGHUP handler
-        forward = signal.SIGTERM if received[0] == signal.SIGHUP else received[0]
-        say(f"{name}: sending {signal.Signals(forward).name} to the nodes")
-        started = time.monotonic()
-        codes = nodes.stop(timeout_s=args.stop_timeout, sig=forward)
-        say(f"stopped in {time.monotonic() - started:.2f} s, exit codes {codes}")
-    return 0
+    diagnostics = None
+    if args.diagnostics_period > 0:
+        from reach_risk_ros.ros.launcher_diagnostics import LauncherDiagnostics
+
+        diagnostics = LauncherDiagnostics(period_s=args.diagnostics_period)
+
+    def report(force: bool = False) -> None:
+        if diagnostics is not None:
+            diagnostics.update(nodes.node_states(), force=force)
+
+    try:
+        with nodes:
+            try:
+                while not received:
+                    nodes.check_alive()
+                    report()
+                    time.sleep(0.1)
+            except LaunchError as err:
+                report(force=True)  # the failed node, ERROR
+                say(f"error: {err}; stopping the other nodes")
+                nodes.stop(timeout_s=args.stop_timeout)
+                report(force=True)
+                return 1
+            name = signal.Signals(received[0]).name
+            # rclpy shuts down cleanly on SIGINT and SIGTERM; it has no SIGHUP handler
+            forward = signal.SIGTERM if received[0] == signal.SIGHUP else received[0]
+            say(f"{name}: sending {signal.Signals(forward).name} to the nodes")
+            started = time.monotonic()
+            codes = nodes.stop(timeout_s=args.stop_timeout, sig=forward)
+            report(force=True)  # every node stopped (STALE)
+            say(f"stopped in {time.monotonic() - started:.2f} s, exit codes {codes}")
+        return 0
+    finally:
+        if diagnostics is not None:
+            diagnostics.close()
 
 
 def _replay_options(args: argparse.Namespace) -> Any:
@@ -145,11 +172,13 @@ def _replay(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
         result = replay_bag(args.bag, _replay_options(args), on_frame=progress)
-    payload = {"frames": result.frames, "alerts": result.alerts, "dropped": result.dropped}
+    payload = {"frames": result.frames, "alerts": result.alerts, "answered": result.answered,
+               "skipped": result.skipped, "lost": result.lost, "dropped": result.dropped}
     if args.json:
         print_json(payload)
     else:
-        print(f"frames {result.frames}  alerts {result.alerts}  dropped {result.dropped}"
+        print(f"frames {result.frames}  alerts {result.alerts}  answered {result.answered}  "
+              f"skipped {result.skipped}  lost {result.lost}  dropped {result.dropped}"
               + (f"  recorded {result.recorded_messages} messages to {args.record}"
                  if args.record else ""))
     return 0
@@ -158,6 +187,7 @@ def _replay(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from reach_risk_ros.core import resources
     from reach_risk_ros.core.errors import ReachRiskError
     from reach_risk_ros.core.timeline import (
         first_time,
@@ -168,11 +198,14 @@ def _demo(args: argparse.Namespace) -> int:
     from reach_risk_ros.ros.launcher import NodeProcesses
     from reach_risk_ros.ros.replay import ReplayOptions, replay_bag
 
+    if args.bag is None:
+        args.bag = resources.bag_dir(DEMO_BAG)
     if not (args.bag / "metadata.yaml").is_file():
         raise ReachRiskError(f"{args.bag}: no bag there; regenerate the bags (bags/README.md)")
     domain, env = private_ros_env()
     args.out.mkdir(parents=True, exist_ok=True)
-    print(f"demo: starting the three nodes (ROS_DOMAIN_ID={domain}, logs in {args.out}/logs)")
+    print(f"demo: bag {args.bag}; starting the three nodes (ROS_DOMAIN_ID={domain}, logs in "
+          f"{args.out}/logs)")
     started = time.monotonic()
     with NodeProcesses(use_sim_time=True, env=env, log_dir=args.out / "logs") as nodes, \
             tqdm(desc=f"replay {args.bag.name} (lockstep)", unit="frame") as bar:

@@ -22,7 +22,8 @@ replaced frames are missing from the histories (resampled at 0.2 s, gaps up to `
 interpolated) and get no /predictions; sfrs_node then uses the newest prediction aligned by its
 age (``prediction_wait: recent``, the default under wall-clock time). They never vanish
 silently: the publisher's DDS sequence numbers count them (``frames_not_received`` on
-/diagnostics, with WARN while it grows, while one publisher is matched). Lockstep replays send
+/diagnostics, while one publisher is matched; WARN "behind" in a period in which more than
+``BEHIND_SHARE`` of the frames were not received). Lockstep replays send
 one frame at a time and lose none. ``qos_overrides./tracks.subscription.depth`` restores a
 deeper queue (every frame predicted, in order, however late).
 
@@ -41,6 +42,12 @@ Parameters (config/predictor.yaml, section predictor_node):
   torch_threads (int, read-only): torch CPU threads (1 keeps the node on one core)
   warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
     warnings; every other parameter is read-only (a set is refused)
+  expected_frame_id (string, read-only): frame_id /tracks and /road must carry (default road;
+    empty: any). /road in another frame is not used (logged; /diagnostics WARN "no usable
+    /road"); /tracks in another frame is not predicted and does not enter the histories: an
+    empty /predictions answers it, a throttled warning names both frames and
+    ``frames_wrong_frame_id`` on /diagnostics counts it (WARN for that period). sfrs_node
+    refuses such a frame as INVALID_INPUT with the same reason.
   input_warn_after_s, input_stale_after_s (double, read-only): /tracks older than this (wall
     clock at arrival) is late (WARN) / stale (ERROR, input status STALE) on /diagnostics
   qos_overrides./tracks.subscription.* and qos_overrides./road.subscription.* (read-only):
@@ -58,12 +65,14 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from reach_risk_msgs.msg import AccelPredictionArray, ObjectTrackArray, RoadGeometry
 
+from reach_risk_ros.core import resources
 from reach_risk_ros.core.predict.calibration import resolve
 from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
 from reach_risk_ros.core.sfrs.monitor import SequenceGaps
+from reach_risk_ros.core.types import PredictionFrame
 from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
 from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_limits
 from reach_risk_ros.ros.input_watch import InputWatch, Role
@@ -71,9 +80,12 @@ from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
 from reach_risk_ros.ros.writable import WarnThrottle
 
-DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "data" / "models" / "tlstma.pt"
+DEFAULT_MODEL = resources.model_path("tlstma")
 #: KEEP_LAST depth of the /tracks subscription: the newest frame first (module docstring)
 TRACKS_QUEUE_DEPTH = 1
+#: /diagnostics WARN "behind" when more than this share of a period's /tracks frames was not
+#: received (a single frame replaced now and then, e.g. two sent at once, is only counted)
+BEHIND_SHARE = 0.25
 
 
 class PredictorNode(Node):
@@ -117,6 +129,9 @@ class PredictorNode(Node):
                 integer_range=[IntegerRange(from_value=1, to_value=64, step=1)], **ro,
             )
         )  # fmt: skip
+        self._expected_frame = str(self._declare(
+            "expected_frame_id", "road",
+            "frame_id /tracks and /road must carry (empty: any); others are not used", **ro))
         self._warn = WarnThrottle(self)  # the one writable parameter
         torch.set_num_threads(threads)
         path = Path(str(model_path) or str(DEFAULT_MODEL))
@@ -162,11 +177,15 @@ class PredictorNode(Node):
         )
         self._gaps = SequenceGaps()  # /tracks frames the node never saw
         self._not_received_in_period = 0
+        self._frames_in_period = 0
         self._model_path = str(path)
         self._frames = 0
         self._predicted = 0
         self._resets = 0
         self._has_road = False
+        self._road_refused: str | None = None  # why the last /road was not used
+        self._wrong_frame = 0
+        self._wrong_frame_in_period = 0
         self._skipped_in_period: dict[str, int] = {}
         self._diagnostics = DiagnosticsPublisher(
             self, f"{self.get_name()}: acceleration predictor", self._report,
@@ -176,22 +195,30 @@ class PredictorNode(Node):
         """/diagnostics: WARN without /road or when vehicles were skipped for bad input."""
         skipped = self._skipped_in_period
         self._skipped_in_period = {}
+        wrong, self._wrong_frame_in_period = self._wrong_frame_in_period, 0
         bad = {k: v for k, v in skipped.items() if k != "history"}
         not_received, self._not_received_in_period = self._not_received_in_period, 0
+        seen, self._frames_in_period = self._frames_in_period, 0
+        reasons = []
         if not self._has_road:
-            level, message = "warn", "no /road yet: lane features unavailable"
-        elif bad:
-            level, message = "warn", f"vehicles without prediction in the last period: {bad}"
-        elif not_received:
-            level, message = "warn", (
-                f"behind: {not_received} /tracks frame(s) not received in the last period "
-                "(replaced in the queue while busy, newest first; or lost before the node)")
-        else:
-            level, message = "ok", "ok"
+            reasons.append(f"no usable /road: {self._road_refused}" if self._road_refused
+                           else "no /road yet: lane features unavailable")
+        if wrong:
+            reasons.append(f"{wrong} /tracks frame(s) in another frame than "
+                           f"{self._expected_frame!r} not predicted in the last period")
+        if bad:
+            reasons.append(f"vehicles without prediction in the last period: {bad}")
+        if not_received > BEHIND_SHARE * (seen + not_received):
+            reasons.append(f"behind: {not_received} /tracks frame(s) not received in the last "
+                           "period (replaced in the queue while busy, newest first; or lost "
+                           "before the node)")
+        level, message = ("warn", "; ".join(reasons)) if reasons else ("ok", "ok")
         gaps = self._gaps
         values: dict[str, object] = {"model": self._model_path, "frames": self._frames,
                                      "predicted_vehicles": self._predicted,
                                      "time_resets": self._resets,
+                                     "expected_frame_id": self._expected_frame,
+                                     "frames_wrong_frame_id": self._wrong_frame,
                                      "frames_not_received": gaps.lost,
                                      "frames_not_received_counting": (
                                          "unsupported by the RMW" if gaps.unsupported else
@@ -206,6 +233,13 @@ class PredictorNode(Node):
         return value.value
 
     def _on_road(self, msg: RoadGeometry) -> None:
+        frame = str(msg.header.frame_id)
+        if self._expected_frame and frame != self._expected_frame:
+            self._watch["road"].note()  # it came; it is unusable, which diagnostics say
+            self._road_refused = (f"/road frame_id {frame!r}, expected {self._expected_frame!r}"
+                                  " (expected_frame_id): not used")
+            self.get_logger().error(self._road_refused)
+            return
         try:
             self.predictor.set_road(road_from_msg(msg))
         except PredictError as err:
@@ -220,9 +254,20 @@ class PredictorNode(Node):
         lost = self._gaps.observe(info.get("publication_sequence_number"),
                                   self._tracks_sub.get_publisher_count())
         self._not_received_in_period += lost
-        result = self.predictor.update(frame_from_msg(msg))
+        self._frames_in_period += 1
+        frame = frame_from_msg(msg)
         self._watch["tracks"].note()
         self._frames += 1
+        if self._expected_frame and frame.frame_id != self._expected_frame:
+            # not mixed with histories and the road of the expected frame; answered (empty)
+            self._wrong_frame += 1
+            self._wrong_frame_in_period += 1
+            self._warn.warn("frame_id", f"/tracks frame_id {frame.frame_id!r}, expected "
+                            f"{self._expected_frame!r} (expected_frame_id): not predicted")
+            self._publisher.publish(prediction_frame_to_msg(
+                PredictionFrame(frame.stamp_ns, frame.frame_id)))
+            return
+        result = self.predictor.update(frame)
         self._predicted += len(result.predictions.predictions)
         self._resets += int(result.reset)
         for why in result.skipped.values():
