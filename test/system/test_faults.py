@@ -219,7 +219,11 @@ def _kill_and_watch(obs: Observer, launcher: Launcher, node: str, topic: str | N
         fresh_out = [t for t, _ in obs.outputs[topic] if t >= restarted]
         return fresh_out[0] if fresh_out else None
 
-    assert obs.wait(lambda: back_at() is not None, 60.0), launcher.output()
+    tracks = obs.outputs["/tracks"]
+    assert obs.wait(lambda: back_at() is not None, 60.0), (
+        f"{node} not back {time.monotonic() - killed:.1f} s after the kill; last /tracks "
+        f"{time.monotonic() - tracks[-1][0] if tracks else math.inf:.1f} s ago\n"
+        f"{launcher.output()}")
     back = back_at()
     assert back is not None
     recovered = obs.wait(lambda: any(shows(m) for _, m in obs.computed(back)), 30.0)
@@ -280,7 +284,9 @@ def test_kill_each_node_during_a_replay_then_replay_twice(
     launchers.append(launcher)
     launcher.wait_started()
     obs = observer
-    replay = _replay(domain_env, BAGS / "highway_60s")
+    # at 0.8x (75 s for the 60 s bag): each restart takes up to 12 s under load (imports, 2 s of
+    # history), and the last node killed must be back while /tracks still flow
+    replay = _replay(domain_env, BAGS / "highway_60s", "--rate", "0.8")
     try:
         assert obs.wait(lambda: bool(obs.computed()), 150.0), launcher.output()
         obs.spin_for(3.0)  # the predictor's 2 s of history
@@ -288,7 +294,7 @@ def test_kill_each_node_during_a_replay_then_replay_twice(
         windows: dict[str, tuple[float, float]] = {}
         for node, topic, shows in KILLS:
             measured[node], windows[node] = _kill_and_watch(obs, launcher, node, topic, shows)
-            obs.spin_for(2.0)
+            obs.spin_for(1.0)
         while replay.poll() is None:  # keep taking what arrives (a reader keeps 50)
             obs.spin_for(0.1)
         result = _finish(replay, 10.0)
