@@ -1,4 +1,4 @@
-# SFRS node and grid settings (DESIGN.md section 3; paper section 3 and section 5.1 "setup").
+# SFRS node and grid settings (docs/design.md, "Grids and numbers"; paper section 3 and section 5.1 "setup").
 # ROS parameter file (node_name: ros__parameters: ...). The node declares the scalar
 # parameters; the core reads the whole file (reach_risk_ros.core.sfrs.config.load_sfrs_settings)
 # for the grid, constraints, beta sets and HSRS heuristics (nested keys = dotted ROS names,
@@ -57,7 +57,7 @@ sfrs_node:
       #     centre (x, y, vx, vy) and each input moves it by its cell's conditional mean
       #     acceleration; the mean is exact and no spread is invented (issue 13: against the
       #     continuous Monte Carlo, reach-risk sfrs reference).
-      #   nearest (DESIGN.md's first rule): snap to the nearest cell; lateral motion below
+      #   nearest (the paper's formulation): snap to the nearest cell; lateral motion below
       #     1.25 m/s freezes and the mean drifts.
       #   split: share the mass between the two neighbouring cells of each axis; the mean is
       #     exact but f (1 - f) cell^2 of variance is added per step (4.5 m std along x at 2 s).

@@ -1,4 +1,4 @@
-"""The one command-line entry point: ``reach-risk <subcommand> ...`` (DESIGN.md section 6)."""
+"""The one command-line entry point: ``reach-risk <subcommand> ...`` (docs/design.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The ``--json`` contract of simulate cutin / sweep / traffic and convert-highd (DESIGN.md 6)."""
+"""The ``--json`` contract of simulate cutin / sweep / traffic, convert-highd (docs/design.md)."""
 
 from __future__ import annotations
 

@@ -106,7 +106,7 @@ def other_rounding(res: Resources) -> tuple[str, SfrsSettings]:
 
 def rounding_label(name: str) -> str:
     """Human label of a rounding option."""
-    return {"nearest": "nearest-cell rounding (DESIGN.md)",
+    return {"nearest": "nearest-cell rounding (the paper's formulation)",
             "split": "split rounding (mean-preserving)",
             "mean_offset": "mean-offset cells (mean exact, no invented spread)"}[name]
 
@@ -227,7 +227,8 @@ def four_methods_section(res: Resources, out: Path) -> Section:
             other_name: max(_max(split[25.0][m])[0] for m in res.methods)}
     section.text = (
         "Why ours differ from the paper. (1) Position rounding: with nearest-cell rounding "
-        "(DESIGN.md) a lateral displacement below half a cell per step (0.5 m per 0.4 s, i.e. "
+        "(the paper's formulation) a lateral displacement below half a cell per step (0.5 m "
+        "per 0.4 s, i.e. "
         "|v_y| < 1.25 m/s) is rounded away at every step. At t = 2.4 s the cut-in vehicle moves "
         f"left at {target_vy:.2f} m/s; the share of the {METHOD_NAMES[m_ref]} SFRS mass of "
         f"step 5 outside its lateral cell is {lat[res.rounding]:.3f} with {res.rounding} and "

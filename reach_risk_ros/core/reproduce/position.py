@@ -309,7 +309,8 @@ def position_section(res: Resources, out: Path, options: RunOptions) -> Section:
     section.text = (
         "Why ours differ. (1) Data: smooth simulated IDM/MOBIL trajectories instead of highD; "
         "lane keeping is easier to predict than on highD (our LK numbers are higher). (2) With "
-        "nearest-cell rounding (DESIGN.md) a lateral speed below 1.25 m/s does not move the SFRS "
+        "nearest-cell rounding (the paper's formulation) a lateral speed below 1.25 m/s does "
+        "not move the SFRS "
         "laterally, so in lane changes the prediction-based SFRSs (narrow input distributions) "
         "stay in the old lane while the vehicle leaves it; the sensitivity table shows the "
         "effect of this one choice. (3) The 5-cell occupancy (+-2 m, +-1 m) makes 0.4 s nearly "

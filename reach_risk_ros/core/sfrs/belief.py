@@ -3,7 +3,7 @@
 b^{k+1}(beta) is proportional to P(u^{(s:k)} | x^{(s:k)}; Theta, beta) b^k(beta), with
 P = prod over the last k' steps of ptilde^{u_i}(beta): the probability, under the prediction
 with sigmas scaled by beta (mixed over maneuvers), of the input cell that contains the observed
-acceleration of that step. "The predictions that were made for those steps" (DESIGN.md): the
+acceleration of that step. "The predictions that were made for those steps" (docs/design.md): the
 prediction issued k' steps ago, its steps 0..k'-1, against the accelerations observed over those
 k' steps, a_j = (v(t_p + (j+1) dt) - v(t_p + j dt)) / dt from the tracked velocities.
 """

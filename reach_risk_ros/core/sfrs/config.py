@@ -48,7 +48,7 @@ class Axis:
 
 @dataclass(frozen=True)
 class GridConfig:
-    """State and input discretisation (DESIGN.md section 3)."""
+    """State and input discretisation (docs/design.md, "Grids and numbers")."""
 
     x_m: Axis = Axis(-4.0, 80.0, 2.0)
     y_m: Axis = Axis(-4.0, 4.0, 1.0)
@@ -58,8 +58,9 @@ class GridConfig:
     ay_mps2: Axis = Axis(-1.5, 1.5, 0.5)
     dt_s: float = 0.4
     steps: int = 5
-    #: "nearest" (DESIGN.md: snap to the nearest cell) or "split" (share the mass between the
-    #: two neighbouring cells of each axis with linear weights, which keeps the mean position)
+    #: "nearest" (the paper's formulation: snap to the nearest cell) or "split" (share the
+    #: mass between the two neighbouring cells of each axis with linear weights, which keeps
+    #: the mean position)
     position_rounding: str = "nearest"
     #: "open" (outer input cells to +-inf) or "bounded" (half a step beyond the extreme inputs)
     input_cells: str = "open"

@@ -5,7 +5,7 @@ current position (axes parallel to the road frame). Linear state index
 ``((ix * ny + iy) * nvx + ivx) * nvy + ivy``; velocity-pair index ``w = ivx * nvy + ivy``;
 input index ``u = iax * nay + iay``.
 
-Dynamics per step of ``dt`` (DESIGN.md section 3): v' = v + a dt, exactly ``a dt / dv`` velocity
+Dynamics per step of ``dt`` (docs/design.md): v' = v + a dt, exactly ``a dt / dv`` velocity
 cells (checked at construction); position x' = x + (vx + vx') dt / 2 snapped to the nearest
 cell, ties rounded up (the default grid has no ties). Because the grid starts on cell centres,
 the snapped displacement depends only on (v, a), so it is tabulated per (velocity, input).

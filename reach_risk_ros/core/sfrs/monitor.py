@@ -1,6 +1,6 @@
 """ROS-free risk monitor: what ``sfrs_node`` does per object, fed with core types.
 
-Per /tracks frame and per surrounding vehicle, in input order (DESIGN.md section 1):
+Per /tracks frame and per surrounding vehicle, in input order (docs/design.md, "The pipeline"):
 
 * track or ego not finite / not physical -> INVALID_INPUT, probability 0, no SFRS;
 * the BRS gate of the same frame says verified safe (IN_DOMAIN, V > 0) -> SAFE_BY_BRS,

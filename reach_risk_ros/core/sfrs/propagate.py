@@ -311,7 +311,7 @@ def propagate_dense(
 
     ``p0``: [n_states]; ``tables``: [steps, nw, nu] (p_i^u(k) per velocity pair); returns the
     probability vectors after each step and the mass leaving the grid per step [steps].
-    Successors are computed from the metric values with the snapping rule of DESIGN.md.
+    Successors are computed from the metric values with the paper's rule (nearest cell).
     """
     g = grid
     c = g.config

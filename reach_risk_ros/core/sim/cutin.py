@@ -1,6 +1,6 @@
 """The paper's simulated cut-in (section "Simulated safety-critical cut-in trajectories").
 
-Scenario (DESIGN.md section 3): lower carriageway (highD drivingDirection 2, +x). The ego
+Scenario (docs/design.md): lower carriageway (highD drivingDirection 2, +x). The ego
 (track id :data:`EGO_ID`) drives in the middle lane (laneId 7), the cut-in vehicle (track id
 :data:`CUT_IN_ID`) in the right lane (laneId 8). Both are 4 m x 2 m. At
 ``lane_change_start_s`` = 1.0 s the cut-in vehicle's centre is ``distance_at_start_m`` = 15 m

@@ -7,7 +7,7 @@ v: own speed [m/s], dv = v - v_leader (positive when closing) [m/s], s: bumper-t
 [m]. Without a leader the interaction term (s*/s)^2 is 0 (the paper sets dv and 1/s to 0).
 Parameters of the paper's Table IDM (from Kurtc 2020, fitted to highD): T 0.8 s, s0 6 m,
 a_a 1, a_b 1 m/s^2. The paper's eq. has a lower bound a_min it does not quantify; the default
--5 m/s^2 is the lower end of the acceleration range of DESIGN.md section 3.
+-5 m/s^2 is the lower end of the acceleration range of docs/design.md, "Grids and numbers".
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ COARSE = GridConfig(
 
 @pytest.fixture(scope="session")
 def paper_grid() -> SfrsGrid:
-    """The DESIGN.md grid (513162 states, 63 inputs)."""
+    """The default grid (docs/design.md) (513162 states, 63 inputs)."""
     return SfrsGrid()
 
 

@@ -136,7 +136,7 @@ def test_config_file_gives_the_defaults() -> None:
     settings = load_sfrs_settings(DEFAULT_CONFIG_PATH)
     # The shipped file deliberately uses mean-offset cells and bounded inputs (config/sfrs.yaml,
     # issue 13); the dataclass
-    # default stays DESIGN.md's nearest-cell snapping, the paper's formulation.
+    # default stays the paper's nearest-cell snapping, the paper's formulation.
     assert settings.grid == dataclasses.replace(GridConfig(), position_rounding="mean_offset",
                                                 input_cells="bounded")
     assert settings.constraints == ConstraintConfig()

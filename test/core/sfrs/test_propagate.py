@@ -102,7 +102,7 @@ def test_sparse_equals_dense_on_random_predictions(
 def _deterministic_path(
     grid: SfrsGrid, vx: float, vy: float, accels: list[tuple[float, float]]
 ) -> list[tuple[float, float, float, float]]:
-    """DESIGN.md equations: v' = v + a dt; p' = p + (v + v') dt / 2 snapped to the grid."""
+    """docs/design.md equations: v' = v + a dt; p' = p + (v + v') dt / 2 snapped to the grid."""
     x = y = 0.0
     out = []
     dt = grid.dt_s
