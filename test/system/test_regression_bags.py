@@ -10,6 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from rclpy.serialization import deserialize_message
+from reach_risk_msgs.msg import CollisionRiskArray
 from rosbags.rosbag2 import Reader
 
 from reach_risk_ros.core.types import RiskStatus
@@ -104,6 +106,17 @@ def test_two_replays_give_bit_identical_collision_risk(pipeline: NodeProcesses,
         assert result.answered == result.frames
         with Reader(out) as reader:
             conns = [c for c in reader.connections if c.topic == "/collision_risk"]
-            recordings.append([(t, bytes(d)) for _, t, d in reader.messages(connections=conns)])
+            messages = [(t, bytes(d)) for _, t, d in reader.messages(connections=conns)]
+        # heartbeats ("risk unknown: /tracks stale") are not answers: on a loaded machine a
+        # lockstep frame can take longer than input_stale_after_s (wall clock), and sfrs_node
+        # then rightly says so between two answers; they carry no risks
+        answers = [(t, d) for t, d in messages
+                   if deserialize_message(d, CollisionRiskArray).monitor_status
+                   == CollisionRiskArray.MONITOR_OK]
+        heartbeats = len(messages) - len(answers)
+        assert all(not deserialize_message(d, CollisionRiskArray).risks
+                   for t, d in messages if (t, d) not in answers), "a heartbeat with risks"
+        print(f"run {run}: {len(answers)} answers, {heartbeats} heartbeats")
+        recordings.append(answers)
     assert len(recordings[0]) == result.frames
     assert recordings[0] == recordings[1]
