@@ -74,6 +74,7 @@ from typing import Any
 
 import numpy as np
 
+from reach_risk_ros.core.accounting import account_frames
 from reach_risk_ros.core.types import EgoPlan, Frame, PlanPose, RiskStatus, RoadGeometry, Track
 
 LANES_Y = (-3.75, 0.0, 3.75)
@@ -506,7 +507,8 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 # frame "dropped"): fail loudly, naming it and its log
                 nodes.check_alive()
             latencies = np.array([received[s] - t for s, t in sent.items() if s in received])
-            skipped, lost = _reported_in(sorted(sent), received, reported)
+            account = account_frames(sorted(sent), received, reported)
+            skipped, lost = account.skipped, account.lost
             stage_figures = {}
             for name, table in stages.items():
                 lat = [table.perf[s] - t for s, t in sent.items() if s in table.perf]
@@ -528,7 +530,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 float("nan"),
                 "skipped": float(skipped),
                 "lost_reported": float(lost),
-                "dropped": float(len(sent) - latencies.size - skipped - lost),
+                "dropped": float(account.dropped),
                 "frames": float(len(sent)),
                 **{f"share_{k}": v / max(sum(outcomes.values()), 1) for k, v in outcomes.items()},
             }
@@ -543,26 +545,6 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
             # 10 s: a stuck echo must not stall the benchmark
             stop_process(echo)
     return figures
-
-
-def _reported_in(stamps: list[int], received: dict[int, float],
-                 reported: dict[int, tuple[int, int]]) -> tuple[int, int]:
-    """Frames of ``stamps`` not answered but reported as skipped / lost by a later answer.
-
-    An answer's counts cover the frames between the previous answer and itself; frames before
-    the first measured answer (warm-up) are not counted.
-    """
-    skipped = lost = 0
-    gap = 0
-    for stamp in stamps:
-        if stamp not in received:
-            gap += 1
-            continue
-        s, lo = reported.get(stamp, (0, 0))
-        skipped += min(s, gap)
-        lost += min(lo, max(0, gap - s))
-        gap = 0
-    return skipped, lost
 
 
 def _sfrs_config(rounding: str) -> str:

@@ -145,11 +145,13 @@ def _replay(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
         result = replay_bag(args.bag, _replay_options(args), on_frame=progress)
-    payload = {"frames": result.frames, "alerts": result.alerts, "dropped": result.dropped}
+    payload = {"frames": result.frames, "alerts": result.alerts, "answered": result.answered,
+               "skipped": result.skipped, "lost": result.lost, "dropped": result.dropped}
     if args.json:
         print_json(payload)
     else:
-        print(f"frames {result.frames}  alerts {result.alerts}  dropped {result.dropped}"
+        print(f"frames {result.frames}  alerts {result.alerts}  answered {result.answered}  "
+              f"skipped {result.skipped}  lost {result.lost}  dropped {result.dropped}"
               + (f"  recorded {result.recorded_messages} messages to {args.record}"
                  if args.record else ""))
     return 0

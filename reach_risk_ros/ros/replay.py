@@ -6,8 +6,17 @@ that frame's tracks arrive. Timing:
 
 - ``rate`` R > 0: bag time runs R times faster than the wall clock (1.0 = as recorded);
 - ``lockstep``: each ``/tracks`` frame waits until ``/collision_risk`` with that frame's stamp
-  arrives (or ``frame_timeout_s`` passes: counted in ``dropped``), so results do not depend on
-  the machine's speed and the replay runs as fast as the pipeline allows.
+  arrives (or ``frame_timeout_s`` passes, then the next frame goes), so results do not depend
+  on the machine's speed and the replay runs as fast as the pipeline allows.
+
+Where every frame went (``ReplayResult``, ``reach_risk_ros.core.accounting``): ``answered``
+(its own /collision_risk came), ``skipped`` (not computed by policy, counted in
+``frames_skipped`` of the next answer: sfrs_node was behind and computed a newer frame),
+``lost`` (never reached sfrs_node, counted in ``frames_lost`` of the next answer) and
+``dropped`` (no answer and no later answer accounts for it: sent while no sfrs_node ran, or
+not answered by ``drain_s`` after the last frame). ``answered + skipped + lost + dropped ==
+frames``. A replay at ``rate`` 1 of a heavy bag has skipped frames on a slow machine; only
+``dropped`` ones are silence a planner would have seen.
 
 Recording (``record``): ``/collision_risk``, ``/brs_gate`` and ``/predictions`` are re-encoded by
 rosbags and written (as rosbag2 Jazzy writes MCAP bags: ``JazzyWriter``), sorted by (stamp,
@@ -36,6 +45,7 @@ from reach_risk_msgs.msg import AccelPredictionArray, BrsGateArray, CollisionRis
 from rosbags.rosbag2 import Reader, StoragePlugin
 from rosgraph_msgs.msg import Clock
 
+from reach_risk_ros.core.accounting import account_frames
 from reach_risk_ros.core.bagio.writer import JazzyWriter
 from reach_risk_ros.core.errors import ReachRiskError
 from reach_risk_ros.core.msgdefs import build_typestore
@@ -63,6 +73,13 @@ class ReplayResult:
 
     frames: int = 0
     alerts: int = 0
+    #: frames whose own /collision_risk arrived
+    answered: int = 0
+    #: frames not computed by policy (frame_policy latest), reported in frames_skipped
+    skipped: int = 0
+    #: frames that never reached sfrs_node, reported in frames_lost
+    lost: int = 0
+    #: frames neither answered nor reported by any later answer (silence)
     dropped: int = 0
     input_frames: list[Frame] = field(default_factory=list)
     risk_frames: list[RiskFrame] = field(default_factory=list)
@@ -147,6 +164,7 @@ def replay_bag(bag: Path, options: ReplayOptions = ReplayOptions(),
     result = ReplayResult()
     recorded: list[tuple[int, str, str, bytes]] = []
     risk_stamps: set[int] = set()
+    reported: dict[int, tuple[int, int]] = {}  # answer stamp -> (frames_skipped, frames_lost)
 
     def on_risk(msg: CollisionRiskArray) -> None:
         if conv.is_heartbeat(msg):
@@ -154,6 +172,7 @@ def replay_bag(bag: Path, options: ReplayOptions = ReplayOptions(),
             return
         frame = conv.risk_frame_from_msg(msg)
         risk_stamps.add(frame.stamp_ns)
+        reported[frame.stamp_ns] = (int(msg.frames_skipped), int(msg.frames_lost))
         result.risk_frames.append(frame)
         result.alerts += int(frame.alert)
         if typestore is not None:
@@ -196,12 +215,16 @@ def replay_bag(bag: Path, options: ReplayOptions = ReplayOptions(),
                     result.input_frames.append(frame)
                     result.frames += 1
                     if options.lockstep:
-                        _wait_for_stamp(executor, risk_stamps, frame.stamp_ns, result, options)
+                        _wait_for_stamp(executor, risk_stamps, frame.stamp_ns, options)
                     if on_frame is not None:
                         on_frame(result.frames, total_frames)
             executor.spin_once(timeout_sec=0)
+        stamps = [f.stamp_ns for f in result.input_frames]
         if not options.lockstep:
-            _drain(executor, risk_stamps, result, options)
+            _drain(executor, stamps, risk_stamps, reported, options)
+        account = account_frames(stamps, risk_stamps, reported)
+        result.answered, result.skipped = account.answered, account.skipped
+        result.lost, result.dropped = account.lost, account.dropped
         if options.record:
             _write_recording(options.record, recorded, typestore)
             result.recorded_messages = len(recorded)
@@ -240,22 +263,22 @@ def _wait_for_nodes(node: Node, executor: SingleThreadedExecutor, tracks_pub: An
 
 
 def _wait_for_stamp(executor: SingleThreadedExecutor, risk_stamps: set[int], stamp_ns: int,
-                    result: ReplayResult, options: ReplayOptions) -> None:
+                    options: ReplayOptions) -> None:
     deadline = time.monotonic() + options.frame_timeout_s
     while stamp_ns not in risk_stamps:
         if time.monotonic() > deadline:
-            result.dropped += 1
-            return
+            return  # not answered in time: the final account says what became of it
         executor.spin_once(timeout_sec=0.01)
 
 
-def _drain(executor: SingleThreadedExecutor, risk_stamps: set[int], result: ReplayResult,
-           options: ReplayOptions) -> None:
-    wanted = {f.stamp_ns for f in result.input_frames}
+def _drain(executor: SingleThreadedExecutor, stamps: list[int], risk_stamps: set[int],
+           reported: dict[int, tuple[int, int]], options: ReplayOptions) -> None:
+    """Spin until every frame is answered or accounted for, at most ``drain_s``."""
     deadline = time.monotonic() + options.drain_s
-    while time.monotonic() < deadline and not wanted <= risk_stamps:
+    while time.monotonic() < deadline:
+        if account_frames(stamps, risk_stamps, reported).dropped == 0:
+            return
         executor.spin_once(timeout_sec=0.02)
-    result.dropped = len(wanted - risk_stamps)
 
 
 def _write_recording(path: Path, recorded: list[tuple[int, str, str, bytes]],

@@ -4,10 +4,16 @@ The answer carries the frame's stamp and one risk per object whose probability i
 function of the object's position, so that the replay's lockstep, /clock and recording can be
 checked exactly. Not a test module (test_replay.py runs it as a separate process). It also
 counts the /clock messages it saw and reports them in the ``detail`` field.
+
+``RISK_ECHO_PLAN`` (environment, optional): one letter per /tracks frame in arrival order, to
+act as a busy or restarted sfrs_node: ``a`` answer, ``s`` skip (counted in ``frames_skipped``
+of the next answer), ``l`` lose (counted in ``frames_lost`` of the next answer), ``d`` drop
+(no answer, counted nowhere). Frames past the plan are answered.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 
 import rclpy
@@ -25,12 +31,23 @@ def main() -> int:
     publisher = node.create_publisher(CollisionRiskArray, "/collision_risk",
                                       qos_for("/collision_risk"))
     clocks: list[int] = []
+    plan = os.environ.get("RISK_ECHO_PLAN", "")
+    seen = [0]
+    pending = {"s": 0, "l": 0}
 
     def on_clock(msg: Clock) -> None:
         clocks.append(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
 
     def on_tracks(msg: ObjectTrackArray) -> None:
-        out = CollisionRiskArray(header=msg.header)
+        action = plan[seen[0]] if seen[0] < len(plan) else "a"
+        seen[0] += 1
+        if action in pending:
+            pending[action] += 1
+        if action != "a":
+            return
+        out = CollisionRiskArray(header=msg.header, frames_skipped=pending["s"],
+                                 frames_lost=pending["l"])
+        pending.update(s=0, l=0)
         for obj in msg.objects:
             probability = min(1.0, abs(obj.x - msg.ego.x) / 100.0)
             stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec

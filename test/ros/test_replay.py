@@ -65,7 +65,7 @@ def test_lockstep_answers_every_frame_and_records_deterministically(
     for run in range(2):
         out = tmp_path / f"rec{run}"
         result = replay_bag(bag, ReplayOptions(lockstep=True, record=out))
-        assert (result.frames, result.dropped) == (FRAMES, 0)
+        assert (result.frames, result.answered, result.dropped) == (FRAMES, FRAMES, 0)
         stamps = [f.stamp_ns for f in result.risk_frames]
         assert stamps == [f.stamp_ns for f in result.input_frames]
         # /clock reached the peer before each frame's /tracks (it checks and says so).
@@ -90,9 +90,33 @@ def test_rate_follows_bag_time(tmp_path: Path, echo: dict[str, str],
     result = replay_bag(bag, ReplayOptions(rate=2.0, drain_s=3.0))
     elapsed = time.monotonic() - start
     bag_span_s = (FRAMES - 1) * STEP_NS / 1e9
-    assert result.frames == FRAMES
+    assert result.frames == result.answered == FRAMES
     assert result.dropped == 0
     assert elapsed >= bag_span_s / 2.0  # never faster than the rate
+
+
+def test_every_frame_is_answered_skipped_lost_or_dropped(
+        tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """A peer that skips, loses and drops frames as the plan says (a busy sfrs_node, one that
+    restarted): the replay's counts say which is which and add up to the frames sent."""
+    plan = "aassalaaddddaaaaaslaaaadd"  # 25 frames
+    assert len(plan) == FRAMES
+    env = dict(ros_env, RISK_ECHO_PLAN=plan)
+    proc = subprocess.Popen([sys.executable, str(ECHO)], env=env)
+    try:
+        _in_env(ros_env, monkeypatch)
+        bag = tmp_path / "in"
+        _write_bag(bag)
+        result = replay_bag(bag, ReplayOptions(rate=2.0, drain_s=2.0))
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=10)
+    assert result.frames == FRAMES
+    # answered: a; skipped: s; lost: l; dropped: d (4 in the middle, 2 after the last answer)
+    assert (result.answered, result.skipped, result.lost, result.dropped) == (
+        plan.count("a"), plan.count("s"), plan.count("l"), plan.count("d"))
+    assert [f.stamp_ns for f in result.risk_frames] == [
+        f.stamp_ns for f, a in zip(result.input_frames, plan, strict=True) if a == "a"]
 
 
 def test_missing_nodes_and_bad_bag_are_reported(tmp_path: Path, ros_env: dict[str, str],

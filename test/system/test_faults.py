@@ -332,6 +332,11 @@ def test_kill_each_node_during_a_replay_then_replay_twice(
     for _, _, gap, skipped, lost, _ in mismatches:
         assert 0 < gap - skipped - lost <= sent_while_down
     assert result["frames"] == len(stamps)
+    # the replay's own account (core/accounting): the four classes add up, and only frames no
+    # answer accounts for are "dropped": those sent while no sfrs_node ran (the restarted node
+    # counts afresh), plus at most 1 s of frames still unanswered when the replay stopped waiting
+    assert sum(result[k] for k in ("answered", "skipped", "lost", "dropped")) == len(stamps)
+    assert 0 < result["dropped"] <= sent_while_down + 25, (result, sent_while_down)
 
     # Time going backwards: cutin_30_25 (bag time 0..4.84 s) after highway_60s (0..60 s), then
     # again. Each replay restarts the bag's clock; every frame is answered (lockstep).
@@ -349,7 +354,8 @@ def test_kill_each_node_during_a_replay_then_replay_twice(
             if replay.poll() is None:
                 replay.kill()
         obs.spin_for(1.5)
-        assert result == {"frames": len(cut_stamps), "alerts": result["alerts"], "dropped": 0}
+        assert result == {"frames": len(cut_stamps), "alerts": result["alerts"],
+                          "answered": len(cut_stamps), "skipped": 0, "lost": 0, "dropped": 0}
         assert result["alerts"] > 0  # the crash bag still alerts after the jump
         got = {conv.stamp_to_ns(m.header.stamp): m for _, m in obs.computed(start)}
         assert set(cut_stamps) <= set(got)

@@ -48,7 +48,7 @@ def _crash_time(result: ReplayResult) -> float:
 def test_risky_cut_in_30_25(pipeline: NodeProcesses) -> None:
     result = replay_bag(BAGS / "cutin_30_25", OPTIONS)
     pipeline.check_alive()
-    assert result.dropped == 0
+    assert result.answered == result.frames  # lockstep: every frame answered itself
     assert len(result.risk_frames) == result.frames == len(result.input_frames)
     rows = _statuses(result)
     assert rows[0][1] == RiskStatus.SAFE_BY_BRS
@@ -77,7 +77,7 @@ def test_risky_cut_in_30_25(pipeline: NodeProcesses) -> None:
 @pytest.mark.slow
 def test_safe_cut_in_30_28_is_verified_safe_all_along(pipeline: NodeProcesses) -> None:
     result = replay_bag(BAGS / "cutin_30_28", OPTIONS)
-    assert result.dropped == 0
+    assert result.answered == result.frames
     assert result.alerts == 0
     rows = _statuses(result)
     assert len(rows) == result.frames
@@ -87,7 +87,7 @@ def test_safe_cut_in_30_28_is_verified_safe_all_along(pipeline: NodeProcesses) -
 @pytest.mark.slow
 def test_critical_cut_in_30_27_never_alerts(pipeline: NodeProcesses) -> None:
     result = replay_bag(BAGS / "cutin_30_27", OPTIONS)
-    assert result.dropped == 0
+    assert result.answered == result.frames
     assert result.alerts == 0
     assert max(p for _, _, p, _ in _statuses(result)) < 0.05
 
@@ -101,7 +101,7 @@ def test_two_replays_give_bit_identical_collision_risk(pipeline: NodeProcesses,
         result = replay_bag(BAGS / "cutin_30_25", ReplayOptions(
             lockstep=True, record=out, wait_for_subscribers=3, connect_timeout_s=120.0,
             frame_timeout_s=30.0))
-        assert result.dropped == 0
+        assert result.answered == result.frames
         with Reader(out) as reader:
             conns = [c for c in reader.connections if c.topic == "/collision_risk"]
             recordings.append([(t, bytes(d)) for _, t, d in reader.messages(connections=conns)])
