@@ -25,6 +25,10 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        # the regression bags, reach-risk demo's among them (share/reach_risk_ros/bags/<bag>/)
+        (f"share/{PACKAGE}/bags", ["bags/README.md"]),
+        *[(f"share/{PACKAGE}/{bag}", sorted(glob(f"{bag}/*.mcap") + glob(f"{bag}/metadata.yaml")))
+          for bag in sorted(p.rstrip("/") for p in glob("bags/*/"))],
     ],
     install_requires=["setuptools"],
     zip_safe=False,

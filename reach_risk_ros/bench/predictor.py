@@ -26,7 +26,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "data" / "models" / "tlstma.pt"
+from reach_risk_ros.core import resources
+
+DEFAULT_MODEL = resources.model_path("tlstma")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

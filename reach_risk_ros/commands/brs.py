@@ -8,7 +8,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "brs.yaml"
+from reach_risk_ros.core import resources
+
+DEFAULT_CONFIG = resources.config_path("brs.yaml")
 
 
 def register(subparsers: Any) -> None:

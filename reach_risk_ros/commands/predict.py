@@ -14,7 +14,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-DEFAULT_MODELS_DIR = Path(__file__).resolve().parents[1] / "data" / "models"
+from reach_risk_ros.core import resources
+
+DEFAULT_MODELS_DIR = resources.models_dir()
 KIND_CHOICES = ("tlstma", "slstma", "tlstm", "slstm", "ca", "cv")
 
 
@@ -409,8 +411,10 @@ def _calibration_report(args: argparse.Namespace) -> int:
     schemes = [s.strip() for s in args.schemes.split(",") if s.strip()]
     bags = args.bag
     if bags is None:
-        default = Path(__file__).resolve().parents[2] / "bags" / "highway_60s"
-        bags = [default] if default.is_dir() else []
+        try:
+            bags = [resources.bag_dir("highway_60s")]
+        except resources.ResourceNotFoundError:
+            bags = []
     recordings = [test_recording(i, args.duration) for i in range(1, args.recordings + 1)]
     bag_inputs = []
     for bag in bags:

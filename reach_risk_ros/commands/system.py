@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-REPO_BAGS = Path(__file__).resolve().parents[2] / "bags"
+#: ``reach-risk demo``'s bag, installed with the package (share/reach_risk_ros/bags/)
+DEMO_BAG = "cutin_30_25"
 #: what ``reach-risk run`` forwards to the nodes (a terminal, systemd, docker stop, supervisors)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -54,7 +55,8 @@ def register(subparsers: Any) -> None:
 
     demo = subparsers.add_parser(
         "demo", help="start the nodes, replay bags/cutin_30_25, print the timeline, plot it")
-    demo.add_argument("--bag", type=Path, default=REPO_BAGS / "cutin_30_25")
+    demo.add_argument("--bag", type=Path, default=None,
+                      help="rosbag2 directory (default: the package's bags/cutin_30_25)")
     demo.add_argument("--out", type=Path, default=Path("demo_out"))
     demo.add_argument("--object-id", type=int, default=None,
                       help="object to show (default: the one with the highest P_col)")
@@ -103,6 +105,9 @@ def _run(args: argparse.Namespace) -> int:
 
     for sig in STOP_SIGNALS:
         signal.signal(sig, on_signal)
+    from reach_risk_ros.core import resources
+
+    say("resources: " + ", ".join(f"{k} {v}" for k, v in resources.describe().items()))
     say("starting: " + ", ".join(nodes.nodes)
         + " (Ctrl-C, SIGTERM or SIGHUP stops them; a second one kills them)")
     with nodes:
@@ -160,6 +165,7 @@ def _replay(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from reach_risk_ros.core import resources
     from reach_risk_ros.core.errors import ReachRiskError
     from reach_risk_ros.core.timeline import (
         first_time,
@@ -170,11 +176,14 @@ def _demo(args: argparse.Namespace) -> int:
     from reach_risk_ros.ros.launcher import NodeProcesses
     from reach_risk_ros.ros.replay import ReplayOptions, replay_bag
 
+    if args.bag is None:
+        args.bag = resources.bag_dir(DEMO_BAG)
     if not (args.bag / "metadata.yaml").is_file():
         raise ReachRiskError(f"{args.bag}: no bag there; regenerate the bags (bags/README.md)")
     domain, env = private_ros_env()
     args.out.mkdir(parents=True, exist_ok=True)
-    print(f"demo: starting the three nodes (ROS_DOMAIN_ID={domain}, logs in {args.out}/logs)")
+    print(f"demo: bag {args.bag}; starting the three nodes (ROS_DOMAIN_ID={domain}, logs in "
+          f"{args.out}/logs)")
     started = time.monotonic()
     with NodeProcesses(use_sim_time=True, env=env, log_dir=args.out / "logs") as nodes, \
             tqdm(desc=f"replay {args.bag.name} (lockstep)", unit="frame") as bar:

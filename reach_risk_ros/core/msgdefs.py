@@ -7,13 +7,12 @@ that both encodings are byte-compatible.
 
 from __future__ import annotations
 
-import os
-import sys
 from pathlib import Path
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from reach_risk_ros.core import resources
 from reach_risk_ros.core.errors import ReachRiskError
 
 MSG_PACKAGE = "reach_risk_msgs"
@@ -37,26 +36,15 @@ class MessageDefinitionError(ReachRiskError):
     """The ``.msg`` files of reach_risk_msgs cannot be found or parsed."""
 
 
-def _candidate_dirs() -> list[Path]:
-    repo = Path(__file__).resolve().parents[2] / "msg_defs" / "msg"
-    dirs = [repo]
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if prefix:
-            dirs.append(Path(prefix) / "share" / MSG_PACKAGE / "msg")
-    dirs.append(Path(sys.prefix) / "share" / MSG_PACKAGE / "msg")
-    return dirs
-
-
 def msg_dir() -> Path:
-    """Directory holding ``ObjectTrack.msg`` etc.: the source tree, else an installed share."""
-    for directory in _candidate_dirs():
-        if (directory / "ObjectTrack.msg").is_file():
-            return directory
-    searched = ", ".join(str(d) for d in _candidate_dirs())
-    raise MessageDefinitionError(
-        f"reach_risk_msgs .msg files not found (searched {searched}); run `make setup` "
-        "or source a workspace that has reach_risk_msgs installed"
-    )
+    """Directory holding ``ObjectTrack.msg`` etc.: msg_defs/msg of the source tree, else
+    share/reach_risk_msgs/msg of an install (``core.resources``: install prefix, ament index,
+    sys.prefix)."""
+    try:
+        return resources.share_file("msg/ObjectTrack.msg", MSG_PACKAGE).parent
+    except resources.ResourceNotFoundError as err:
+        raise MessageDefinitionError(
+            f"reach_risk_msgs .msg files not found: {err}") from err
 
 
 def message_definitions() -> dict[str, str]:

@@ -46,6 +46,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from reach_risk_msgs.msg import AccelPredictionArray, ObjectTrackArray, RoadGeometry
 
+from reach_risk_ros.core import resources
 from reach_risk_ros.core.predict.calibration import resolve
 from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
@@ -58,7 +59,7 @@ from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
 from reach_risk_ros.ros.writable import WarnThrottle
 
-DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "data" / "models" / "tlstma.pt"
+DEFAULT_MODEL = resources.model_path("tlstma")
 
 
 class PredictorNode(Node):

@@ -49,7 +49,6 @@ settings read from config_file, declared read-only under their YAML names (``gri
 from __future__ import annotations
 
 import math
-import pathlib
 import sys
 import time
 from typing import Any
@@ -436,19 +435,14 @@ def diagnostic_reasons(
 
 
 def _installed_config() -> str | None:
-    """config/sfrs.yaml of the source tree if there is one, else of the package's share dir."""
-    from reach_risk_ros.core.sfrs.config import DEFAULT_CONFIG_PATH
+    """The package's config/sfrs.yaml (``core.resources``); None: not found (the core's
+    loader then raises, naming every place looked at)."""
+    from reach_risk_ros.core import resources
 
-    if DEFAULT_CONFIG_PATH.is_file():
-        return str(DEFAULT_CONFIG_PATH)
     try:
-        from ament_index_python.packages import get_package_share_directory
-
-        share_dir = pathlib.Path(get_package_share_directory("reach_risk_ros"))
-        share = share_dir / "config" / "sfrs.yaml"
-    except (ImportError, LookupError, ValueError):
-        return None  # the core then tries <sys.prefix>/share/reach_risk_ros/config
-    return str(share) if share.is_file() else None
+        return str(resources.config_file("sfrs.yaml"))
+    except resources.ResourceNotFoundError:
+        return None
 
 
 def main(args: list[str] | None = None) -> int:

@@ -114,15 +114,14 @@ def describe_exit(code: int | None) -> str:
 
 
 def config_file(name: str) -> Path:
-    """config/<name> of the source tree, else of the installed share directory."""
-    repo = Path(__file__).resolve().parents[2] / "config" / name
-    if repo.is_file():
-        return repo
-    share = Path(sys.prefix) / "share" / "reach_risk_ros" / "config" / name
-    if share.is_file():
-        return share
-    raise LaunchError(f"parameter file not found: {repo} (nor {share}); reinstall the package "
-                      "(make setup) or pass --params-file")
+    """config/<name> of the package (``core.resources``: source tree, install prefix, ament
+    index); ``LaunchError`` naming the places looked at when it is in none."""
+    from reach_risk_ros.core import resources
+
+    try:
+        return resources.config_file(name)
+    except resources.ResourceNotFoundError as err:
+        raise LaunchError(f"parameter file {err}") from err
 
 
 def default_params_file() -> Path:

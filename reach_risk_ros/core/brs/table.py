@@ -40,7 +40,9 @@ FloatArray = NDArray[np.float64]
 
 def default_table_path() -> Path:
     """The table shipped with the package (reach_risk_ros/data/brs/brs_paper_grid.npz)."""
-    return Path(__file__).resolve().parents[2] / "data" / "brs" / "brs_paper_grid.npz"
+    from reach_risk_ros.core.resources import value_table_path
+
+    return value_table_path()
 
 
 def _checksum(meta_bytes: bytes, values: NDArray[Any]) -> str:

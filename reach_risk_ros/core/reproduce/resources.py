@@ -20,7 +20,9 @@ METHOD_NAMES = {"hsrs": "HSRS", "psrs": "PSRS", "psrs-3beta": "PSRS-3β", "psrs-
 
 def default_models_dir() -> Path:
     """The checkpoints shipped with the package (reach_risk_ros/data/models/)."""
-    return Path(__file__).resolve().parents[2] / "data" / "models"
+    from reach_risk_ros.core.resources import models_dir
+
+    return models_dir()
 
 
 @dataclass
@@ -88,7 +90,9 @@ def sigma_scheme() -> str:
     absent)."""
     import yaml
 
-    path = Path(__file__).resolve().parents[3] / "config" / "predictor.yaml"
+    from reach_risk_ros.core.resources import config_path
+
+    path = config_path("predictor.yaml")
     if not path.exists():
         return "paper"
     raw = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
@@ -100,7 +104,9 @@ def gate_margin() -> float:
     """``margin_m`` of ``brs_gate_node`` in config/brs.yaml (0, the paper's, when absent)."""
     import yaml
 
-    path = Path(__file__).resolve().parents[3] / "config" / "brs.yaml"
+    from reach_risk_ros.core.resources import config_path
+
+    path = config_path("brs.yaml")
     if not path.exists():
         return 0.0
     raw = yaml.safe_load(path.read_text(encoding="utf-8")) or {}

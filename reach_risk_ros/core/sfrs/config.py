@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from reach_risk_ros.core import resources
 from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[3] / "config" / "sfrs.yaml"
-SHARE_CONFIG_PATH = Path(sys.prefix) / "share" / "reach_risk_ros" / "config" / "sfrs.yaml"
+#: config/sfrs.yaml of the package (core/resources.py: source tree, install prefix, ament index)
+DEFAULT_CONFIG_PATH = resources.config_path("sfrs.yaml")
 METHODS = ("hsrs", "psrs", "psrs-3beta", "psrs-5beta")
 ROUNDINGS = ("nearest", "split", "mean_offset")
 #: ``grid.input_cells`` values
@@ -200,12 +200,15 @@ def validate_settings(settings: SfrsSettings) -> None:
 
 
 def load_sfrs_settings(path: str | Path | None = None) -> SfrsSettings:
-    """Read ``path`` (default: config/sfrs.yaml of the source tree, else of the installed share
-    directory) into validated settings."""
+    """Read ``path`` (default: the package's config/sfrs.yaml, ``core.resources``) into
+    validated settings."""
     if path:
         file = Path(path)
     else:
-        file = DEFAULT_CONFIG_PATH if DEFAULT_CONFIG_PATH.is_file() else SHARE_CONFIG_PATH
+        try:
+            file = resources.config_file("sfrs.yaml")
+        except resources.ResourceNotFoundError as err:
+            raise SfrsConfigError(str(err)) from err
     try:
         raw = yaml.safe_load(file.read_text())
     except OSError as err:
