@@ -78,3 +78,24 @@ def test_node_parameters_merge_the_files_as_the_launcher_does(tmp_path: Path) ->
     assert merged == {**defaults, "alert_threshold": 0.1, "shared": 1, "method": "hsrs"}
     assert "method" not in node_parameters([str(system)], "sfrs_node", "")
     assert node_parameters([str(system)], "sfrs_node", "")["alert_threshold"] == 0.1
+
+
+def test_every_node_gets_its_files_parameters_staleness_and_frame_included() -> None:
+    """What the launch file passes each node: every parameter of its own file (the staleness
+    thresholds, sfrs_node's expected_frame_id, ...) with the system file's values on top."""
+    function = next(n for n in TREE.body
+                    if isinstance(n, ast.FunctionDef) and n.name == "node_parameters")
+    namespace: dict[str, Any] = {"yaml": yaml, "Any": Any}
+    exec(compile(ast.Module([function], []), str(LAUNCH), "exec"), namespace)
+    system = config_file("reach_risk.yaml")
+    for name in NODES:
+        own = config_file(NODE_PARAM_FILES[name])
+        merged = namespace["node_parameters"]([str(own), str(system)], name, "/robot")
+        declared = yaml.safe_load(own.read_text())[name]["ros__parameters"]
+        overrides = (yaml.safe_load(system.read_text()).get(name) or {}).get(
+            "ros__parameters", {})
+        assert merged == {**declared, **overrides}
+        assert {"input_warn_after_s", "input_stale_after_s"} <= set(merged)
+    sfrs = namespace["node_parameters"](
+        [str(config_file("sfrs.yaml")), str(system)], "sfrs_node", "")
+    assert sfrs["expected_frame_id"] == "road"

@@ -45,6 +45,10 @@ def register(subparsers: Any) -> None:
                           "restart within the window (at most 30 s)")
     run.add_argument("--stop-timeout", type=float, default=10.0,
                      help="seconds the nodes get to exit after a stop signal before SIGKILL")
+    run.add_argument("--diagnostics-period", type=float, default=1.0,
+                     help="publish each node's supervision status (state, restarts, last "
+                          "exit) on /diagnostics this often [s], and at once on a change "
+                          "(0: not at all)")
     run.set_defaults(func=_run)
 
     replay = subparsers.add_parser("replay", help="feed a bag through the running nodes")
@@ -110,23 +114,41 @@ def _run(args: argparse.Namespace) -> int:
     say("resources: " + ", ".join(f"{k} {v}" for k, v in resources.describe().items()))
     say("starting: " + ", ".join(nodes.nodes)
         + " (Ctrl-C, SIGTERM or SIGHUP stops them; a second one kills them)")
-    with nodes:
-        try:
-            while not received:
-                nodes.check_alive()
-                time.sleep(0.1)
-        except LaunchError as err:
-            say(f"error: {err}; stopping the other nodes")
-            nodes.stop(timeout_s=args.stop_timeout)
-            return 1
-        name = signal.Signals(received[0]).name
-        # rclpy shuts down cleanly on SIGINT and SIGTERM; it has no SIGHUP handler
-        forward = signal.SIGTERM if received[0] == signal.SIGHUP else received[0]
-        say(f"{name}: sending {signal.Signals(forward).name} to the nodes")
-        started = time.monotonic()
-        codes = nodes.stop(timeout_s=args.stop_timeout, sig=forward)
-        say(f"stopped in {time.monotonic() - started:.2f} s, exit codes {codes}")
-    return 0
+    diagnostics = None
+    if args.diagnostics_period > 0:
+        from reach_risk_ros.ros.launcher_diagnostics import LauncherDiagnostics
+
+        diagnostics = LauncherDiagnostics(period_s=args.diagnostics_period)
+
+    def report(force: bool = False) -> None:
+        if diagnostics is not None:
+            diagnostics.update(nodes.node_states(), force=force)
+
+    try:
+        with nodes:
+            try:
+                while not received:
+                    nodes.check_alive()
+                    report()
+                    time.sleep(0.1)
+            except LaunchError as err:
+                report(force=True)  # the failed node, ERROR
+                say(f"error: {err}; stopping the other nodes")
+                nodes.stop(timeout_s=args.stop_timeout)
+                report(force=True)
+                return 1
+            name = signal.Signals(received[0]).name
+            # rclpy shuts down cleanly on SIGINT and SIGTERM; it has no SIGHUP handler
+            forward = signal.SIGTERM if received[0] == signal.SIGHUP else received[0]
+            say(f"{name}: sending {signal.Signals(forward).name} to the nodes")
+            started = time.monotonic()
+            codes = nodes.stop(timeout_s=args.stop_timeout, sig=forward)
+            report(force=True)  # every node stopped (STALE)
+            say(f"stopped in {time.monotonic() - started:.2f} s, exit codes {codes}")
+        return 0
+    finally:
+        if diagnostics is not None:
+            diagnostics.close()
 
 
 def _replay_options(args: argparse.Namespace) -> Any:

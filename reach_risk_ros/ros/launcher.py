@@ -69,6 +69,30 @@ class RestartPolicy:
         return min(self.max_backoff_s, self.backoff_s * 2.0 ** max(0, restart - 1))
 
 
+@dataclass(frozen=True)
+class NodeState:
+    """What the launcher knows of one node now (``NodeProcesses.node_states``; ``reach-risk
+    run`` publishes it on /diagnostics).
+
+    ``state``: ``running``; ``restarting`` (exited, restart pending); ``stopped`` (stopped by
+    the launcher); ``failed`` (exited once more than the restart policy allows, or exited with
+    no policy). ``restarts``: restarts so far over the whole run; ``restarts_in_window``:
+    within the policy's window (what the limit counts). ``last_exit``: ``describe_exit`` of the
+    latest exit (None: never exited), ``last_exit_age_s`` seconds ago; ``restart_in_s``: seconds
+    until the pending restart.
+    """
+
+    name: str
+    state: str
+    pid: int | None
+    restarts: int
+    restarts_in_window: int
+    max_restarts: int
+    last_exit: str | None
+    last_exit_age_s: float | None
+    restart_in_s: float | None
+
+
 PR_SET_PDEATHSIG = 1
 
 
@@ -151,6 +175,10 @@ class NodeProcesses:
     _restarts: dict[str, list[float]] = field(default_factory=dict)
     _pending: dict[str, float] = field(default_factory=dict)
     _stopped: set[str] = field(default_factory=set)
+    _restart_total: dict[str, int] = field(default_factory=dict)
+    #: node -> (exit code, monotonic time the exit was seen)
+    _last_exit: dict[str, tuple[int, float]] = field(default_factory=dict)
+    _failed: set[str] = field(default_factory=set)
 
     def _say(self, message: str) -> None:
         if self.on_event is not None:
@@ -196,6 +224,7 @@ class NodeProcesses:
             )
             self._stopped.discard(name)
             self._pending.pop(name, None)
+            self._failed.discard(name)
             self._say(f"started {name} (pid {self.processes[name].pid})")
 
     def check_alive(self) -> None:
@@ -230,13 +259,16 @@ class NodeProcesses:
                 if now >= self._pending[name]:
                     old = proc.pid
                     self.start(name)
+                    self._restart_total[name] = self._restart_total.get(name, 0) + 1
                     self._say(f"restarted {name} (pid {self.processes[name].pid}, was {old})")
                 continue
             code = proc.poll()
-            if code is None:
+            if code is None or name in self._failed:
                 continue
+            self._last_exit[name] = (code, now)
             recent = [t for t in self._restarts.get(name, []) if now - t < policy.window_s]
             if len(recent) >= policy.max_restarts:
+                self._failed.add(name)
                 raise RestartsExhaustedError(
                     f"{name} (pid {proc.pid}) exited with {describe_exit(code)}; "
                     f"{len(recent)} restart(s) within {policy.window_s:g} s already "
@@ -248,6 +280,35 @@ class NodeProcesses:
             self._say(f"{name} (pid {proc.pid}) exited with {describe_exit(code)}; restart "
                       f"{len(recent)}/{policy.max_restarts} within {policy.window_s:g} s "
                       f"in {delay:g} s")
+
+    def node_states(self, now: float | None = None) -> list[NodeState]:
+        """Each started node's state now (see ``NodeState``), in start order."""
+        now = time.monotonic() if now is None else now
+        policy = self.restart or RestartPolicy(max_restarts=0)
+        states = []
+        for name, proc in self.processes.items():
+            code = proc.poll()
+            if name in self._stopped:
+                state = "stopped"
+            elif name in self._pending:
+                state = "restarting"
+            elif code is None:
+                state = "running"
+            else:
+                state = "failed"  # given up, or exited with no restart policy
+                if name not in self._last_exit:
+                    self._last_exit[name] = (code, now)
+            exit_seen = self._last_exit.get(name)
+            in_window = sum(1 for t in self._restarts.get(name, []) if now - t < policy.window_s)
+            states.append(NodeState(
+                name=name, state=state, pid=proc.pid if code is None else None,
+                restarts=self._restart_total.get(name, 0), restarts_in_window=in_window,
+                max_restarts=policy.max_restarts,
+                last_exit=describe_exit(exit_seen[0]) if exit_seen else None,
+                last_exit_age_s=now - exit_seen[1] if exit_seen else None,
+                restart_in_s=max(0.0, self._pending[name] - now)
+                if name in self._pending else None))
+        return states
 
     def stop(self, node: str | None = None, timeout_s: float = 10.0,
              sig: int = signal.SIGINT) -> dict[str, int]:

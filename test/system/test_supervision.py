@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
 
 from reach_risk_ros.core.types import Frame, RiskStatus, Track
 from reach_risk_ros.ros.launcher import NODES, _die_with_parent, isolated_env
@@ -22,6 +23,7 @@ from .client import PipelineClient, cv_plan
 from .conftest import wait_until
 
 REACH_RISK = Path(sys.executable).parent / "reach-risk"
+SUPERVISION = "reach-risk run: "  # the launcher's /diagnostics status names
 STEP_NS = 40_000_000  # 25 Hz
 _domains = iter(range(160, 170))
 
@@ -107,6 +109,10 @@ def launchers() -> Iterator[list[Launcher]]:
                 os.kill(pid, signal.SIGKILL)
 
 
+def _kv(status: DiagnosticStatus) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
 def _frame(stamp_ns: int) -> tuple[Frame, object]:
     t = stamp_ns / 1e9
     ego = Track(1, x=100.0 + 30.0 * t, y=0.0, vx=30.0, vy=0.0, lane_id=3)
@@ -161,6 +167,29 @@ def test_killed_predictor_is_restarted_and_risk_keeps_coming_then_sigterm_stops_
         assert all(alive(p) for p in after.values())
         assert re.search(r"predictor_node \(pid \d+\) exited with code -9 \(SIGKILL\); "
                          r"restart 1/3", launcher.output()), launcher.output()
+        # /diagnostics of the launcher: the predictor down (ERROR, its exit), then back (WARN,
+        # 1 restart, the new pid); the others OK and never restarted
+        assert wait_until(lambda: (client.spin_for(0.1), any(
+            _kv(s).get("pid") == str(after["predictor_node"])
+            for s in client.diagnostics[SUPERVISION + "predictor_node"]))[1], 5.0)
+        seen = client.diagnostics[SUPERVISION + "predictor_node"]
+        down = [s for s in seen if _kv(s)["state"] == "restarting"]
+        assert down, [(s.level, s.message) for s in seen]
+        assert all(s.level == DiagnosticStatus.ERROR for s in down)
+        assert _kv(down[0])["last_exit"] == "code -9 (SIGKILL)"
+        assert _kv(down[0])["pid"] == "none"
+        back = [s for s in seen if _kv(s)["pid"] == str(after["predictor_node"])]
+        assert back[-1].level == DiagnosticStatus.WARN
+        assert (_kv(back[-1])["state"], _kv(back[-1])["restarts"]) == ("running", "1")
+        assert _kv(back[-1])["last_exit"] == "code -9 (SIGKILL)"
+        before_kill = [s for s in seen if _kv(s)["pid"] == str(before["predictor_node"])]
+        assert before_kill
+        assert before_kill[0].level == DiagnosticStatus.OK
+        for other in ("brs_gate_node", "sfrs_node"):
+            statuses = client.diagnostics[SUPERVISION + other]
+            assert statuses
+            assert {(s.level, _kv(s)["restarts"]) for s in statuses} == {
+                (DiagnosticStatus.OK, "0")}
 
         answered = [s for s in stamps if s in client.risks]
         accounted = len(answered) + sum(sum(client.skip_counts[s]) for s in answered)
