@@ -25,6 +25,10 @@ predictor_node:
     # torch device and CPU threads (1 keeps the node on one core)
     device: cpu
     torch_threads: 1
+    # frame_id that /tracks and /road must carry (empty: any). /road in another frame is not
+    # used; /tracks in another frame is not predicted (empty /predictions, throttled warning,
+    # frames_wrong_frame_id on /diagnostics). Read-only.
+    expected_frame_id: road
     # Minimum seconds between two warnings
     warn_throttle_s: 5.0
     # Input staleness ("no data" is never "no risk"): /tracks older than input_warn_after_s is

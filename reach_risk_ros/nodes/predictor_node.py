@@ -29,6 +29,12 @@ Parameters (config/predictor.yaml, section predictor_node):
   torch_threads (int, read-only): torch CPU threads (1 keeps the node on one core)
   warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
     warnings; every other parameter is read-only (a set is refused)
+  expected_frame_id (string, read-only): frame_id /tracks and /road must carry (default road;
+    empty: any). /road in another frame is not used (logged; /diagnostics WARN "no usable
+    /road"); /tracks in another frame is not predicted and does not enter the histories: an
+    empty /predictions answers it, a throttled warning names both frames and
+    ``frames_wrong_frame_id`` on /diagnostics counts it (WARN for that period). sfrs_node
+    refuses such a frame as INVALID_INPUT with the same reason.
   input_warn_after_s, input_stale_after_s (double, read-only): /tracks older than this (wall
     clock at arrival) is late (WARN) / stale (ERROR, input status STALE) on /diagnostics
   qos_overrides./tracks.subscription.* and qos_overrides./road.subscription.* (read-only):
@@ -52,6 +58,7 @@ from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
+from reach_risk_ros.core.types import PredictionFrame
 from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
 from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_limits
 from reach_risk_ros.ros.input_watch import InputWatch, Role
@@ -103,6 +110,9 @@ class PredictorNode(Node):
                 integer_range=[IntegerRange(from_value=1, to_value=64, step=1)], **ro,
             )
         )  # fmt: skip
+        self._expected_frame = str(self._declare(
+            "expected_frame_id", "road",
+            "frame_id /tracks and /road must carry (empty: any); others are not used", **ro))
         self._warn = WarnThrottle(self)  # the one writable parameter
         torch.set_num_threads(threads)
         path = Path(str(model_path) or str(DEFAULT_MODEL))
@@ -151,6 +161,9 @@ class PredictorNode(Node):
         self._predicted = 0
         self._resets = 0
         self._has_road = False
+        self._road_refused: str | None = None  # why the last /road was not used
+        self._wrong_frame = 0
+        self._wrong_frame_in_period = 0
         self._skipped_in_period: dict[str, int] = {}
         self._diagnostics = DiagnosticsPublisher(
             self, f"{self.get_name()}: acceleration predictor", self._report,
@@ -160,16 +173,23 @@ class PredictorNode(Node):
         """/diagnostics: WARN without /road or when vehicles were skipped for bad input."""
         skipped = self._skipped_in_period
         self._skipped_in_period = {}
+        wrong, self._wrong_frame_in_period = self._wrong_frame_in_period, 0
         bad = {k: v for k, v in skipped.items() if k != "history"}
+        reasons = []
         if not self._has_road:
-            level, message = "warn", "no /road yet: lane features unavailable"
-        elif bad:
-            level, message = "warn", f"vehicles without prediction in the last period: {bad}"
-        else:
-            level, message = "ok", "ok"
+            reasons.append(f"no usable /road: {self._road_refused}" if self._road_refused
+                           else "no /road yet: lane features unavailable")
+        if wrong:
+            reasons.append(f"{wrong} /tracks frame(s) in another frame than "
+                           f"{self._expected_frame!r} not predicted in the last period")
+        if bad:
+            reasons.append(f"vehicles without prediction in the last period: {bad}")
+        level, message = ("warn", "; ".join(reasons)) if reasons else ("ok", "ok")
         values: dict[str, object] = {"model": self._model_path, "frames": self._frames,
                                      "predicted_vehicles": self._predicted,
-                                     "time_resets": self._resets}
+                                     "time_resets": self._resets,
+                                     "expected_frame_id": self._expected_frame,
+                                     "frames_wrong_frame_id": self._wrong_frame}
         values.update({f"skipped_{k}": v for k, v in sorted(skipped.items())})
         return level, message, values
 
@@ -180,6 +200,13 @@ class PredictorNode(Node):
         return value.value
 
     def _on_road(self, msg: RoadGeometry) -> None:
+        frame = str(msg.header.frame_id)
+        if self._expected_frame and frame != self._expected_frame:
+            self._watch["road"].note()  # it came; it is unusable, which diagnostics say
+            self._road_refused = (f"/road frame_id {frame!r}, expected {self._expected_frame!r}"
+                                  " (expected_frame_id): not used")
+            self.get_logger().error(self._road_refused)
+            return
         try:
             self.predictor.set_road(road_from_msg(msg))
         except PredictError as err:
@@ -190,9 +217,19 @@ class PredictorNode(Node):
         self.get_logger().info(f"road: {len(msg.lane_markings)} lane markings")
 
     def _on_tracks(self, msg: ObjectTrackArray) -> None:
-        result = self.predictor.update(frame_from_msg(msg))
+        frame = frame_from_msg(msg)
         self._watch["tracks"].note()
         self._frames += 1
+        if self._expected_frame and frame.frame_id != self._expected_frame:
+            # not mixed with histories and the road of the expected frame; answered (empty)
+            self._wrong_frame += 1
+            self._wrong_frame_in_period += 1
+            self._warn.warn("frame_id", f"/tracks frame_id {frame.frame_id!r}, expected "
+                            f"{self._expected_frame!r} (expected_frame_id): not predicted")
+            self._publisher.publish(prediction_frame_to_msg(
+                PredictionFrame(frame.stamp_ns, frame.frame_id)))
+            return
+        result = self.predictor.update(frame)
         self._predicted += len(result.predictions.predictions)
         self._resets += int(result.reset)
         for why in result.skipped.values():

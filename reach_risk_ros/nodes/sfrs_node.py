@@ -39,7 +39,10 @@ Parameters (config/sfrs.yaml, section sfrs_node): method (hsrs | psrs | psrs-3be
 psrs-5beta), alert_threshold, prediction_max_age_s, plan_max_age_s, marker_min_probability,
 wait_for_inputs, input_wait_s, frame_policy (latest | all), device, config_file (grid,
 constraints, betas, HSRS heuristics; empty = config/sfrs.yaml of the package), the topic names
-(read-only), input_warn_after_s, input_stale_after_s, heartbeat_period_s, warn_throttle_s (the
+(read-only), expected_frame_id (default road: /tracks in another frame -> its vehicles
+INVALID_INPUT, an /ego_plan in another frame -> not used; each counted on /diagnostics,
+``tracks_wrong_frame_id`` / ``ego_plan_wrong_frame_id``, WARN for that period, and logged,
+throttled), input_warn_after_s, input_stale_after_s, heartbeat_period_s, warn_throttle_s (the
 only writable one: takes effect at once; a set of any other is refused); the effective SFRS
 settings read from config_file, declared read-only under their YAML names (``grid.x_m.step``,
 ``betas.psrs-5beta``, ..., ``reach_risk_ros.ros.sfrs_parameters``); the input QoS overrides
@@ -203,10 +206,12 @@ class SfrsNode(Node):
         self._pending_since: float | None = None
         self._last: MonitorOutput | None = None
         self._errors = 0
+        #: /tracks and /ego_plan messages in another frame than expected_frame_id (totals)
+        self._wrong_frame = {"tracks": 0, "ego_plan": 0}
         self._frames = 0
         self._gaps = SequenceGaps()
         # (skipped, lost, bad messages) in the last /diagnostics period
-        self._period = PeriodCounts(3)
+        self._period = PeriodCounts(5)
         types = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
                  "brs_gate": BrsGateArray, "ego_plan": Path}
         self._watch = {name: InputWatch(topics[name], limits, _ROLES[name]) for name in _INPUTS}
@@ -288,6 +293,8 @@ class SfrsNode(Node):
             lost = self._gaps.observe(info.get("publication_sequence_number"),
                                       self._subs["tracks"].get_publisher_count())
             self.monitor.note_lost(lost)
+        if name in self._wrong_frame:
+            self._check_frame(name, str(msg.header.frame_id))
         try:
             if name == "tracks":
                 outputs = self.monitor.add_tracks(frame_from_msg(msg))
@@ -363,6 +370,19 @@ class SfrsNode(Node):
                 f"{output.frames_lost} /tracks frame(s) lost before this node before frame "
                 f"{risks.stamp_ns} (DDS sequence gap; {self.monitor.frames_lost} in all)")
 
+    def _check_frame(self, name: str, frame_id: str) -> None:
+        """Count and log (throttled) a /tracks or /ego_plan in another frame than
+        ``expected_frame_id``; the monitor itself refuses to mix it (INVALID_INPUT / plan not
+        used, with the reason in ``detail``)."""
+        expected = self._expected_frame
+        if not expected or frame_id == expected:
+            return
+        self._wrong_frame[name] += 1
+        what = ("its vehicles are INVALID_INPUT" if name == "tracks"
+                else "the plan is not used (constant-velocity ego)")
+        self._warn.warn(f"frame_id {name}", f"/{name} frame_id {frame_id!r}, expected "
+                        f"{expected!r} (expected_frame_id): {what}; not mixed with {expected!r}")
+
     def _markers_wanted(self) -> bool:
         """True while someone subscribes to /risk_markers (else cells are neither collected
         nor published)."""
@@ -379,9 +399,15 @@ class SfrsNode(Node):
         last = self._last
         counts = last.status_counts if last else {}
         skipped, lost = self.monitor.frames_skipped, self.monitor.frames_lost
-        recent = self._period.advance((skipped, lost, self._errors))
-        recent_skipped, recent_lost, _ = recent
-        reasons = diagnostic_reasons(counts, *recent)
+        recent = self._period.advance((skipped, lost, self._errors,
+                                       self._wrong_frame["tracks"],
+                                       self._wrong_frame["ego_plan"]))
+        recent_skipped, recent_lost, _, wrong_tracks, wrong_plans = recent
+        reasons = diagnostic_reasons(counts, *recent[:3])
+        if wrong_tracks or wrong_plans:
+            reasons.append(f"inputs in another frame than {self._expected_frame!r} in the "
+                           f"last period: /tracks {wrong_tracks}, /ego_plan {wrong_plans} "
+                           "(expected_frame_id; not used)")
         gaps = self._gaps
         detection = ("unsupported by the RMW (no sequence numbers)" if gaps.unsupported
                      else "paused: several /tracks publishers" if gaps.paused else "on")
@@ -396,6 +422,9 @@ class SfrsNode(Node):
             "lost_frame_detection": detection, "pending_frames": self.monitor.pending_frames,
             "tracks_age_s": "never" if math.isinf(age) else f"{age:.3f}",
             "heartbeats": self._heartbeats,
+            "expected_frame_id": self._expected_frame,
+            "tracks_wrong_frame_id": self._wrong_frame["tracks"],
+            "ego_plan_wrong_frame_id": self._wrong_frame["ego_plan"],
         }
         values.update({f"status_{k}": v for k, v in sorted(counts.items())})
         return ("warn" if reasons else "ok"), "; ".join(reasons) or "ok", values

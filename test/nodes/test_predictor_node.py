@@ -133,6 +133,92 @@ def test_node_predicts_with_the_input_stamp(
         process.wait(timeout=10)
 
 
+def test_inputs_in_another_frame_are_not_used(
+    tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """expected_frame_id (default road): a /road in "map" is not used (WARN "no usable /road"
+    naming both frames), a /tracks in "map" is answered with an empty /predictions, counted in
+    frames_wrong_frame_id and logged; a /road in "road" afterwards is used."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, ros_env[key])
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    received: dict[int, AccelPredictionArray] = {}
+    statuses: list[DiagnosticStatus] = []
+    process = None
+    err = ""
+    try:
+        node = rclpy.create_node("predictor_frame_driver", context=context)
+        road_pub = node.create_publisher(RoadGeometry, "/road", qos_for("/road"))
+        pub = node.create_publisher(ObjectTrackArray, "/tracks", qos_for("/tracks"))
+        node.create_subscription(
+            AccelPredictionArray, "/predictions",
+            lambda m: received.__setitem__(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                           m), qos_for("/predictions"))
+        node.create_subscription(
+            DiagnosticArray, "/diagnostics",
+            lambda m: statuses.extend(s for s in m.status
+                                      if s.name == "predictor_node: acceleration predictor"),
+            qos_for("/diagnostics"))
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        road = RoadGeometry(lane_markings=[-5.625, -1.875, 1.875, 5.625], speed_limit=-1.0)
+        road.header.frame_id = "map"
+        road_pub.publish(road)  # latched: the node gets it when it joins
+        process = _start(str(_checkpoint(tmp_path / "m.pt")), ros_env)
+
+        def wait_for(predicate: object, what: str) -> None:
+            deadline = time.monotonic() + WAIT_S
+            while not predicate():  # type: ignore[operator]
+                assert process is not None
+                assert process.poll() is None, process.communicate()[1]
+                assert time.monotonic() < deadline, (what, [s.message for s in statuses[-3:]])
+                executor.spin_once(timeout_sec=0.1)
+
+        def values(status: DiagnosticStatus) -> dict[str, str]:
+            return {kv.key: kv.value for kv in status.values}
+
+        expected = "/road frame_id 'map', expected 'road' (expected_frame_id): not used"
+        wait_for(lambda: any(expected in s.message for s in statuses), "road refused")
+        # WARN for the road; ERROR here because no /tracks came yet (required input stale)
+        assert next(s for s in statuses if expected in s.message).level in (
+            DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
+
+        wrong = _tracks(0)
+        wrong.header.frame_id = "map"
+        wait_for(lambda: (pub.publish(wrong), 0 in received)[1], "answer to the map frame")
+        assert received[0].header.frame_id == "map"
+        assert len(received[0].predictions) == 0
+        # (published until answered: the first ones may have come before the node matched)
+        wait_for(lambda: any(values(s)["frames_wrong_frame_id"] != "0" for s in statuses),
+                 "frames_wrong_frame_id counted")
+        counted = next(s for s in statuses if values(s)["frames_wrong_frame_id"] != "0")
+        assert "/tracks frame(s) in another frame than 'road' not predicted" in counted.message
+        wrong_frames = values(counted)["frames_wrong_frame_id"]
+
+        road.header.frame_id = "road"
+        road_pub.publish(road)
+        statuses.clear()
+        frames = iter(range(1, 10_000))
+
+        def road_frames_until_ok() -> bool:
+            pub.publish(_tracks(next(frames)))
+            return any(s.level == DiagnosticStatus.OK for s in statuses)
+
+        wait_for(road_frames_until_ok, "road used, frames in 'road' predicted: OK")
+        assert values(statuses[-1])["frames_wrong_frame_id"] == wrong_frames
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        if process is not None:
+            process.terminate()
+            err = process.communicate(timeout=10)[1]
+    assert expected in err
+    assert "/tracks frame_id 'map', expected 'road' (expected_frame_id): not predicted" in err
+
+
 @pytest.mark.parametrize("kind", ["missing", "incompatible", "trajectory", "uncalibrated"])
 def test_bad_checkpoint_stops_the_node_at_start(
     kind: str, tmp_path: Path, ros_env: dict[str, str]

@@ -218,3 +218,89 @@ def test_diagnostic_reasons_cover_the_last_period_only() -> None:
     assert reasons == ["degraded: last frame {'DEGRADED': 2}",
                        "behind: skipped 4 /tracks frames in the last period",
                        "lost 1 /tracks frames before the node in the last period"]
+
+
+def test_inputs_in_another_frame_are_refused_counted_and_logged(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """expected_frame_id (default road), end to end: /tracks in "map" -> every vehicle
+    INVALID_INPUT naming both frames; an /ego_plan in "map" is not used (constant-velocity
+    ego, said in detail); both counted on /diagnostics (WARN) and logged."""
+    from nav_msgs.msg import Path as PathMsg
+
+    from reach_risk_ros.core.types import EgoPlan, PlanPose
+    from reach_risk_ros.ros.conversions import ego_plan_to_msg
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "reach_risk_ros.nodes.sfrs_node", "--ros-args",
+         "--params-file", str(REPO / "config" / "sfrs.yaml"), "-p", "input_wait_s:=0.2"],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, ros_env[key])
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    risks: list[CollisionRiskArray] = []
+    statuses: list[DiagnosticStatus] = []
+    try:
+        node = rclpy.create_node("sfrs_frame_driver", context=context)
+        tracks = node.create_publisher(ObjectTrackArray, "/tracks", qos_for("/tracks"))
+        plans = node.create_publisher(PathMsg, "/ego_plan", qos_for("/ego_plan"))
+        gates = node.create_publisher(BrsGateArray, "/brs_gate", qos_for("/brs_gate"))
+        preds = node.create_publisher(AccelPredictionArray, "/predictions",
+                                      qos_for("/predictions"))
+        node.create_subscription(CollisionRiskArray, "/collision_risk",
+                                 lambda m: None if is_heartbeat(m) else risks.append(m),
+                                 qos_for("/collision_risk"))
+        node.create_subscription(
+            DiagnosticArray, "/diagnostics",
+            lambda m: statuses.extend(s for s in m.status
+                                      if s.name == "sfrs_node: collision risk"),
+            qos_for("/diagnostics"))
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        _spin_until(executor, lambda: all(p.get_subscription_count() > 0
+                                          for p in (tracks, plans, gates, preds)),
+                    process, "discovery")
+
+        # /tracks in "map": nothing of it is mixed with the road frame
+        tracks.publish(frame_to_msg(Frame(10 * NS, "map", EGO, (CUT_IN, FAR))))
+        _spin_until(executor, lambda: risks, process, "the map frame's /collision_risk")
+        wrong = risks[0]
+        assert wrong.header.frame_id == "map"
+        assert [r.status for r in wrong.risks] == [RiskStatus.INVALID_INPUT] * 2
+        assert all(r.collision_probability == 0.0 and not r.alert for r in wrong.risks)
+        assert all("/tracks frame_id 'map', expected 'road'" in r.detail for r in wrong.risks)
+
+        # /ego_plan in "map" with a road /tracks frame: the plan is not used
+        stamp = 11 * NS
+        plan = EgoPlan(stamp, "map", tuple(PlanPose(stamp + k * 200_000_000, 6.0 * k, 5.0)
+                                           for k in range(13)))
+        plans.publish(ego_plan_to_msg(plan))
+        executor.spin_once(timeout_sec=0.2)
+        tracks.publish(frame_to_msg(Frame(stamp, "road", EGO, (CUT_IN,))))
+        gates.publish(gate_frame_to_msg(GateFrame(stamp, "road", GATES[:1])))
+        preds.publish(prediction_frame_to_msg(PredictionFrame(stamp, "road", (PRED,))))
+        _spin_until(executor, lambda: len(risks) >= 2, process, "the road frame's answer")
+        used = risks[1].risks[0]
+        assert used.status == RiskStatus.ESTIMATED
+        assert "/ego_plan in frame 'map' ignored (expected_frame_id 'road')" in used.detail
+
+        def counted() -> bool:
+            return any({v.key: v.value for v in s.values}.get("ego_plan_wrong_frame_id") == "1"
+                       and {v.key: v.value for v in s.values}["tracks_wrong_frame_id"] == "1"
+                       for s in statuses)
+
+        _spin_until(executor, counted, process, "frames counted on /diagnostics")
+        warned = [s for s in statuses if "in another frame than 'road'" in s.message]
+        assert warned
+        assert all(s.level in (DiagnosticStatus.WARN, DiagnosticStatus.ERROR) for s in warned)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        process.terminate()
+        _, err = process.communicate(timeout=10)
+    assert ("/tracks frame_id 'map', expected 'road' (expected_frame_id): its vehicles are "
+            "INVALID_INPUT") in err
+    assert ("/ego_plan frame_id 'map', expected 'road' (expected_frame_id): the plan is not "
+            "used (constant-velocity ego)") in err
