@@ -173,8 +173,10 @@ def _sfrs_reference(args: argparse.Namespace) -> int:
     print(format_summary(check.summary))
     if check.skipped:
         print(f"skipped {len(check.skipped)} risk(s): first: {check.skipped[0].reason}")
-    if result.dropped:
-        print(f"warning: {result.dropped} frame(s) got no /collision_risk within the timeout")
+    if result.answered < result.frames:  # lockstep: each frame should answer itself
+        print(f"warning: {result.frames - result.answered} frame(s) got no /collision_risk of "
+              f"their own (skipped {result.skipped}, lost {result.lost}, dropped "
+              f"{result.dropped}: core/accounting)")
     print(f"figure: {png}, rows: {args.out / 'reference.json'}  "
           f"(replay {replay_s:.0f} s, total {elapsed:.0f} s)")
     return 0
