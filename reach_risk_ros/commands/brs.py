@@ -26,6 +26,13 @@ def register(subparsers: Any) -> None:
         help="checkpoint file (default OUT.ckpt); an interrupted run resumes from it",
     )
     compute.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
+    compute.add_argument(
+        "--snapshots",
+        type=Path,
+        default=None,
+        help="also write V at times-to-go 0, 0.2, ..., horizon s to this .npz (float32, ~40 MB "
+        "each on the paper grid; for `brs closed-loop`, not for the package)",
+    )
     compute.add_argument("--json", action="store_true", help="print one JSON object")
     compute.set_defaults(func=_compute)
 
@@ -64,6 +71,30 @@ def register(subparsers: Any) -> None:
     refine.add_argument("--compile", action="store_true", help="torch.compile the time step")
     refine.add_argument("--json", action="store_true", help="print one JSON object")
     refine.set_defaults(func=_refinement_study)
+
+    loop = sub.add_parser(
+        "closed-loop",
+        help="safety check: closed loop from sampled off-node starts with V > margin against the "
+        "table's worst-case surrounding and fixed aggressive ones (issue 16 item 4)",
+    )
+    loop.add_argument("--table", type=Path, default=None, help="default: the shipped table")
+    loop.add_argument(
+        "--snapshots", type=Path, default=None,
+        help="V at times-to-go (`brs compute --snapshots`) for the ego's and the worst-case "
+        "surrounding's control; default: the table's V at every time-to-go",
+    )
+    loop.add_argument("--starts", type=int, default=10_000, help="sampled starts (default 10000)")
+    loop.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    loop.add_argument("--band", type=float, nargs=2, default=(0.0, 3.0), metavar=("LO", "HI"),
+                      help="start values V in (LO, HI] [m] (default 0 3)")
+    loop.add_argument("--dt", type=float, default=0.005, help="RK4 step [s] (default 0.005)")
+    loop.add_argument(
+        "--strategies", default="worst_case,brake_straight,brake_cut_in,close_gap_cut_in,"
+        "cut_in_hold,random", help="comma-separated surrounding strategies",
+    )
+    loop.add_argument("--out", type=Path, default=None, help="JSON file of the results")
+    loop.add_argument("--json", action="store_true", help="print one JSON object")
+    loop.set_defaults(func=_closed_loop)
 
     query = sub.add_parser("query", help="look one relative state up in a value table")
     query.add_argument("x", type=float, help="x_rel [m]")
@@ -178,6 +209,83 @@ def _accuracy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _closed_loop(args: argparse.Namespace) -> int:
+    import json
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.brs.bounds import InputBounds
+    from reach_risk_ros.core.brs.closed_loop import (
+        FIXED_STRATEGIES,
+        InterpolantSnapshots,
+        closed_loop_study,
+    )
+    from reach_risk_ros.core.brs.compute import load_snapshots
+    from reach_risk_ros.core.brs.errors import BrsConfigError
+    from reach_risk_ros.core.brs.table import ValueTable
+
+    table = _load(args.table)
+    meta = table.metadata
+    known = ("worst_case", "random", *FIXED_STRATEGIES)
+    strategies = [v for v in args.strategies.split(",") if v]
+    unknown = [v for v in strategies if v not in known]
+    if unknown or not strategies:
+        raise BrsConfigError(f"unknown strategy {unknown} (known: {', '.join(known)})")
+    b = meta["bounds"]
+    bounds = InputBounds(
+        l_r=float(b["l_r"]), a_lat_max=float(b["a_lat_max"]), a_ego_min=float(b["a_ego_min"]),
+        a_ego_max=float(b["a_ego_max"]), a_sur_min=float(b["a_sur_min"]),
+        a_sur_max=float(b["a_sur_max"]),
+    )
+    computed = meta.get("solve", {}).get("computed_grid", meta["grid"])
+    sur_speed = (float(computed["lo"][4]), float(computed["hi"][4]))
+    if args.snapshots is not None:
+        taus, values, snap_meta = load_snapshots(args.snapshots)
+        if snap_meta.get("grid") != meta.get("grid") or snap_meta.get("solver") != meta.get(
+            "solver"
+        ):
+            raise BrsConfigError(
+                f"snapshots {args.snapshots} were not solved with the table {table.path} "
+                "(grid or solver differ); write both with one `brs compute --snapshots`"
+            )
+        horizon = float(meta["horizon_s"])
+        if not taus or taus[0] > 1e-9 or taus[-1] < horizon - 1e-6:
+            raise BrsConfigError(
+                f"snapshots {args.snapshots} cover times-to-go {taus[:1]}..{taus[-1:]} s, "
+                f"need 0..{horizon} s (a resumed solve keeps only its own snapshots: rerun it)"
+            )
+        source = InterpolantSnapshots(
+            tuple(taus), tuple(ValueTable(v, table.grid, {}, "<snapshot>") for v in values)
+        )
+        controller = f"snapshots {args.snapshots} (times-to-go {len(taus)})"
+    else:
+        source = InterpolantSnapshots((float(meta["horizon_s"]),), (table,))
+        controller = "the table's V at every time-to-go"
+    dyn = meta["dynamics"]
+    result = closed_loop_study(
+        table, source, bounds, horizon_s=float(meta["horizon_s"]), sur_speed=sur_speed,
+        starts=args.starts, seed=args.seed, band_m=(args.band[0], args.band[1]), dt_s=args.dt,
+        strategies=strategies, length_m=float(dyn["vehicle_length_m"]),
+        width_m=float(dyn["vehicle_width_m"]),
+    )
+    result["table"] = str(table.path)
+    result["controller"] = controller
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=1, sort_keys=True))
+    if args.json:
+        print_json(result)
+    else:
+        print(f"{args.starts} starts with V in ({args.band[0]:g}, {args.band[1]:g}] m, "
+              f"seed {args.seed}, control from {controller}")
+        for name, row in [*result["strategies"].items(), ("all", result["all_strategies"])]:
+            hits = ", ".join(
+                f"{r['hits']}/{r['starts']} @{m}" for m, r in row["by_margin"].items()
+            )
+            print(f"{name:17s} hits (of starts with V > margin): {hits}; "
+                  f"margin with no hit {row['margin_with_no_hit_m']:.3f} m")
+    return 0
+
+
 def _compute(args: argparse.Namespace) -> int:
     import torch
 
@@ -189,7 +297,10 @@ def _compute(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     config = load_config(args.config)
     checkpoint = args.checkpoint or args.out.with_name(args.out.name + ".ckpt")
-    report = compute_table(config, args.out, checkpoint_path=checkpoint, progress=True)
+    report = compute_table(
+        config, args.out, checkpoint_path=checkpoint, progress=True,
+        snapshots_path=args.snapshots,
+    )
     payload = {
         "seconds": report.seconds,
         "cpu_seconds": report.cpu_seconds,

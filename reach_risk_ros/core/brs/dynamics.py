@@ -258,13 +258,16 @@ def target_values(grid: Grid, length_m: float, width_m: float) -> FloatArray:
 
 
 def optimal_inputs(
-    state: FloatArray, grad: FloatArray, bounds: InputBounds, speed_lo: float, speed_hi: float
+    state: FloatArray, grad: FloatArray, bounds: InputBounds, speed_lo: float, speed_hi: float,
+    *, sur_speed: tuple[float, float] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Optimal (beta, a_ego) and worst-case (omega, a_sur) at ``state`` (N, 5), ``grad`` (N, 5).
 
     Same closed form as ``RelativeProblem.hamiltonian``; accelerations are saturated at the
-    speed bounds like the "saturate" boundary.
+    speed bounds [m/s] like the "saturate" boundary: ``speed_lo``..``speed_hi`` for the ego,
+    ``sur_speed`` (default the same) for the surrounding.
     """
+    sur_lo, sur_hi = sur_speed if sur_speed is not None else (speed_lo, speed_hi)
     x, y, ve, vs = state[:, 0], state[:, 1], state[:, 3], state[:, 4]
     p1, p2, p3, p4, p5 = (grad[:, i] for i in range(5))
     a_coef = (p1 * y - p2 * x - p3) / bounds.l_r - p2
@@ -275,7 +278,7 @@ def optimal_inputs(
     a_ego = np.where((ve <= speed_lo) & (a_ego < 0), 0.0, a_ego)
     omega = -np.sign(p3) * bounds.a_lat_max / vs
     a_sur = np.where(p5 >= 0, bounds.a_sur_min, bounds.a_sur_max)
-    a_sur = np.where((vs >= speed_hi) & (a_sur > 0), 0.0, a_sur)
-    a_sur = np.where((vs <= speed_lo) & (a_sur < 0), 0.0, a_sur)
+    a_sur = np.where((vs >= sur_hi) & (a_sur > 0), 0.0, a_sur)
+    a_sur = np.where((vs <= sur_lo) & (a_sur < 0), 0.0, a_sur)
     return beta, a_ego, omega, a_sur
 

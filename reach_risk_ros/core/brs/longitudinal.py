@@ -51,9 +51,12 @@ def slice_accuracy(table: ValueTable, out_png: Path | None = None) -> dict[str, 
     """Table vs ``aligned_following_value`` on every stored node with y = psi = 0, x > 4.5 m.
 
     Returns the mean and largest error [m] near the boundary (|V_exact| < 3 m), the fraction
-    of slice nodes called safe although they are not, and that fraction for margins 0.5..2.5 m.
+    of slice nodes called safe although they are not, and that fraction for margins 0.5..2.5 m,
+    plus the figures of ``refinement.error_figures`` (``margin_needed_m``: the largest table V
+    where V_exact <= 0; false-safe node counts at 0 / 0.5 / 1 / 2.5 m).
     With ``out_png`` also plots V(x) for a few speed pairs.
     """
+    from reach_risk_ros.core.brs.refinement import error_figures  # refinement imports us
     grid = table.grid
     xs = grid.axis(0)[grid.axis(0) > 4.5]
     X, VE, VS = np.meshgrid(xs, grid.axis(3), grid.axis(4), indexing="ij")
@@ -82,6 +85,8 @@ def slice_accuracy(table: ValueTable, out_png: Path | None = None) -> dict[str, 
         figures[f"false_safe_fraction_margin_{margin:g}m"] = float(
             ((stored > margin) & (exact <= 0)).mean()
         )
+    for key, value in error_figures(stored, exact).items():
+        figures.setdefault(key, value)
     if out_png is not None:
         _plot(xs, stored.reshape(X.shape), exact.reshape(X.shape), grid, out_png)
     return figures

@@ -10,7 +10,11 @@ import torch
 
 from reach_risk_ros.core.brs.bounds import AppendixRanges, derive_input_bounds
 from reach_risk_ros.core.brs.closed_loop import (
+    FIXED_STRATEGIES,
+    InterpolantSnapshots,
     ValueSnapshots,
+    closed_loop_study,
+    fixed_disturbance,
     random_disturbance,
     simulate,
     worst_case_disturbance,
@@ -186,3 +190,51 @@ def test_closed_loop_optimal_control_keeps_safe_states_safe(
     )
     assert float(worst.min()) > 0.0, worst.min()
     assert float(random.min()) > 0.0, random.min()
+
+
+def test_closed_loop_study_finds_no_hit_above_the_margin_and_catches_an_optimistic_table(
+    coarse_solution: SolveResult,
+) -> None:
+    """The issue-16 study on the coarse lf solve: sampled off-node starts (the whole domain,
+    faces included) with V > 1 m never reach the target against the table's worst case nor the
+    fixed strategies (measured: 4 of 120 starts with 0.3 < V <= 0.72 m do, at the x = -8 m and
+    |y| = 4 m faces of this coarse grid, with either gradient and dt 0.01 or 0.002 s); the
+    same starts of a table shifted up by 2 m (V_true <= -0.2 m: inside the tube) do reach it
+    against the worst case, so the check can fail."""
+    from reach_risk_ros.core.brs.table import ValueTable
+
+    tables = tuple(ValueTable(v, COARSE, {}, "<snapshot>") for v in coarse_solution.snapshots)
+    source = InterpolantSnapshots(tuple(coarse_solution.snapshot_taus), tables)
+    final = ValueTable(coarse_solution.values, COARSE, {}, "<final>")
+    common = {"horizon_s": HORIZON, "sur_speed": (V_LO, V_HI), "starts": 120, "seed": 5,
+              "band_m": (0.3, 1.8), "dt_s": 0.01, "margins": (0.3, 1.0)}
+    honest = closed_loop_study(final, source, BOUNDS, **common)
+    assert set(honest["strategies"]) == {"worst_case", "random", *FIXED_STRATEGIES}
+    assert honest["all_strategies"]["by_margin"]["0.3"]["starts"] == 120
+    assert honest["all_strategies"]["by_margin"]["1"]["hits"] == 0
+    assert honest["all_strategies"]["by_margin"]["1"]["starts"] > 30
+    assert honest["all_strategies"]["margin_with_no_hit_m"] < 1.0
+    shifted = ValueTable(coarse_solution.values + 2.0, COARSE, {}, "<optimistic>")
+    lying = closed_loop_study(shifted, source, BOUNDS, **{**common, "band_m": (0.3, 1.8)},
+                              strategies=("worst_case",))
+    row = lying["strategies"]["worst_case"]
+    assert row["by_margin"]["0.3"]["hits"] > 60  # most of 120 starts lie inside the tube
+    assert row["by_margin"]["1"]["hits"] > 30
+    assert row["margin_with_no_hit_m"] > 1.0
+    assert lying["worst_hits"][0]["strategy"] == "worst_case"
+
+
+def test_fixed_strategies_are_within_the_bounds() -> None:
+    rng = np.random.default_rng(6)
+    states = np.column_stack([rng.uniform(-8, 24, 50), rng.uniform(-4, 4, 50),
+                              rng.uniform(-0.2, 0.2, 50), rng.uniform(26, 34, 50),
+                              rng.uniform(26, 34, 50)])
+    for name in FIXED_STRATEGIES:
+        omega, a_sur = fixed_disturbance(BOUNDS, name)(states, np.zeros_like(states),
+                                                       np.zeros(50))
+        assert np.all(np.abs(omega) <= BOUNDS.a_lat_max / states[:, 4] + 1e-12), name
+        assert np.all((a_sur >= BOUNDS.a_sur_min) & (a_sur <= BOUNDS.a_sur_max)), name
+    omega, _ = fixed_disturbance(BOUNDS, "brake_cut_in")(states, states, np.zeros(50))
+    assert np.all(np.sign(omega) == -np.sign(states[:, 1]))  # towards the ego's lane
+    with pytest.raises(ValueError, match="unknown fixed strategy"):
+        fixed_disturbance(BOUNDS, "nope")(states, states, np.zeros(50))

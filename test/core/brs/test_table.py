@@ -162,3 +162,32 @@ def test_single_query_fast_path_agrees_with_batch() -> None:
             assert value == pytest.approx(batch.values[row], abs=1e-9)
         else:
             assert math.isnan(value)
+
+
+def test_interpolant_gradient_matches_finite_differences_and_linear_fields() -> None:
+    table = ValueTable(_values(3), GRID, {}, "<memory>")
+    rng = np.random.default_rng(4)
+    lo, hi = np.asarray(GRID.lo), np.asarray(GRID.hi)
+    states = rng.uniform(lo, hi, size=(500, 5))
+    grad = table.gradient(states)
+    # central differences of the interpolant inside the cell (h far below a cell)
+    steps = np.asarray(GRID.steps)
+    u = (states - lo) / steps
+    frac = u - np.floor(u)
+    inner = ((frac > 0.01) & (frac < 0.99)).all(axis=1)
+    for axis in range(5):
+        h = 1e-4 * steps[axis]
+        plus, minus = states.copy(), states.copy()
+        plus[:, axis] += h
+        minus[:, axis] -= h
+        numeric = (table.interpolate(plus)[0] - table.interpolate(minus)[0]) / (2 * h)
+        np.testing.assert_allclose(grad[inner, axis], numeric[inner], rtol=1e-3, atol=1e-3)
+    # a linear field is reproduced exactly, everywhere (also at nodes)
+    coef = np.array([0.5, -2.0, 3.0, 0.25, -0.75])
+    mesh = np.stack(np.meshgrid(*[GRID.axis(i) for i in range(5)], indexing="ij"), axis=-1)
+    linear = ValueTable((mesh @ coef).astype(np.float32), GRID, {}, "<linear>")
+    np.testing.assert_allclose(linear.gradient(states), np.broadcast_to(coef, states.shape),
+                               rtol=1e-4, atol=1e-4)
+    nodes = mesh.reshape(-1, 5)[::997]
+    np.testing.assert_allclose(linear.gradient(nodes), np.broadcast_to(coef, nodes.shape),
+                               rtol=1e-4, atol=1e-4)
