@@ -169,10 +169,10 @@ class ValueTable:
     def gradient(self, states: FloatArray) -> FloatArray:
         """grad of the multilinear interpolant at ``states`` (N, 5), (N, 5) [m per unit].
 
-        Inside a cell the derivative along axis i replaces the factor (1 - f_i, f_i) of every
-        corner weight by (-1, +1) / h_i (the interpolant is linear along each axis); at a node
-        it is the one-sided derivative of the cell ``interpolate`` uses. Outside the domain the
-        nearest cell's.
+        Inside a cell the derivative along axis i is the difference of the cell's two faces
+        along i over h_i, interpolated in the other four axes (the interpolant is linear along
+        each axis); at a node it is the one-sided derivative of the cell ``interpolate`` uses.
+        Outside the domain the nearest cell's.
         """
         states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
         u = (states - self._lo) * self._inv_step
@@ -181,19 +181,18 @@ class ValueTable:
         np.clip(cell, 0, self._last_cell, out=cell)
         frac = np.clip(u - cell, 0.0, 1.0)
         pairs = np.stack((1.0 - frac, frac), axis=2)  # (N, 5, 2)
-        corners = self._flat[(cell @ self._strides)[:, None] + self._corner_offsets]  # (N, 32)
         n = states.shape[0]
+        corners = self._flat[(cell @ self._strides)[:, None] + self._corner_offsets]
+        cube = corners.astype(np.float64).reshape(n, 2, 2, 2, 2, 2)  # axis 0 first, as above
         out = np.empty((n, 5), dtype=np.float64)
-        slope = np.array([-1.0, 1.0])
+        letters = "abcde"
         for axis in range(5):
-            factors = [
-                np.broadcast_to(slope * self._inv_step[axis], (n, 2)) if i == axis
-                else pairs[:, i] for i in range(5)
-            ]
-            weights = factors[0]
-            for i in range(1, 5):
-                weights = (weights[:, :, None] * factors[i][:, None, :]).reshape(n, -1)
-            out[:, axis] = (corners * weights).sum(axis=1)
+            diff = np.take(cube, 1, axis=axis + 1) - np.take(cube, 0, axis=axis + 1)
+            others = [j for j in range(5) if j != axis]
+            spec = ("n" + "".join(letters[j] for j in others) + ","
+                    + ",".join("n" + letters[j] for j in others) + "->n")
+            out[:, axis] = np.einsum(spec, diff, *[pairs[:, j] for j in others])
+            out[:, axis] *= self._inv_step[axis]
         return out
 
     def lookup_one(
