@@ -69,11 +69,12 @@ brs_compute:
       device: cpu
       compile: true
       checkpoint_every_steps: 20
-      # lf: ENO2 + Lax-Friedrichs on every axis (the shipped table) | sl_speed: exact
-      # semi-Lagrangian step along the speed axes (core/brs/split.py, docs/brs/refinement.md)
-      scheme: lf
-      # Godunov's flux along this axis instead of Lax-Friedrichs: -1 none (the shipped table),
-      # 2 = psi_rel (both players steer psi_rel; docs/brs/refinement.md)
-      godunov_axis: -1
+      # lf: ENO2 + Lax-Friedrichs on every axis (the table shipped before issue 16) |
+      # sl_speed: exact semi-Lagrangian step along the speed axes (core/brs/split.py; the
+      # shipped table, docs/brs/refinement.md)
+      scheme: sl_speed
+      # Godunov's flux along this axis instead of Lax-Friedrichs: -1 none (lf table before
+      # issue 16), 2 = psi_rel (both players steer psi_rel; the shipped table)
+      godunov_axis: 2
     # How the table is stored: float16 | float32
     storage_dtype: float16
