@@ -58,13 +58,22 @@ def test_accuracy_on_the_exact_aligned_following_slice(table: ValueTable) -> Non
     figures = slice_accuracy(table)
     assert figures["slice_nodes"] > 30_000
     assert figures["mean_abs_error_near_boundary_m"] < MEAN_ERROR_BOUND_M
-    # The Lax-Friedrichs viscosity rounds the value's kinks upwards (optimistic) near the tube's
-    # boundary: a few percent of the slice nodes are called safe although they are not, and
-    # none once V exceeds SAFE_MARGIN_M. These bounds document the shipped table's accuracy.
+    # What is left of the numerical smoothing (Strang-split scheme, Godunov along psi_rel;
+    # docs/brs/shipped_table.md) rounds the value's kinks upwards (optimistic) near the tube:
+    # a few per mille of the slice nodes are called safe at V > 0 although they are not, and
+    # none once V exceeds SAFE_MARGIN_M. These bounds document the shipped table's accuracy
+    # (measured: mean 0.384 m, 0.54 % false safe at 0, margin needed 0.374 m; the lf table
+    # before issue 16: 1.05 m, 5.5 %, 2.02 m).
     assert figures["false_safe_fraction"] < FALSE_SAFE_FRACTION_BOUND
     assert figures[f"false_safe_fraction_margin_{SAFE_MARGIN_M:g}m"] == 0.0
+    assert figures["margin_needed_m"] < SAFE_MARGIN_M
 
 
-MEAN_ERROR_BOUND_M = 1.2
-FALSE_SAFE_FRACTION_BOUND = 0.06
-SAFE_MARGIN_M = 2.5
+def test_shipped_table_uses_the_issue_16_scheme(table: ValueTable) -> None:
+    solver = table.metadata["solver"]
+    assert (solver["scheme"], solver["godunov_axis"]) == ("sl_speed", 2)
+
+
+MEAN_ERROR_BOUND_M = 0.45
+FALSE_SAFE_FRACTION_BOUND = 0.01
+SAFE_MARGIN_M = 0.5
