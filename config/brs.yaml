@@ -11,11 +11,15 @@ brs_gate_node:
     gate_topic: /brs_gate
     # Minimum seconds between two warnings about bad tracks
     warn_throttle_s: 5.0
-    # Verified safe needs V > margin_m [m]. DESIGN.md says V > 0; the shipped table is up to
-    # 3.1 m too optimistic near the boundary (Lax-Friedrichs smoothing, 1 m/s speed steps;
-    # `reach-risk brs accuracy`: 5.5 % false-safe nodes at margin 0, 0 at 2.5 m), so the safety
-    # gate ships with 2.5 m. Set 0.0 for the paper's rule. Read-only.
-    margin_m: 2.5
+    # Verified safe needs V > margin_m [m]. DESIGN.md says V > 0. 2.25 m is the table's
+    # measured error (docs/brs/shipped_table.md): `reach-risk brs closed-loop` from 14000
+    # sampled off-node starts with 0 < V <= 3 m against the table's worst case and 5 fixed
+    # strategies reaches the target from starts up to V = 2.24 m (197 starts above 0.5 m, all
+    # between psi_rel nodes, cutting in); from 10500 starts with V > 2.25 m none does (seed 1).
+    # The node values alone would need 0.37 m (`brs accuracy`, aligned slice); the lookup
+    # between the 9 deg psi_rel nodes is what needs the rest. Was 2.5 m for the lf table, which
+    # the same closed loop shows needing 2.53 m. 0.0 = the paper's rule (not safe). Read-only.
+    margin_m: 2.25
     # Input staleness ("no data" is never "no risk"): /tracks older than input_warn_after_s is
     # late (/diagnostics WARN), older than input_stale_after_s stale (/diagnostics ERROR, the
     # input's status STALE). Ages by the wall clock at arrival, also under use_sim_time

@@ -9,7 +9,8 @@ message names the file and the fix); a bad track is reported as INVALID_INPUT an
 Parameters (config/brs.yaml, section brs_gate_node):
   table_path (string, read-only): value table; empty = the table shipped with the package
   tracks_topic, gate_topic (string, read-only): topic names
-  margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0, the paper's)
+  margin_m (double, read-only): verified safe needs V > margin_m [m] (default 2.25, the
+    table's measured error; 0 is the paper's rule)
   relative_frame (string, read-only): ego_body | road (core/brs/relative.py)
   warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
     bad-input warnings; every other parameter is read-only (a set is refused)
@@ -53,9 +54,9 @@ class BrsGateNode(Node):
         gate_topic = self._declare("gate_topic", "/brs_gate", "output topic", **read_only)
         self._margin_m = float(
             self._declare(
-                "margin_m", 2.5, "verified safe needs V > margin_m [m] (2.5: the shipped "
-                "table is up to 3.1 m optimistic near the boundary, README 'Decisions'; 0: the "
-                "paper's V > 0)",
+                "margin_m", 2.25, "verified safe needs V > margin_m [m] (2.25: the shipped "
+                "table's measured error, `brs closed-loop`, docs/brs/shipped_table.md; 0: the "
+                "paper's V > 0, not safe)",
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)],
                 **read_only,
             )

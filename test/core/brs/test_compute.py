@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from reach_risk_ros.commands.brs import DEFAULT_CONFIG, register
-from reach_risk_ros.core.brs.compute import compute_table
+from reach_risk_ros.core.brs.compute import compute_table, load_snapshots
 from reach_risk_ros.core.brs.config import BrsConfig, load_config
 from reach_risk_ros.core.brs.dynamics import target_values
 from reach_risk_ros.core.brs.errors import BrsConfigError, CheckpointError
@@ -123,8 +123,21 @@ def test_cli_compute_query_plot(tmp_path: Path, capsys: pytest.CaptureFixture[st
     cfg = tmp_path / "tiny.yaml"
     cfg.write_text(text)
     out = tmp_path / "tiny.npz"
-    assert main(["brs", "compute", "--config", str(cfg), "--out", str(out), "--json"]) == 0
+    snaps = tmp_path / "snaps.npz"
+    assert main(["brs", "compute", "--config", str(cfg), "--out", str(out), "--json",
+                 "--snapshots", str(snaps)]) == 0
     computed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    taus, snap_values, _ = load_snapshots(snaps)
+    assert taus[0] == 0.0
+    assert taus[-1] == pytest.approx(2.0)
+    np.testing.assert_allclose(snap_values[-1], load_table(out).values, rtol=1e-3, atol=2e-3)
+    assert main(["brs", "closed-loop", "--table", str(out), "--snapshots", str(snaps),
+                 "--starts", "20", "--dt", "0.05", "--strategies", "worst_case,brake_cut_in",
+                 "--json"]) == 0
+    loop = json.loads(capsys.readouterr().out)
+    assert loop["all_strategies"]["by_margin"]["0"]["starts"] == 20
+    assert set(loop["strategies"]) == {"worst_case", "brake_cut_in"}
+    assert main(["brs", "closed-loop", "--table", str(out), "--strategies", "nope"]) == 1
     assert computed["states"] == TINY.size
     assert computed["seconds"] > 0
     assert not out.with_name("tiny.npz.ckpt").exists()
