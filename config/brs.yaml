@@ -11,7 +11,7 @@ brs_gate_node:
     gate_topic: /brs_gate
     # Minimum seconds between two warnings about bad tracks
     warn_throttle_s: 5.0
-    # Verified safe needs V > margin_m [m]. DESIGN.md says V > 0. 2.25 m is the table's
+    # Verified safe needs V > margin_m [m]. The paper's rule is V > 0. 2.25 m is the table's
     # measured error (docs/brs/shipped_table.md): `reach-risk brs closed-loop` from 14000
     # sampled off-node starts with 0 < V <= 3 m against the table's worst case and 5 fixed
     # strategies reaches the target from starts up to V = 2.24 m (197 starts above 0.5 m, all

@@ -1,4 +1,4 @@
-"""The effect of the speed-boundary choice (DESIGN.md section 3), measured on a reduced grid.
+"""The effect of the speed-boundary choice (docs/design.md), measured on a reduced grid.
 
 Variants, each solved with the same solver and stored on the same speed range 20..40 m/s:
 

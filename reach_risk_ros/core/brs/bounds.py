@@ -3,7 +3,7 @@
 The Appendix gives the ranges of the point-mass model used by the SFRS: longitudinal
 acceleration ax in (-5, 3) m/s^2, lateral acceleration ay in (-1.5, 1.5) m/s^2, longitudinal
 speed vx in (20, 40) m/s and lateral speed vy in (-1.5, 1.5) m/s. The equivalent-transformation
-equations printed there are garbled; this module keeps the physics straight (DESIGN.md section 3):
+equations printed there are garbled; this module keeps the physics straight (docs/design.md):
 
 * Ego bicycle model (Appendix eq. beta): yaw rate psi_dot = v / l_r * sin(beta). The lateral
   (centripetal) acceleration of a vehicle moving at speed v with yaw rate psi_dot is

@@ -28,7 +28,7 @@ phi lies in [-b, b] iff B > 0 and |A| <= B tan(b); then max g = R; else max g =
 inputs enter linearly: max over a_ego of p4 a_ego = max(p4 a_lo, p4 a_hi), min over omega of
 p3 omega = -omega_max |p3|, min over a_sur of p5 a_sur = min(p5 a_lo, p5 a_hi).
 
-Speed boundary (DESIGN.md section 3): with ``speed_boundary="saturate"`` the speeds are state
+Speed boundary (docs/design.md): with ``speed_boundary="saturate"`` the speeds are state
 constraints v in [v_lo, v_hi] of the computational grid: at the lowest speed node an agent cannot
 decelerate (a_lo -> 0), at the highest it cannot accelerate (a_hi -> 0), so no characteristic
 leaves through a speed face and the value there does not depend on ghost values. It restricts
