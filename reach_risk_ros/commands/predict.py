@@ -83,6 +83,9 @@ def register(subparsers: Any) -> None:
     cal.add_argument("--duration", type=float, default=120.0, help="seconds per recording")
     cal.add_argument("--max-rows", type=int, default=20000,
                      help="predictions per step used in the fit (seeded subsample)")
+    cal.add_argument("--noise-sigma", type=float, default=0.0,
+                     help="tracking noise on the calibration recordings' positions [m] "
+                     "(as simulate traffic --noise; default 0: none)")
     cal.add_argument("--remove", action="store_true", help="remove the calibration instead")
     cal.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     cal.add_argument("--no-progress", action="store_true", help="hide the progress bars")
@@ -98,6 +101,9 @@ def register(subparsers: Any) -> None:
     rep.add_argument("--recordings", type=int, default=2,
                      help="held-out recordings (seeds 1001..)")
     rep.add_argument("--duration", type=float, default=60.0, help="seconds per recording")
+    rep.add_argument("--noise-sigma", type=float, default=0.0,
+                     help="tracking noise on the held-out recordings' positions [m] "
+                     "(as simulate traffic --noise; default 0: none)")
     rep.add_argument("--bag", type=Path, action="append", default=None,
                      help="rosbag2 bag(s) to replay (default bags/highway_60s when present)")
     rep.add_argument("--out", type=Path, required=True, help="directory for PNG, JSON, table")
@@ -365,7 +371,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         with tqdm(total=args.recordings, desc=f"{kind}: predict on calibration recordings",
                   disable=quiet) as bar:
             data = fit_data(loaded.model, args.recordings, args.duration,
-                            progress=lambda _i: bar.update(1))
+                            progress=lambda _i: bar.update(1), noise_sigma_m=args.noise_sigma)
         params, observed = data.arrays()
         with tqdm(total=params.shape[-1], desc=f"{kind}: fit per step", disable=quiet) as bar:
             calibration = fit_calibration(
@@ -403,7 +409,7 @@ def _calibration_report(args: argparse.Namespace) -> int:
     )
     from reach_risk_ros.core.predict.checkpoint import load_checkpoint
     from reach_risk_ros.core.predict.errors import PredictError
-    from reach_risk_ros.core.reproduce.data import test_recording
+    from reach_risk_ros.core.reproduce.data import held_out_recording
 
     torch.set_num_threads(max(args.threads, 1))
     schemes = [s.strip() for s in args.schemes.split(",") if s.strip()]
@@ -411,7 +417,10 @@ def _calibration_report(args: argparse.Namespace) -> int:
     if bags is None:
         default = Path(__file__).resolve().parents[2] / "bags" / "highway_60s"
         bags = [default] if default.is_dir() else []
-    recordings = [test_recording(i, args.duration) for i in range(1, args.recordings + 1)]
+    recordings = [held_out_recording(i, args.duration, args.noise_sigma)
+                  for i in range(1, args.recordings + 1)]
+    held_out = ("held-out traffic" if args.noise_sigma <= 0.0
+                else f"held-out traffic, noise {args.noise_sigma:g} m")
     bag_inputs = []
     for bag in bags:
         topics = read_topics(bag, ("/tracks", "/road"))
@@ -426,7 +435,7 @@ def _calibration_report(args: argparse.Namespace) -> int:
         for kind, scheme in jobs:
             loaded = load_checkpoint(args.models_dir / f"{kind}.pt")
             calibration = resolve(scheme, loaded.calibration, str(loaded.path))
-            sets = [recordings_data(loaded.model, recordings, "held-out traffic", calibration)]
+            sets = [recordings_data(loaded.model, recordings, held_out, calibration)]
             bar.update(1)
             for name, frames, road in bag_inputs:
                 sets.append(bag_data(loaded.model, frames, road, f"bag {name}",
@@ -441,7 +450,8 @@ def _calibration_report(args: argparse.Namespace) -> int:
     (args.out / "calibration.md").write_text(table + "\n", encoding="utf-8")
     payload = {"rows": [r.to_dict() for r in rows],
                "held_out_recordings": [r.recording_id for r in recordings],
-               "duration_s": args.duration, "bags": [str(b) for b in bags],
+               "duration_s": args.duration, "noise_sigma_m": args.noise_sigma,
+               "bags": [str(b) for b in bags],
                "plot": str(args.out / "calibration_pit.png")}
     (args.out / "calibration.json").write_text(json.dumps(_clean(payload), indent=1),
                                                encoding="utf-8")

@@ -53,11 +53,13 @@ STEPS = 5
 
 
 @lru_cache(maxsize=8)
-def fit_recording(index: int, duration_s: float) -> Recording:
-    """Calibration recording ``index`` (1-based): seed 2000 + index, id 70 + index."""
+def fit_recording(index: int, duration_s: float, noise_sigma_m: float = 0.0) -> Recording:
+    """Calibration recording ``index`` (1-based): seed 2000 + index, id 70 + index; tracking
+    noise N(0, ``noise_sigma_m``^2) [m] on the positions when > 0."""
     from reach_risk_ros.core.sim.traffic import traffic_recording
 
-    return traffic_recording(duration_s, FIT_SEED_BASE + index, FIT_ID_BASE + index)
+    return traffic_recording(duration_s, FIT_SEED_BASE + index, FIT_ID_BASE + index,
+                             noise_sigma_m)
 
 
 def recordings_data(model: Predictor, recordings: Sequence[Recording], name: str,
@@ -225,15 +227,18 @@ def plot_pit(rows: Sequence[ReportRow], path: Path) -> None:
 
 
 def fit_data(model: Predictor, recordings: int, duration_s: float,
-             progress: Callable[[int], None] | None = None) -> CalibrationData:
-    """The model's raw predictions on the calibration recordings 1..``recordings``;
-    ``progress(i)`` after recording i is simulated and predicted."""
+             progress: Callable[[int], None] | None = None,
+             noise_sigma_m: float = 0.0) -> CalibrationData:
+    """The model's raw predictions on the calibration recordings 1..``recordings`` (position
+    noise ``noise_sigma_m`` [m] when > 0); ``progress(i)`` after recording i is simulated and
+    predicted."""
     if recordings < 1:
         raise PredictError("need at least one calibration recording")
+    noise = f", position noise {noise_sigma_m:g} m" if noise_sigma_m > 0.0 else ""
     data = CalibrationData(f"fit recordings (seeds {FIT_SEED_BASE + 1}.."
-                           f"{FIT_SEED_BASE + recordings})")
+                           f"{FIT_SEED_BASE + recordings}{noise})")
     for i in range(1, recordings + 1):
-        part = recordings_data(model, [fit_recording(i, duration_s)], data.name)
+        part = recordings_data(model, [fit_recording(i, duration_s, noise_sigma_m)], data.name)
         data.params.extend(part.params)
         data.observed.extend(part.observed)
         if progress is not None:

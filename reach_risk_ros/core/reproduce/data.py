@@ -17,9 +17,16 @@ TEST_ID_BASE = 50
 
 
 @lru_cache(maxsize=8)
+def held_out_recording(index: int, duration_s: float, noise_sigma_m: float = 0.0) -> Recording:
+    """Held-out recording ``index`` (1-based): seed 1000 + index, id 50 + index; tracking
+    noise N(0, ``noise_sigma_m``^2) [m] on the positions when > 0."""
+    return traffic_recording(duration_s, TEST_SEED_BASE + index, TEST_ID_BASE + index,
+                             noise_sigma_m)
+
+
 def test_recording(index: int, duration_s: float) -> Recording:
-    """Held-out recording ``index`` (1-based): seed 1000 + index, id 50 + index."""
-    return traffic_recording(duration_s, TEST_SEED_BASE + index, TEST_ID_BASE + index)
+    """Held-out recording ``index`` (1-based) without tracking noise."""
+    return held_out_recording(index, duration_s)
 
 
 def write_test_recordings(data_dir: Path, count: int, duration_s: float) -> list[int]:

@@ -543,8 +543,14 @@ def plot_kinematics(recording: Recording, path: Path) -> None:
     plt.close(fig)
 
 
-def traffic_recording(duration_s: float, seed: int, recording_id: int) -> Recording:
+def traffic_recording(duration_s: float, seed: int, recording_id: int,
+                      noise_sigma_m: float = 0.0) -> Recording:
     """The recording of :func:`simulate_traffic` with the default configuration, ``duration_s``
-    [s], ``seed`` and ``recording_id`` (the held-out and calibration recordings)."""
-    config = TrafficConfig(duration_s=duration_s, seed=seed, recording_id=recording_id)
+    [s], ``seed`` and ``recording_id`` (the held-out and calibration recordings); with
+    ``noise_sigma_m`` > 0 [m] the tracking noise of ``simulate traffic --noise --noise-sigma``
+    (the same recording as that command writes)."""
+    config = TrafficConfig(duration_s=duration_s, seed=seed, recording_id=recording_id,
+                           measurement_noise=noise_sigma_m > 0.0,
+                           position_noise_m=noise_sigma_m if noise_sigma_m > 0.0
+                           else HIGHD_POSITION_SIGMA_M)
     return simulate_traffic(config).recording

@@ -88,3 +88,19 @@ def test_calibrate_then_report_from_the_command_line(tmp_path: Path) -> None:
     assert by[("fitted", "held-out traffic")]["steps"][4]["ax_68_95_pct"][0] < 85.0
     assert (out / "calibration_pit.png").stat().st_size > 10_000
     assert "| tlstma | fitted |" in (out / "calibration.md").read_text()
+    # tracking noise on the calibration / held-out recordings is named where it is used
+    assert main(["predict", "calibrate", "--models-dir", str(models), "--models", "tlstma",
+                 "--recordings", "1", "--duration", "20", "--max-rows", "400",
+                 "--noise-sigma", "0.05", "--no-progress"]) == 0
+    noisy = load_checkpoint(models / "tlstma.pt").calibration
+    assert noisy is not None
+    assert "position noise 0.05 m" in noisy.fitted_on
+    assert noisy.to_dict() != calibration.to_dict()
+    assert main(["predict", "calibration", "--models-dir", str(models), "--models", "tlstma",
+                 "--schemes", "fitted", "--recordings", "1", "--duration", "20",
+                 "--noise-sigma", "0.05", "--bag", str(BAGS / "cutin_30_25"),
+                 "--out", str(tmp_path / "noisy"), "--json"]) == 0
+    payload = json.loads((tmp_path / "noisy" / "calibration.json").read_text())
+    assert payload["noise_sigma_m"] == 0.05
+    assert {r["data"] for r in payload["rows"]} == {"held-out traffic, noise 0.05 m",
+                                                    "bag cutin_30_25"}

@@ -11,7 +11,12 @@ import pytest
 from reach_risk_ros.core.highd.reader import read_recording, write_recording
 from reach_risk_ros.core.highd.road_frame import lane_change_frames, road_frame_tracks
 from reach_risk_ros.core.sim.errors import SimulationError
-from reach_risk_ros.core.sim.traffic import TrafficConfig, TrafficResult, simulate_traffic
+from reach_risk_ros.core.sim.traffic import (
+    TrafficConfig,
+    TrafficResult,
+    simulate_traffic,
+    traffic_recording,
+)
 
 CONFIG = TrafficConfig(duration_s=40.0, seed=3, warmup_s=20.0)
 
@@ -80,6 +85,20 @@ def test_measurement_noise_moves_positions_only(result: TrafficResult) -> None:
     np.testing.assert_array_equal(noisy.tracks["xVelocity"], clean.tracks["xVelocity"])
     # lane ids come from the true positions: noise adds no spurious lane changes
     np.testing.assert_array_equal(noisy.tracks["laneId"], clean.tracks["laneId"])
+
+
+def test_traffic_recording_with_noise_is_the_noisy_simulation() -> None:
+    """The held-out / calibration recordings with noise (predict calibrate | calibration
+    --noise-sigma) are the ones `simulate traffic --noise --noise-sigma` writes."""
+    config = TrafficConfig(duration_s=6.0, seed=5, recording_id=7, measurement_noise=True,
+                           position_noise_m=0.08)
+    expected = simulate_traffic(config).recording
+    noisy = traffic_recording(6.0, 5, 7, 0.08)
+    clean = traffic_recording(6.0, 5, 7)
+    for column in ("x", "y", "xVelocity"):
+        np.testing.assert_array_equal(noisy.tracks[column], expected.tracks[column])
+    assert 0.05 < float(np.std(noisy.tracks["y"] - clean.tracks["y"])) < 0.11
+    np.testing.assert_array_equal(noisy.tracks["xVelocity"], clean.tracks["xVelocity"])
 
 
 def test_bad_config_is_rejected() -> None:
