@@ -52,9 +52,9 @@ def test_traffic_is_collision_free_and_kinematics_plausible(result: TrafficResul
     ay = np.concatenate([t.ay for t in tracks.values()])
     assert vx.min() > 15.0
     assert vx.max() < 47.0  # highD-like free-flow speeds
-    assert np.abs(vy).max() < 1.5  # DESIGN.md section 3 lateral speed range
+    assert np.abs(vy).max() < 1.5  # docs/design.md lateral speed range
     assert ax.min() > -5.0
-    assert ax.max() < 3.0  # DESIGN.md section 3 acceleration range
+    assert ax.max() < 3.0  # docs/design.md acceleration range
     assert np.abs(ay).max() < 1.5
     # boxes of one lane never overlap: every recorded headway is positive
     t = result.recording.tracks
