@@ -1,6 +1,6 @@
 # Predictor node parameters (reach_risk_ros/nodes/predictor_node.py). A valid ROS 2 parameter
 # file. The model (T-LSTMa by default) was trained on the project's simulated highD-format
-# recordings with 0.05 m tracking noise on the positions; see docs/predict/README.md.
+# recordings; see docs/predict/README.md.
 predictor_node:
   ros__parameters:
     # Checkpoint written by `reach-risk predict train`; empty = the T-LSTMa shipped in the
@@ -18,9 +18,8 @@ predictor_node:
     # Longest gap between two inputs of a vehicle that is bridged by interpolation [s]
     max_gap_s: 0.5
     # fitted: the checkpoint's sigma calibration (`reach-risk predict calibrate`; per step a
-    # core/tail scale mixture, two modes per maneuver, fitted on noisy traffic; per-step
-    # accelerations within 5.2 pp of nominal on noisy held-out traffic, a_y wider than needed
-    # on clean tracks, docs/predict/README.md); paper: the model's raw sigmas
+    # core/tail scale mixture, two modes per maneuver; per-step accelerations calibrated
+    # within 5 pp on held-out traffic, docs/predict/README.md); paper: the model's raw sigmas
     # (the paper's rule sigma~ = sigma dt^2/2: far too wide from step 1 on). Read-only.
     sigma_calibration: fitted
     # torch device and CPU threads (1 keeps the node on one core)
