@@ -206,11 +206,13 @@ def burners(count: int) -> Iterator[Burners]:
 
     state = Burners(count)
     try:
+        # the clock starts before the first spawn: a burner that runs while the next one is
+        # spawned must not count CPU seconds outside the wall time (a share of 1.07 was seen)
+        state.started = time.perf_counter()
         for _ in range(count):
             state.procs.append(subprocess.Popen(
                 [sys.executable, "-c", BURNER_CODE], stdin=subprocess.DEVNULL,
                 preexec_fn=_die_with_parent()))  # noqa: PLW1509 (prctl only, see launcher)
-        state.started = time.perf_counter()
         yield state
     finally:
         wall = time.perf_counter() - state.started

@@ -224,7 +224,9 @@ def test_sigint_and_sighup_are_forwarded_and_waited_for(
         tmp_path: Path) -> None:
     """SIGINT: every node stops cleanly. SIGHUP (forwarded as SIGTERM) with a hung node
     (SIGSTOPped): it gets SIGKILL after --stop-timeout, the others stop cleanly."""
-    launcher = Launcher(domain_env, tmp_path / "logs", "--stop-timeout", "2")
+    # --stop-timeout 4: a node's clean exit normally takes 0.3 s, but once (clean-clone CI, a
+    # peer SIGSTOPped) predictor_node was still running 2 s after SIGTERM
+    launcher = Launcher(domain_env, tmp_path / "logs", "--stop-timeout", "4")
     launchers.append(launcher)
     pids = launcher.wait_started()
     launcher.wait_constructed()
@@ -233,13 +235,13 @@ def test_sigint_and_sighup_are_forwarded_and_waited_for(
     if hung:
         os.kill(pids["sfrs_node"], signal.SIGSTOP)
     launcher.proc.send_signal(sig)
-    took = _all_gone(list(pids.values()), timeout_s=6.0)
+    took = _all_gone(list(pids.values()), timeout_s=8.0)
     assert took is not None, launcher.output()
     assert launcher.proc.wait(timeout=5.0) == 0, launcher.output()
     out = launcher.output()
     forwarded = "SIGTERM" if hung else "SIGINT"
     assert f"{sig.name}: sending {forwarded} to the nodes" in out, out
-    assert ("sfrs_node (pid" in out and "still running 2 s after SIGTERM: SIGKILL" in out) == hung
+    assert ("sfrs_node (pid" in out and "still running 4 s after SIGTERM: SIGKILL" in out) == hung
     codes = "'brs_gate_node': 0, 'predictor_node': 0, " + ("'sfrs_node': -9" if hung
                                                             else "'sfrs_node': 0")
     assert codes in out, out
