@@ -213,16 +213,13 @@ class PredictorNode(Node):
                            "period (replaced in the queue while busy, newest first; or lost "
                            "before the node)")
         level, message = ("warn", "; ".join(reasons)) if reasons else ("ok", "ok")
-        gaps = self._gaps
         values: dict[str, object] = {"model": self._model_path, "frames": self._frames,
                                      "predicted_vehicles": self._predicted,
                                      "time_resets": self._resets,
                                      "expected_frame_id": self._expected_frame,
                                      "frames_wrong_frame_id": self._wrong_frame,
-                                     "frames_not_received": gaps.lost,
-                                     "frames_not_received_counting": (
-                                         "unsupported by the RMW" if gaps.unsupported else
-                                         "paused: several publishers" if gaps.paused else "yes")}
+                                     "frames_not_received": self._gaps.lost,
+                                     "lost_frame_detection": self._gaps.detection}
         values.update({f"skipped_{k}": v for k, v in sorted(skipped.items())})
         return level, message, values
 

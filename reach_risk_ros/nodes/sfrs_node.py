@@ -408,9 +408,6 @@ class SfrsNode(Node):
             reasons.append(f"inputs in another frame than {self._expected_frame!r} in the "
                            f"last period: /tracks {wrong_tracks}, /ego_plan {wrong_plans} "
                            "(expected_frame_id; not used)")
-        gaps = self._gaps
-        detection = ("unsupported by the RMW (no sequence numbers)" if gaps.unsupported
-                     else "paused: several /tracks publishers" if gaps.paused else "on")
         age = self._watch["tracks"].age_s()
         values: dict[str, object] = {
             "method": self.monitor.config.method, "frames": self._frames,
@@ -419,7 +416,8 @@ class SfrsNode(Node):
             "frame_policy": self.monitor.config.frame_policy,
             "frames_skipped": skipped, "frames_skipped_last_period": recent_skipped,
             "frames_lost": lost, "frames_lost_last_period": recent_lost,
-            "lost_frame_detection": detection, "pending_frames": self.monitor.pending_frames,
+            "lost_frame_detection": self._gaps.detection,
+            "pending_frames": self.monitor.pending_frames,
             "tracks_age_s": "never" if math.isinf(age) else f"{age:.3f}",
             "heartbeats": self._heartbeats,
             "expected_frame_id": self._expected_frame,

@@ -199,6 +199,7 @@ def test_a_busy_node_predicts_the_newest_frame_and_counts_the_others(
         spin_until(lambda: int(values().get("frames", -1)) == len(received),
                    "no /diagnostics after the lockstep frames")
         before = int(values()["frames_not_received"])  # repeats of frame 0 during discovery
+        assert values()["lost_frame_detection"] == "on"
         # 200 frames 2 ms apart (0.4 s of track time, within max_gap_s: the histories bridge
         # the frames the node does not see), published as fast as this process can
         burst = [51 + 0.05 * j for j in range(1, 201)]

@@ -739,6 +739,14 @@ class SequenceGaps:
         self.paused = False
         self._last: int | None = None
 
+    @property
+    def detection(self) -> str:
+        """Whether losses are counted now, for /diagnostics: ``on``, ``paused: ...`` or
+        ``unsupported ...``."""
+        if self.unsupported:
+            return "unsupported by the RMW (no sequence numbers)"
+        return "paused: several /tracks publishers" if self.paused else "on"
+
     def observe(self, seq: int | None, publishers: int = 1) -> int:
         """Frames missing before this message (0 when none or not countable)."""
         if seq is None:

@@ -173,15 +173,18 @@ def test_sequence_gaps() -> None:
     gaps = SequenceGaps()
     assert [gaps.observe(s) for s in (7, 8, 9, 12, 13, 20)] == [0, 0, 0, 2, 0, 6]
     assert gaps.lost == 8
+    assert gaps.detection == "on"
     assert gaps.observe(1) == 0
     assert gaps.restarts == 1
     assert gaps.observe(3) == 1
     assert gaps.observe(10, publishers=2) == 0
     assert gaps.paused
+    assert gaps.detection == "paused: several /tracks publishers"
     assert gaps.observe(11) == 0
     assert not gaps.paused
     assert gaps.observe(None) == 0
     assert gaps.unsupported
+    assert gaps.detection == "unsupported by the RMW (no sequence numbers)"
     assert gaps.lost == 9
 
 
