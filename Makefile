@@ -17,10 +17,14 @@ PKG_SOURCES := setup.py setup.cfg package.xml
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 export AMENT_PREFIX_PATH := $(VENV)
 
-.PHONY: test demo setup lint pytest check-tools clean distclean bags bench-table
+.PHONY: test test-fast demo setup lint pytest check-tools clean distclean bags bench-table
 
-## test: set up, lint (ruff everywhere, mypy on core/), run pytest
+## test: set up, lint (ruff everywhere, mypy strict), run the full pytest suite (what CI runs)
 test: setup lint pytest
+
+## test-fast: set up, lint, then pytest without the `slow` mark and without test/system (inner loop)
+test-fast: setup lint
+	$(VPY) -m pytest -q -m "not slow" --ignore=test/system
 
 ## setup: .venv with pinned requirements, reach_risk_msgs built into it, the package installed
 setup: check-tools $(STAMPS)/package
@@ -71,10 +75,10 @@ $(STAMPS)/package: $(PKG_SOURCES) $(STAMPS)/messages
 	$(VPY) -c 'from reach_risk_ros.core.sfrs.estimator import SfrsEstimator as E; from reach_risk_ros.core.sfrs.config import load_sfrs_settings as s; E(s())'
 	@mkdir -p $(STAMPS) && touch $@
 
-## lint: ruff on everything, mypy (strict) on the ROS-free core
+## lint: ruff on everything, mypy (strict) on the package
 lint: setup
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/mypy reach_risk_ros/core
+	$(VENV)/bin/mypy reach_risk_ros/core reach_risk_ros/offline
 
 pytest: setup
 	$(VPY) -m pytest -q

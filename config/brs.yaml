@@ -47,7 +47,7 @@ brs_compute:
       # (order x, y, psi, v_ego, v_sur). The surrounding (the minimiser) must not be stopped by
       # the speed faces: within 2 s it can brake 10 m/s and speed up 6 m/s, so v_sur is solved
       # on 10..46 m/s and stored on 20..40. The ego's speed stays saturated at 20..40 (that only
-      # restricts the avoider: conservative). See core/brs/dynamics.py and docs/brs/.
+      # restricts the avoider: conservative). See offline/brs/dynamics.py and docs/brs/.
       pad_cells_below: [0, 0, 0, 0, 10]
       pad_cells_above: [0, 0, 0, 0, 6]
     dynamics:
@@ -55,9 +55,9 @@ brs_compute:
       l_f_m: 1.058
       vehicle_length_m: 4.0
       vehicle_width_m: 2.0
-      # saturate | extrapolate (see core/brs/dynamics.py)
+      # saturate | extrapolate (see offline/brs/dynamics.py)
       speed_boundary: saturate
-    # The Appendix's point-mass ranges the input bounds are derived from (core/brs/bounds.py)
+    # The Appendix's point-mass ranges the input bounds are derived from (offline/brs/bounds.py)
     appendix_ranges:
       ax_min_mps2: -5.0
       ax_max_mps2: 3.0
@@ -74,7 +74,7 @@ brs_compute:
       compile: true
       checkpoint_every_steps: 20
       # lf: ENO2 + Lax-Friedrichs on every axis (the table shipped before issue 16) |
-      # sl_speed: exact semi-Lagrangian step along the speed axes (core/brs/split.py; the
+      # sl_speed: exact semi-Lagrangian step along the speed axes (offline/brs/split.py; the
       # shipped table, docs/brs/refinement.md)
       scheme: sl_speed
       # Godunov's flux along this axis instead of Lax-Friedrichs: -1 none (lf table before

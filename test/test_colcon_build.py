@@ -36,7 +36,7 @@ SOURCES = ["package.xml", "setup.py", "setup.cfg", "resource", "reach_risk_ros",
            "launch", "msg_defs", "bags", "README.md"]
 VENV = Path(sys.executable).parents[1]
 BAG = "cutin_30_25"
-CUT_IN_ID = 2  # core/sim/cutin.py
+CUT_IN_ID = 2  # offline/sim/cutin.py
 
 
 class Installed:

@@ -14,8 +14,12 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from reach_risk_ros.offline.brs.config import BrsConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -78,8 +82,8 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     if recorded is not None:
         figures["paper_grid_solve_recorded_s"] = float(recorded)
 
-    from reach_risk_ros.core.brs.compute import compute_table
-    from reach_risk_ros.core.brs.config import load_config
+    from reach_risk_ros.offline.brs.compute import compute_table
+    from reach_risk_ros.offline.brs.config import load_config
 
     with tempfile.TemporaryDirectory() as tmp:
         if args.solve_config is not None:
@@ -100,13 +104,14 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     return figures
 
 
-def _small_config():  # type: ignore[no-untyped-def]
+def _small_config() -> BrsConfig:
+    """A coarse 5-D grid of the shipped model, solved in seconds."""
     from dataclasses import replace
 
     from reach_risk_ros.commands.brs import DEFAULT_CONFIG
-    from reach_risk_ros.core.brs.config import load_config
     from reach_risk_ros.core.brs.grid import Grid
-    from reach_risk_ros.core.brs.solver import SolverSettings
+    from reach_risk_ros.offline.brs.config import load_config
+    from reach_risk_ros.offline.brs.solver import SolverSettings
 
     base = load_config(DEFAULT_CONFIG)
     grid = Grid.from_steps(

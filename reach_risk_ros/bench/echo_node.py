@@ -21,9 +21,11 @@ def _echo() -> Node:
     node = Node("bench_echo")
     publisher = node.create_publisher(CollisionRiskArray, "/collision_risk",
                                       qos_for("/collision_risk"))
-    node.create_subscription(
-        ObjectTrackArray, "/tracks",
-        lambda msg: publisher.publish(CollisionRiskArray(header=msg.header)), qos_for("/tracks"))
+
+    def echo(msg: ObjectTrackArray) -> None:
+        publisher.publish(CollisionRiskArray(header=msg.header))
+
+    node.create_subscription(ObjectTrackArray, "/tracks", echo, qos_for("/tracks"))
     return node
 
 

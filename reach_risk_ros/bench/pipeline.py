@@ -74,8 +74,8 @@ from typing import Any
 
 import numpy as np
 
-from reach_risk_ros.core.accounting import account_frames
 from reach_risk_ros.core.types import EgoPlan, Frame, PlanPose, RiskStatus, RoadGeometry, Track
+from reach_risk_ros.offline.accounting import account_frames
 
 LANES_Y = (-3.75, 0.0, 3.75)
 MARKINGS = (-5.625, -1.875, 1.875, 5.625)

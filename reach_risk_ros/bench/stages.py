@@ -77,9 +77,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     monitor.emit_cells = False  # as the node while nobody subscribes to /risk_markers
     times: dict[str, list[float]] = {}
 
-    def timed(name: str, call: Callable[[], Any], record: bool) -> Any:
+    def timed(name: str, record: bool, call: Callable[..., Any], *args: Any) -> Any:
         start = time.perf_counter()
-        value = call()
+        value = call(*args)
         if record:
             times.setdefault(name, []).append((time.perf_counter() - start) * 1e3)
         return value
@@ -88,49 +88,47 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for index in range(args.warmup + args.frames):
         rec = index >= args.warmup
         frame, plan = synthetic_frame(index, args.vehicles, args.rate_hz, args.seed)
-        msg = timed("tracks_to_msg", lambda f=frame: conv.frame_to_msg(f), rec)
-        raw = timed("tracks_serialize", lambda m=msg: serialize_message(m), rec)
-        copy = timed("tracks_deserialize", lambda r=raw: deserialize_message(r, TracksMsg), rec)
-        node_frame = timed("tracks_from_msg", lambda m=copy: conv.frame_from_msg(m), rec)
+        msg = timed("tracks_to_msg", rec, conv.frame_to_msg, frame)
+        raw = timed("tracks_serialize", rec, serialize_message, msg)
+        copy = timed("tracks_deserialize", rec, deserialize_message, raw, TracksMsg)
+        node_frame = timed("tracks_from_msg", rec, conv.frame_from_msg, copy)
         # brs_gate_node
-        gate = timed("gate_compute", lambda f=node_frame: gate_frame(table, f, 2.5, "ego_body"),
-                     rec)
-        gate_msg = timed("gate_to_msg", lambda g=gate: conv.gate_frame_to_msg(g), rec)
-        gate_raw = timed("gate_serialize", lambda m=gate_msg: serialize_message(m), rec)
+        gate = timed("gate_compute", rec, gate_frame, table, node_frame, 2.5, "ego_body")
+        gate_msg = timed("gate_to_msg", rec, conv.gate_frame_to_msg, gate)
+        gate_raw = timed("gate_serialize", rec, serialize_message, gate_msg)
         # predictor_node
-        timed("predictor_features", lambda f=node_frame: twin.features(f), rec)
-        result = timed("predictor_update", lambda f=node_frame: predictor.update(f), rec)
+        timed("predictor_features", rec, twin.features, node_frame)
+        result = timed("predictor_update", rec, predictor.update, node_frame)
         predicted += len(result.predictions.predictions) if rec else 0
         if rec:
             times.setdefault("predictor_forward", []).append(
                 times["predictor_update"][-1] - times["predictor_features"][-1])
         pred_msg = timed("predictions_to_msg",
-                         lambda r=result: conv.prediction_frame_to_msg(r.predictions), rec)
-        pred_raw = timed("predictions_serialize", lambda m=pred_msg: serialize_message(m), rec)
+                         rec, conv.prediction_frame_to_msg, result.predictions)
+        pred_raw = timed("predictions_serialize", rec, serialize_message, pred_msg)
         # sfrs_node: inputs in the order they come live (plan, gate, predictions, then the
         # frame itself was fed first: /tracks is the first to arrive)
         outputs = []
         monitor.add_plan(conv.ego_plan_from_msg(conv.ego_plan_to_msg(plan)))
-        outputs += timed("sfrs_add_tracks", lambda f=node_frame: monitor.add_tracks(f), rec)
-        gate_in = timed("gate_deserialize", lambda r=gate_raw: deserialize_message(
-            r, BrsGateArray), rec)
-        gate_core = timed("gate_from_msg", lambda m=gate_in: conv.gate_frame_from_msg(m), rec)
-        outputs += timed("sfrs_add_gate", lambda g=gate_core: monitor.add_gate(g), rec)
-        pred_in = timed("predictions_deserialize", lambda r=pred_raw: deserialize_message(
-            r, AccelPredictionArray), rec)
+        outputs += timed("sfrs_add_tracks", rec, monitor.add_tracks, node_frame)
+        gate_in = timed("gate_deserialize", rec, deserialize_message, gate_raw, BrsGateArray)
+        gate_core = timed("gate_from_msg", rec, conv.gate_frame_from_msg, gate_in)
+        outputs += timed("sfrs_add_gate", rec, monitor.add_gate, gate_core)
+        pred_in = timed("predictions_deserialize", rec, deserialize_message, pred_raw,
+                        AccelPredictionArray)
         pred_core = timed("predictions_from_msg",
-                          lambda m=pred_in: conv.prediction_frame_from_msg(m), rec)
+                          rec, conv.prediction_frame_from_msg, pred_in)
         outputs += timed("sfrs_add_predictions",
-                         lambda p=pred_core: monitor.add_predictions(p), rec)
+                         rec, monitor.add_predictions, pred_core)
         outputs += monitor.flush()
         for output in outputs:
             if rec:
                 times.setdefault("sfrs_compute", []).append(output.compute_ms)
                 built += sum("SFRS not built" not in r.detail and r.status.name == "ESTIMATED"
                              for r in output.risks.risks)
-            risk_msg = timed("risk_to_msg", lambda o=output: conv.risk_frame_to_msg(
-                o.risks, o.frames_skipped, o.frames_lost), rec)
-            timed("risk_serialize", lambda m=risk_msg: serialize_message(m), rec)
+            risk_msg = timed("risk_to_msg", rec, conv.risk_frame_to_msg, output.risks,
+                             output.frames_skipped, output.frames_lost)
+            timed("risk_serialize", rec, serialize_message, risk_msg)
         if rec:
             # the call that computed the frame (under recent: usually add_gate)
             times.setdefault("sfrs_frame_call", []).append(

@@ -62,7 +62,7 @@ def register(subparsers: Any) -> None:
     )
     refine.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="config/brs.yaml")
     refine.add_argument("--levels", default="x1-v1,x1-v1-p3",
-                        help="comma-separated level names of core/brs/refinement.py LEVELS")
+                        help="comma-separated level names of offline/brs/refinement.py LEVELS")
     refine.add_argument("--schemes", default="lf,sl_speed,sl_speed+gpsi",
                         help="comma-separated: lf, sl_speed, lf+gpsi, sl_speed+gpsi (+gpsi: "
                         "Godunov's flux along psi_rel)")
@@ -129,8 +129,8 @@ def _boundary_study(args: argparse.Namespace) -> int:
     import torch
 
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.brs.boundary_study import run_study
-    from reach_risk_ros.core.brs.config import load_config
+    from reach_risk_ros.offline.brs.boundary_study import run_study
+    from reach_risk_ros.offline.brs.config import load_config
 
     if args.threads > 0:
         torch.set_num_threads(args.threads)
@@ -150,9 +150,9 @@ def _refinement_study(args: argparse.Namespace) -> int:
     import torch
 
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.brs.config import load_config
     from reach_risk_ros.core.brs.errors import BrsConfigError
-    from reach_risk_ros.core.brs.refinement import CASES, LEVELS, STUDY_SCHEMES, run_refinement
+    from reach_risk_ros.offline.brs.config import load_config
+    from reach_risk_ros.offline.brs.refinement import CASES, LEVELS, STUDY_SCHEMES, run_refinement
 
     levels = [v for v in args.levels.split(",") if v]
     schemes = [v for v in args.schemes.split(",") if v]
@@ -200,7 +200,7 @@ def _study_line(row: dict[str, Any]) -> str:
 
 def _accuracy(args: argparse.Namespace) -> int:
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.brs.longitudinal import slice_accuracy
+    from reach_risk_ros.offline.brs.longitudinal import slice_accuracy
 
     figures = slice_accuracy(_load(args.table), args.out)
     if args.json:
@@ -215,15 +215,15 @@ def _closed_loop(args: argparse.Namespace) -> int:
     import json
 
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.brs.bounds import InputBounds
-    from reach_risk_ros.core.brs.closed_loop import (
+    from reach_risk_ros.core.brs.errors import BrsConfigError
+    from reach_risk_ros.core.brs.table import ValueTable
+    from reach_risk_ros.offline.brs.bounds import InputBounds
+    from reach_risk_ros.offline.brs.closed_loop import (
         FIXED_STRATEGIES,
         InterpolantSnapshots,
         closed_loop_study,
     )
-    from reach_risk_ros.core.brs.compute import load_snapshots
-    from reach_risk_ros.core.brs.errors import BrsConfigError
-    from reach_risk_ros.core.brs.table import ValueTable
+    from reach_risk_ros.offline.brs.compute import load_snapshots
 
     table = _load(args.table)
     meta = table.metadata
@@ -292,8 +292,8 @@ def _compute(args: argparse.Namespace) -> int:
     import torch
 
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.brs.compute import compute_table
-    from reach_risk_ros.core.brs.config import load_config
+    from reach_risk_ros.offline.brs.compute import compute_table
+    from reach_risk_ros.offline.brs.config import load_config
 
     if args.threads > 0:
         torch.set_num_threads(args.threads)
@@ -354,7 +354,7 @@ def _query(args: argparse.Namespace) -> int:
 
 def _plot(args: argparse.Namespace) -> int:
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.brs.plot import plot_unsafe_slices
+    from reach_risk_ros.offline.brs.plot import plot_unsafe_slices
 
     table = _load(args.table)
     areas = plot_unsafe_slices(

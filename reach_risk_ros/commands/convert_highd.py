@@ -58,7 +58,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--position-noise", type=float, default=0.0,
         help="add tracking noise N(0, sigma^2) [m] to every position before converting "
-             "(0: none; 0.05 is highD's size, core/highd/noise.py)")
+             "(0: none; 0.05 is highD's size, offline/highd/noise.py)")
     parser.add_argument("--noise-seed", type=int, default=0, help="seed of --position-noise")
     parser.add_argument("--force", action="store_true", help="replace an existing bag")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -66,15 +66,19 @@ def register(subparsers: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from reach_risk_ros.core.bagio.highd_bag import ConvertOptions, choose_ego, convert_recording
-    from reach_risk_ros.core.highd.reader import read_recording
-    from reach_risk_ros.core.highd.road_frame import road_frame_tracks
+    from reach_risk_ros.offline.bagio.highd_bag import (
+        ConvertOptions,
+        choose_ego,
+        convert_recording,
+    )
+    from reach_risk_ros.offline.highd.reader import read_recording
+    from reach_risk_ros.offline.highd.road_frame import road_frame_tracks
 
     recording = read_recording(args.data_dir, args.recording)
     if args.position_noise > 0.0:
         import numpy as np
 
-        from reach_risk_ros.core.highd.noise import add_position_noise
+        from reach_risk_ros.offline.highd.noise import add_position_noise
 
         recording = add_position_noise(recording, args.position_noise,
                                        np.random.default_rng(args.noise_seed))

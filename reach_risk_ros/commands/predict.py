@@ -154,7 +154,7 @@ def _compare(args: argparse.Namespace) -> int:
     """Largest absolute weight difference per model; exit 1 unless all are 0 (identical)."""
     from reach_risk_ros.cli import print_json
     from reach_risk_ros.core.predict.checkpoint import load_checkpoint
-    from reach_risk_ros.core.predict.pipeline import display_name
+    from reach_risk_ros.offline.predict.pipeline import display_name
 
     diffs: dict[str, float] = {}
     for kind in _kinds(args.models):
@@ -189,13 +189,13 @@ def _train(args: argparse.Namespace) -> int:
 
     from reach_risk_ros.cli import print_json
     from reach_risk_ros.core.predict.config import PredictorConfig
-    from reach_risk_ros.core.predict.dataset import (
+    from reach_risk_ros.offline.predict.dataset import (
         build_samples,
         find_recording_ids,
         split_recordings,
     )
-    from reach_risk_ros.core.predict.pipeline import TrainJob, display_name, train_all
-    from reach_risk_ros.core.predict.train import TrainSettings
+    from reach_risk_ros.offline.predict.pipeline import TrainJob, display_name, train_all
+    from reach_risk_ros.offline.predict.train import TrainSettings
 
     torch.set_num_threads(max(args.threads, 1))
     kinds = _kinds(args.models)
@@ -260,8 +260,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     from reach_risk_ros.cli import print_json
     from reach_risk_ros.core.predict.checkpoint import load_checkpoint
-    from reach_risk_ros.core.predict.dataset import build_samples, find_recording_ids
-    from reach_risk_ros.core.predict.pipeline import (
+    from reach_risk_ros.offline.predict.dataset import build_samples, find_recording_ids
+    from reach_risk_ros.offline.predict.pipeline import (
         default_model_paths,
         evaluate_models,
         format_tables,
@@ -309,9 +309,9 @@ def _evaluate_per_recording(args: argparse.Namespace, paths: dict[str, Path], co
     from tqdm import tqdm
 
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.predict.dataset import build_samples
     from reach_risk_ros.core.predict.errors import PredictError
-    from reach_risk_ros.core.predict.pipeline import (
+    from reach_risk_ros.offline.predict.dataset import build_samples
+    from reach_risk_ros.offline.predict.pipeline import (
         display_name,
         evaluate_models,
         format_spread_table,
@@ -351,11 +351,12 @@ def _calibrate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.predict.calibration import describe, fit_calibration
-    from reach_risk_ros.core.predict.calibration_report import fit_data
+    from reach_risk_ros.core.predict.calibration import describe
     from reach_risk_ros.core.predict.checkpoint import load_checkpoint, write_calibration
     from reach_risk_ros.core.predict.errors import PredictError
     from reach_risk_ros.core.predict.models import Predictor
+    from reach_risk_ros.offline.predict.calibration_fit import fit_calibration
+    from reach_risk_ros.offline.predict.calibration_report import fit_data
 
     torch.set_num_threads(max(args.threads, 1))  # more threads than free cores: 100x slower
     result: dict[str, Any] = {}
@@ -401,7 +402,10 @@ def _calibration_report(args: argparse.Namespace) -> int:
     from reach_risk_ros.cli import print_json
     from reach_risk_ros.commands.sfrs_reference import read_topics
     from reach_risk_ros.core.predict.calibration import resolve
-    from reach_risk_ros.core.predict.calibration_report import (
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+    from reach_risk_ros.core.predict.errors import PredictError
+    from reach_risk_ros.core.predict.models import Predictor
+    from reach_risk_ros.offline.predict.calibration_report import (
         ReportRow,
         bag_data,
         coverage_by_step,
@@ -409,9 +413,7 @@ def _calibration_report(args: argparse.Namespace) -> int:
         plot_pit,
         recordings_data,
     )
-    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
-    from reach_risk_ros.core.predict.errors import PredictError
-    from reach_risk_ros.core.reproduce.data import held_out_recording
+    from reach_risk_ros.offline.reproduce.data import held_out_recording
 
     torch.set_num_threads(max(args.threads, 1))
     schemes = [s.strip() for s in args.schemes.split(",") if s.strip()]
@@ -439,10 +441,14 @@ def _calibration_report(args: argparse.Namespace) -> int:
         for kind, scheme in jobs:
             loaded = load_checkpoint(args.models_dir / f"{kind}.pt")
             calibration = resolve(scheme, loaded.calibration, str(loaded.path))
-            sets = [recordings_data(loaded.model, recordings, held_out, calibration)]
+            model = loaded.model
+            if not isinstance(model, Predictor):
+                raise PredictError(f"{loaded.path} holds a {type(model).__name__}, not an "
+                                   "acceleration model (tlstma, slstma)")
+            sets = [recordings_data(model, recordings, held_out, calibration)]
             bar.update(1)
             for name, frames, road in bag_inputs:
-                sets.append(bag_data(loaded.model, frames, road, f"bag {name}",
+                sets.append(bag_data(model, frames, road, f"bag {name}",
                                      calibration=calibration))
                 bar.update(1)
             for data in sets:

@@ -29,7 +29,7 @@ def register(subparsers: Any) -> None:
 
 def _reproduce(args: argparse.Namespace) -> int:
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.reproduce.runner import RunOptions, run_all
+    from reach_risk_ros.offline.reproduce.runner import RunOptions, run_all
 
     path, claims = run_all(RunOptions(
         out_dir=args.out, quick=args.quick, table_path=args.brs_table,

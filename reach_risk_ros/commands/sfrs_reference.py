@@ -3,7 +3,7 @@
 Starts the three nodes with the shipped configuration (as ``reach-risk demo``), replays BAG in
 lockstep recording /collision_risk, /brs_gate and /predictions to DIR/recording, reads the
 recording and BAG's /tracks and /ego_plan back, and compares every ESTIMATED psrs* risk with
-the continuous Monte Carlo of the same model (``core/sfrs/reference_check.py``), optionally
+the continuous Monte Carlo of the same model (``offline/sfrs/reference_check.py``), optionally
 recomputing it on the grid with other ``position_rounding`` schemes. Prints a table and the
 summary (or one JSON object with ``--json``), writes DIR/reference.png and DIR/reference.json.
 """
@@ -69,7 +69,7 @@ def read_topics(bag: Path, topics: tuple[str, ...]) -> dict[str, list[Any]]:
     ``ros/conversions.py`` read the rosbags-deserialised messages directly (same fields)."""
     from rosbags.rosbag2 import Reader
 
-    from reach_risk_ros.core.msgdefs import build_typestore
+    from reach_risk_ros.offline.bagio.msgdefs import build_typestore
     from reach_risk_ros.ros import conversions as conv
 
     convert = {"/tracks": conv.frame_from_msg, "/road": conv.road_from_msg,
@@ -117,7 +117,7 @@ def _sfrs_reference(args: argparse.Namespace) -> int:
     from reach_risk_ros.core.errors import ReachRiskError
     from reach_risk_ros.core.sfrs.config import load_sfrs_settings
     from reach_risk_ros.core.sfrs.monitor import monitor_config_from
-    from reach_risk_ros.core.sfrs.reference_check import (
+    from reach_risk_ros.offline.sfrs.reference_check import (
         check_reference,
         format_summary,
         format_table,
@@ -176,7 +176,7 @@ def _sfrs_reference(args: argparse.Namespace) -> int:
     if result.answered < result.frames:  # lockstep: each frame should answer itself
         print(f"warning: {result.frames - result.answered} frame(s) got no /collision_risk of "
               f"their own (skipped {result.skipped}, lost {result.lost}, dropped "
-              f"{result.dropped}: core/accounting)")
+              f"{result.dropped}: offline/accounting)")
     print(f"figure: {png}, rows: {args.out / 'reference.json'}  "
           f"(replay {replay_s:.0f} s, total {elapsed:.0f} s)")
     return 0

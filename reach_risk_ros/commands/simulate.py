@@ -78,9 +78,13 @@ def _bag_arguments(parser: argparse.ArgumentParser, default_ego: str | None) -> 
 
 def _write_bag(args: argparse.Namespace, ego: int | str) -> dict[str, Any]:
     """Read the files just written back (as convert-highd would) and convert them."""
-    from reach_risk_ros.core.bagio.highd_bag import ConvertOptions, choose_ego, convert_recording
-    from reach_risk_ros.core.highd.reader import read_recording
-    from reach_risk_ros.core.highd.road_frame import road_frame_tracks
+    from reach_risk_ros.offline.bagio.highd_bag import (
+        ConvertOptions,
+        choose_ego,
+        convert_recording,
+    )
+    from reach_risk_ros.offline.highd.reader import read_recording
+    from reach_risk_ros.offline.highd.road_frame import road_frame_tracks
 
     recording = read_recording(args.out, args.recording)
     ego_id = choose_ego(road_frame_tracks(recording)) if ego == "auto" else int(ego)
@@ -101,8 +105,8 @@ def _write_bag(args: argparse.Namespace, ego: int | str) -> dict[str, Any]:
 
 
 def _run_cutin(args: argparse.Namespace) -> int:
-    from reach_risk_ros.core.highd.reader import write_recording
-    from reach_risk_ros.core.sim.cutin import CUT_IN_ID, EGO_ID, CutInConfig, simulate_cutin
+    from reach_risk_ros.offline.highd.reader import write_recording
+    from reach_risk_ros.offline.sim.cutin import CUT_IN_ID, EGO_ID, CutInConfig, simulate_cutin
 
     config = CutInConfig(
         ego_speed_mps=args.ve,
@@ -139,7 +143,7 @@ def _run_cutin(args: argparse.Namespace) -> int:
 def _run_sweep(args: argparse.Namespace) -> int:
     import csv
 
-    from reach_risk_ros.core.sim.cutin import sweep_cutin
+    from reach_risk_ros.offline.sim.cutin import sweep_cutin
 
     speeds = range(args.min_speed, args.max_speed + 1)
     results = sweep_cutin(speeds, progress=not args.json)
@@ -205,8 +209,8 @@ def _plot_sweep(results: list[tuple[float, float, bool, float | None]], path: Pa
 
 
 def _run_traffic(args: argparse.Namespace) -> int:
-    from reach_risk_ros.core.highd.reader import write_recording
-    from reach_risk_ros.core.sim.traffic import TrafficConfig, simulate_traffic
+    from reach_risk_ros.offline.highd.reader import write_recording
+    from reach_risk_ros.offline.sim.traffic import TrafficConfig, simulate_traffic
 
     config = TrafficConfig(
         duration_s=args.duration,
@@ -220,7 +224,7 @@ def _run_traffic(args: argparse.Namespace) -> int:
     result = simulate_traffic(config, progress=not args.json)
     write_recording(args.out, result.recording)
     if args.plot is not None:
-        from reach_risk_ros.core.sim.traffic import plot_kinematics
+        from reach_risk_ros.offline.sim.traffic import plot_kinematics
 
         plot_kinematics(result.recording, args.plot)
     hours = args.duration / 3600.0

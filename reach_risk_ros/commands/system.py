@@ -189,7 +189,7 @@ def _demo(args: argparse.Namespace) -> int:
 
     from reach_risk_ros.core import resources
     from reach_risk_ros.core.errors import ReachRiskError
-    from reach_risk_ros.core.timeline import (
+    from reach_risk_ros.offline.timeline import (
         first_time,
         format_rows,
         plot_frame_risk,

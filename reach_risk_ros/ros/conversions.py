@@ -300,7 +300,7 @@ def heartbeat_msg(stamp_ns: int, frame_id: str, no_input_yet: bool,
 
 def is_heartbeat(msg: rr.CollisionRiskArray) -> bool:
     """True for a heartbeat (not computed from a /tracks frame): ``monitor_status`` != OK."""
-    return int(msg.monitor_status) != rr.CollisionRiskArray.MONITOR_OK
+    return bool(int(msg.monitor_status) != rr.CollisionRiskArray.MONITOR_OK)
 
 
 def risk_cells_to_markers(

@@ -24,7 +24,8 @@ from collections.abc import Callable, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.node import Node
 
 from reach_risk_ros.core.errors import ReachRiskError
@@ -76,11 +77,11 @@ def input_level(watch: InputWatch, state: InputState) -> str:
 def input_status(node_name: str, watch: InputWatch, state: InputState) -> DiagnosticStatus:
     """``<node>: input <topic>``: level, a one-line message, last age, rate, thresholds."""
     age = watch.age_s()
-    values = {"topic": watch.topic, "role": watch.role.value, "state": state.value,
-              "last_age_s": "never" if math.isinf(age) else f"{age:.3f}",
-              "rate_hz": f"{watch.rate_hz():.2f}", "messages": watch.messages,
-              "warn_after_s": watch.limits.warn_after_s,
-              "stale_after_s": watch.limits.stale_after_s}
+    values: dict[str, object] = {
+        "topic": watch.topic, "role": watch.role.value, "state": state.value,
+        "last_age_s": "never" if math.isinf(age) else f"{age:.3f}",
+        "rate_hz": f"{watch.rate_hz():.2f}", "messages": watch.messages,
+        "warn_after_s": watch.limits.warn_after_s, "stale_after_s": watch.limits.stale_after_s}
     if watch.details is not None:
         values.update(watch.details())
     return DiagnosticStatus(

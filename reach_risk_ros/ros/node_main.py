@@ -7,6 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rclpy
+import rclpy.utilities
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -31,7 +32,7 @@ def run_node(name: str, factory: Callable[[], Node], args: Sequence[str] | None 
         # every 10 s (`bench pipeline`: 2 frames skipped per run).
         gc.collect()
         gc.freeze()
-        if rclpy.ok():  # a stop signal may have come while the node was being built
+        if rclpy.utilities.ok():  # a stop signal may have come while the node was being built
             rclpy.spin(node)
     except ReachRiskError as err:
         print(f"{name}: fatal: {err}", file=sys.stderr)
@@ -41,10 +42,10 @@ def run_node(name: str, factory: Callable[[], Node], args: Sequence[str] | None 
     except RuntimeError:
         # rclpy raises RCLError (a RuntimeError) from spin when SIGINT/SIGTERM shut the
         # context down between building the node and spinning it: that is a requested stop
-        if rclpy.ok():
+        if rclpy.utilities.ok():
             raise
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.utilities.try_shutdown()
     return code

@@ -9,7 +9,7 @@ that frame's tracks arrive. Timing:
   arrives (or ``frame_timeout_s`` passes, then the next frame goes), so results do not depend
   on the machine's speed and the replay runs as fast as the pipeline allows.
 
-Where every frame went (``ReplayResult``, ``reach_risk_ros.core.accounting``): ``answered``
+Where every frame went (``ReplayResult``, ``reach_risk_ros.offline.accounting``): ``answered``
 (its own /collision_risk came), ``skipped`` (not computed by policy, counted in
 ``frames_skipped`` of the next answer: sfrs_node was behind and computed a newer frame),
 ``lost`` (never reached sfrs_node, counted in ``frames_lost`` of the next answer) and
@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+import rclpy.utilities
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -45,11 +46,11 @@ from reach_risk_msgs.msg import AccelPredictionArray, BrsGateArray, CollisionRis
 from rosbags.rosbag2 import Reader, StoragePlugin
 from rosgraph_msgs.msg import Clock
 
-from reach_risk_ros.core.accounting import account_frames
-from reach_risk_ros.core.bagio.writer import JazzyWriter
 from reach_risk_ros.core.errors import ReachRiskError
-from reach_risk_ros.core.msgdefs import build_typestore
 from reach_risk_ros.core.types import Frame, RiskFrame
+from reach_risk_ros.offline.accounting import account_frames
+from reach_risk_ros.offline.bagio.msgdefs import build_typestore
+from reach_risk_ros.offline.bagio.writer import JazzyWriter
 from reach_risk_ros.ros import conversions as conv
 from reach_risk_ros.ros.bag_bridge import encode_for_bag, message_class
 from reach_risk_ros.ros.qos import qos_for
@@ -231,7 +232,7 @@ def replay_bag(bag: Path, options: ReplayOptions = ReplayOptions(),
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        rclpy.utilities.try_shutdown(context=context)
     return result
 
 

@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
-from reach_risk_ros.core.msgdefs import build_typestore
+from reach_risk_ros.offline.bagio.msgdefs import build_typestore
 
 
 def _read_rosbags(bag: Path) -> tuple[dict[str, Any], list[tuple[str, int, Any]]]:

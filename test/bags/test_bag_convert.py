@@ -9,17 +9,17 @@ from typing import Any
 import numpy as np
 import pytest
 
-from reach_risk_ros.core.bagio.errors import BagError, ConversionError
-from reach_risk_ros.core.bagio.highd_bag import (
+from reach_risk_ros.offline.bagio.errors import BagError, ConversionError
+from reach_risk_ros.offline.bagio.highd_bag import (
     RECORDING_START_NS,
     ConvertOptions,
     choose_ego,
     convert_recording,
 )
-from reach_risk_ros.core.highd.reader import read_recording, write_recording
-from reach_risk_ros.core.highd.road_frame import road_frame_tracks
-from reach_risk_ros.core.sim.recording import SimTrack, build_recording
-from reach_risk_ros.core.sim.road import RoadLayout
+from reach_risk_ros.offline.highd.reader import read_recording, write_recording
+from reach_risk_ros.offline.highd.road_frame import road_frame_tracks
+from reach_risk_ros.offline.sim.recording import SimTrack, build_recording
+from reach_risk_ros.offline.sim.road import RoadLayout
 
 N = 60  # frames 1..60, 2.4 s
 
@@ -32,8 +32,8 @@ def _track(
         track_id=track_id,
         driving_direction=direction,
         vehicle_class="Car",
-        length_m=length,
-        width_m=2.0,
+        length=length,
+        width=2.0,
         first_frame=1,
         x=x0 + v * k / 25.0,
         y=np.full(N, y),

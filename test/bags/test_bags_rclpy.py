@@ -14,7 +14,7 @@ from rclpy.serialization import deserialize_message
 from reach_risk_msgs.msg import ObjectTrackArray, RoadGeometry
 from rosbags.rosbag2 import Reader
 
-from reach_risk_ros.core.sim.cutin import CUT_IN_ID, EGO_ID
+from reach_risk_ros.offline.sim.cutin import CUT_IN_ID, EGO_ID
 from reach_risk_ros.ros.conversions import (
     ego_plan_from_msg,
     frame_from_msg,

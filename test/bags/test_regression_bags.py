@@ -13,9 +13,9 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
-from reach_risk_ros.core.bagio.highd_bag import RECORDING_START_NS
-from reach_risk_ros.core.bagio.regression import REGRESSION_BAGS, regenerate
-from reach_risk_ros.core.sim.cutin import CUT_IN_ID, EGO_ID
+from reach_risk_ros.offline.bagio.highd_bag import RECORDING_START_NS
+from reach_risk_ros.offline.bagio.regression import REGRESSION_BAGS, regenerate
+from reach_risk_ros.offline.sim.cutin import CUT_IN_ID, EGO_ID
 
 BAGS = Path(__file__).resolve().parents[2] / "bags"
 TYPES = {

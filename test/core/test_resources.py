@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from reach_risk_ros.core import resources
-from reach_risk_ros.core.msgdefs import msg_dir
+from reach_risk_ros.offline.bagio.msgdefs import msg_dir
 
 REPO = Path(__file__).resolve().parents[2]
 

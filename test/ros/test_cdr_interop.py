@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from reach_risk_ros.core.msgdefs import MESSAGE_NAMES, build_typestore
+from reach_risk_ros.offline.bagio.msgdefs import MESSAGE_NAMES, build_typestore
 
 _INT_RANGES = {
     "int8": (-(2**7), 2**7 - 1), "uint8": (0, 2**8 - 1), "octet": (0, 255),
@@ -156,7 +156,7 @@ def _rosbags_type_name(msg: Any) -> str:
 
 def test_every_message_file_is_covered(typestore: Any) -> None:
     """MESSAGE_NAMES lists exactly the .msg files of msg_defs (none forgotten)."""
-    from reach_risk_ros.core.msgdefs import msg_dir
+    from reach_risk_ros.offline.bagio.msgdefs import msg_dir
 
     on_disk = sorted(p.stem for p in msg_dir().glob("*.msg"))
     assert on_disk == sorted(MESSAGE_NAMES)

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from reach_risk_ros.core.msgdefs import build_typestore
 from reach_risk_ros.core.types import Frame, Track
+from reach_risk_ros.offline.bagio.msgdefs import build_typestore
 from reach_risk_ros.ros import conversions as conv
 from reach_risk_ros.ros.bag_bridge import encode_for_bag
 from reach_risk_ros.ros.replay import ReplayError, ReplayOptions, replay_bag

@@ -342,7 +342,7 @@ def test_kill_each_node_during_a_replay_then_replay_twice(
     for _, _, gap, skipped, lost, _ in mismatches:
         assert 0 < gap - skipped - lost <= sent_while_down
     assert result["frames"] == len(stamps)
-    # the replay's own account (core/accounting): the four classes add up, and only frames no
+    # the replay's own account (offline/accounting): the four classes add up, and only frames no
     # answer accounts for are "dropped": those sent while no sfrs_node ran (the restarted node
     # counts afresh), plus at most 1 s of frames still unanswered when the replay stopped waiting
     assert sum(result[k] for k in ("answered", "skipped", "lost", "dropped")) == len(stamps)

@@ -20,7 +20,7 @@ from reach_risk_ros.ros.replay import ReplayOptions, ReplayResult, replay_bag
 
 from .conftest import BAGS
 
-CUT_IN_ID = 2  # the cut-in vehicle of the simulated scenario (core/sim/cutin.py)
+CUT_IN_ID = 2  # the cut-in vehicle of the simulated scenario (offline/sim/cutin.py)
 # frame_timeout_s: a guard against a hang only (lockstep results do not depend on timing); the
 # default 5 s was once exceeded by a frame under heavy load (a clean-clone CI beside 3 jobs)
 OPTIONS = ReplayOptions(lockstep=True, wait_for_subscribers=3, connect_timeout_s=120.0,

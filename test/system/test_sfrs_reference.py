@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 
-from reach_risk_ros.core.msgdefs import build_typestore
+from reach_risk_ros.offline.bagio.msgdefs import build_typestore
 
 from .conftest import BAGS, REPO
 

@@ -1,2 +1,3 @@
-"""Backward reachable set (paper section 3.1, step 1 of the framework): HJI level-set solver,
-the cached value table and its lookup. ROS-free; torch for the solve, numpy for the lookup."""
+"""Backward reachable set online (paper section 3.1, step 1 of the framework): the cached
+value table, its grid and lookup, the relative state. ROS-free, numpy. The solver is
+:mod:`reach_risk_ros.offline.brs`."""

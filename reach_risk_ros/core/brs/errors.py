@@ -6,7 +6,7 @@ from reach_risk_ros.core.errors import ConfigError, ReachRiskError
 
 
 class BrsError(ReachRiskError):
-    """Base class of every error raised on purpose by ``reach_risk_ros.core.brs``."""
+    """Base of every error raised on purpose by the BRS code (``core.brs``, ``offline.brs``)."""
 
 
 class BrsConfigError(BrsError, ConfigError):
@@ -17,5 +17,6 @@ class ValueTableError(BrsError):
     """A value-table file is missing, corrupt, truncated or does not match what is expected."""
 
 
-class CheckpointError(BrsError):
-    """A solver checkpoint cannot be used to resume this solve."""
+class SolveCheckpointError(BrsError):
+    """A solver checkpoint cannot be used to resume this solve (not a predictor checkpoint:
+    that is :class:`reach_risk_ros.core.predict.errors.CheckpointError`)."""

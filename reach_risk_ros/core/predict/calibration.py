@@ -20,7 +20,8 @@ therefore has 2 M modes per step, component-major (modes c M .. c M + M - 1 are 
 maneuvers with component c); the maneuver of mode i is ``i % M``. Steps beyond the fitted
 ones use the last fitted step.
 
-Fit (:func:`fit_step`, offline, on recordings kept apart from training and testing):
+Fit (:func:`reach_risk_ros.offline.predict.calibration_fit.fit_step`, offline, on recordings
+kept apart from training and testing):
 maximum likelihood of the observed accelerations under the full mixture, then the same NLL
 plus ``penalty`` x the squared misses of the 68.27 % and 95.45 % central-interval coverage of
 each axis's PIT (smoothed with a logistic of width 0.01), started from the ML fit. Both are
@@ -42,13 +43,10 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from reach_risk_ros.core.predict.coverage import mixture_log_density, mixture_pit
 from reach_risk_ros.core.predict.errors import PredictError
 
 FloatArray = NDArray[np.float64]
 NOMINAL_LEVELS = (0.6827, 0.9545)  # central-interval probability of 1 and 2 sigma (1-D)
-SMOOTH_WIDTH = 0.01  # logistic width of the smoothed coverage in the penalty [-]
-DEFAULT_PENALTY = 100.0  # weight of the squared coverage misses against the NLL [nats]
 SCHEMES = ("fitted", "paper")  # predictor_node sigma_calibration values
 
 
@@ -125,84 +123,6 @@ class SigmaCalibration:
             )
         except (KeyError, TypeError, IndexError, ValueError) as err:
             raise PredictError(f"malformed sigma calibration ({err})") from err
-
-
-def expand_params(params: FloatArray, weights: FloatArray, scales: FloatArray) -> FloatArray:
-    """Numpy twin of :meth:`SigmaCalibration.apply` for one step's rows.
-
-    ``params`` (N, M, 6); ``weights`` (C,); ``scales`` (C, 2); returns (N, C M, 6).
-    """
-    parts = []
-    for c in range(weights.shape[0]):
-        part = params.copy()
-        part[:, :, 0] = params[:, :, 0] * weights[c]
-        part[:, :, 3:5] = params[:, :, 3:5] * scales[c]
-        parts.append(part)
-    return np.concatenate(parts, axis=1)
-
-
-def _unpack(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """theta = (logit w_tail, log s_core_x, log s_core_y, log s_tail_x, log s_tail_y)."""
-    tail = 1.0 / (1.0 + math.exp(-float(theta[0])))
-    return np.array([1.0 - tail, tail]), np.exp(theta[1:5].reshape(2, 2))
-
-
-def _nll(theta: FloatArray, params: FloatArray, observed: FloatArray) -> float:
-    w, s = _unpack(theta)
-    return -float(np.mean(mixture_log_density(expand_params(params, w, s), observed)))
-
-
-def _coverage_penalty(theta: FloatArray, params: FloatArray, observed: FloatArray) -> float:
-    from scipy.special import expit
-
-    w, s = _unpack(theta)
-    central = np.abs(2.0 * mixture_pit(expand_params(params, w, s), observed) - 1.0)
-    return float(sum((float(np.mean(expit((level - central[:, axis]) / SMOOTH_WIDTH))) - level)
-                     ** 2 for axis in (0, 1) for level in NOMINAL_LEVELS))
-
-
-def fit_step(params: FloatArray, observed: FloatArray,
-             penalty: float = DEFAULT_PENALTY) -> tuple[FloatArray, FloatArray]:
-    """Weights (2,) and scales (2, 2) of one step (module docstring: ML, then penalised).
-
-    ``params`` (N, M, 6) the model's rows of that step, ``observed`` (N, 2) [m/s^2].
-    """
-    from scipy.optimize import minimize
-
-    if params.shape[0] < 100:
-        raise PredictError(f"sigma calibration needs >= 100 observations per step "
-                           f"(got {params.shape[0]})")
-    start = np.array([-2.0, math.log(0.5), math.log(0.5), math.log(2.0), math.log(2.0)])
-    options = {"maxiter": 3000, "xatol": 1e-4, "fatol": 1e-7}
-    ml = minimize(_nll, start, args=(params, observed), method="Nelder-Mead", options=options)
-
-    def objective(theta: FloatArray) -> float:
-        return _nll(theta, params, observed) + penalty * _coverage_penalty(theta, params,
-                                                                           observed)
-
-    best = minimize(objective, ml.x, method="Nelder-Mead", options=options)
-    w, s = _unpack(best.x)
-    order = np.argsort(s.prod(axis=1))  # core (narrower) first
-    return w[order], s[order]
-
-
-def fit_calibration(params: FloatArray, observed: FloatArray, fitted_on: str, *,
-                    penalty: float = DEFAULT_PENALTY, max_rows: int = 10000,
-                    seed: int = 0, progress: Any = None) -> SigmaCalibration:
-    """Fit every step. ``params`` (N, M, 6, K), ``observed`` (N, K, 2); at most ``max_rows``
-    rows (a seeded subsample) per step; ``progress(j)`` is called after each step."""
-    rows = params.shape[0]
-    pick = (np.sort(np.random.default_rng(seed).choice(rows, max_rows, replace=False))
-            if rows > max_rows else np.arange(rows))
-    weights: list[tuple[float, ...]] = []
-    scales: list[tuple[tuple[float, float], ...]] = []
-    for j in range(params.shape[-1]):
-        w, s = fit_step(params[pick, :, :, j], observed[pick, j], penalty)
-        weights.append(tuple(float(v) for v in w))
-        scales.append(tuple((float(p[0]), float(p[1])) for p in s))
-        if progress is not None:
-            progress(j)
-    return SigmaCalibration(tuple(weights), tuple(scales), fitted_on)
 
 
 def resolve(scheme: str, calibration: SigmaCalibration | None,

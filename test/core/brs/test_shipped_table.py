@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reach_risk_ros.core.brs.frs_overlay import frs_unsafe_mask
-from reach_risk_ros.core.brs.longitudinal import slice_accuracy
 from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
+from reach_risk_ros.offline.brs.frs_overlay import frs_unsafe_mask
+from reach_risk_ros.offline.brs.longitudinal import slice_accuracy
 
 
 @pytest.fixture(scope="module")

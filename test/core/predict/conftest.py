@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import torch
 
-from reach_risk_ros.core.highd.columns import TRACKS_COLUMNS
-from reach_risk_ros.core.highd.reader import Recording, format_lane_markings
+from reach_risk_ros.offline.highd.columns import TRACKS_COLUMNS
+from reach_risk_ros.offline.highd.reader import Recording, format_lane_markings
 
 UPPER = (8.0, 11.75, 15.5, 19.25)
 LOWER = (21.0, 24.75, 28.5, 32.25)

@@ -13,8 +13,6 @@ from scipy.stats import multivariate_normal, norm
 from reach_risk_ros.core.predict.calibration import (
     NOMINAL_LEVELS,
     SigmaCalibration,
-    expand_params,
-    fit_step,
     resolve,
 )
 from reach_risk_ros.core.predict.checkpoint import (
@@ -23,11 +21,12 @@ from reach_risk_ros.core.predict.checkpoint import (
     write_calibration,
 )
 from reach_risk_ros.core.predict.config import PredictorConfig
-from reach_risk_ros.core.predict.coverage import mixture_log_density, mixture_pit
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor
 from reach_risk_ros.core.types import Frame, Maneuver, RoadGeometry, Track
+from reach_risk_ros.offline.predict.calibration_fit import expand_params, fit_step
+from reach_risk_ros.offline.predict.coverage import mixture_log_density, mixture_pit
 
 TWO = SigmaCalibration(weights=((0.8, 0.2), (0.7, 0.3)),
                        scales=(((0.5, 0.4), (2.0, 3.0)), ((0.3, 0.2), (1.5, 1.1))))

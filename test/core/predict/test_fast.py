@@ -15,18 +15,18 @@ import numpy as np
 import pytest
 import torch
 
-from reach_risk_ros.core.highd.road_frame import (
-    frame_stamp_ns,
-    road_frame_tracks,
-    road_lane_markings,
-)
 from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import PredictError
 from reach_risk_ros.core.predict.fast import FastForward
 from reach_risk_ros.core.predict.models import Predictor, PredictorOutput, TensorBatch
 from reach_risk_ros.core.predict.online import OnlinePredictor
-from reach_risk_ros.core.sim.traffic import TrafficConfig, simulate_traffic
 from reach_risk_ros.core.types import Frame, RoadGeometry
+from reach_risk_ros.offline.highd.road_frame import (
+    frame_stamp_ns,
+    road_frame_tracks,
+    road_lane_markings,
+)
+from reach_risk_ros.offline.sim.traffic import TrafficConfig, simulate_traffic
 
 MODELS = Path(__file__).resolve().parents[3] / "reach_risk_ros" / "data" / "models"
 RTOL, ATOL = 1e-5, 2e-6

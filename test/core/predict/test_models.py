@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 import torch
 
-from reach_risk_ros.core.highd.reader import Recording
 from reach_risk_ros.core.predict.checkpoint import build_model, load_checkpoint, save_checkpoint
 from reach_risk_ros.core.predict.config import PredictorConfig
-from reach_risk_ros.core.predict.dataset import SampleSet, samples_from_recording
 from reach_risk_ros.core.predict.errors import CheckpointError
 from reach_risk_ros.core.predict.gaussian import propagate, propagated_sigma
 from reach_risk_ros.core.predict.kinematic import KinematicPredictor
 from reach_risk_ros.core.predict.models import MODEL_SPECS, Predictor, TensorBatch
-from reach_risk_ros.core.predict.pipeline import model_metrics
-from reach_risk_ros.core.predict.train import (
+from reach_risk_ros.offline.highd.reader import Recording
+from reach_risk_ros.offline.predict.dataset import SampleSet, samples_from_recording
+from reach_risk_ros.offline.predict.pipeline import model_metrics
+from reach_risk_ros.offline.predict.train import (
     TensorSamples,
     TrainSettings,
     train_maneuver_net,

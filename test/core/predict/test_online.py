@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 import torch
 
-from reach_risk_ros.core.highd.reader import Recording
-from reach_risk_ros.core.highd.road_frame import road_frame_tracks, road_lane_markings
 from reach_risk_ros.core.predict.config import PredictorConfig
-from reach_risk_ros.core.predict.dataset import samples_from_recording
 from reach_risk_ros.core.predict.errors import CheckpointError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings, finite_prediction
 from reach_risk_ros.core.types import Frame, Maneuver, RoadGeometry, Track
+from reach_risk_ros.offline.highd.reader import Recording
+from reach_risk_ros.offline.highd.road_frame import road_frame_tracks, road_lane_markings
+from reach_risk_ros.offline.predict.dataset import samples_from_recording
 
 CFG = PredictorConfig()
 LANE_Y = (-3.75, 0.0, 3.75)

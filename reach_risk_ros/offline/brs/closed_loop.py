@@ -1,0 +1,304 @@
+"""Closed-loop simulation of the relative model under the value function's optimal control.
+
+Used to test the safety claim of the BRS: from a state with V(x, T) > margin the ego, applying
+the control that maximises grad V . f (``dynamics.optimal_inputs``) with grad V of the value at
+the current time-to-go, keeps the target function l > 0 for the whole horizon, whatever the
+surrounding does within its bounds. Integration: classical RK4 with a fixed step much finer than
+the solver's, inputs held constant over a step (zero-order hold).
+
+``closed_loop_study`` (``reach-risk brs closed-loop``, issue 16 item 4) runs this from sampled
+off-node starts of a stored table against the table's own worst-case surrounding and fixed
+aggressive strategies, and reports the starts that reach the target per start value V.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reach_risk_ros.core.brs.grid import Grid
+from reach_risk_ros.core.brs.table import ValueTable
+from reach_risk_ros.offline.brs.bounds import InputBounds
+from reach_risk_ros.offline.brs.dynamics import (
+    box_overlap_distance,
+    optimal_inputs,
+    relative_dynamics,
+)
+
+FloatArray = NDArray[np.float64]
+Disturbance = Callable[[FloatArray, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
+
+
+class GradientSource(Protocol):
+    """grad V (N, 5) at ``states`` (N, 5) for time-to-go ``tau`` [s]."""
+
+    def gradient(self, states: FloatArray, tau: float) -> FloatArray: ...
+
+
+@dataclass(frozen=True)
+class ValueSnapshots:
+    """V at increasing times-to-go ``taus`` [s] on ``grid`` with its gradient tables."""
+
+    grid: Grid
+    taus: tuple[float, ...]
+    gradient_tables: tuple[tuple[ValueTable, ...], ...]  # [snapshot][axis]
+
+    @staticmethod
+    def build(grid: Grid, taus: Sequence[float], values: Sequence[FloatArray]) -> ValueSnapshots:
+        """Precompute grad V per snapshot (second-order finite differences on the grid)."""
+        tables = []
+        for v in values:
+            grads = np.gradient(np.asarray(v, dtype=np.float64), *grid.steps, edge_order=2)
+            tables.append(tuple(ValueTable(np.asarray(g), grid, {}, "<gradient>") for g in grads))
+        return ValueSnapshots(grid, tuple(taus), tuple(tables))
+
+    def gradient(self, states: FloatArray, tau: float) -> FloatArray:
+        """grad V (N, 5) at ``states`` (N, 5), from the first snapshot with time-to-go >= tau."""
+        index = int(np.searchsorted(np.asarray(self.taus), tau - 1e-9))
+        index = min(index, len(self.taus) - 1)
+        return np.stack(
+            [t.interpolate(states)[0] for t in self.gradient_tables[index]], axis=1
+        )
+
+
+@dataclass(frozen=True)
+class InterpolantSnapshots:
+    """V tables at increasing times-to-go ``taus`` [s]; grad V = the gradient of the multilinear
+    interpolant of the first snapshot with time-to-go >= tau (``ValueTable.gradient``: one
+    gather per state, no gradient tables, so it fits the paper grid)."""
+
+    taus: tuple[float, ...]
+    tables: tuple[ValueTable, ...]
+
+    def gradient(self, states: FloatArray, tau: float) -> FloatArray:
+        """grad V (N, 5) at ``states`` (N, 5) for time-to-go ``tau`` [s]."""
+        index = int(np.searchsorted(np.asarray(self.taus), tau - 1e-9))
+        return self.tables[min(index, len(self.taus) - 1)].gradient(states)
+
+
+def worst_case_disturbance(
+    bounds: InputBounds, speed_lo: float, speed_hi: float,
+    sur_speed: tuple[float, float] | None = None,
+) -> Disturbance:
+    """The surrounding's inputs that minimise grad V . f (from ``optimal_inputs``)."""
+
+    def policy(
+        states: FloatArray, grad: FloatArray, t: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        _, _, omega, a_sur = optimal_inputs(
+            states, grad, bounds, speed_lo, speed_hi, sur_speed=sur_speed
+        )
+        return omega, a_sur
+
+    return policy
+
+
+def random_disturbance(
+    bounds: InputBounds, rng: np.random.Generator, n: int, hold_s: float, horizon_s: float
+) -> Disturbance:
+    """Piecewise-constant uniform random (omega, a_sur) per trajectory, new every ``hold_s``."""
+    segments = int(np.ceil(horizon_s / hold_s)) + 1
+    u_omega = rng.uniform(-1.0, 1.0, size=(segments, n))
+    a_sur = rng.uniform(bounds.a_sur_min, bounds.a_sur_max, size=(segments, n))
+
+    def policy(
+        states: FloatArray, grad: FloatArray, t: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        k = min(int(float(t[0]) / hold_s), segments - 1)
+        return u_omega[k] * bounds.a_lat_max / states[:, 4], a_sur[k]
+
+    return policy
+
+
+def fixed_disturbance(bounds: InputBounds, name: str) -> Disturbance:
+    """A fixed aggressive surrounding (state feedback, no use of V), by ``name``:
+
+    * ``brake_straight``: full braking, no steering (the aligned case's pursuer);
+    * ``brake_cut_in``: full braking, full yaw rate towards the ego's lane (y_rel -> 0);
+    * ``close_gap_cut_in``: brakes when ahead (x_rel > 0), accelerates when behind, and
+      steers towards the ego's lane;
+    * ``cut_in_hold``: steers towards the ego's lane until its heading points at the lane
+      (psi_rel towards -sign(y_rel) at the lateral speed bound 1.5 m/s), then holds; brakes.
+    """
+    a_lat = bounds.a_lat_max
+
+    def toward(states: FloatArray) -> FloatArray:
+        return -np.sign(states[:, 1]) * a_lat / states[:, 4]
+
+    def policy(
+        states: FloatArray, grad: FloatArray, t: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        n = states.shape[0]
+        brake = np.full(n, bounds.a_sur_min)
+        if name == "brake_straight":
+            return np.zeros(n), brake
+        if name == "brake_cut_in":
+            return toward(states), brake
+        if name == "close_gap_cut_in":
+            return toward(states), np.where(states[:, 0] > 0, bounds.a_sur_min,
+                                            bounds.a_sur_max)
+        if name == "cut_in_hold":
+            lateral = states[:, 4] * np.sin(states[:, 2])  # the surrounding's y speed [m/s]
+            wanted = -np.sign(states[:, 1]) * 1.5
+            omega = np.where(np.abs(lateral - wanted) > 0.05,
+                             np.sign(wanted - lateral) * a_lat / states[:, 4], 0.0)
+            return omega, brake
+        raise ValueError(f"unknown fixed strategy {name!r} (known: {FIXED_STRATEGIES})")
+
+    return policy
+
+
+FIXED_STRATEGIES: tuple[str, ...] = (
+    "brake_straight", "brake_cut_in", "close_gap_cut_in", "cut_in_hold"
+)
+
+
+def simulate(
+    snapshots: GradientSource,
+    bounds: InputBounds,
+    initial: FloatArray,
+    *,
+    horizon_s: float,
+    dt_s: float,
+    disturbance: Disturbance,
+    length_m: float,
+    width_m: float,
+    speed_lo: float,
+    speed_hi: float,
+    sur_speed: tuple[float, float] | None = None,
+) -> FloatArray:
+    """Smallest target function l along each trajectory from ``initial`` (N, 5); (N,) [m].
+
+    The ego's speed is saturated at ``speed_lo``..``speed_hi`` [m/s], the surrounding's at
+    ``sur_speed`` (default the same; the table's compute grid, e.g. 10..46 m/s).
+    """
+    sur_lo, sur_hi = sur_speed if sur_speed is not None else (speed_lo, speed_hi)
+    state = np.array(initial, dtype=np.float64)
+    steps = round(horizon_s / dt_s)
+    smallest = box_overlap_distance(state[:, 0], state[:, 1], state[:, 2], length_m, width_m)
+    for k in range(steps):
+        t = k * dt_s
+        grad = snapshots.gradient(state, horizon_s - t)
+        beta, a_ego, _, _ = optimal_inputs(
+            state, grad, bounds, speed_lo, speed_hi, sur_speed=(sur_lo, sur_hi)
+        )
+        omega, a_sur = disturbance(state, grad, np.full(state.shape[0], t))
+        a_sur = np.where((state[:, 4] >= sur_hi) & (a_sur > 0), 0.0, a_sur)
+        a_sur = np.where((state[:, 4] <= sur_lo) & (a_sur < 0), 0.0, a_sur)
+        inputs = (beta, a_ego, omega, a_sur)
+        k1 = relative_dynamics(state, *inputs, l_r=bounds.l_r)
+        k2 = relative_dynamics(state + 0.5 * dt_s * k1, *inputs, l_r=bounds.l_r)
+        k3 = relative_dynamics(state + 0.5 * dt_s * k2, *inputs, l_r=bounds.l_r)
+        k4 = relative_dynamics(state + dt_s * k3, *inputs, l_r=bounds.l_r)
+        state = state + dt_s / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        state[:, 3] = np.clip(state[:, 3], speed_lo, speed_hi)
+        state[:, 4] = np.clip(state[:, 4], sur_lo, sur_hi)
+        distance = box_overlap_distance(state[:, 0], state[:, 1], state[:, 2], length_m, width_m)
+        smallest = np.minimum(smallest, distance)
+    return smallest
+
+
+def sample_starts(
+    table: ValueTable, count: int, rng: np.random.Generator, v_min: float, v_max: float
+) -> tuple[FloatArray, FloatArray]:
+    """``count`` uniform random states of the table's domain with v_min < V <= v_max [m]
+    (rejection sampling; continuous coordinates, so off-node): (states (count, 5), V (count,))."""
+    grid = table.grid
+    lo, hi = np.asarray(grid.lo), np.asarray(grid.hi)
+    kept: list[FloatArray] = []
+    values: list[FloatArray] = []
+    have = 0
+    while have < count:
+        candidate = rng.uniform(lo, hi, size=(200_000, 5))
+        value, _ = table.interpolate(candidate)
+        keep = (value > v_min) & (value <= v_max)
+        kept.append(candidate[keep])
+        values.append(value[keep])
+        have += int(keep.sum())
+    return np.concatenate(kept)[:count], np.concatenate(values)[:count]
+
+
+def hits_by_margin(
+    start_values: FloatArray, smallest: FloatArray, margins: Sequence[float]
+) -> dict[str, Any]:
+    """Per margin m [m]: starts with V > m and how many of them reach the target (l <= 0)."""
+    hit = smallest <= 0.0
+    rows = {}
+    for m in margins:
+        above = start_values > m
+        rows[f"{m:g}"] = {"starts": int(above.sum()), "hits": int((above & hit).sum())}
+    return rows
+
+
+def closed_loop_study(
+    table: ValueTable,
+    snapshots: GradientSource,
+    bounds: InputBounds,
+    *,
+    horizon_s: float,
+    sur_speed: tuple[float, float],
+    starts: int = 10_000,
+    seed: int = 0,
+    band_m: tuple[float, float] = (0.0, 3.0),
+    dt_s: float = 0.005,
+    strategies: Sequence[str] = ("worst_case", *FIXED_STRATEGIES, "random"),
+    margins: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.5),
+    length_m: float = 4.0,
+    width_m: float = 2.0,
+) -> dict[str, Any]:
+    """Closed loop from ``starts`` sampled states with V in ``band_m`` (fixed ``seed``) against
+    each strategy (the same starts for every one). Returns per strategy and in total the hits
+    (min l <= 0 within ``horizon_s``) by margin, the smallest margin with no hit (the largest
+    start V of a hit; 0 if none), and the worst hits' start states."""
+    rng = np.random.default_rng(seed)
+    started = time.perf_counter()
+    initial, start_values = sample_starts(table, starts, rng, *band_m)
+    grid = table.grid
+    ego_lo, ego_hi = grid.lo[3], grid.hi[3]
+    result: dict[str, Any] = {
+        "starts": int(starts), "seed": int(seed), "band_m": list(band_m), "dt_s": dt_s,
+        "horizon_s": horizon_s, "sur_speed_mps": list(sur_speed),
+        "ego_speed_mps": [ego_lo, ego_hi], "strategies": {},
+    }
+    all_hits: list[tuple[float, str, list[float]]] = []
+    min_l_all = np.full(starts, np.inf)
+    for name in strategies:
+        if name == "worst_case":
+            policy = worst_case_disturbance(bounds, ego_lo, ego_hi, sur_speed=sur_speed)
+        elif name == "random":
+            policy = random_disturbance(bounds, np.random.default_rng(seed + 1), starts, 0.2,
+                                        horizon_s)
+        else:
+            policy = fixed_disturbance(bounds, name)
+        t0 = time.perf_counter()
+        smallest = simulate(
+            snapshots, bounds, initial, horizon_s=horizon_s, dt_s=dt_s, disturbance=policy,
+            length_m=length_m, width_m=width_m, speed_lo=ego_lo, speed_hi=ego_hi,
+            sur_speed=sur_speed,
+        )
+        min_l_all = np.minimum(min_l_all, smallest)
+        hit = smallest <= 0.0
+        for i in np.flatnonzero(hit):
+            all_hits.append((float(start_values[i]), name, [float(v) for v in initial[i]]))
+        result["strategies"][name] = {
+            "by_margin": hits_by_margin(start_values, smallest, margins),
+            "margin_with_no_hit_m": float(start_values[hit].max()) if hit.any() else 0.0,
+            "smallest_min_l_m": float(smallest.min()),
+            "seconds": time.perf_counter() - t0,
+        }
+    any_hit = min_l_all <= 0.0
+    result["all_strategies"] = {
+        "by_margin": hits_by_margin(start_values, min_l_all, margins),
+        "margin_with_no_hit_m": float(start_values[any_hit].max()) if any_hit.any() else 0.0,
+    }
+    all_hits.sort(reverse=True)
+    result["worst_hits"] = [
+        {"start_value_m": v, "strategy": s, "state": st} for v, s, st in all_hits[:10]
+    ]
+    result["seconds"] = time.perf_counter() - started
+    return result

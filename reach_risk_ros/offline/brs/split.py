@@ -1,0 +1,270 @@
+"""Scheme ``sl_speed``: the HJI solve split into position and speed sub-steps (issue 16).
+
+The relative model's speeds obey v_ego' = a_ego, v_sur' = a_sur (paper section 4.2): they do
+not depend on the other states and the inputs enter separably, so the Hamiltonian of the
+paper's eq. HJI splits into H = H_pos(x, p1, p2, p3) + max_a p4 a_ego + min_a p5 a_sur
+(``RelativeProblem.position_hamiltonian``, ``speed_accelerations``). One macro step of length
+dt_v (Strang splitting, second order in dt_v) is
+
+    P(dt_v / 2)  S(dt_v)  P(dt_v / 2)
+
+* P: the (x_rel, y_rel, psi_rel) equation V_tau = H_pos with the speeds frozen at each node's,
+  ENO2 + Lax-Friedrichs + TVD-RK with dissipation only on the three position axes and CFL
+  sub-steps (``solver.lax_friedrichs_rate`` restricted to those axes);
+* S: the exact dynamic-programming step of the speed sub-game over dt_v,
+  V(ve, vs, tau + dt_v) = max_{a_ego} min_{a_sur} V(ve + a_ego dt_v, vs + a_sur dt_v, tau),
+  with V linearly interpolated between speed nodes (the shifted speed is clamped to the face:
+  the ``saturate`` boundary). The inner min of a piecewise-linear function over the shift
+  interval is exact from its end points and the nodes inside; the outer max is taken over the
+  same candidates (at most a cell-size pessimism, never optimism). The ego commits first, so
+  the discrete game favours the pursuer (conservative).
+
+dt_v = h_v / |a_min| by default: braking, the decisive input of the collision game, then moves
+exactly one node per step and the speed axes get no numerical dissipation at all (Lax-Friedrichs
+there smooths the value's kinks by ~(alpha h tau)^(1/2), several m/s at 1 m/s nodes). Only an
+accelerating player is interpolated (a shift of 0.6 node). The positional kinematics of the
+splitting are exact for piecewise-constant accelerations (trapezoidal rule of the speed).
+After every sub-step V <- min(V, l) (tube); l does not depend on the speeds, so S commutes with it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Protocol, cast
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from reach_risk_ros.core.brs.errors import BrsConfigError
+from reach_risk_ros.core.brs.grid import Grid
+from reach_risk_ros.offline.brs.solver import (
+    DTYPES,
+    SolveResult,
+    SolverSettings,
+    _load_checkpoint,
+    _save_checkpoint,
+    cfl_time_step,
+    eno2_derivatives,
+    godunov_along_axis,
+)
+
+Tensor = torch.Tensor
+FloatArray = NDArray[np.float64]
+SPEED_AXES: tuple[int, int] = (3, 4)
+
+
+class SplitProblem(Protocol):
+    """What the split scheme needs: the position Hamiltonian, the dissipation bounds (the
+    first three are used) and the per-node acceleration limits of the two speed axes."""
+
+    @property
+    def grid(self) -> Grid: ...
+
+    def coefficients(self, dtype: torch.dtype, device: torch.device) -> dict[str, Tensor]:
+        """Broadcastable state-dependent tensors."""
+        ...
+
+    def position_hamiltonian(self, c: dict[str, Tensor], p: Sequence[Tensor]) -> Tensor:
+        """H without the speed terms."""
+        ...
+
+    def dissipation(self, c: dict[str, Tensor]) -> tuple[Tensor, ...]:
+        """alpha_i >= max |f_i| per axis."""
+        ...
+
+    def speed_accelerations(self) -> tuple[tuple[FloatArray, FloatArray], ...]:
+        """((a_lo, a_hi) per v_ego node, (a_lo, a_hi) per v_sur node) [m/s^2]."""
+        ...
+
+
+def speed_step_length(grid: Grid, accelerations: Sequence[tuple[FloatArray, FloatArray]]) -> float:
+    """Nominal dt_v [s]: the time in which the strongest braking moves one speed node."""
+    candidates = []
+    for axis, (a_lo, _) in zip(SPEED_AXES, accelerations, strict=True):
+        brake = float(np.max(np.abs(a_lo)))
+        if brake > 0.0:
+            candidates.append(grid.step(axis) / brake)
+    if not candidates:
+        raise BrsConfigError("sl_speed needs a braking input on a speed axis")
+    return min(candidates)
+
+
+def shift_candidates(
+    a_lo: FloatArray, a_hi: FloatArray, dt_s: float, h: float
+) -> list[FloatArray]:
+    """Candidate shifts [nodes] per node for one player: both ends of [a_lo, a_hi] dt / h and
+    every whole node in between (clipped per node to its interval); near-integers are snapped."""
+    lo = np.asarray(a_lo, dtype=np.float64) * dt_s / h
+    hi = np.asarray(a_hi, dtype=np.float64) * dt_s / h
+    lo = np.where(np.abs(lo - np.round(lo)) < 1e-9, np.round(lo), lo)
+    hi = np.where(np.abs(hi - np.round(hi)) < 1e-9, np.round(hi), hi)
+    out = [lo, hi]
+    for k in range(math.ceil(float(lo.min())), math.floor(float(hi.max())) + 1):
+        out.append(np.clip(float(k), lo, hi))
+    return out
+
+
+class _Shift:
+    """Linear interpolation of V at node index + shift (clamped to the axis) along ``axis``."""
+
+    def __init__(self, shift: FloatArray, axis: int, ndim: int, dtype: torch.dtype,
+                 device: torch.device) -> None:
+        n = shift.shape[0]
+        q = np.clip(np.arange(n) + shift, 0.0, n - 1.0)
+        i0 = np.clip(np.floor(q).astype(np.int64), 0, n - 2)
+        w = q - i0
+        shape = [1] * ndim
+        shape[axis] = n
+        self.axis = axis
+        self.i0 = torch.as_tensor(i0, device=device)
+        self.i1 = self.i0 + 1
+        self.w = torch.as_tensor(w, dtype=dtype, device=device).reshape(shape)
+        self.exact = bool(np.all((w == 0.0) | (w == 1.0)))
+
+    def __call__(self, phi: Tensor) -> Tensor:
+        lower = phi.index_select(self.axis, self.i0)
+        upper = phi.index_select(self.axis, self.i1)
+        return lower + self.w * (upper - lower)
+
+
+def solve_split(
+    problem: SplitProblem,
+    target: NDArray[np.float64] | NDArray[np.float32],
+    horizon_s: float,
+    settings: SolverSettings,
+    *,
+    snapshot_taus: Sequence[float] = (),
+    checkpoint_path: Path | None = None,
+    fingerprint: str = "",
+    progress: bool = True,
+    on_step: Callable[[int, int], None] | None = None,
+) -> SolveResult:
+    """Backward reachable tube with the split scheme (module doc); same contract as
+    ``solver.solve``. Steps count the position sub-steps; checkpoints (every macro step when
+    ``checkpoint_every_steps`` > 0) and snapshots lie on macro-step boundaries."""
+    from tqdm import tqdm
+
+    grid = problem.grid
+    if grid.ndim != 5:
+        raise BrsConfigError("sl_speed needs the 5D relative grid (speeds on axes 3 and 4)")
+    if tuple(target.shape) != grid.shape:
+        raise BrsConfigError(f"target shape {target.shape} != grid shape {grid.shape}")
+    if not horizon_s > 0.0:
+        raise BrsConfigError(f"horizon must be > 0 s, got {horizon_s}")
+    dtype = DTYPES[settings.dtype]
+    device = torch.device(settings.device)
+    started = time.perf_counter()
+    started_cpu = time.process_time()
+    accelerations = problem.speed_accelerations()
+    n_macro = max(1, math.ceil(horizon_s / speed_step_length(grid, accelerations) - 1e-9))
+    dt_v = horizon_s / n_macro
+    with torch.inference_mode():
+        coefficients = problem.coefficients(dtype, device)
+        alphas = problem.dissipation(coefficients)[:3]
+        steps_h = grid.steps[:3]
+        n_sub = max(1, math.ceil(0.5 * dt_v / cfl_time_step(alphas, steps_h, settings.cfl) - 1e-9))
+        dt = 0.5 * dt_v / n_sub
+        ego = [
+            _Shift(s, SPEED_AXES[0], 5, dtype, device)
+            for s in shift_candidates(*accelerations[0], dt_v, grid.step(SPEED_AXES[0]))
+        ]
+        sur = [
+            _Shift(s, SPEED_AXES[1], 5, dtype, device)
+            for s in shift_candidates(*accelerations[1], dt_v, grid.step(SPEED_AXES[1]))
+        ]
+        target_t = torch.as_tensor(np.asarray(target), dtype=dtype, device=device)
+        phi = target_t.clone()
+        start = 0
+        if checkpoint_path is not None and checkpoint_path.exists():
+            loaded, start = _load_checkpoint(checkpoint_path, fingerprint)
+            phi = loaded.to(device=device, dtype=dtype)
+        snapshot_steps = {round(t / dt_v): t for t in snapshot_taus}
+        snapshots: dict[int, NDArray[np.float64]] = {}
+        if 0 in snapshot_steps:
+            snapshots[0] = target_t.cpu().double().numpy()
+
+        g_axis = settings.godunov_axis
+
+        def rate(values: Tensor) -> Tensor:
+            centred = []
+            dissipation = torch.zeros_like(values)
+            one_sided: tuple[Tensor, Tensor] | None = None
+            for axis, h in enumerate(steps_h):
+                d_minus, d_plus = eno2_derivatives(values, axis, h)
+                centred.append(0.5 * (d_minus + d_plus))
+                if axis == g_axis:
+                    one_sided = (d_minus, d_plus)
+                else:
+                    dissipation = dissipation + alphas[axis] * (0.5 * (d_plus - d_minus))
+            if g_axis is None or one_sided is None:
+                return problem.position_hamiltonian(coefficients, centred) + dissipation
+            kinks = cast(Any, problem).flux_kinks(coefficients, centred, g_axis)
+            return dissipation + godunov_along_axis(
+                lambda p: problem.position_hamiltonian(coefficients, p), kinks, centred,
+                axis=g_axis, d_minus=one_sided[0], d_plus=one_sided[1],
+            )
+
+        def position_step(values: Tensor) -> Tensor:
+            if settings.integrator == "rk2":
+                stage = values + dt * rate(values)
+                nxt = 0.5 * values + 0.5 * (stage + dt * rate(stage))
+            else:
+                stage = values + dt * rate(values)
+                stage = 0.75 * values + 0.25 * (stage + dt * rate(stage))
+                nxt = values / 3.0 + (2.0 / 3.0) * (stage + dt * rate(stage))
+            return torch.minimum(nxt, target_t)
+
+        def speed_step(values: Tensor) -> Tensor:
+            best: Tensor | None = None
+            for shift_e in ego:
+                moved = shift_e(values)
+                worst: Tensor | None = None
+                for shift_s in sur:
+                    candidate = shift_s(moved)
+                    worst = candidate if worst is None else torch.minimum(worst, candidate)
+                assert worst is not None
+                best = worst if best is None else torch.maximum(best, worst)
+            assert best is not None
+            return torch.minimum(best, target_t)
+
+        step_fn: Callable[[Tensor], Tensor] = position_step
+        if settings.compile:
+            step_fn = torch.compile(position_step, dynamic=False)
+        total = n_macro * 2 * n_sub
+        bar = tqdm(total=total, initial=start * 2 * n_sub, desc="HJI solve (sl_speed)",
+                   unit="step", disable=not progress)
+        for macro in range(start, n_macro):
+            for half in range(2):
+                for _ in range(n_sub):
+                    phi = step_fn(phi)
+                    bar.update(1)
+                if half == 0:
+                    phi = speed_step(phi)
+            done = macro + 1
+            if done in snapshot_steps:
+                snapshots[done] = phi.cpu().double().numpy()
+            if (
+                checkpoint_path is not None
+                and settings.checkpoint_every_steps > 0
+                and done < n_macro
+            ):
+                _save_checkpoint(checkpoint_path, phi, done, fingerprint)
+            if on_step is not None:
+                on_step(done, n_macro)
+        bar.close()
+        values = phi.cpu().numpy()
+    ordered = sorted(snapshots)
+    return SolveResult(
+        values=values,
+        steps=total,
+        dt_s=dt,
+        seconds=time.perf_counter() - started,
+        snapshot_taus=[k * dt_v for k in ordered],
+        snapshots=[snapshots[k] for k in ordered],
+        resumed_from_step=start,
+        cpu_seconds=time.process_time() - started_cpu,
+    )

@@ -1,0 +1,153 @@
+"""Scheme sl_speed (offline/brs/split.py) against exact values, against today's scheme, and its
+checkpoint/resume; a small grid of the refinement study's crossing case."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from reach_risk_ros.commands.brs import DEFAULT_CONFIG
+from reach_risk_ros.core.brs.errors import BrsConfigError
+from reach_risk_ros.core.brs.grid import Grid
+from reach_risk_ros.offline.brs.compute import crop_padding
+from reach_risk_ros.offline.brs.config import load_config
+from reach_risk_ros.offline.brs.dynamics import RelativeProblem, target_values
+from reach_risk_ros.offline.brs.refinement import (
+    Level,
+    aligned_case,
+    crossing_exact,
+    error_figures,
+)
+from reach_risk_ros.offline.brs.solver import SolverSettings, solve
+from reach_risk_ros.offline.brs.split import _Shift, shift_candidates, speed_step_length
+
+torch.set_num_threads(1)
+STORED = Grid.from_steps((-10.0, -4.0, 0.0, 28.0, 24.0), (40.0, 4.0, math.radians(18), 32.0, 32.0),
+                         (1.0, 0.8, math.radians(9), 1.0, 1.0))
+PADS = ((0, 0), (0, 0), (0, 0), (0, 0), (10, 6))
+
+
+def test_braking_moves_exactly_one_speed_node() -> None:
+    a_lo = np.array([0.0, -5.0, -5.0, -5.0])  # saturated at the lowest node
+    a_hi = np.array([3.0, 3.0, 3.0, 0.0])  # and at the highest
+    shifts = shift_candidates(a_lo, a_hi, 0.2, 1.0)
+    assert np.array_equal(shifts[0], [0.0, -1.0, -1.0, -1.0])
+    assert np.allclose(shifts[1], [0.6, 0.6, 0.6, 0.0])
+    brake = _Shift(shifts[0], 0, 1, torch.float64, torch.device("cpu"))
+    assert brake.exact
+    values = torch.tensor([1.0, 2.0, 4.0, 8.0], dtype=torch.float64)
+    assert brake(values).tolist() == [1.0, 1.0, 2.0, 4.0]
+    accel = _Shift(shifts[1], 0, 1, torch.float64, torch.device("cpu"))
+    assert accel(values).tolist() == pytest.approx([1.6, 3.2, 6.4, 8.0])
+
+
+def _crossing_problem() -> tuple[RelativeProblem, np.ndarray]:
+    base = load_config(DEFAULT_CONFIG)
+    grid = STORED.pad_axes(PADS)
+    problem = RelativeProblem(replace(base.bounds, a_lat_max=0.0), grid, "saturate")
+    return problem, target_values(grid, base.vehicle_length_m, base.vehicle_width_m)
+
+
+def test_sl_speed_is_accurate_on_the_crossing_case_and_beats_lax_friedrichs() -> None:
+    base = load_config(DEFAULT_CONFIG)
+    problem, target = _crossing_problem()
+    assert speed_step_length(problem.grid, problem.speed_accelerations()) == pytest.approx(0.2)
+    coords = [STORED.axis(0), STORED.axis(1), np.array([math.radians(9)]), STORED.axis(3),
+              STORED.axis(4)]
+    mesh = [m.ravel() for m in np.meshgrid(*coords, indexing="ij")]
+    exact, tight = crossing_exact(base, problem.grid, mesh)
+    assert tight.mean() > 0.8
+    figures = {}
+    for scheme in ("lf", "sl_speed"):
+        result = solve(problem, target, 2.0, SolverSettings(scheme=scheme), progress=False)
+        stored = crop_padding(result.values, PADS)[:, :, 1].reshape(-1).astype(np.float64)
+        figures[scheme] = error_figures(stored[tight], exact[tight])
+    sl, lf = figures["sl_speed"], figures["lf"]
+    assert sl["nodes"] > 5000
+    assert sl["max_optimistic_error_m"] < 1.0, sl
+    assert sl["mean_abs_error_near_boundary_m"] < 0.15, sl
+    assert sl["false_safe_nodes_margin_1m"] == 0.0, sl
+    # no speed-axis dissipation: less optimism than Lax-Friedrichs at the same grid (the mean
+    # error is the same: it comes from the position axes, see docs/brs/refinement.md)
+    assert sl["max_optimistic_error_m"] < lf["max_optimistic_error_m"], (sl, lf)
+    assert sl["false_safe_nodes_margin_0.5m"] <= lf["false_safe_nodes_margin_0.5m"], (sl, lf)
+
+
+def test_sl_speed_resumes_from_its_checkpoint(tmp_path: Path) -> None:
+    grid = Grid.from_steps((-10.0, -4.0, -math.radians(9), 28.0, 26.0),
+                           (30.0, 4.0, math.radians(9), 32.0, 30.0),
+                           (2.0, 1.0, math.radians(9), 1.0, 1.0))
+    base = load_config(DEFAULT_CONFIG)
+    problem = RelativeProblem(base.bounds, grid, "saturate")
+    target = target_values(grid, 4.0, 2.0)
+    settings = SolverSettings(scheme="sl_speed", dtype="float64", checkpoint_every_steps=1)
+    full = solve(problem, target, 1.0, settings, progress=False)
+    ckpt = tmp_path / "t.ckpt"
+
+    def stop(done: int, total: int) -> None:
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        solve(problem, target, 1.0, settings, checkpoint_path=ckpt, fingerprint="f",
+              progress=False, on_step=stop)
+    resumed = solve(problem, target, 1.0, settings, checkpoint_path=ckpt, fingerprint="f",
+                    progress=False)
+    assert resumed.resumed_from_step == 2
+    assert np.array_equal(resumed.values, full.values)
+    assert (full.values <= target + 1e-12).all()
+    assert (full.values < 0).sum() > (target < 0).sum()  # the tube grew
+
+
+def test_sl_speed_refuses_a_problem_without_speed_axes() -> None:
+    from reach_risk_ros.offline.brs.validation import IntegratorPursuit, disk_target
+
+    grid = Grid((-2.0, -2.0), (2.0, 2.0), (9, 9))
+    with pytest.raises(BrsConfigError, match="sl_speed"):
+        solve(IntegratorPursuit(grid, 0.5, 1.0), disk_target(grid, (0.0, 0.0), 1.0), 1.0,
+              SolverSettings(scheme="sl_speed"), progress=False)
+
+
+def test_split_with_godunov_psi_is_less_optimistic_on_the_aligned_slice() -> None:
+    # a coarse level of the refinement study (x 2 m): the shipped scheme against the new one
+    # on the exact aligned slice; docs/brs/refinement.md has the finer levels
+    base = load_config(DEFAULT_CONFIG)
+    level = Level("test", 2.0, 0.8, 1.0)
+    lf = aligned_case(base, level, SolverSettings(), progress=False, compare=level)
+    new = aligned_case(base, level, SolverSettings(scheme="sl_speed", godunov_axis=2),
+                       progress=False, compare=level)
+    assert lf["nodes"] == new["nodes"] > 1500
+    assert lf["max_optimistic_error_m"] > 2.5, lf  # the dissipation issue 16 is about
+    assert new["max_optimistic_error_m"] < lf["max_optimistic_error_m"] - 0.8, (new, lf)
+    assert new["mean_abs_error_near_boundary_m"] < 0.5 * lf["mean_abs_error_near_boundary_m"]
+    assert new["false_safe_nodes_margin_0m"] < 0.5 * lf["false_safe_nodes_margin_0m"]
+    assert new["false_safe_nodes_margin_2.5m"] == lf["false_safe_nodes_margin_2.5m"] == 0.0
+
+
+def test_refinement_study_command_refuses_unknown_names() -> None:
+    import argparse
+
+    from reach_risk_ros.commands.brs import register
+
+    parser = argparse.ArgumentParser(prog="reach-risk")
+    register(parser.add_subparsers(dest="command"))
+    for argv in (["--schemes", "lf,weno9"], ["--levels", "x7"], ["--cases", "spiral"]):
+        args = parser.parse_args(["brs", "refinement-study", *argv])
+        with pytest.raises(BrsConfigError, match="unknown"):
+            args.func(args)
+
+
+def test_error_figures_count_what_decides_the_gate() -> None:
+    stored = np.array([1.0, 0.3, -0.5, 2.0, -1.0])
+    exact = np.array([0.5, -0.1, -1.0, 3.0, -2.0])
+    figures = error_figures(stored, exact)
+    assert figures["margin_needed_m"] == 0.3  # the largest solver value where exact <= 0
+    assert figures["false_safe_nodes_margin_0m"] == 1.0
+    assert figures["false_safe_nodes_margin_0.5m"] == 0.0
+    assert figures["max_optimistic_error_m"] == 1.0  # at the deep node exact -2
+    assert figures["max_optimistic_error_exact_above_-1m_m"] == 0.5
