@@ -29,7 +29,7 @@ the bench also stamps its /tracks publish) and from /diagnostics:
 * ``sfrs_after_inputs``: from the moment the last input *that the frame used* had arrived
   (its /brs_gate and the /predictions message whose stamp the SFRS used, as reception
   timestamps of this process's readers, a proxy for sfrs_node's own) to sfrs_node writing
-  /collision_risk: sfrs_node's own time (executor, queue drain, conversions, SFRS compute, risk
+  /collision_risk: sfrs_node's own time (executor, inbox, worker, conversions, SFRS compute, risk
   message build, publish). The prediction used is the frame's own unless the risk's ``detail``
   names an older stamp (``prediction_wait: recent``); until issue 14 this figure was measured
   against the frame's *own* prediction, which under ``recent`` often arrives after the risk,

@@ -25,11 +25,9 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from reach_risk_msgs.msg import BrsGateArray, ObjectTrackArray
 
-from reach_risk_ros.core.brs.errors import BrsError
 from reach_risk_ros.core.brs.relative import FRAMES, gate_frame
 from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
 from reach_risk_ros.core.types import GateStatus
@@ -37,8 +35,20 @@ from reach_risk_ros.ros.conversions import frame_from_msg, gate_frame_to_msg
 from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_limits
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
+from reach_risk_ros.ros.parameters import Param, declare_table
 from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
 from reach_risk_ros.ros.writable import WarnThrottle
+
+#: The node's parameters (config/brs.yaml, brs_gate_node; all read-only but warn_throttle_s).
+PARAMETERS = (
+    Param("table_path", "", "value table (.npz); empty = the shipped table"),
+    Param("tracks_topic", "/tracks", "input topic"),
+    Param("gate_topic", "/brs_gate", "output topic"),
+    Param("margin_m", 2.25, "verified safe needs V > margin_m [m] (2.25: the shipped table's "
+          "measured error, `brs closed-loop`, docs/brs/shipped_table.md; 0: the paper's V > 0, "
+          "not safe)", range=(0.0, 10.0)),
+    Param("relative_frame", "ego_body", "relative-state frame", choices=FRAMES),
+)
 
 
 class BrsGateNode(Node):
@@ -46,45 +56,24 @@ class BrsGateNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("brs_gate_node", **kwargs)
-        read_only = {"read_only": True}
-        table_path = self._declare(
-            "table_path", "", "value table (.npz); empty = the shipped table", **read_only
-        )
-        tracks_topic = self._declare("tracks_topic", "/tracks", "input topic", **read_only)
-        gate_topic = self._declare("gate_topic", "/brs_gate", "output topic", **read_only)
-        self._margin_m = float(
-            self._declare(
-                "margin_m", 2.25, "verified safe needs V > margin_m [m] (2.25: the shipped "
-                "table's measured error, `brs closed-loop`, docs/brs/shipped_table.md; 0: the "
-                "paper's V > 0, not safe)",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)],
-                **read_only,
-            )
-        )
-        self._relative_frame = str(
-            self._declare(
-                "relative_frame", "ego_body", f"relative-state frame, one of {FRAMES}",
-                **read_only,
-            )
-        )
-        if self._relative_frame not in FRAMES:
-            raise BrsError(f"relative_frame must be one of {FRAMES}, got {self._relative_frame}")
+        p = declare_table(self, PARAMETERS)
+        self._margin_m = float(p["margin_m"])
+        self._relative_frame = str(p["relative_frame"])
         self._warn = WarnThrottle(self)  # the one writable parameter
-        path = str(table_path) or str(default_table_path())
+        path = str(p["table_path"]) or str(default_table_path())
         self.table: ValueTable = load_table(path)
         self.get_logger().info(
             f"value table {path}: grid {self.table.grid.n}, horizon "
             f"{self.table.metadata.get('horizon_s')} s"
         )
-        self._publisher = self.create_publisher(
-            BrsGateArray, str(gate_topic), qos_for("/brs_gate")
-        )
-        limits = declare_input_limits(self)
-        self._tracks_watch = InputWatch(str(tracks_topic), limits, Role.REQUIRED)
-        incompatible = IncompatiblePublishers(self, str(tracks_topic), self._warn.warn)
+        self._publisher = self.create_publisher(BrsGateArray, str(p["gate_topic"]),
+                                                qos_for("/brs_gate"))
+        tracks_topic = str(p["tracks_topic"])
+        self._tracks_watch = InputWatch(tracks_topic, declare_input_limits(self), Role.REQUIRED)
+        incompatible = IncompatiblePublishers(self, tracks_topic, self._warn.warn)
         self._tracks_watch.details = lambda: {"incompatible_publishers": incompatible.count}
         self._subscription = create_input_subscription(
-            self, ObjectTrackArray, str(tracks_topic), self._on_tracks, "/tracks",
+            self, ObjectTrackArray, tracks_topic, self._on_tracks, "/tracks",
             incompatible=incompatible,
         )
         self._table_path = path
@@ -106,12 +95,6 @@ class BrsGateNode(Node):
                                      "frames": self._frames, "verified_safe": self._verified}
         values.update({f"status_{k}": v for k, v in self._counts.items()})
         return level, message, values
-
-    def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
-        value = self.declare_parameter(
-            name, default, ParameterDescriptor(description=description, **descriptor)
-        )
-        return value.value
 
     def _on_tracks(self, msg: ObjectTrackArray) -> None:
         frame = frame_from_msg(msg)

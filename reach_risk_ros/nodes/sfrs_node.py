@@ -6,14 +6,18 @@ DEGRADED / INVALID_INPUT / OUT_OF_GRID and computes the SFRS; this node only con
 publishes). A frame waits for the /predictions and /brs_gate of its own stamp, at most
 ``input_wait_s`` of wall-clock time (or until the next /tracks frame), then runs with what came.
 
-When behind (``frame_policy`` latest, the default): every callback first takes everything that
-waits in the four subscription queues (``Subscription.handle.take_message``, as rclpy's own
-executor does), feeds it to the monitor in arrival order and lets it compute only the newest
-due frame; the older ones are skipped and counted in ``frames_skipped`` of the next
-/collision_risk. ``all`` computes every frame in order (the queues then grow; DDS drops the
-oldest beyond the depth of 50). Frames lost before the node are counted from gaps in the /tracks
-publisher's DDS sequence numbers (``MessageInfo.publication_sequence_number``) while a single
-publisher is matched, and reported in ``frames_lost``.
+Threads: the executor's callbacks convert each input and hand it to an
+:class:`~reach_risk_ros.core.sfrs.inbox.Inbox`; one worker thread takes everything that came
+since its last take and feeds it to the monitor, in arrival order. When behind
+(``frame_policy`` latest, the default) the monitor then computes only the newest due frame; the
+older ones are skipped and counted in ``frames_skipped`` of the next /collision_risk. ``all``
+computes every frame in order (the inbox holds 50 inputs per topic; beyond, the oldest are
+dropped, and dropped /tracks frames count as lost). Frames lost before the node are counted
+from gaps in the /tracks publisher's DDS sequence numbers
+(``MessageInfo.publication_sequence_number``) while a single publisher is matched, and
+reported in ``frames_lost``. An unexpected error in
+the worker is logged with its traceback and stops the node with exit code 1 (the launcher
+restarts it), never a silent stop.
 
 Publishes:
   /collision_risk (CollisionRiskArray), /collision_alert (std_msgs/Bool, any alert),
@@ -31,34 +35,34 @@ wall-clock age of the newest usable /tracks with ``input_stale_after_s``; beyond
 the first /tracks) /diagnostics goes ERROR at once and, while no /collision_risk was published
 for ``heartbeat_period_s``, a heartbeat /collision_risk is published (no risks,
 ``monitor_status`` MONITOR_INPUT_STALE or MONITOR_NO_INPUT_YET, ``tracks_age_s``, node-clock
-stamp). Before calling /tracks stale the check takes what waits in the queues (a long
-computation delays the timer, not the input). Every computed frame carries MONITOR_OK (and
+stamp). Frames are computed on the worker thread, so the executor receives (and dates) /tracks
+while a frame is computed: a long computation delays neither the input nor the check. Every
+computed frame carries MONITOR_OK (and
 ``tracks_age_s`` 0, so replays stay bit-identical).
 
-Parameters (config/sfrs.yaml, section sfrs_node): method (hsrs | psrs | psrs-3beta |
-psrs-5beta), alert_threshold, prediction_max_age_s, plan_max_age_s, marker_min_probability,
-wait_for_inputs, input_wait_s, frame_policy (latest | all), device, config_file (grid,
-constraints, betas, HSRS heuristics; empty = config/sfrs.yaml of the package), the topic names
-(read-only), expected_frame_id (default road: /tracks in another frame -> its vehicles
-INVALID_INPUT, an /ego_plan in another frame -> not used; each counted on /diagnostics,
-``tracks_wrong_frame_id`` / ``ego_plan_wrong_frame_id``, WARN for that period, and logged,
-throttled), input_warn_after_s, input_stale_after_s, heartbeat_period_s, warn_throttle_s (the
-only writable one: takes effect at once; a set of any other is refused); the effective SFRS
-settings read from config_file, declared read-only under their YAML names (``grid.x_m.step``,
-``betas.psrs-5beta``, ..., ``reach_risk_ros.ros.sfrs_parameters``); the input QoS overrides
+Parameters: :data:`PARAMETERS` (config/sfrs.yaml, section sfrs_node; each with its
+description, range and choices), all read-only but ``warn_throttle_s``; the effective SFRS
+settings read from ``config_file``, declared read-only under their YAML names
+(``grid.x_m.step``, ``betas.psrs-5beta``, ..., ``reach_risk_ros.ros.sfrs_parameters``); the
+staleness limits (``input_warn_after_s``, ``input_stale_after_s``); the input QoS overrides
 ``qos_overrides.<topic>.subscription.reliability|history|depth`` (``reach_risk_ros.ros.qos``).
+expected_frame_id (default road): /tracks in another frame -> its vehicles INVALID_INPUT, an
+/ego_plan in another frame -> not used; each counted on /diagnostics (``tracks_wrong_frame_id``
+/ ``ego_plan_wrong_frame_id``), WARN for that period, and logged, throttled.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
+import traceback
+from dataclasses import replace
 from typing import Any
 
 import torch
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from reach_risk_msgs.msg import (
     AccelPredictionArray,
@@ -71,13 +75,16 @@ from visualization_msgs.msg import MarkerArray
 
 from reach_risk_ros.core.errors import ReachRiskError
 from reach_risk_ros.core.sfrs.config import METHODS, load_sfrs_settings
+from reach_risk_ros.core.sfrs.inbox import Batch, Inbox, Item
 from reach_risk_ros.core.sfrs.monitor import (
     FRAME_POLICIES,
+    PREDICTION_WAITS,
     MonitorConfig,
     MonitorOutput,
     RiskMonitor,
     SequenceGaps,
 )
+from reach_risk_ros.core.sfrs.synchronizer import check_answerable
 from reach_risk_ros.ros.conversions import (
     ego_plan_from_msg,
     frame_from_msg,
@@ -94,6 +101,14 @@ from reach_risk_ros.ros.diagnostics import (
 )
 from reach_risk_ros.ros.input_watch import CHECK_PERIOD_S, InputState, InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
+from reach_risk_ros.ros.parameters import (
+    DEVICE,
+    EXPECTED_FRAME_ID,
+    Param,
+    config_from,
+    declare_table,
+    topic_params,
+)
 from reach_risk_ros.ros.qos import (
     STREAM_DEPTH,
     IncompatiblePublishers,
@@ -108,95 +123,82 @@ _INPUTS = ("tracks", "predictions", "brs_gate", "ego_plan")
 #: how much each input matters to the node's /diagnostics level (input_watch.Role)
 _ROLES = {"tracks": Role.REQUIRED, "predictions": Role.SECONDARY, "brs_gate": Role.SECONDARY,
           "ego_plan": Role.OPTIONAL}
+_TYPES = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
+          "brs_gate": BrsGateArray, "ego_plan": Path}
+_FROM_MSG = {"tracks": frame_from_msg, "predictions": prediction_frame_from_msg,
+             "brs_gate": gate_frame_from_msg, "ego_plan": ego_plan_from_msg}
 HEARTBEAT_PERIOD_S = 0.2
+_UNIT = (0.0, 1.0)
+_SECONDS = (0.0, 60.0)
+
+#: The node's parameters (config/sfrs.yaml, section sfrs_node). Names of MonitorConfig fields
+#: build it (``config_from``).
+PARAMETERS = (
+    Param("method", "psrs-5beta", "SFRS method", choices=METHODS),
+    Param("alert_threshold", 0.05, "alert = P_col >= threshold", range=_UNIT),
+    Param("prediction_max_age_s", 0.6, "older prediction -> HSRS fallback (DEGRADED) [s]",
+          range=_SECONDS),
+    Param("plan_max_age_s", 1.0, "older /ego_plan -> constant-velocity ego [s]",
+          range=_SECONDS),
+    Param("marker_min_probability", 0.01, "marker cells above this probability", range=_UNIT),
+    Param("wait_for_inputs", True, "wait for the frame's own /predictions and /brs_gate"),
+    Param("input_wait_s", 0.2, "longest wait for them (wall clock) [s]", range=_SECONDS),
+    Param("frame_policy", "latest", "when behind, compute the newest complete frame and skip "
+          "(and count) the older pending ones, or compute every frame",
+          choices=FRAME_POLICIES),
+    Param("prediction_wait", "auto", "own: a frame waits for its own /predictions; recent: "
+          "not when every vehicle has a prediction from the previous frame or newer (used "
+          "aligned by its age); auto: own with use_sim_time (replays), recent on the wall "
+          "clock (live)", choices=("auto", *PREDICTION_WAITS)),
+    replace(EXPECTED_FRAME_ID, description=(
+        "frame_id /tracks and /ego_plan must carry (empty: any); /tracks in another frame: "
+        "INVALID_INPUT, a plan in another frame is not used")),
+    Param("build_out_of_reach", False, "build the SFRS (and markers) also for vehicles whose "
+          "reachable cells miss the ego (P_col is exactly 0 either way)"),
+    Param("threads", 1, "worker threads for the vehicles of a frame (results do not depend "
+          "on it)", range=(1, 64)),
+    DEVICE,
+    Param("config_file", "", "grid/constraints YAML (empty: config/sfrs.yaml of the package)"),
+    *topic_params(*_INPUTS, "collision_risk", "collision_alert", "risk_markers"),
+    Param("heartbeat_period_s", HEARTBEAT_PERIOD_S, "while /tracks is stale: a "
+          "/collision_risk heartbeat (no risks, monitor_status INPUT_STALE / NO_INPUT_YET) "
+          "when none was published for this long [s]", range=(0.05, 10.0)),
+)
 
 
 class SfrsNode(Node):
-    """Thin node: parameters -> RiskMonitor -> subscriptions and publishers."""
+    """Thin node: parameters -> RiskMonitor on a worker thread -> publishers."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("sfrs_node", **kwargs)
-        ro = {"read_only": True}
-        unit = [FloatingPointRange(from_value=0.0, to_value=1.0)]
-        seconds = [FloatingPointRange(from_value=0.0, to_value=60.0)]
-        method = str(self._declare("method", "psrs-5beta", f"one of {METHODS}", **ro))
-        threshold = float(self._declare("alert_threshold", 0.05, "alert = P_col >= threshold",
-                                        floating_point_range=unit, **ro))
-        max_pred = float(self._declare("prediction_max_age_s", 0.6,
-                                       "older prediction -> HSRS fallback (DEGRADED)",
-                                       floating_point_range=seconds, **ro))
-        max_plan = float(self._declare("plan_max_age_s", 1.0,
-                                       "older /ego_plan -> constant-velocity ego",
-                                       floating_point_range=seconds, **ro))
-        marker_min = float(self._declare("marker_min_probability", 0.01,
-                                         "marker cells above this probability",
-                                         floating_point_range=unit, **ro))
-        wait = bool(self._declare("wait_for_inputs", True,
-                                  "wait for the frame's own /predictions and /brs_gate", **ro))
-        self._input_wait_s = float(self._declare("input_wait_s", 0.2,
-                                                 "longest wait for them (wall clock) [s]",
-                                                 floating_point_range=seconds, **ro))
-        policy = str(self._declare(
-            "frame_policy", "latest",
-            f"one of {FRAME_POLICIES}: when behind, compute the newest complete frame and skip "
-            "(and count) the older pending ones, or compute every frame", **ro))
-        wait_mode = str(self._declare(
-            "prediction_wait", "auto",
-            "own: a frame waits for its own /predictions; recent: not when every vehicle has a "
-            "prediction from the previous frame or newer (used aligned by its age); auto: own "
-            "with use_sim_time (replays), recent on the wall clock (live)", **ro))
-        if wait_mode == "auto":
+        p = declare_table(self, PARAMETERS)
+        if p["prediction_wait"] == "auto":
             sim_time = bool(self.get_parameter("use_sim_time").value)
-            wait_mode = "own" if sim_time else "recent"
-        expected_frame = str(self._declare(
-            "expected_frame_id", "road",
-            "frame_id /tracks and /ego_plan must carry (empty: any); /tracks in another frame: "
-            "INVALID_INPUT, a plan in another frame is not used", **ro))
-        build_all = bool(self._declare(
-            "build_out_of_reach", False,
-            "build the SFRS (and markers) also for vehicles whose reachable cells miss the ego "
-            "(P_col is exactly 0 either way)", **ro))
-        threads = int(self._declare(
-            "threads", 1, "worker threads for the vehicles of a frame (results do not depend "
-            "on it)", **ro))
-        device = str(self._declare("device", "cpu", "torch device", **ro))
+            p["prediction_wait"] = "own" if sim_time else "recent"
         # the CPU numerics are compiled single-threaded kernels; torch's few small tensor ops
         # need no intra-op threads (whose spinning workers would take the core the predictor
         # needs)
         torch.set_num_threads(1)
-        config_file = str(self._declare("config_file", "", "grid/constraints YAML", **ro))
         self._warn = WarnThrottle(self)  # the one writable parameter
-        topics = {
-            name: str(self._declare(f"{name}_topic", f"/{name}", f"topic /{name}", **ro))
-            for name in ("tracks", "predictions", "brs_gate", "ego_plan", "collision_risk",
-                         "collision_alert", "risk_markers")
-        }
         limits = declare_input_limits(self)
-        self._heartbeat_s = float(self._declare(
-            "heartbeat_period_s", HEARTBEAT_PERIOD_S,
-            "while /tracks is stale: a /collision_risk heartbeat (no risks, monitor_status "
-            "INPUT_STALE / NO_INPUT_YET) when none was published for this long [s]",
-            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=10.0)], **ro))
-        self._expected_frame = expected_frame
-        source = config_file or _installed_config()
+        self._input_wait_s = float(p["input_wait_s"])
+        self._heartbeat_s = float(p["heartbeat_period_s"])
+        self._expected_frame = str(p["expected_frame_id"])
+        source = str(p["config_file"]) or _installed_config()
         settings = load_sfrs_settings(source)
         # the effective grid, constraints, betas, belief and HSRS settings, read-only, under
         # their config/sfrs.yaml names (visible to `ros2 param dump`, refused when a parameter
         # file says otherwise)
         declare_settings(self, settings, source or "config/sfrs.yaml of the installed package",
-                         explicit_file=bool(config_file))
-        config = MonitorConfig(method=method, alert_threshold=threshold,
-                               prediction_max_age_s=max_pred, plan_max_age_s=max_plan,
-                               marker_min_probability=marker_min, wait_for_inputs=wait,
-                               frame_policy=policy, build_out_of_reach=build_all,
-                               threads=threads, prediction_wait=wait_mode,
-                               expected_frame_id=expected_frame)
-        self.monitor = RiskMonitor(settings, config, device)
+                         explicit_file=bool(p["config_file"]))
+        self.monitor = RiskMonitor(settings, config_from(MonitorConfig, p), str(p["device"]))
+        grid = self.monitor.grid
         self.get_logger().info(
-            f"SFRS {method} ({settings.grid.position_rounding} cells, prediction_wait "
-            f"{wait_mode}): grid {self.monitor.grid.n_states} states x {self.monitor.grid.nu} "
-            f"inputs, {self.monitor.grid.steps} steps of {self.monitor.grid.dt_s} s"
-        )
+            f"SFRS {p['method']} ({settings.grid.position_rounding} cells, prediction_wait "
+            f"{p['prediction_wait']}): grid {grid.n_states} states x {grid.nu} inputs, "
+            f"{grid.steps} steps of {grid.dt_s} s")
+        topics = {name: str(p[f"{name}_topic"]) for name in
+                  (*_INPUTS, "collision_risk", "collision_alert", "risk_markers")}
         self._risk_pub = self.create_publisher(CollisionRiskArray, topics["collision_risk"],
                                                qos_for("/collision_risk"))
         self._alert_pub = self.create_publisher(Bool, topics["collision_alert"],
@@ -210,15 +212,14 @@ class SfrsNode(Node):
         self._wrong_frame = {"tracks": 0, "ego_plan": 0}
         self._frames = 0
         self._gaps = SequenceGaps()
-        # (skipped, lost, bad messages) in the last /diagnostics period
+        # (skipped, lost, bad messages, wrong frames) in the last /diagnostics period
         self._period = PeriodCounts(5)
-        types = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
-                 "brs_gate": BrsGateArray, "ego_plan": Path}
         self._watch = {name: InputWatch(topics[name], limits, _ROLES[name]) for name in _INPUTS}
         self._incompatible = {name: IncompatiblePublishers(self, topics[name], self._warn.warn)
                               for name in _INPUTS}
+        self._inbox = Inbox(STREAM_DEPTH)  # per input, as each DDS queue was
         self._subs = {
-            name: create_input_subscription(self, types[name], topics[name],
+            name: create_input_subscription(self, _TYPES[name], topics[name],
                                             self._callback(name), f"/{name}",
                                             incompatible=self._incompatible[name])
             for name in _INPUTS
@@ -227,6 +228,10 @@ class SfrsNode(Node):
             self._watch[name].details = self._incompatible_details(name)
         self._last_output_at = time.monotonic()
         self._heartbeats = 0
+        #: set by the worker when it stopped on an unexpected error (run_node: exit code 1)
+        self.fatal_error: BaseException | None = None
+        self._worker = threading.Thread(target=self._work, name="sfrs_worker", daemon=True)
+        self._worker.start()
         self._wait_timer = self.create_timer(max(self._input_wait_s / 4.0, 0.01), self._on_wait)
         self._diagnostics = DiagnosticsPublisher(
             self, f"{self.get_name()}: collision risk", self._report,
@@ -234,107 +239,116 @@ class SfrsNode(Node):
         self._input_timer = self.create_timer(CHECK_PERIOD_S, self._on_input_check,
                                               clock=steady_clock())
 
+    def destroy_node(self) -> None:
+        """Stop the worker (it finishes the frame it computes), then the node."""
+        self._inbox.close()
+        self._worker.join(timeout=5.0)
+        super().destroy_node()
+
     def _incompatible_details(self, name: str) -> Any:
         counter = self._incompatible[name]
         return lambda: {"incompatible_publishers": counter.count}
 
-    def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
-        value = self.declare_parameter(
-            name, default, ParameterDescriptor(description=description, **descriptor)
-        )
-        return value.value
-
-    # ------------------------------------------------------------------ callbacks
+    # ------------------------------------------------------------------ executor thread
     def _callback(self, name: str) -> Any:
         def on_message(msg: Any, info: dict[str, Any]) -> None:
             self._on_message(name, msg, info)
         return on_message
 
     def _on_message(self, name: str, msg: Any, info: dict[str, Any]) -> None:
-        """One message came: under ``latest`` with everything else that waits, then decide."""
-        self._process([(name, msg, info)])
-
-    def _process(self, first: list[tuple[str, Any, dict[str, Any]]]) -> None:
-        """``first`` (taken by the executor) and, under ``latest``, everything that waits."""
-        self.monitor.emit_cells = self._markers_wanted()
-        if self.monitor.config.frame_policy == "all":
-            outputs = [o for item in first for o in self._feed(*item)]
-        else:
-            batch = first + [(n, *taken) for n in _INPUTS for taken in self._drain(n)]
-            if not batch:
-                return
-            batch.sort(key=lambda item: int(item[2].get("received_timestamp", 0)))
-            self.monitor.hold()
-            try:
-                outputs = [o for item in batch for o in self._feed(*item)]
-            finally:
-                outputs += self.monitor.release()
-        for output in outputs:
-            self._publish(output)
-        self._pending_since = (
-            (self._pending_since or time.monotonic()) if self.monitor.has_pending else None
-        )
-
-    def _drain(self, name: str, limit: int = 2 * STREAM_DEPTH) -> list[tuple[Any, dict[str, Any]]]:
-        """Everything waiting in a subscription's queue (at most ``limit``, twice its depth)."""
-        sub = self._subs[name]
-        taken: list[tuple[Any, dict[str, Any]]] = []
-        with sub.handle:
-            while len(taken) < limit:
-                item = sub.handle.take_message(sub.msg_type, sub.raw)
-                if item is None:
-                    break
-                taken.append((item[0], item[1]))
-        return taken
-
-    def _feed(self, name: str, msg: Any, info: dict[str, Any]) -> list[MonitorOutput]:
-        """Convert one message and hand it to the monitor; a bad one is counted and logged."""
+        """Convert one message and hand it to the worker; a bad one is counted and logged."""
+        received = int(info.get("received_timestamp", 0))
         if name == "tracks":
             lost = self._gaps.observe(info.get("publication_sequence_number"),
                                       self._subs["tracks"].get_publisher_count())
-            self.monitor.note_lost(lost)
+            if lost:
+                self._inbox.put(Item("lost", lost, received))
         if name in self._wrong_frame:
             self._check_frame(name, str(msg.header.frame_id))
         try:
-            if name == "tracks":
-                outputs = self.monitor.add_tracks(frame_from_msg(msg))
-            elif name == "predictions":
-                outputs = self.monitor.add_predictions(prediction_frame_from_msg(msg))
-            elif name == "brs_gate":
-                outputs = self.monitor.add_gate(gate_frame_from_msg(msg))
-            else:
-                outputs = self.monitor.add_plan(ego_plan_from_msg(msg))
+            payload: Any = _FROM_MSG[name](msg)
+            if name == "tracks":  # an empty, unanswerable frame is not a usable /tracks
+                check_answerable(payload, self._expected_frame)
         except (ReachRiskError, ValueError, TypeError) as err:
             self._errors += 1
             self._warn.warn(f"bad {name}", f"bad /{name} message skipped: {err}")
-            return []
+            return
         self._watch[name].note()  # a usable message: the input is alive
-        return outputs
+        self._inbox.put(Item(name, payload, received))
 
     def _on_wait(self) -> None:
         if self._pending_since is not None and (
             time.monotonic() - self._pending_since >= self._input_wait_s
         ):
             self._pending_since = None
-            self.monitor.emit_cells = self._markers_wanted()
-            for output in self.monitor.flush():
-                self._publish(output)
+            self._inbox.put(Item("flush", None, time.monotonic_ns()))
 
     def _on_input_check(self) -> None:
         """Every CHECK_PERIOD_S: is /tracks stale? (heartbeat, /diagnostics at once)."""
         tracks = self._watch["tracks"]
-        if tracks.age_s() > tracks.limits.stale_after_s:
-            # the executor runs ready timers before ready subscriptions: after a long
-            # computation a frame may wait in the queue although the timer fired first
-            if self.monitor.config.frame_policy == "all":
-                self._process([("tracks", *t) for t in self._drain("tracks", limit=1)])
-            else:
-                self._process([])
         state = tracks.state()
         if (state in (InputState.STALE, InputState.NO_INPUT_YET)
                 and time.monotonic() - self._last_output_at >= self._heartbeat_s):
             self._publish_heartbeat(state is InputState.NO_INPUT_YET, tracks.age_s())
         self._diagnostics.check()
+
+    # ------------------------------------------------------------------ worker thread
+    def _work(self) -> None:
+        """Take what came, feed it to the monitor, publish; until the inbox is closed."""
+        while (batch := self._inbox.take()) is not None:
+            try:
+                self._process(batch)
+            except Exception as err:
+                if not self.context.ok():
+                    return  # shutting down: a publish on a finalised publisher
+                self.fatal_error = err
+                self.get_logger().fatal(
+                    "the SFRS worker stopped on an unexpected error, the node stops:\n"
+                    + traceback.format_exc())
+                self.context.try_shutdown()
+                return
+
+    def _process(self, batch: Batch) -> None:
+        """Feed a batch; under ``latest`` the monitor decides once, after all of it."""
+        monitor = self.monitor
+        monitor.emit_cells = self._markers_wanted()
+        monitor.note_lost(batch.dropped["tracks"])
+        held = monitor.config.frame_policy == "latest"
+        if held:
+            monitor.hold()
+        outputs: list[MonitorOutput] = []
+        try:
+            for item in batch.items:
+                outputs += self._feed(item)
+        finally:
+            if held:
+                outputs += monitor.release()
+        for output in outputs:
+            self._publish(output)
+        self._pending_since = (
+            (self._pending_since or time.monotonic()) if monitor.has_pending else None
+        )
+
+    def _feed(self, item: Item) -> list[MonitorOutput]:
+        """One item to the monitor; a frame the monitor refuses is counted and logged."""
+        monitor = self.monitor
+        try:
+            if item.kind == "tracks":
+                return monitor.add_tracks(item.payload)
+            if item.kind == "predictions":
+                return monitor.add_predictions(item.payload)
+            if item.kind == "brs_gate":
+                return monitor.add_gate(item.payload)
+            if item.kind == "ego_plan":
+                return monitor.add_plan(item.payload)
+        except ReachRiskError as err:
+            self._errors += 1
+            self._warn.warn(f"bad {item.kind}", f"bad /{item.kind} message skipped: {err}")
+            return []
+        if item.kind == "lost":
+            monitor.note_lost(int(item.payload))
+            return []
+        return monitor.flush()  # "flush": the wait for inputs is over
 
     # ------------------------------------------------------------------ output
     def _publish_heartbeat(self, no_input_yet: bool, age_s: float) -> None:

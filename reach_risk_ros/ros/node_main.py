@@ -19,7 +19,9 @@ def run_node(name: str, factory: Callable[[], Node], args: Sequence[str] | None 
 
     A ``ReachRiskError`` while building it (missing or corrupt table, model or config; the
     message names the file and the fix) is printed as ``<name>: fatal: ...`` and gives exit
-    code 1; Ctrl-C and an external shutdown end with 0.
+    code 1; so does a node whose ``fatal_error`` attribute is set when spinning ends (a worker
+    thread that stopped on an unexpected error and shut the context down). Ctrl-C and an
+    external shutdown end with 0.
     """
     rclpy.init(args=list(args) if args is not None else None)
     node: Node | None = None
@@ -48,4 +50,9 @@ def run_node(name: str, factory: Callable[[], Node], args: Sequence[str] | None 
         if node is not None:
             node.destroy_node()
         rclpy.utilities.try_shutdown()
+    failure = getattr(node, "fatal_error", None)
+    if failure is not None:
+        print(f"{name}: fatal: {type(failure).__name__}: {failure} (traceback in the log "
+              "above)", file=sys.stderr)
+        code = 1
     return code

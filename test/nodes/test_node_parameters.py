@@ -187,6 +187,32 @@ def test_parameter_file_contradicting_config_file_stops_the_node(
     assert "where it is 2.0" in process.stderr
 
 
+@pytest.mark.parametrize(("node", "override", "expected"), [
+    ("brs_gate_node", "relative_frame:=sideways",
+     "brs_gate_node: fatal: parameter relative_frame = 'sideways' is not one of ego_body, road"),
+    ("sfrs_node", "frame_policy:=newest",
+     "sfrs_node: fatal: parameter frame_policy = 'newest' is not one of latest, all"),
+])
+def test_a_value_outside_its_choices_stops_the_node_naming_them(
+        ros_env: dict[str, str], node: str, override: str, expected: str) -> None:
+    """The declarative parameter tables (ros/parameters.py) check choices at start."""
+    process = subprocess.run(
+        [sys.executable, "-m", f"reach_risk_ros.nodes.{node}", "--ros-args", "-p", override],
+        env=ros_env, capture_output=True, text=True, timeout=WAIT_S, check=False)
+    assert process.returncode == 1, process.stderr[-2000:]
+    assert expected in process.stderr
+
+
+def test_a_value_outside_its_range_is_refused_by_rclpy(ros_env: dict[str, str]) -> None:
+    """Ranges go into the descriptor, and rclpy refuses an override outside it at start."""
+    process = subprocess.run(
+        [sys.executable, "-m", "reach_risk_ros.nodes.brs_gate_node", "--ros-args",
+         "-p", "margin_m:=-1.0"],
+        env=ros_env, capture_output=True, text=True, timeout=WAIT_S, check=False)
+    assert process.returncode != 0
+    assert "margin_m" in process.stderr
+
+
 def test_own_config_file_wins_over_the_shipped_parameter_file(
         ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """What `reach-risk run` does with a deployment's config_file: the shipped config/sfrs.yaml

@@ -304,3 +304,54 @@ def test_inputs_in_another_frame_are_refused_counted_and_logged(
             "INVALID_INPUT") in err
     assert ("/ego_plan frame_id 'map', expected 'road' (expected_frame_id): the plan is not "
             "used (constant-velocity ego)") in err
+
+
+def test_an_unexpected_error_in_the_worker_stops_the_node_with_its_traceback(
+        ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """The worker thread (issue 17, item 3) never dies silently: an error the monitor was not
+    written to raise (injected here into a real node in this process, fed over real DDS) is
+    kept in ``fatal_error`` and shuts the node's context down, so ``run_node`` exits 1 and the
+    launcher restarts the node."""
+    from rclpy.context import Context
+
+    from reach_risk_ros.nodes.sfrs_node import SfrsNode
+
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, ros_env[key])
+    context = Context()
+    rclpy.init(context=context)
+    topic = f"/worker_fault_{time.monotonic_ns()}/tracks"
+    try:
+        from rclpy.parameter import Parameter
+
+        node = SfrsNode(context=context, parameter_overrides=[
+            Parameter("tracks_topic", Parameter.Type.STRING, topic)])
+        driver = rclpy.create_node("worker_fault_driver", context=context)
+        publisher = driver.create_publisher(ObjectTrackArray, topic, qos_for("/tracks"))
+
+        def broken(frame: object) -> list[object]:
+            raise RuntimeError("injected fault in add_tracks")
+
+        monkeypatch.setattr(node.monitor, "add_tracks", broken)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(driver)
+        deadline = time.monotonic() + WAIT_S
+        while node.fatal_error is None and time.monotonic() < deadline:
+            if publisher.get_subscription_count():
+                publisher.publish(frame_to_msg(Frame(stamp_ns=NS, frame_id="road", ego=EGO,
+                                                     objects=(CUT_IN,))))
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except rclpy.executors.ExternalShutdownException:
+                break  # what ends rclpy.spin in run_node
+        assert isinstance(node.fatal_error, RuntimeError)
+        assert "injected fault in add_tracks" in str(node.fatal_error)
+        deadline = time.monotonic() + WAIT_S
+        while context.ok() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not context.ok()  # spin ends: run_node then returns 1
+        node.destroy_node()
+        driver.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

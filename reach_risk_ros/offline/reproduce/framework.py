@@ -40,23 +40,6 @@ from reach_risk_ros.offline.highd.road_frame import NS_PER_S
 from reach_risk_ros.offline.reproduce.scenario import Scenario
 
 
-class RecordingMonitor(RiskMonitor):
-    """RiskMonitor that also keeps the last full SFRS estimate of every vehicle.
-
-    Needed for the accuracy figures (the monitor's output has only the cells above the marker
-    threshold). Overrides the monitor's per-object step and changes nothing in it.
-    """
-
-    def __init__(self, *args: object, **kwargs: object) -> None:
-        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
-        self.last_estimates: dict[int, SfrsEstimate | None] = {}
-
-    def _object_risk(self, context, track):  # type: ignore[no-untyped-def]
-        risk, estimate = super()._object_risk(context, track)
-        self.last_estimates[track.id] = estimate
-        return risk, estimate
-
-
 @dataclass
 class FrameResult:
     """Outcome for the target vehicle in one frame (t [s] from the scenario start)."""
@@ -167,9 +150,11 @@ def run_pipeline(
     if predictor is not None:
         predictor.set_road(scenario.road)
     # every frame's SFRS is kept for the accuracy figures, also when the ego is out of reach
-    monitor = RecordingMonitor(settings, MonitorConfig(method=method,
-                                                       alert_threshold=alert_threshold,
-                                                       build_out_of_reach=True))
+    # (keep_estimates: the full SFRS of every object comes with each output)
+    monitor = RiskMonitor(settings, MonitorConfig(method=method,
+                                                  alert_threshold=alert_threshold,
+                                                  build_out_of_reach=True),
+                          keep_estimates=True)
     run = PipelineRun(method, gated, target_id)
     start_ns = round(warmup_s * NS_PER_S)
     for frame, plan in warm + real:
@@ -200,7 +185,7 @@ def run_pipeline(
                     frame=frame,
                     risk=risk,
                     belief=monitor.belief_of(target_id),
-                    estimate=monitor.last_estimates.get(target_id),
+                    estimate=out.estimates.get(target_id),
                     brs_ms=brs_ms,
                     predict_ms=predict_ms,
                     sfrs_ms=out.compute_ms,

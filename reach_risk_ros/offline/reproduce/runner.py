@@ -54,10 +54,12 @@ with the measured numbers. Where ours differ the text says by how much and the l
 
 
 def _relative(path: Path) -> str:
-    """``path`` relative to the repository when it lies inside it."""
-    repo = Path(__file__).resolve().parents[3]
+    """``path`` relative to the source tree when it lies inside one (core.resources)."""
+    from reach_risk_ros.core.resources import source_root
+
+    repo = source_root()
     try:
-        return str(path.resolve().relative_to(repo))
+        return str(path.resolve().relative_to(repo)) if repo is not None else str(path)
     except ValueError:
         return str(path)
 

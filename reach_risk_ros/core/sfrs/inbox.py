@@ -1,0 +1,97 @@
+"""Hand-over of a node's inputs from the thread that receives them to the thread that computes.
+
+sfrs_node receives in its executor's callbacks and computes on one worker thread (issue 17,
+item 3): a callback converts its message and :meth:`Inbox.put` s it; the worker
+:meth:`Inbox.take` s everything that came since its last take, in arrival order, and feeds it to
+the :class:`~reach_risk_ros.core.sfrs.monitor.RiskMonitor`. So frame policy ``latest`` sees at
+once every frame that arrived while the previous one was computed, without reading the
+subscription queues behind rclpy's back, and the receiving thread is never blocked by a
+computation (input ages stay exact).
+
+The inbox holds at most ``depth`` items of each kind; beyond, the oldest of that kind is dropped
+and counted (:meth:`Inbox.take` returns the counts). ``depth`` plays the role the depth of each
+subscription's DDS queue played: only a worker that stays behind for that many inputs of one
+topic (policy ``all``) drops any.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Item:
+    """One input: ``kind`` (e.g. ``tracks``), its converted ``payload``, its arrival time
+    [ns, any monotonic clock] for ordering."""
+
+    kind: str
+    payload: Any
+    received_ns: int = 0
+
+
+@dataclass
+class Batch:
+    """What :meth:`Inbox.take` returns: the items in arrival order and the drops per kind
+    since the previous take."""
+
+    items: list[Item]
+    dropped: Counter[str] = field(default_factory=Counter)
+
+
+class Inbox:
+    """Thread-safe FIFO of :class:`Item` with a bound per kind; any number of producers, one
+    consumer."""
+
+    def __init__(self, depth: int) -> None:
+        if depth < 1:
+            raise ValueError(f"inbox depth must be >= 1, got {depth}")
+        self.depth = depth
+        self._items: deque[Item] = deque()
+        self._held: Counter[str] = Counter()  # items of each kind in _items
+        self._dropped: Counter[str] = Counter()
+        self._ready = threading.Condition()
+        self._closed = False
+
+    def put(self, item: Item) -> None:
+        """Append ``item``, dropping and counting the oldest item of its kind beyond ``depth``;
+        ignored once closed."""
+        with self._ready:
+            if self._closed:
+                return
+            self._items.append(item)
+            self._held[item.kind] += 1
+            if self._held[item.kind] > self.depth:
+                oldest = next(i for i in self._items if i.kind == item.kind)
+                self._items.remove(oldest)
+                self._held[item.kind] -= 1
+                self._dropped[item.kind] += 1
+            self._ready.notify()
+
+    def take(self, timeout_s: float | None = None) -> Batch | None:
+        """Everything waiting, sorted by arrival (stable), and the drops since the last take.
+
+        Blocks until something is there or ``timeout_s`` passed (then an empty batch); None
+        once closed and empty.
+        """
+        with self._ready:
+            self._ready.wait_for(lambda: bool(self._items) or self._closed, timeout_s)
+            if self._closed and not self._items:
+                return None
+            items = sorted(self._items, key=lambda i: i.received_ns)
+            self._items.clear()
+            self._held.clear()
+            dropped, self._dropped = self._dropped, Counter()
+        return Batch(items, dropped)
+
+    def close(self) -> None:
+        """No more items: a waiting :meth:`take` returns what is left, then None."""
+        with self._ready:
+            self._closed = True
+            self._ready.notify_all()
+
+    def __len__(self) -> int:
+        with self._ready:
+            return len(self._items)
