@@ -55,9 +55,7 @@ from __future__ import annotations
 
 import math
 import sys
-import threading
 import time
-import traceback
 from dataclasses import replace
 from typing import Any
 
@@ -96,6 +94,7 @@ from reach_risk_ros.ros.conversions import (
 )
 from reach_risk_ros.ros.diagnostics import (
     DiagnosticsPublisher,
+    PeriodCounts,
     declare_input_limits,
     steady_clock,
 )
@@ -116,6 +115,7 @@ from reach_risk_ros.ros.qos import (
     qos_for,
 )
 from reach_risk_ros.ros.sfrs_parameters import declare_settings
+from reach_risk_ros.ros.worker import InboxWorker
 from reach_risk_ros.ros.writable import WarnThrottle
 
 _DEGRADED = ("DEGRADED", "INVALID_INPUT", "OUT_OF_GRID")
@@ -228,10 +228,7 @@ class SfrsNode(Node):
             self._watch[name].details = self._incompatible_details(name)
         self._last_output_at = time.monotonic()
         self._heartbeats = 0
-        #: set by the worker when it stopped on an unexpected error (run_node: exit code 1)
-        self.fatal_error: BaseException | None = None
-        self._worker = threading.Thread(target=self._work, name="sfrs_worker", daemon=True)
-        self._worker.start()
+        self._worker = InboxWorker(self, self._inbox, self._process, "sfrs_worker")
         self._wait_timer = self.create_timer(max(self._input_wait_s / 4.0, 0.01), self._on_wait)
         self._diagnostics = DiagnosticsPublisher(
             self, f"{self.get_name()}: collision risk", self._report,
@@ -239,10 +236,14 @@ class SfrsNode(Node):
         self._input_timer = self.create_timer(CHECK_PERIOD_S, self._on_input_check,
                                               clock=steady_clock())
 
+    @property
+    def fatal_error(self) -> BaseException | None:
+        """What stopped the worker thread (run_node then exits 1); None while it runs."""
+        return self._worker.fatal_error
+
     def destroy_node(self) -> None:
         """Stop the worker (it finishes the frame it computes), then the node."""
-        self._inbox.close()
-        self._worker.join(timeout=5.0)
+        self._worker.stop()
         super().destroy_node()
 
     def _incompatible_details(self, name: str) -> Any:
@@ -293,21 +294,6 @@ class SfrsNode(Node):
         self._diagnostics.check()
 
     # ------------------------------------------------------------------ worker thread
-    def _work(self) -> None:
-        """Take what came, feed it to the monitor, publish; until the inbox is closed."""
-        while (batch := self._inbox.take()) is not None:
-            try:
-                self._process(batch)
-            except Exception as err:
-                if not self.context.ok():
-                    return  # shutting down: a publish on a finalised publisher
-                self.fatal_error = err
-                self.get_logger().fatal(
-                    "the SFRS worker stopped on an unexpected error, the node stops:\n"
-                    + traceback.format_exc())
-                self.context.try_shutdown()
-                return
-
     def _process(self, batch: Batch) -> None:
         """Feed a batch; under ``latest`` the monitor decides once, after all of it."""
         monitor = self.monitor
@@ -440,20 +426,6 @@ class SfrsNode(Node):
         }
         values.update({f"status_{k}": v for k, v in sorted(counts.items())})
         return ("warn" if reasons else "ok"), "; ".join(reasons) or "ok", values
-
-
-class PeriodCounts:
-    """Counts in the last period from running totals: ``advance(totals)`` returns each
-    total's growth since the previous call (the first call: since 0)."""
-
-    def __init__(self, size: int) -> None:
-        self._previous = (0,) * size
-
-    def advance(self, totals: tuple[int, ...]) -> tuple[int, ...]:
-        """Growth of each total since the previous call; remembers ``totals``."""
-        growth = tuple(t - p for t, p in zip(totals, self._previous, strict=True))
-        self._previous = tuple(totals)
-        return growth
 
 
 def diagnostic_reasons(

@@ -200,3 +200,17 @@ class DiagnosticsPublisher:
                     f"{'ERROR' if watch.role is Role.REQUIRED else 'WARN'}")
             elif old is InputState.STALE and new is InputState.OK:
                 self._node.get_logger().info(f"{watch.topic} is back")
+
+
+class PeriodCounts:
+    """Counts in the last period from running totals: ``advance(totals)`` returns each
+    total's growth since the previous call (the first call: since 0)."""
+
+    def __init__(self, size: int) -> None:
+        self._previous = (0,) * size
+
+    def advance(self, totals: tuple[int, ...]) -> tuple[int, ...]:
+        """Growth of each total since the previous call; remembers ``totals``."""
+        growth = tuple(t - p for t, p in zip(totals, self._previous, strict=True))
+        self._previous = tuple(totals)
+        return growth

@@ -35,7 +35,7 @@ class InboxWorker:
         while (batch := self._inbox.take()) is not None:
             try:
                 self._process(batch)
-            except Exception as err:  # noqa: BLE001 (logged, then the node stops: exit 1)
+            except Exception as err:
                 if not self._node.context.ok():
                     return  # shutting down: a publish on a finalised publisher
                 self.fatal_error = err
