@@ -30,43 +30,32 @@ deeper queue (every frame predicted, in order, however late).
 A missing or incompatible checkpoint stops the node at start (exit code 1, the message names
 the file and the fix).
 
-Parameters (config/predictor.yaml, section predictor_node):
-  model_path (string, read-only): checkpoint; empty = the T-LSTMa shipped with the package
-  tracks_topic, road_topic, predictions_topic (string, read-only): topic names
-  published_steps (int, read-only): steps of 0.4 s per mode (default 5 = 2 s, the SFRS horizon)
-  forget_after_s (double, read-only): history of a vanished vehicle is kept this long [s]
-  max_gap_s (double, read-only): longest input gap bridged by interpolation [s]
-  sigma_calibration (string, read-only): fitted (the checkpoint's calibration; a checkpoint
-    without one stops the node with the command that adds it) | paper (raw sigmas)
-  device (string, read-only): torch device, "cpu" by default
-  torch_threads (int, read-only): torch CPU threads (1 keeps the node on one core)
-  warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
-    warnings; every other parameter is read-only (a set is refused)
-  expected_frame_id (string, read-only): frame_id /tracks and /road must carry (default road;
-    empty: any). /road in another frame is not used (logged; /diagnostics WARN "no usable
-    /road"); /tracks in another frame is not predicted and does not enter the histories: an
-    empty /predictions answers it, a throttled warning names both frames and
-    ``frames_wrong_frame_id`` on /diagnostics counts it (WARN for that period). sfrs_node
-    refuses such a frame as INVALID_INPUT with the same reason.
-  input_warn_after_s, input_stale_after_s (double, read-only): /tracks older than this (wall
-    clock at arrival) is late (WARN) / stale (ERROR, input status STALE) on /diagnostics
-  qos_overrides./tracks.subscription.* and qos_overrides./road.subscription.* (read-only):
-    input QoS (``reach_risk_ros.ros.qos``; best_effort for a best-effort tracker)
+Parameters: :data:`PARAMETERS` (config/predictor.yaml, section predictor_node; each with its
+description and range), all read-only but ``warn_throttle_s``; the staleness limits
+``input_warn_after_s``, ``input_stale_after_s``; the input QoS overrides
+``qos_overrides./tracks.subscription.*`` and ``qos_overrides./road.subscription.*``
+(``reach_risk_ros.ros.qos``; best_effort for a best-effort tracker). ``sigma_calibration``
+fitted with a checkpoint that has no calibration stops the node with the command that adds
+one. ``expected_frame_id`` (default road; empty: any): /road in another frame is not used
+(logged; /diagnostics WARN "no usable /road"); /tracks in another frame is not predicted and
+does not enter the histories: an empty /predictions answers it, a throttled warning names both
+frames and ``frames_wrong_frame_id`` on /diagnostics counts it (WARN for that period).
+sfrs_node refuses such a frame as INVALID_INPUT with the same reason.
 """
 
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import torch
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from reach_risk_msgs.msg import AccelPredictionArray, ObjectTrackArray, RoadGeometry
 
 from reach_risk_ros.core import resources
-from reach_risk_ros.core.predict.calibration import resolve
+from reach_risk_ros.core.predict.calibration import SCHEMES, resolve
 from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
@@ -77,6 +66,7 @@ from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_m
 from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_limits
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
+from reach_risk_ros.ros.parameters import DEVICE, EXPECTED_FRAME_ID, Param, declare_table
 from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
 from reach_risk_ros.ros.writable import WarnThrottle
 
@@ -86,6 +76,25 @@ TRACKS_QUEUE_DEPTH = 1
 #: /diagnostics WARN "behind" when more than this share of a period's /tracks frames was not
 #: received (a single frame replaced now and then, e.g. two sent at once, is only counted)
 BEHIND_SHARE = 0.25
+_SECONDS = (0.01, 60.0)
+#: The node's parameters (config/predictor.yaml, section predictor_node).
+PARAMETERS = (
+    Param("model_path", "", "checkpoint (.pt); empty = the shipped T-LSTMa"),
+    Param("tracks_topic", "/tracks", "input topic"),
+    Param("road_topic", "/road", "road geometry topic (latched)"),
+    Param("predictions_topic", "/predictions", "output topic"),
+    Param("published_steps", 5, "steps of 0.4 s per mode (5 = 2 s, the SFRS horizon)",
+          range=(1, 8)),
+    Param("forget_after_s", 1.0, "keep a vanished vehicle's history [s]", range=_SECONDS),
+    Param("max_gap_s", 0.5, "longest input gap bridged by interpolation [s]", range=_SECONDS),
+    Param("sigma_calibration", "fitted", "fitted: the checkpoint's sigma calibration; paper: "
+          "the model's raw sigmas", choices=SCHEMES),
+    DEVICE,
+    Param("torch_threads", 1, "torch CPU threads (1 keeps the node on one core)",
+          range=(1, 64)),
+    replace(EXPECTED_FRAME_ID, description=(
+        "frame_id /tracks and /road must carry (empty: any); others are not used")),
+)
 
 
 class PredictorNode(Node):
@@ -93,45 +102,13 @@ class PredictorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("predictor_node", **kwargs)
-        ro = {"read_only": True}
-        model_path = self._declare(
-            "model_path", "", "checkpoint (.pt); empty = the shipped T-LSTMa", **ro
-        )
-        tracks_topic = self._declare("tracks_topic", "/tracks", "input topic", **ro)
-        road_topic = self._declare("road_topic", "/road", "road geometry topic (latched)", **ro)
-        out_topic = self._declare("predictions_topic", "/predictions", "output topic", **ro)
-        steps = int(
-            self._declare(
-                "published_steps", 5, "steps of 0.4 s per mode",
-                integer_range=[IntegerRange(from_value=1, to_value=8, step=1)], **ro,
-            )
-        )  # fmt: skip
-        seconds = [FloatingPointRange(from_value=0.01, to_value=60.0)]
-        forget_s = float(
-            self._declare(
-                "forget_after_s", 1.0, "keep a vanished vehicle's history [s]",
-                floating_point_range=seconds, **ro,
-            )
-        )  # fmt: skip
-        gap_s = float(
-            self._declare(
-                "max_gap_s", 0.5, "longest input gap bridged by interpolation [s]",
-                floating_point_range=seconds, **ro,
-            )
-        )  # fmt: skip
-        scheme = str(self._declare(
-            "sigma_calibration", "fitted",
-            "fitted: the checkpoint's sigma calibration; paper: the model's raw sigmas", **ro))
-        device = str(self._declare("device", "cpu", "torch device", **ro))
-        threads = int(
-            self._declare(
-                "torch_threads", 1, "torch CPU threads",
-                integer_range=[IntegerRange(from_value=1, to_value=64, step=1)], **ro,
-            )
-        )  # fmt: skip
-        self._expected_frame = str(self._declare(
-            "expected_frame_id", "road",
-            "frame_id /tracks and /road must carry (empty: any); others are not used", **ro))
+        p = declare_table(self, PARAMETERS)
+        model_path, scheme = p["model_path"], str(p["sigma_calibration"])
+        device, threads = str(p["device"]), int(p["torch_threads"])
+        tracks_topic, road_topic = p["tracks_topic"], p["road_topic"]
+        out_topic, steps = p["predictions_topic"], int(p["published_steps"])
+        forget_s, gap_s = float(p["forget_after_s"]), float(p["max_gap_s"])
+        self._expected_frame = str(p["expected_frame_id"])
         self._warn = WarnThrottle(self)  # the one writable parameter
         torch.set_num_threads(threads)
         path = Path(str(model_path) or str(DEFAULT_MODEL))
@@ -222,12 +199,6 @@ class PredictorNode(Node):
                                      "lost_frame_detection": self._gaps.detection}
         values.update({f"skipped_{k}": v for k, v in sorted(skipped.items())})
         return level, message, values
-
-    def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
-        value = self.declare_parameter(
-            name, default, ParameterDescriptor(description=description, **descriptor)
-        )
-        return value.value
 
     def _on_road(self, msg: RoadGeometry) -> None:
         frame = str(msg.header.frame_id)
