@@ -36,7 +36,7 @@ from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_l
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.parameters import Param, declare_table
-from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
+from reach_risk_ros.ros.qos import qos_for, watched_input
 from reach_risk_ros.ros.writable import WarnThrottle
 
 #: The node's parameters (config/brs.yaml, brs_gate_node; all read-only but warn_throttle_s).
@@ -70,12 +70,8 @@ class BrsGateNode(Node):
                                                 qos_for("/brs_gate"))
         tracks_topic = str(p["tracks_topic"])
         self._tracks_watch = InputWatch(tracks_topic, declare_input_limits(self), Role.REQUIRED)
-        incompatible = IncompatiblePublishers(self, tracks_topic, self._warn.warn)
-        self._tracks_watch.details = lambda: {"incompatible_publishers": incompatible.count}
-        self._subscription = create_input_subscription(
-            self, ObjectTrackArray, tracks_topic, self._on_tracks, "/tracks",
-            incompatible=incompatible,
-        )
+        self._tracks = watched_input(self, ObjectTrackArray, tracks_topic, self._on_tracks,
+                                     "/tracks", watch=self._tracks_watch, warn=self._warn.warn)
         self._table_path = path
         self._frames = 0
         self._counts = {s.name: 0 for s in GateStatus}

@@ -67,7 +67,7 @@ from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_l
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.parameters import DEVICE, EXPECTED_FRAME_ID, Param, declare_table
-from reach_risk_ros.ros.qos import IncompatiblePublishers, create_input_subscription, qos_for
+from reach_risk_ros.ros.qos import qos_for, watched_input
 from reach_risk_ros.ros.writable import WarnThrottle
 
 DEFAULT_MODEL = resources.model_path("tlstma")
@@ -139,19 +139,12 @@ class PredictorNode(Node):
         limits = declare_input_limits(self)
         self._watch = {"tracks": InputWatch(str(tracks_topic), limits, Role.REQUIRED),
                        "road": InputWatch(str(road_topic), limits, Role.ONCE)}
-        incompatible = {name: IncompatiblePublishers(self, str(topic), self._warn.warn)
-                        for name, topic in (("tracks", tracks_topic), ("road", road_topic))}
-        for name, counter in incompatible.items():
-            self._watch[name].details = (
-                lambda c=counter: {"incompatible_publishers": c.count})
-        self._road_sub = create_input_subscription(
-            self, RoadGeometry, str(road_topic), self._on_road, "/road",
-            incompatible=incompatible["road"],
-        )
-        self._tracks_sub = create_input_subscription(
+        self._road_sub = watched_input(self, RoadGeometry, str(road_topic), self._on_road,
+                                       "/road", watch=self._watch["road"], warn=self._warn.warn)
+        self._tracks_sub = watched_input(
             self, ObjectTrackArray, str(tracks_topic), self._on_tracks, "/tracks",
-            incompatible=incompatible["tracks"], depth=TRACKS_QUEUE_DEPTH,
-        )
+            watch=self._watch["tracks"], warn=self._warn.warn, depth=TRACKS_QUEUE_DEPTH,
+        ).subscription
         self._gaps = SequenceGaps()  # /tracks frames the node never saw
         self._not_received_in_period = 0
         self._frames_in_period = 0

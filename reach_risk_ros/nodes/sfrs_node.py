@@ -108,12 +108,7 @@ from reach_risk_ros.ros.parameters import (
     declare_table,
     topic_params,
 )
-from reach_risk_ros.ros.qos import (
-    STREAM_DEPTH,
-    IncompatiblePublishers,
-    create_input_subscription,
-    qos_for,
-)
+from reach_risk_ros.ros.qos import STREAM_DEPTH, qos_for, watched_input
 from reach_risk_ros.ros.sfrs_parameters import declare_settings
 from reach_risk_ros.ros.worker import InboxWorker
 from reach_risk_ros.ros.writable import WarnThrottle
@@ -215,17 +210,12 @@ class SfrsNode(Node):
         # (skipped, lost, bad messages, wrong frames) in the last /diagnostics period
         self._period = PeriodCounts(5)
         self._watch = {name: InputWatch(topics[name], limits, _ROLES[name]) for name in _INPUTS}
-        self._incompatible = {name: IncompatiblePublishers(self, topics[name], self._warn.warn)
-                              for name in _INPUTS}
         self._inbox = Inbox(STREAM_DEPTH)  # per input, as each DDS queue was
-        self._subs = {
-            name: create_input_subscription(self, _TYPES[name], topics[name],
-                                            self._callback(name), f"/{name}",
-                                            incompatible=self._incompatible[name])
-            for name in _INPUTS
-        }
-        for name in _INPUTS:
-            self._watch[name].details = self._incompatible_details(name)
+        self._subs = {name: watched_input(self, _TYPES[name], topics[name],
+                                          self._callback(name), f"/{name}",
+                                          watch=self._watch[name],
+                                          warn=self._warn.warn).subscription
+                      for name in _INPUTS}
         self._last_output_at = time.monotonic()
         self._heartbeats = 0
         self._worker = InboxWorker(self, self._inbox, self._process, "sfrs_worker")
@@ -245,10 +235,6 @@ class SfrsNode(Node):
         """Stop the worker (it finishes the frame it computes), then the node."""
         self._worker.stop()
         super().destroy_node()
-
-    def _incompatible_details(self, name: str) -> Any:
-        counter = self._incompatible[name]
-        return lambda: {"incompatible_publishers": counter.count}
 
     # ------------------------------------------------------------------ executor thread
     def _callback(self, name: str) -> Any:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
@@ -33,6 +34,8 @@ from rclpy.qos import (
 )
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.subscription import Subscription
+
+from reach_risk_ros.ros.input_watch import InputWatch
 
 STREAM_DEPTH = 50
 
@@ -120,3 +123,26 @@ def create_input_subscription(node: Node, msg_type: Any, topic: str,
         msg_type, topic, callback, profile,
         event_callbacks=events,
         qos_overriding_options=QoSOverridingOptions.with_default_policies())
+
+
+@dataclass
+class WatchedInput:
+    """One input of a node: its staleness watch (with the incompatible-publisher count in its
+    /diagnostics details), the counter and the subscription."""
+
+    watch: InputWatch
+    incompatible: IncompatiblePublishers
+    subscription: Subscription
+
+
+def watched_input(node: Node, msg_type: Any, topic: str, callback: Callable[..., None],
+                  qos_topic: str, *, watch: InputWatch, warn: Callable[[str, str], bool],
+                  depth: int | None = None) -> WatchedInput:
+    """The subscription of :func:`create_input_subscription` plus what every node keeps per
+    input: QoS mismatches counted (and warned about through ``warn``) and shown in ``watch``'s
+    /diagnostics status as ``incompatible_publishers``."""
+    incompatible = IncompatiblePublishers(node, topic, warn)
+    watch.details = lambda: {"incompatible_publishers": incompatible.count}
+    subscription = create_input_subscription(node, msg_type, topic, callback, qos_topic,
+                                             incompatible=incompatible, depth=depth)
+    return WatchedInput(watch, incompatible, subscription)
