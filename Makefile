@@ -81,7 +81,7 @@ lint: setup
 	$(VENV)/bin/mypy reach_risk_ros/core reach_risk_ros/offline
 
 pytest: setup
-	$(VPY) -m pytest -q
+	$(VPY) -m pytest -q --durations=25
 
 ## demo: set up, start the nodes, replay bags/cutin_30_25, print the timeline, write the figure
 demo: setup
