@@ -17,7 +17,7 @@ PKG_SOURCES := setup.py setup.cfg package.xml
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 export AMENT_PREFIX_PATH := $(VENV)
 
-.PHONY: test demo setup lint pytest check-tools clean distclean bags bench-table
+.PHONY: test demo setup lint pytest check-tools clean distclean bags bench-table crosscheck
 
 ## test: set up, lint (ruff everywhere, mypy on core/), run pytest
 test: setup lint pytest
@@ -86,6 +86,13 @@ demo: setup
 ## bench-table: fresh run of the benches the README quotes, rewrites its marked performance table
 bench-table: setup
 	$(VENV)/bin/reach-risk bench table --write README.md
+
+## crosscheck: install the optional hj_reachability extra into .venv (jax CPU wheels, pinned in
+## setup.py / constraints.txt) and cross-check the shipped BRS table (one thread, ~15-25 min here)
+crosscheck: setup
+	$(VPY) -m pip install --quiet --no-build-isolation -e '.[crosscheck]' -c constraints.txt
+	mkdir -p out
+	nice -n 10 $(VENV)/bin/reach-risk brs crosscheck --threads 1 --out out/crosscheck.json
 
 ## bags: regenerate the regression bags in bags/ byte for byte
 bags: setup

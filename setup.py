@@ -31,6 +31,14 @@ setup(
           for bag in sorted(p.rstrip("/") for p in glob("bags/*/"))],
     ],
     install_requires=["setuptools"],
+    # Optional, never needed at run time: `reach-risk brs crosscheck` solves a coarse grid of the
+    # BRS model with hj_reachability (issue 16 item 5). `pip install -e .[crosscheck] -c
+    # constraints.txt` or `make crosscheck`; jax's CPU wheels come from the package registry.
+    # The versions are the ones the cross-check in docs/brs/crosscheck.md ran with.
+    extras_require={
+        "crosscheck": ["hj-reachability==0.7.0", "jax==0.10.2", "jaxlib==0.10.2",
+                       "flax==0.12.8"],
+    },
     zip_safe=False,
     maintainer="reach_risk_ros maintainers",
     maintainer_email="maintainers@reach-risk.invalid",

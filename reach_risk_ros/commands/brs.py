@@ -1,5 +1,6 @@
-"""``reach-risk brs compute | query | plot | accuracy | refinement-study``: the offline HJI solve
-and the value table."""
+"""``reach-risk brs compute | query | plot | accuracy | refinement-study | closed-loop |
+crosscheck | exit-time | safe-share``: the offline HJI solve, the value table and what the gate
+decides with it."""
 
 from __future__ import annotations
 
@@ -97,6 +98,63 @@ def register(subparsers: Any) -> None:
     loop.add_argument("--out", type=Path, default=None, help="JSON file of the results")
     loop.add_argument("--json", action="store_true", help="print one JSON object")
     loop.set_defaults(func=_closed_loop)
+
+    cross = sub.add_parser(
+        "crosscheck",
+        help="solve a coarse grid of the same model with hj_reachability (optional extra) and "
+        "compare it with a value table (issue 16 item 5)",
+        description="Needs the optional extra: `pip install -e .[crosscheck] -c constraints.txt` "
+        "or `make crosscheck`; exits 2 with that hint when hj_reachability is missing.",
+    )
+    cross.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+                       help="model, domain, horizon and CFL (default config/brs.yaml)")
+    cross.add_argument("--table", type=Path, default=None, help="default: the shipped table")
+    cross.add_argument(
+        "--steps", type=float, nargs=5, default=None,
+        metavar=("X_M", "Y_M", "PSI_DEG", "V_EGO_MPS", "V_SUR_MPS"),
+        help="coarse grid steps on the config's computational domain (default 1 0.8 9 2 2)",
+    )
+    cross.add_argument("--far-m", type=float, default=1.0,
+                       help="sign agreement is also reported where |V_reference| > this [m]")
+    cross.add_argument("--threads", type=int, default=1,
+                       help="XLA CPU threads (1 = one thread, the default; 0 = XLA's default)")
+    cross.add_argument("--out", type=Path, default=None, help="JSON file of the results")
+    cross.add_argument("--json", action="store_true", help="print one JSON object")
+    cross.set_defaults(func=_crosscheck)
+
+    exits = sub.add_parser(
+        "exit-time",
+        help="per margin, when each vehicle of a bag's /tracks first stops being verified safe "
+        "(the 30/25 cut-in's BRS exit, issue 16 item 6)",
+    )
+    exits.add_argument("--bag", type=Path, default=None,
+                       help="rosbag2 folder with /tracks (default: the shipped bags/cutin_30_25)")
+    exits.add_argument("--object-id", type=int, action="append", default=None,
+                       help="only this object id (repeatable; default: every object; the "
+                       "cut-in bags' cut-in vehicle is 2)")
+    exits.add_argument("--margins", default=None,
+                       help="comma-separated margins [m] (default 0,0.25,0.5,0.75,1 and the "
+                       "shipped margin_m of config/brs.yaml, and 2.5)")
+    exits.add_argument("--table", type=Path, default=None, help="default: the shipped table")
+    exits.add_argument("--json", action="store_true", help="print one JSON object")
+    exits.set_defaults(func=_exit_time)
+
+    share = sub.add_parser(
+        "safe-share",
+        help="per margin, the share of the `bench pipeline` traffic the gate verifies safe "
+        "(offline, no DDS; issue 16 item 2)",
+    )
+    share.add_argument("--vehicles", default="10,30", help="comma-separated vehicle counts")
+    share.add_argument("--seconds", type=float, default=12.0, help="measured seconds per count")
+    share.add_argument("--warmup", type=float, default=3.0, help="seconds not measured first")
+    share.add_argument("--rate-hz", type=float, default=25.0)
+    share.add_argument("--seed", type=int, default=7)
+    share.add_argument("--margins", default=None,
+                       help="comma-separated margins [m] (default 0,0.5,1, the shipped "
+                       "margin_m, 2.5)")
+    share.add_argument("--table", type=Path, default=None, help="default: the shipped table")
+    share.add_argument("--json", action="store_true", help="print one JSON object")
+    share.set_defaults(func=_safe_share)
 
     query = sub.add_parser("query", help="look one relative state up in a value table")
     query.add_argument("x", type=float, help="x_rel [m]")
@@ -285,6 +343,138 @@ def _closed_loop(args: argparse.Namespace) -> int:
             )
             print(f"{name:17s} hits (of starts with V > margin): {hits}; "
                   f"margin with no hit {row['margin_with_no_hit_m']:.3f} m")
+    return 0
+
+
+def _margins(text: str | None, defaults: tuple[float, ...]) -> list[float]:
+    """Margins [m] from ``--margins`` or the defaults plus the shipped margin_m, sorted."""
+    from reach_risk_ros.core.brs.errors import BrsConfigError
+    from reach_risk_ros.core.brs.gate_study import shipped_margin
+
+    if text:
+        try:
+            return [float(v) for v in text.split(",") if v.strip()]
+        except ValueError as err:
+            raise BrsConfigError(f"--margins must be comma-separated numbers: {err}") from err
+    return sorted({*defaults, shipped_margin(DEFAULT_CONFIG)})
+
+
+def _exit_time(args: argparse.Namespace) -> int:
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.commands.sfrs_reference import read_topics
+    from reach_risk_ros.core.brs.gate_study import exit_times, shipped_margin
+    from reach_risk_ros.core.errors import ReachRiskError
+
+    bag = args.bag if args.bag is not None else resources.bag_dir("cutin_30_25")
+    if not (bag / "metadata.yaml").is_file():
+        raise ReachRiskError(f"{bag} is not a rosbag2 folder (no metadata.yaml); pass --bag")
+    margins = _margins(args.margins, (0.0, 0.25, 0.5, 0.75, 1.0, 2.5))
+    table = _load(args.table)
+    frames = read_topics(bag, ("/tracks",))["/tracks"]
+    result = exit_times(table, frames, margins, object_ids=args.object_id)
+    result.update({"bag": str(bag), "table": str(table.path), "margins_m": margins,
+                   "shipped_margin_m": shipped_margin(DEFAULT_CONFIG)})
+    if args.json:
+        print_json(result)
+    else:
+        print(f"{bag}: {result['frames']} frames, {result['duration_s']:.2f} s; table "
+              f"{table.path}; first time not verified safe [s] per margin [m]")
+        for oid, row in result["objects"].items():
+            cells = ", ".join(f"{'never' if t is None else f'{t:.2f}'} @{m}"
+                              for m, t in row["first_unverified_s"].items())
+            print(f"object {oid} (seen {row['first_seen_s']:.2f}..{row['last_seen_s']:.2f} s): "
+                  f"{cells}")
+    return 0
+
+
+def _safe_share(args: argparse.Namespace) -> int:
+    from reach_risk_ros.bench.pipeline import synthetic_frame
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.brs.gate_study import safe_shares, shipped_margin
+
+    margins = _margins(args.margins, (0.0, 0.5, 1.0, 2.5))
+    table = _load(args.table)
+    warm = round(args.warmup * args.rate_hz)
+    total = round((args.warmup + args.seconds) * args.rate_hz)
+    counts = [int(v) for v in args.vehicles.split(",") if v.strip()]
+    result: dict[str, Any] = {
+        "table": str(table.path), "margins_m": margins, "seed": args.seed,
+        "rate_hz": args.rate_hz, "warmup_s": args.warmup, "seconds": args.seconds,
+        "shipped_margin_m": shipped_margin(DEFAULT_CONFIG), "vehicles": {},
+    }
+    for count in counts:
+        frames = (synthetic_frame(i, count, args.rate_hz, args.seed)[0]
+                  for i in range(warm, total))
+        result["vehicles"][str(count)] = safe_shares(table, frames, margins)
+    if args.json:
+        print_json(result)
+    else:
+        print(f"`bench pipeline` traffic (seed {args.seed}, {args.rate_hz:g} Hz, {args.seconds:g}"
+              f" s after {args.warmup:g} s), table {table.path}: verified safe per margin [m]")
+        for count, row in result["vehicles"].items():
+            cells = ", ".join(f"{v:.1%} @{m}" for m, v in row["verified_safe_share"].items())
+            print(f"{count} vehicles ({row['object_frames']} object-frames, "
+                  f"{row['out_of_domain_share']:.1%} out of domain): {cells}")
+    return 0
+
+
+def _crosscheck(args: argparse.Namespace) -> int:
+    import json
+    import sys
+
+    from reach_risk_ros.cli import print_json
+    from reach_risk_ros.core.brs.config import load_config
+    from reach_risk_ros.core.brs.crosscheck import (
+        DEFAULT_STEPS,
+        coarse_grid,
+        compare_with_table,
+        describe_grid,
+        missing_solver,
+    )
+
+    hint = missing_solver()
+    if hint is not None:
+        print(f"reach-risk brs crosscheck: {hint}", file=sys.stderr)
+        return 2
+    from reach_risk_ros.core.brs.crosscheck_hj import limit_threads, solve_reference
+
+    limit_threads(args.threads)
+    config = load_config(args.config)
+    table = _load(args.table)
+    grid = coarse_grid(config, tuple(args.steps) if args.steps else DEFAULT_STEPS)
+    reference, info = solve_reference(config, grid, progress=not args.json)
+    result = {
+        "table": str(table.path),
+        "config": str(args.config),
+        "grid": describe_grid(grid),
+        "reference": info,
+        "comparison": compare_with_table(reference, grid, table, far_m=args.far_m),
+    }
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=1, sort_keys=True))
+    if args.json:
+        print_json(result)
+    else:
+        c = result["comparison"]
+        at = ", ".join(f"{k} {v:g}" for k, v in c["max_optimistic_at"].items())
+        print(f"hj_reachability {info['hj_reachability_version']} (jax {info['jax_version']}) "
+              f"on {grid.size} nodes {grid.shape}, {info['solve_s']:.0f} s; compared with "
+              f"{table.path} at {c['nodes']} nodes of its stored domain")
+        print(f"sign agreement {c['sign_agreement']:.2%}, where |V_hj| > {c['far_m']:g} m "
+              f"{c['sign_agreement_far']:.2%} ({c['nodes_far']} nodes)")
+        print(f"|table - hj| mean {c['mean_abs_difference_m']:.3f} m, max "
+              f"{c['max_abs_difference_m']:.3f} m; mean (table - hj) "
+              f"{c['mean_difference_m']:+.3f} m")
+        print(f"unsafe share (V <= 0): hj {c['unsafe_share_reference']:.2%}, table "
+              f"{c['unsafe_share_table']:.2%}")
+        print(f"largest optimistic difference of the table {c['max_optimistic_difference_m']:.3f}"
+              f" m at {at} (table {c['max_optimistic_table_value_m']:.3f}, hj "
+              f"{c['max_optimistic_reference_value_m']:.3f}); largest pessimistic "
+              f"{c['max_pessimistic_difference_m']:.3f} m")
+        print("hj unsafe but table V > margin: " + ", ".join(
+            f"{v} @{k.removeprefix('table_safe_reference_unsafe_margin_')}"
+            for k, v in c.items() if k.startswith("table_safe_reference_unsafe_margin_")))
     return 0
 
 
