@@ -108,7 +108,14 @@ def register(subparsers: Any) -> None:
     )
     cross.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                        help="model, domain, horizon and CFL (default config/brs.yaml)")
-    cross.add_argument("--table", type=Path, default=None, help="default: the shipped table")
+    cross.add_argument("--table", type=Path, action="append", default=None,
+                       help="table to compare (repeatable: one solve, every table compared; "
+                       "default: the shipped table)")
+    cross.add_argument("--reference", type=Path, default=None,
+                       help="compare with this saved reference (.npz of --save-reference) "
+                       "instead of solving; its grid must be the one of --steps")
+    cross.add_argument("--save-reference", type=Path, default=None,
+                       help="also write the hj_reachability values and grid to this .npz")
     cross.add_argument(
         "--steps", type=float, nargs=5, default=None,
         metavar=("X_M", "Y_M", "PSI_DEG", "V_EGO_MPS", "V_SUR_MPS"),
@@ -429,26 +436,35 @@ def _crosscheck(args: argparse.Namespace) -> int:
         coarse_grid,
         compare_with_table,
         describe_grid,
+        load_reference,
         missing_solver,
+        save_reference,
     )
 
-    hint = missing_solver()
-    if hint is not None:
-        print(f"reach-risk brs crosscheck: {hint}", file=sys.stderr)
-        return 2
-    from reach_risk_ros.core.brs.crosscheck_hj import limit_threads, solve_reference
-
-    limit_threads(args.threads)
     config = load_config(args.config)
-    table = _load(args.table)
     grid = coarse_grid(config, tuple(args.steps) if args.steps else DEFAULT_STEPS)
-    reference, info = solve_reference(config, grid, progress=not args.json)
+    tables = [_load(t) for t in args.table] if args.table else [_load(None)]
+    if args.reference is not None:
+        reference, info = load_reference(args.reference, grid)
+    else:
+        hint = missing_solver()
+        if hint is not None:
+            print(f"reach-risk brs crosscheck: {hint}", file=sys.stderr)
+            return 2
+        from reach_risk_ros.core.brs.crosscheck_hj import limit_threads, solve_reference
+
+        limit_threads(args.threads)
+        reference, info = solve_reference(config, grid, progress=not args.json)
+        if args.save_reference is not None:
+            save_reference(args.save_reference, reference, grid, info)
+    comparisons = [{"table": str(t.path),
+                    **compare_with_table(reference, grid, t, far_m=args.far_m)} for t in tables]
     result = {
-        "table": str(table.path),
         "config": str(args.config),
         "grid": describe_grid(grid),
         "reference": info,
-        "comparison": compare_with_table(reference, grid, table, far_m=args.far_m),
+        "comparison": comparisons[0],
+        "comparisons": comparisons,
     }
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -456,25 +472,37 @@ def _crosscheck(args: argparse.Namespace) -> int:
     if args.json:
         print_json(result)
     else:
-        c = result["comparison"]
-        at = ", ".join(f"{k} {v:g}" for k, v in c["max_optimistic_at"].items())
-        print(f"hj_reachability {info['hj_reachability_version']} (jax {info['jax_version']}) "
-              f"on {grid.size} nodes {grid.shape}, {info['solve_s']:.0f} s; compared with "
-              f"{table.path} at {c['nodes']} nodes of its stored domain")
-        print(f"sign agreement {c['sign_agreement']:.2%}, where |V_hj| > {c['far_m']:g} m "
-              f"{c['sign_agreement_far']:.2%} ({c['nodes_far']} nodes)")
-        print(f"|table - hj| mean {c['mean_abs_difference_m']:.3f} m, max "
-              f"{c['max_abs_difference_m']:.3f} m; mean (table - hj) "
-              f"{c['mean_difference_m']:+.3f} m")
-        print(f"unsafe share (V <= 0): hj {c['unsafe_share_reference']:.2%}, table "
-              f"{c['unsafe_share_table']:.2%}")
-        print(f"largest optimistic difference of the table {c['max_optimistic_difference_m']:.3f}"
-              f" m at {at} (table {c['max_optimistic_table_value_m']:.3f}, hj "
-              f"{c['max_optimistic_reference_value_m']:.3f}); largest pessimistic "
-              f"{c['max_pessimistic_difference_m']:.3f} m")
-        print("hj unsafe but table V > margin: " + ", ".join(
-            f"{v} @{k.removeprefix('table_safe_reference_unsafe_margin_')}"
-            for k, v in c.items() if k.startswith("table_safe_reference_unsafe_margin_")))
+        print(f"hj_reachability {info.get('hj_reachability_version')} (jax "
+              f"{info.get('jax_version')}) on {grid.size} nodes {grid.shape}, "
+              f"{float(info.get('solve_s', 0.0)):.0f} s")
+        for c in comparisons:
+            at = ", ".join(f"{k} {v:g}" for k, v in c["max_optimistic_at"].items())
+            print(f"{c['table']}: {c['nodes']} nodes of its stored domain")
+            print(f"  sign agreement {c['sign_agreement']:.2%}, where |V_hj| > {c['far_m']:g} m "
+                  f"{c['sign_agreement_far']:.2%} ({c['nodes_far']} nodes)")
+            print(f"  |table - hj| mean {c['mean_abs_difference_m']:.3f} m, max "
+                  f"{c['max_abs_difference_m']:.3f} m; mean (table - hj) "
+                  f"{c['mean_difference_m']:+.3f} m")
+            print(f"  unsafe share (V <= 0): hj {c['unsafe_share_reference']:.2%}, table "
+                  f"{c['unsafe_share_table']:.2%}")
+            print(f"  largest optimistic difference of the table "
+                  f"{c['max_optimistic_difference_m']:.3f} m at {at} (table "
+                  f"{c['max_optimistic_table_value_m']:.3f}, hj "
+                  f"{c['max_optimistic_reference_value_m']:.3f}); largest pessimistic "
+                  f"{c['max_pessimistic_difference_m']:.3f} m")
+            if "max_optimistic_difference_near_boundary_m" in c:
+                near_at = ", ".join(f"{k} {v:g}"
+                                    for k, v in c["max_optimistic_near_boundary_at"].items())
+                print(f"  where |V_hj| < {c['near_m']:g} m ({c['nodes_near_boundary']} nodes): "
+                      f"mean |table - hj| {c['mean_abs_difference_near_boundary_m']:.3f} m, "
+                      f"largest optimistic {c['max_optimistic_difference_near_boundary_m']:.3f}"
+                      f" m at {near_at}")
+            needed = c["margin_needed_m"]
+            print(f"  largest table V where hj says unsafe (margin needed against hj): "
+                  f"{'none unsafe' if needed is None else f'{needed:.3f} m'}")
+            print("  hj unsafe but table V > margin: " + ", ".join(
+                f"{v} @{k.removeprefix('table_safe_reference_unsafe_margin_')}"
+                for k, v in c.items() if k.startswith("table_safe_reference_unsafe_margin_")))
     return 0
 
 

@@ -14,6 +14,8 @@ reference: table V - reference V > 0.
 from __future__ import annotations
 
 import importlib.util
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -82,6 +84,7 @@ def compare_with_table(
     table: ValueTable,
     *,
     far_m: float = 1.0,
+    near_m: float = 3.0,
     margins_m: tuple[float, ...] = (0.0, 0.5, 1.0, 2.25, 2.5),
 ) -> dict[str, Any]:
     """Compare ``reference`` (V [m] on ``reference_grid``, shape grid.shape) with ``table``
@@ -96,7 +99,12 @@ def compare_with_table(
     ``max_optimistic_difference_m`` = max d (the table says safer by this much; 0 if nowhere)
     with its node ``max_optimistic_at`` (coordinates, psi in deg) and both values there;
     ``table_safe_reference_unsafe_margin_<m>m``: nodes with reference V <= 0 whose table V >
-    m (what the gate with margin m would call verified safe although the reference does not).
+    m (what the gate with margin m would call verified safe although the reference does not);
+    ``margin_needed_m``: the largest table V where the reference V <= 0 (with a larger margin no
+    such node is verified safe; None if the reference has no unsafe node);
+    ``max_optimistic_difference_near_boundary_m``: max d where |reference| < ``near_m`` (the
+    region the gate's decisions depend on; far from it a difference changes no decision), with
+    its node ``..._near_boundary_at``.
     """
     values = np.asarray(reference, dtype=np.float64)
     if values.shape != reference_grid.shape:
@@ -138,6 +146,20 @@ def compare_with_table(
         "max_optimistic_reference_value_m": float(ref[k]),
         "max_pessimistic_difference_m": max(0.0, float(-np.min(diff))),
     }
+    unsafe = ref <= 0.0
+    figures["margin_needed_m"] = float(tab[unsafe].max()) if unsafe.any() else None
+    near = np.abs(ref) < near_m
+    figures["near_m"] = float(near_m)
+    figures["nodes_near_boundary"] = int(near.sum())
+    if near.any():
+        j = int(np.flatnonzero(near)[np.argmax(diff[near])])
+        at_near = nodes[stored][j].copy()
+        at_near[2] = np.degrees(at_near[2])
+        figures["max_optimistic_difference_near_boundary_m"] = max(0.0, float(diff[j]))
+        figures["max_optimistic_near_boundary_at"] = {name: float(v) for name, v in zip(
+            ("x_rel_m", "y_rel_m", "psi_rel_deg", "v_ego_mps", "v_sur_mps"), at_near,
+            strict=True)}
+        figures["mean_abs_difference_near_boundary_m"] = float(np.mean(np.abs(diff[near])))
     for m in margins_m:
         figures[f"table_safe_reference_unsafe_margin_{m:g}m"] = int(
             np.sum((ref <= 0.0) & (tab > m)))
@@ -153,3 +175,31 @@ def describe_grid(grid: Grid) -> dict[str, Any]:
                      "n": grid.n[i]}
     out["nodes"] = grid.size
     return out
+
+
+def save_reference(path: Path, values: FloatArray, grid: Grid, info: dict[str, Any]) -> None:
+    """Write a reference solve (values float32, grid, facts as JSON) to ``path`` (.npz)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, values=np.asarray(values, dtype=np.float32),
+                        lo=np.asarray(grid.lo), hi=np.asarray(grid.hi), n=np.asarray(grid.n),
+                        info=np.frombuffer(json.dumps(info).encode(), dtype=np.uint8))
+
+
+def load_reference(path: Path, grid: Grid) -> tuple[FloatArray, dict[str, Any]]:
+    """Values and facts of ``save_reference``; refuses a file solved on another grid."""
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            values = archive["values"].astype(np.float64)
+            saved = Grid(tuple(float(v) for v in archive["lo"]),
+                         tuple(float(v) for v in archive["hi"]),
+                         tuple(int(v) for v in archive["n"]))
+            info = json.loads(archive["info"].tobytes())
+    except (OSError, KeyError, ValueError) as err:
+        raise BrsConfigError(f"cannot read the cross-check reference {path}: {err}") from err
+    same = saved.n == grid.n and np.allclose(saved.lo, grid.lo) and np.allclose(saved.hi, grid.hi)
+    if not same:
+        raise BrsConfigError(
+            f"reference {path} was solved on {saved.as_dict()}, not on the grid of these steps "
+            f"{grid.as_dict()}; pass the --steps it was solved with"
+        )
+    return values, dict(info)

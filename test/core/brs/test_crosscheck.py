@@ -9,6 +9,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,10 +22,11 @@ from reach_risk_ros.core.brs.crosscheck import (
     compare_with_table,
     grid_nodes,
     missing_solver,
+    save_reference,
 )
 from reach_risk_ros.core.brs.errors import BrsConfigError
 from reach_risk_ros.core.brs.grid import Grid
-from reach_risk_ros.core.brs.table import ValueTable
+from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
 
 CONFIG = load_config(resources.config_path("brs.yaml"))
 NO_HJ = missing_solver()
@@ -75,6 +77,13 @@ def test_comparison_against_a_table_whose_answer_is_known() -> None:
     # reference unsafe (V <= 0) at x = -10, -5, 0, 5 and the shifted 10; the table at x <= 5
     assert figures["unsafe_share_reference"] == pytest.approx(5 / 11)
     assert figures["unsafe_share_table"] == pytest.approx(4 / 11)
+    # nodes the reference calls unsafe: table -15, -10, -5, 0 and 5 (the shifted slice)
+    assert figures["margin_needed_m"] == pytest.approx(5.0, abs=1e-5)
+    # |reference| < 3 m at x = 0, 5, 10 (-2, 0, -2): differences -3, 0, +7
+    assert figures["nodes_near_boundary"] == 3 * per_slice
+    assert figures["max_optimistic_difference_near_boundary_m"] == pytest.approx(7.0, abs=1e-5)
+    assert figures["max_optimistic_near_boundary_at"]["x_rel_m"] == 10.0
+    assert figures["mean_abs_difference_near_boundary_m"] == pytest.approx(10 / 3, abs=1e-5)
     # the x = 10 slice: reference unsafe, table 5 m: above every margin up to 2.5 m
     for m in ("0", "0.5", "1", "2.25", "2.5"):
         assert figures[f"table_safe_reference_unsafe_margin_{m}m"] == per_slice
@@ -116,6 +125,29 @@ def test_missing_solver_exits_2_with_the_install_hint(monkeypatch: pytest.Monkey
     err = capsys.readouterr().err
     assert "pip install -e .[crosscheck]" in err
     assert "make crosscheck" in err
+
+
+def test_command_compares_a_saved_reference_without_hj(tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """--reference skips the solve: a reference that is the shipped table itself (at the coarse
+    nodes; 2 m above it at the x = 30 m nodes) gives full agreement but there."""
+    grid = coarse_grid(CONFIG, TINY_STEPS)
+    table = load_table(default_table_path())
+    nodes = grid_nodes(grid)
+    values, _ = table.interpolate(nodes)  # extrapolated outside the stored domain: not compared
+    values = values.reshape(grid.shape)
+    values[nodes[:, 0].reshape(grid.shape) == 30.0] += 2.0
+    ref = tmp_path / "ref.npz"
+    save_reference(ref, values, grid, {"solver": "test"})
+    steps = [f"{v:g}" for v in TINY_STEPS]
+    assert main(["brs", "crosscheck", "--reference", str(ref), "--steps", *steps, "--json"]) == 0
+    c = json.loads(capsys.readouterr().out)["comparison"]
+    assert c["nodes"] == 11 * 5 * 5 * 3 * 2
+    assert c["max_optimistic_difference_m"] < 1e-3
+    assert c["max_pessimistic_difference_m"] == pytest.approx(2.0, abs=1e-3)
+    assert c["mean_abs_difference_m"] == pytest.approx(2.0 / 11, abs=1e-3)
+    assert main(["brs", "crosscheck", "--reference", str(ref), "--json"]) == 1  # other grid
+    assert "--steps it was solved with" in capsys.readouterr().err
 
 
 @needs_hj
