@@ -436,6 +436,7 @@ def _crosscheck(args: argparse.Namespace) -> int:
         coarse_grid,
         compare_with_table,
         describe_grid,
+        exact_slice_figures,
         load_reference,
         missing_solver,
         save_reference,
@@ -459,12 +460,16 @@ def _crosscheck(args: argparse.Namespace) -> int:
             save_reference(args.save_reference, reference, grid, info)
     comparisons = [{"table": str(t.path),
                     **compare_with_table(reference, grid, t, far_m=args.far_m)} for t in tables]
+    slices = [exact_slice_figures(reference, grid, t, config) for t in tables]
+    for c, exact in zip(comparisons, slices, strict=True):
+        c["exact_slice_table"] = exact["table"]
     result = {
         "config": str(args.config),
         "grid": describe_grid(grid),
         "reference": info,
         "comparison": comparisons[0],
         "comparisons": comparisons,
+        "exact_slice_reference": slices[0]["reference"],
     }
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -475,6 +480,10 @@ def _crosscheck(args: argparse.Namespace) -> int:
         print(f"hj_reachability {info.get('hj_reachability_version')} (jax "
               f"{info.get('jax_version')}) on {grid.size} nodes {grid.shape}, "
               f"{float(info.get('solve_s', 0.0)):.0f} s")
+        e = result["exact_slice_reference"]
+        print(f"hj on the exact aligned slice ({int(e['nodes'])} coarse nodes): max optimistic "
+              f"{e['max_optimistic_error_m']:.3f} m, margin needed {e['margin_needed_m']:.3f} m, "
+              f"mean |error| near the boundary {e['mean_abs_error_near_boundary_m']:.3f} m")
         for c in comparisons:
             at = ", ".join(f"{k} {v:g}" for k, v in c["max_optimistic_at"].items())
             print(f"{c['table']}: {c['nodes']} nodes of its stored domain")
@@ -500,6 +509,11 @@ def _crosscheck(args: argparse.Namespace) -> int:
             needed = c["margin_needed_m"]
             print(f"  largest table V where hj says unsafe (margin needed against hj): "
                   f"{'none unsafe' if needed is None else f'{needed:.3f} m'}")
+            e = c["exact_slice_table"]
+            print(f"  exact aligned slice ({int(e['nodes'])} coarse nodes): table max "
+                  f"optimistic {e['max_optimistic_error_m']:.3f} m, margin needed "
+                  f"{e['margin_needed_m']:.3f} m, mean |error| near the boundary "
+                  f"{e['mean_abs_error_near_boundary_m']:.3f} m")
             print("  hj unsafe but table V > margin: " + ", ".join(
                 f"{v} @{k.removeprefix('table_safe_reference_unsafe_margin_')}"
                 for k, v in c.items() if k.startswith("table_safe_reference_unsafe_margin_")))

@@ -203,3 +203,39 @@ def load_reference(path: Path, grid: Grid) -> tuple[FloatArray, dict[str, Any]]:
             f"{grid.as_dict()}; pass the --steps it was solved with"
         )
     return values, dict(info)
+
+
+def exact_slice_figures(
+    reference: FloatArray, reference_grid: Grid, table: ValueTable, config: BrsConfig
+) -> dict[str, dict[str, float]]:
+    """Both solutions against the exact aligned-following value (``longitudinal``: y = psi = 0,
+    surrounding ahead, x > 4.5 m) at the coarse nodes of that slice in the stored domain.
+
+    Returns ``{"reference": figures, "table": figures}`` with the figures of
+    ``refinement.error_figures`` (``max_optimistic_error_m``, ``margin_needed_m``, mean |error|
+    near the boundary, false-safe node counts per margin; error = solution - exact [m]).
+    The exact value uses the config's horizon, braking bound (a_sur_min = a_ego_min) and the
+    computational grid's lowest speeds as the speed floors (the saturated faces).
+    """
+    from reach_risk_ros.core.brs.longitudinal import aligned_following_value
+    from reach_risk_ros.core.brs.refinement import error_figures
+
+    nodes = grid_nodes(reference_grid)
+    lo = np.asarray(table.grid.lo)
+    hi = np.asarray(table.grid.hi)
+    tol = 1e-9 * np.asarray(table.grid.steps)
+    stored = ((nodes >= lo - tol) & (nodes <= hi + tol)).all(axis=1)
+    on_slice = (stored & (np.abs(nodes[:, 1]) < 1e-9) & (np.abs(nodes[:, 2]) < 1e-9)
+                & (nodes[:, 0] > 4.5))
+    if not on_slice.any():
+        raise BrsConfigError("the cross-check grid has no node on the aligned slice y = psi = 0")
+    pts = nodes[on_slice]
+    domain = config.compute_grid
+    exact = aligned_following_value(
+        pts[:, 0], pts[:, 3], pts[:, 4], horizon_s=config.horizon_s,
+        brake_mps2=-config.bounds.a_sur_min, v_ego_floor=domain.lo[3],
+        v_sur_floor=domain.lo[4], length_m=config.vehicle_length_m,
+        width_m=config.vehicle_width_m, dt_s=2e-3)
+    tab, _ = table.interpolate(pts)
+    ref = np.asarray(reference, dtype=np.float64).reshape(-1)[on_slice]
+    return {"reference": error_figures(ref, exact), "table": error_figures(tab, exact)}

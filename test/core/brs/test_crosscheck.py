@@ -127,6 +127,29 @@ def test_missing_solver_exits_2_with_the_install_hint(monkeypatch: pytest.Monkey
     assert "make crosscheck" in err
 
 
+def test_exact_slice_figures_measure_a_known_offset() -> None:
+    """A reference equal to the exact aligned-following value + 0.5 m on the slice nodes has
+    max optimistic error 0.5 m; the table's figures are those of `brs accuracy` there."""
+    from reach_risk_ros.core.brs.crosscheck import exact_slice_figures
+    from reach_risk_ros.core.brs.longitudinal import aligned_following_value
+
+    grid = coarse_grid(CONFIG, TINY_STEPS)
+    nodes = grid_nodes(grid)
+    domain = CONFIG.compute_grid
+    exact = aligned_following_value(
+        nodes[:, 0], nodes[:, 3], nodes[:, 4], horizon_s=CONFIG.horizon_s,
+        brake_mps2=-CONFIG.bounds.a_sur_min, v_ego_floor=domain.lo[3],
+        v_sur_floor=domain.lo[4], dt_s=2e-3)
+    figures = exact_slice_figures((exact + 0.5).reshape(grid.shape), grid,
+                                  load_table(default_table_path()), CONFIG)
+    ref = figures["reference"]
+    # x 5, 10, ..., 40 (x > 4.5 m) x v_ego 20, 30, 40 x v_sur 22, 34 on y = psi = 0
+    assert ref["nodes"] == 8 * 3 * 2
+    assert ref["max_optimistic_error_m"] == pytest.approx(0.5)
+    assert ref["max_pessimistic_error_m"] == pytest.approx(-0.5)
+    assert figures["table"]["nodes"] == ref["nodes"]
+
+
 def test_command_compares_a_saved_reference_without_hj(tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
     """--reference skips the solve: a reference that is the shipped table itself (at the coarse
