@@ -455,7 +455,7 @@ def _crosscheck(args: argparse.Namespace) -> int:
         from reach_risk_ros.core.brs.crosscheck_hj import limit_threads, solve_reference
 
         limit_threads(args.threads)
-        reference, info = solve_reference(config, grid, progress=not args.json)
+        reference, info = solve_reference(config, grid, progress=True)  # on stderr
         if args.save_reference is not None:
             save_reference(args.save_reference, reference, grid, info)
     comparisons = [{"table": str(t.path),
