@@ -488,7 +488,9 @@ def _crosscheck(args: argparse.Namespace) -> int:
             at = ", ".join(f"{k} {v:g}" for k, v in c["max_optimistic_at"].items())
             print(f"{c['table']}: {c['nodes']} nodes of its stored domain")
             print(f"  sign agreement {c['sign_agreement']:.2%}, where |V_hj| > {c['far_m']:g} m "
-                  f"{c['sign_agreement_far']:.2%} ({c['nodes_far']} nodes)")
+                  f"{c['sign_agreement_far']:.2%} ({c['nodes_far']} nodes; disagreeing: "
+                  f"{c['far_disagreements_table_optimistic']} table optimistic, "
+                  f"{c['far_disagreements_table_pessimistic']} table pessimistic)")
             print(f"  |table - hj| mean {c['mean_abs_difference_m']:.3f} m, max "
                   f"{c['max_abs_difference_m']:.3f} m; mean (table - hj) "
                   f"{c['mean_difference_m']:+.3f} m")

@@ -93,7 +93,9 @@ def compare_with_table(
 
     Returns (all shares in [0, 1], lengths in m; d = table - reference):
     ``nodes`` compared; ``sign_agreement`` share of nodes where both say unsafe (V <= 0) or
-    both safe; ``sign_agreement_far`` the same where |reference| > ``far_m`` (``nodes_far``);
+    both safe; ``sign_agreement_far`` the same where |reference| > ``far_m`` (``nodes_far``),
+    its disagreements split into ``far_disagreements_table_optimistic`` (reference < -far_m,
+    table > 0) and ``..._pessimistic`` (reference > far_m, table <= 0);
     ``mean_abs_difference_m``, ``max_abs_difference_m``, ``mean_difference_m`` (mean of d);
     ``unsafe_share_reference`` / ``unsafe_share_table`` (V <= 0);
     ``max_optimistic_difference_m`` = max d (the table says safer by this much; 0 if nowhere)
@@ -134,6 +136,8 @@ def compare_with_table(
         "sign_agreement": float(np.mean((ref <= 0.0) == (tab <= 0.0))),
         "sign_agreement_far": (float(np.mean((ref[far] <= 0.0) == (tab[far] <= 0.0)))
                                if far.any() else float("nan")),
+        "far_disagreements_table_optimistic": int(np.sum((ref < -far_m) & (tab > 0.0))),
+        "far_disagreements_table_pessimistic": int(np.sum((ref > far_m) & (tab <= 0.0))),
         "mean_abs_difference_m": float(np.mean(np.abs(diff))),
         "max_abs_difference_m": float(np.max(np.abs(diff))),
         "mean_difference_m": float(np.mean(diff)),

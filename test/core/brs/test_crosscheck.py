@@ -66,6 +66,8 @@ def test_comparison_against_a_table_whose_answer_is_known() -> None:
     # |reference| > 1 everywhere but at x = 5 (reference 0); the disagreeing slice stays
     assert figures["nodes_far"] == 10 * per_slice
     assert figures["sign_agreement_far"] == pytest.approx(0.9)
+    assert figures["far_disagreements_table_optimistic"] == per_slice
+    assert figures["far_disagreements_table_pessimistic"] == 0
     assert figures["mean_abs_difference_m"] == pytest.approx(10 / 11, abs=1e-5)
     assert figures["mean_difference_m"] == pytest.approx(4 / 11, abs=1e-5)
     assert figures["max_abs_difference_m"] == pytest.approx(7.0, abs=1e-5)
