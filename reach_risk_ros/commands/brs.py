@@ -95,6 +95,9 @@ def register(subparsers: Any) -> None:
         "--strategies", default="worst_case,brake_straight,brake_cut_in,close_gap_cut_in,"
         "cut_in_hold,random", help="comma-separated surrounding strategies",
     )
+    loop.add_argument("--psi-on-nodes", action="store_true",
+                      help="start with psi_rel on a grid node (the other coordinates off-node): "
+                      "separates the lookup error between psi nodes")
     loop.add_argument("--out", type=Path, default=None, help="JSON file of the results")
     loop.add_argument("--json", action="store_true", help="print one JSON object")
     loop.set_defaults(func=_closed_loop)
@@ -332,7 +335,7 @@ def _closed_loop(args: argparse.Namespace) -> int:
         table, source, bounds, horizon_s=float(meta["horizon_s"]), sur_speed=sur_speed,
         starts=args.starts, seed=args.seed, band_m=(args.band[0], args.band[1]), dt_s=args.dt,
         strategies=strategies, length_m=float(dyn["vehicle_length_m"]),
-        width_m=float(dyn["vehicle_width_m"]),
+        width_m=float(dyn["vehicle_width_m"]), psi_on_nodes=args.psi_on_nodes,
     )
     result["table"] = str(table.path)
     result["controller"] = controller

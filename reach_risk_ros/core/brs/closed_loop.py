@@ -204,10 +204,13 @@ def simulate(
 
 
 def sample_starts(
-    table: ValueTable, count: int, rng: np.random.Generator, v_min: float, v_max: float
+    table: ValueTable, count: int, rng: np.random.Generator, v_min: float, v_max: float,
+    *, psi_on_nodes: bool = False,
 ) -> tuple[FloatArray, FloatArray]:
     """``count`` uniform random states of the table's domain with v_min < V <= v_max [m]
-    (rejection sampling; continuous coordinates, so off-node): (states (count, 5), V (count,))."""
+    (rejection sampling; continuous coordinates, so off-node): (states (count, 5), V (count,)).
+    ``psi_on_nodes``: psi_rel of each candidate is moved to its nearest grid node (the other four
+    coordinates stay off-node), which separates the lookup error between psi nodes."""
     grid = table.grid
     lo, hi = np.asarray(grid.lo), np.asarray(grid.hi)
     kept: list[FloatArray] = []
@@ -215,6 +218,9 @@ def sample_starts(
     have = 0
     while have < count:
         candidate = rng.uniform(lo, hi, size=(200_000, 5))
+        if psi_on_nodes:
+            step = grid.step(2)
+            candidate[:, 2] = grid.lo[2] + np.round((candidate[:, 2] - grid.lo[2]) / step) * step
         value, _ = table.interpolate(candidate)
         keep = (value > v_min) & (value <= v_max)
         kept.append(candidate[keep])
@@ -250,19 +256,21 @@ def closed_loop_study(
     margins: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.5),
     length_m: float = 4.0,
     width_m: float = 2.0,
+    psi_on_nodes: bool = False,
 ) -> dict[str, Any]:
     """Closed loop from ``starts`` sampled states with V in ``band_m`` (fixed ``seed``) against
     each strategy (the same starts for every one). Returns per strategy and in total the hits
     (min l <= 0 within ``horizon_s``) by margin, the smallest margin with no hit (the largest
-    start V of a hit; 0 if none), and the worst hits' start states."""
+    start V of a hit; 0 if none), and the worst hits' start states. ``psi_on_nodes``: starts
+    with psi_rel on a grid node (``sample_starts``)."""
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
-    initial, start_values = sample_starts(table, starts, rng, *band_m)
+    initial, start_values = sample_starts(table, starts, rng, *band_m, psi_on_nodes=psi_on_nodes)
     grid = table.grid
     ego_lo, ego_hi = grid.lo[3], grid.hi[3]
     result: dict[str, Any] = {
         "starts": int(starts), "seed": int(seed), "band_m": list(band_m), "dt_s": dt_s,
-        "horizon_s": horizon_s, "sur_speed_mps": list(sur_speed),
+        "horizon_s": horizon_s, "sur_speed_mps": list(sur_speed), "psi_on_nodes": psi_on_nodes,
         "ego_speed_mps": [ego_lo, ego_hi], "strategies": {},
     }
     all_hits: list[tuple[float, str, list[float]]] = []
