@@ -105,13 +105,7 @@ def sigma_scheme() -> str:
 
 def gate_margin() -> float:
     """``margin_m`` of ``brs_gate_node`` in config/brs.yaml (0, the paper's, when absent)."""
-    import yaml
-
     from reach_risk_ros.core.resources import config_path
+    from reach_risk_ros.offline.brs.gate_study import shipped_margin
 
-    path = config_path("brs.yaml")
-    if not path.exists():
-        return 0.0
-    raw = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    params = raw.get("brs_gate_node", {}).get("ros__parameters", {})
-    return float(params.get("margin_m", 0.0))
+    return shipped_margin(config_path("brs.yaml"))
