@@ -3,7 +3,9 @@
 The shipped scheme (config/sfrs.yaml: ``mean_offset`` cells, bounded inputs, the Minkowski
 collision region) and the previous one (``split`` rounding, open input cells) are timed in the
 same run, interleaved repetition by repetition (``old_*`` keys, ``new_over_old_*`` ratios), so
-that a busy or slow machine affects both alike. The internals below (compiled kernel, torch
+that a busy or slow machine affects both alike; so is the shipped scheme with the mean-offset
+kernel before issue 14 (``kernel_before_*``, ``moments._propagate_means``: the same bits as
+``mean_kernel.propagate_means_fast``, slower). The internals below (compiled kernel, torch
 sparse, dense) are those of the cell propagators, timed on the old scheme.
 
 Timed per vehicle: prediction validation, the exact input-cell integrals for 3 maneuvers x 5
@@ -83,6 +85,8 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         settings.grid, position_rounding=args.old_rounding, input_cells="open"))
     estimator = SfrsEstimator(settings, args.device)
     old_estimator = SfrsEstimator(old_settings, args.device)
+    # the same scheme with the mean-offset kernel before issue 14 (same bits): ``kernel_*``
+    kernel_estimator = SfrsEstimator(settings, args.device, reference_kernel=True)
     grid = estimator.grid
     betas = settings.betas_for(args.method)
     belief = torch.full((max(len(betas), 1),), 1.0 / max(len(betas), 1), dtype=torch.float64,
@@ -105,17 +109,22 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     for case in cases[:3]:  # warm-up
         one(case, estimator)
         one(case, old_estimator)
+        one(case, kernel_estimator)
     single: list[float] = []
     old_single: list[float] = []
+    kernel_single: list[float] = []
     for r in range(args.repeats):
-        for est, out in ((estimator, single), (old_estimator, old_single)):
+        for est, out in ((estimator, single), (old_estimator, old_single),
+                         (kernel_estimator, kernel_single)):
             t0 = time.perf_counter()
             one(cases[r % len(cases)], est)
             out.append((time.perf_counter() - t0) * 1e3)
     multi: list[float] = []
     old_multi: list[float] = []
+    kernel_multi: list[float] = []
     for _ in range(max(args.repeats // 5, 3)):
-        for est, out in ((estimator, multi), (old_estimator, old_multi)):
+        for est, out in ((estimator, multi), (old_estimator, old_multi),
+                         (kernel_estimator, kernel_multi)):
             t0 = time.perf_counter()
             for case in cases[: args.vehicles]:
                 one(case, est)
@@ -133,16 +142,25 @@ def run(args: argparse.Namespace) -> dict[str, float]:
                                    grid.device)  # type: ignore[arg-type]
         tables = estimator.psrs_tables(params, betas, belief)
         start, region = mean_start(grid, vx, vy), region_table(grid, ego, 4.0, 2.0)
-        fast_ms, torch_ms = [], []
+        fast_ms, torch_ms, kernel_ms = [], [], []
         for _ in range(max(args.repeats // 3, 3)):
             t0 = time.perf_counter()
             fast = estimator.propagate_means(vx, vy, tables, ego)
             fast_ms.append((time.perf_counter() - t0) * 1e3)
             t0 = time.perf_counter()
+            before = kernel_estimator.propagate_means(vx, vy, tables, ego)
+            kernel_ms.append((time.perf_counter() - t0) * 1e3)
+            t0 = time.perf_counter()
             ref = propagate_means_torch(grid, start, tables, region)
             torch_ms.append((time.perf_counter() - t0) * 1e3)
         means_figures = {
             "mean_offset_compiled_median_ms": statistics.median(fast_ms),
+            "mean_offset_kernel_before_median_ms": statistics.median(kernel_ms),
+            "mean_offset_compiled_over_before_ratio": (
+                statistics.median(fast_ms) / statistics.median(kernel_ms)),
+            "mean_offset_compiled_vs_before_max_abs_diff": max(
+                float((fast.positions - before.positions).abs().max()),
+                float((fast.step_probabilities - before.step_probabilities).abs().max())),
             "mean_offset_torch_median_ms": statistics.median(torch_ms),
             "mean_offset_compiled_vs_torch_max_abs_diff": float(
                 (fast.positions - ref.positions).abs().max()),
@@ -153,6 +171,10 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         f"vehicles_{args.vehicles}_median_ms": statistics.median(multi),
         "old_one_vehicle_median_ms": statistics.median(old_single),
         f"old_vehicles_{args.vehicles}_median_ms": statistics.median(old_multi),
+        "kernel_before_one_vehicle_median_ms": statistics.median(kernel_single),
+        f"kernel_before_vehicles_{args.vehicles}_median_ms": statistics.median(kernel_multi),
+        f"new_over_kernel_before_vehicles_{args.vehicles}_ratio": (
+            statistics.median(multi) / statistics.median(kernel_multi)),
         "new_over_old_one_vehicle_ratio": statistics.median(single) / statistics.median(
             old_single),
         f"new_over_old_vehicles_{args.vehicles}_ratio": (

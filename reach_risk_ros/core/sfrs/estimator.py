@@ -57,15 +57,18 @@ class SfrsEstimator:
 
     Propagation: on the CPU the compiled kernel (``core/sfrs/kernel.py``), on other devices the
     torch ``SparsePropagator``; both equal the dense reference (tests). ``compiled=False``
-    forces the torch path on the CPU too (benchmark baseline, cross-checks). Thread-safe for
-    ``estimate`` / ``propagate``: each thread uses its own compiled propagator (its buffers are
-    per instance; ``prepare_thread`` creates it ahead of use).
+    forces the torch path on the CPU too (benchmark baseline, cross-checks);
+    ``reference_kernel=True`` runs the mean-offset kernel before issue 14 (same bits, slower).
+    Thread-safe for ``estimate`` / ``propagate``: each thread uses its own compiled propagator
+    (its buffers are per instance; ``prepare_thread`` creates it ahead of use).
     """
 
     def __init__(
         self, settings: SfrsSettings, device: str | torch.device = "cpu", compiled: bool = True,
+        reference_kernel: bool = False,
     ) -> None:
         self.settings = settings
+        self.reference_kernel = reference_kernel  # the mean-offset kernel before issue 14
         self.grid = SfrsGrid(settings.grid, settings.constraints, device)
         self.propagator = SparsePropagator(self.grid)
         on_cpu = compiled and self.grid.device.type == "cpu"
@@ -74,7 +77,7 @@ class SfrsEstimator:
         self._local = threading.local()
         if self.grid.mean_offset:
             if on_cpu:
-                self.means = MeanPropagator(self.grid)
+                self.means = MeanPropagator(self.grid, reference_kernel)
                 self._local.means = self.means
                 self._warm_up_means()
         elif on_cpu:
@@ -105,7 +108,7 @@ class SfrsEstimator:
             return None
         mine: MeanPropagator | None = getattr(self._local, "means", None)
         if mine is None:
-            mine = MeanPropagator(self.grid)
+            mine = MeanPropagator(self.grid, self.reference_kernel)
             self._local.means = mine
         return mine
 

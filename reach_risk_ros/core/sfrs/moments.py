@@ -646,10 +646,15 @@ def _start_row(grid: SfrsGrid, start: MeanStart) -> NDArray[np.float64]:
 
 class MeanPropagator:
     """Compiled mean-offset propagation on one grid (CPU). Owns about 50 MB of scratch: one
-    instance per thread."""
+    instance per thread. ``reference=True`` runs ``_propagate_means`` (the kernel before issue
+    14) instead of ``mean_kernel.propagate_means_fast``; both give the same bits."""
 
-    def __init__(self, grid: SfrsGrid) -> None:
+    def __init__(self, grid: SfrsGrid, reference: bool = False) -> None:
+        from reach_risk_ros.core.sfrs.mean_kernel import propagate_means_fast  # (imports moments)
+
         self.grid = grid
+        self.reference = reference
+        self._fast_kernel = propagate_means_fast
         c = grid.config
         self.axes = np.array([c.x_m.min, c.x_m.step, c.y_m.min, c.y_m.step, c.vx_mps.min,
                               c.vx_mps.step, c.vy_mps.min, c.vy_mps.step, c.dt_s])
@@ -660,6 +665,8 @@ class MeanPropagator:
         self.acc = np.zeros((grid.n_states, 11))
         self.mark = np.zeros(grid.n_states, dtype=np.bool_)
         self.touched = np.empty(grid.n_states, dtype=np.int64)
+        self.w_list = np.empty((grid.nw, grid.nu), dtype=np.int64)
+        self.slot = np.full(grid.n_states, -1, dtype=np.int64)
 
     def propagate(
         self, start: MeanStart, tables: InputTables, region: NDArray[np.float64]
@@ -671,12 +678,18 @@ class MeanPropagator:
         out_left = np.zeros(steps)
         out_hit = np.zeros(steps)
         out_moments = np.zeros((steps, 5))
-        _propagate_means(
+        inputs = (
             _start_row(g, start), self.axes, self.shape, self.shift_vx, self.shift_vy,
             self.admissible,
             np.ascontiguousarray(tables.ptilde.detach().cpu().numpy(), dtype=np.float64),
             _accel(g, tables), _fallback_data(g, tables), np.ascontiguousarray(region),
-            self.acc, self.mark, self.touched, out_positions, out_left, out_hit, out_moments)
+            self.acc)
+        if self.reference:
+            _propagate_means(*inputs, self.mark, self.touched, out_positions, out_left, out_hit,
+                             out_moments)
+        else:
+            self._fast_kernel(*inputs, self.slot, self.touched, self.w_list, out_positions,
+                              out_left, out_hit, out_moments)
         mean, std = _moments_to_stats(out_moments)
         return MeanPropagation(
             torch.from_numpy(out_positions.reshape(steps, g.nx, g.ny)),
