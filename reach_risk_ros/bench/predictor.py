@@ -5,7 +5,11 @@ Feeds a synthetic 3-lane scene at 25 Hz until every vehicle has 2 s of history, 
 conversion to AccelPrediction) per frame, as wall time and as the CPU time of the calling thread
 (``frame_cpu_*``: what one core spends; less sensitive to other processes on a shared machine).
 
-Baselines in the same run: ``reference_*`` is the same frame through a second OnlinePredictor
+Baselines in the same run: ``torch_*`` is the same frame through an OnlinePredictor with
+``backend="torch"`` (the torch fast path, the default before issue 14; the shipped default is
+``backend="auto"``, the fused numba forward where its startup check passes: ``forward_backend``,
+``backend_check_*``); ``features_cpu_mean_ms`` is the resampling and feature encoding of the
+frame alone; ``reference_*`` is the same frame through a second OnlinePredictor
 with ``reference=True`` (the model's own forward pass over all 8 steps: the path before the
 fast forward pass), timed alternately with the fast one frame by frame so that both see the same
 machine load (``fast_over_reference_cpu_ratio``; ``reference_max_abs_diff`` is the largest
@@ -102,9 +106,11 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     else:  # same architecture, same cost; reported as untrained
         model = Predictor("tlstma", PredictorConfig())
     road = RoadGeometry(0, "road", (-5.625, -1.875, 1.875, 5.625))
-    online = OnlinePredictor(model)
+    online = OnlinePredictor(model)  # the shipped default (backend auto: numba where checked)
+    torch_path = OnlinePredictor(model, backend="torch")  # the default before issue 14
     reference = OnlinePredictor(model, reference=True)
     online.set_road(road)
+    torch_path.set_road(road)
     reference.set_road(road)
     warm = 60  # 2.4 s of history at 25 Hz
     frames = _frames(args.vehicles, warm + args.frames, args.seed)
@@ -112,27 +118,35 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     probe.set_road(road)
     for f in frames[:warm]:
         online.update(f)  # type: ignore[arg-type]
+        torch_path.update(f)  # type: ignore[arg-type]
         reference.update(f)  # type: ignore[arg-type]
         probe.features(f)  # type: ignore[arg-type]
     frame_batches: list[object] = []
     times, cpu_times, ref_times, ref_cpu_times = [], [], [], []
+    torch_times: list[float] = []
+    torch_cpu_times: list[float] = []
+    feature_cpu_times: list[float] = []
     count = 0
     max_diff = 0.0
     for k, f in enumerate(frames[warm:]):
-        pair = [(online, times, cpu_times), (reference, ref_times, ref_cpu_times)]
+        trio = [(online, times, cpu_times), (torch_path, torch_times, torch_cpu_times),
+                (reference, ref_times, ref_cpu_times)]
         results = {}
-        for predictor, wall, cpu in pair if k % 2 == 0 else pair[::-1]:  # alternate the order
+        for predictor, wall, cpu in trio[k % 3:] + trio[: k % 3]:  # rotate the order
             start, cpu_start = time.perf_counter(), time.thread_time()
             results[id(predictor)] = predictor.update(f)  # type: ignore[arg-type]
             wall.append(time.perf_counter() - start)
             cpu.append(time.thread_time() - cpu_start)
+        cpu_start = time.thread_time()
         _, features = probe.features(f)  # type: ignore[arg-type]
+        feature_cpu_times.append(time.thread_time() - cpu_start)
         if features is not None and k % 10 == 0:
             frame_batches.append(TensorBatch.from_features(features))
         result = results[id(online)]
         count = len(result.predictions.predictions)
         max_diff = max(max_diff, _max_abs_diff(result, results[id(reference)]))
     ms, cpu_ms = 1e3 * np.asarray(times), 1e3 * np.asarray(cpu_times)
+    torch_cpu_ms = 1e3 * np.asarray(torch_cpu_times)
     ref_ms, ref_cpu_ms = 1e3 * np.asarray(ref_times), 1e3 * np.asarray(ref_cpu_times)
 
     # Baseline: CA forward and T-LSTMa forward alone on the same feature batch.
@@ -156,8 +170,9 @@ def run(args: argparse.Namespace) -> dict[str, float]:
                 fn(batch)  # type: ignore[operator]
         return 1e3 * (time.perf_counter() - start) / reps
 
-    fast = FastForward(model, online.settings.published_steps)
+    fast = FastForward(model, online.settings.published_steps)  # torch (before issue 14)
     forward_ms = timed(fast)
+    online_forward_ms = timed(online._fast)  # what the shipped default runs
     reference_forward_ms = timed(model)
     ca_ms = timed(ca)
     candidates = _candidates(model, online.settings.published_steps, batch, frame_batches)
@@ -170,6 +185,14 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "frame_p95_ms": float(np.percentile(ms, 95)),
         "frame_cpu_mean_ms": float(cpu_ms.mean()),
         "frame_cpu_median_ms": float(np.median(cpu_ms)),
+        "forward_backend": online.backend.backend,  # type: ignore[dict-item]
+        "backend_check_max_scaled_diff": float(online.backend.max_scaled_diff or float("nan")),
+        "backend_check_max_abs_diff": float(online.backend.max_abs_diff or float("nan")),
+        "torch_frame_mean_ms": float(1e3 * np.mean(torch_times)),
+        "torch_frame_cpu_mean_ms": float(torch_cpu_ms.mean()),
+        "frame_over_torch_cpu_ratio": float(cpu_ms.mean() / torch_cpu_ms.mean()),
+        "features_cpu_mean_ms": float(1e3 * np.mean(feature_cpu_times)),
+        "online_forward_only_ms": online_forward_ms,
         "reference_frame_mean_ms": float(ref_ms.mean()),
         "reference_frame_cpu_mean_ms": float(ref_cpu_ms.mean()),
         "fast_over_reference_cpu_ratio": float(cpu_ms.mean() / ref_cpu_ms.mean()),

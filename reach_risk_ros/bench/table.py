@@ -133,7 +133,9 @@ ROWS: list[Row] = [
     ("brs", "BRS lookup, one query", lambda f: f"{_f(f.get('brs.lookup_single_us'))} us",
      "<= 50 us", lambda f: _le(f, "brs.lookup_single_us", 50.0), "bench brs"),
     ("predictor", "predictor, 16 vehicles, one frame (CPU mean)",
-     lambda f: f"{_f(f.get('predictor.frame_cpu_mean_ms'))} ms (reference path "
+     lambda f: f"{_f(f.get('predictor.frame_cpu_mean_ms'))} ms, forward "
+               f"{f.get('predictor.forward_backend', '?')} (torch path before issue 14 "
+               f"{_f(f.get('predictor.torch_frame_cpu_mean_ms'))} ms, reference path "
                f"{_f(f.get('predictor.reference_frame_cpu_mean_ms'))} ms)",
      "<= 2 ms", lambda f: _le(f, "predictor.frame_cpu_mean_ms", 2.0),
      "bench predictor --frames 200"),

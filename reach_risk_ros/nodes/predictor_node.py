@@ -155,6 +155,7 @@ class PredictorNode(Node):
             f"{loaded.config.step_dt_s} s, trained on {loaded.info.get('data', 'unknown data')}"
             f"; sigmas: {scheme}"
             + (f" (calibrated on {calibration.fitted_on})" if calibration is not None else "")
+            + f"; forward pass: {self._backend_text()}"
         )
         self._publisher = self.create_publisher(
             AccelPredictionArray, str(out_topic), qos_for("/predictions")
@@ -219,9 +220,19 @@ class PredictorNode(Node):
                                      "expected_frame_id": self._expected_frame,
                                      "frames_wrong_frame_id": self._wrong_frame,
                                      "frames_not_received": self._gaps.lost,
-                                     "lost_frame_detection": self._gaps.detection}
+                                     "lost_frame_detection": self._gaps.detection,
+                                     "forward_backend": self.predictor.backend.backend}
         values.update({f"skipped_{k}": v for k, v in sorted(skipped.items())})
         return level, message, values
+
+    def _backend_text(self) -> str:
+        """The forward pass in use and its startup check (core/predict/backend.py)."""
+        choice = self.predictor.backend
+        if choice.max_scaled_diff is None:
+            return choice.backend + (f" ({choice.reason})" if choice.reason else "")
+        return (f"{choice.backend} (checked against the model's own forward: max difference "
+                f"{choice.max_abs_diff:.2g}, {choice.max_scaled_diff:.2g} scaled"
+                + (f"; {choice.reason}" if choice.reason else "") + ")")
 
     def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
         value = self.declare_parameter(

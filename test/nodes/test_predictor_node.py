@@ -200,6 +200,8 @@ def test_a_busy_node_predicts_the_newest_frame_and_counts_the_others(
                    "no /diagnostics after the lockstep frames")
         before = int(values()["frames_not_received"])  # repeats of frame 0 during discovery
         assert values()["lost_frame_detection"] == "on"
+        # issue 14: the fused numba forward passed its startup check on the shipped checkpoint
+        assert values()["forward_backend"] == "numba"
         # 200 frames 2 ms apart (0.4 s of track time, within max_gap_s: the histories bridge
         # the frames the node does not see), published as fast as this process can
         burst = [51 + 0.05 * j for j in range(1, 201)]

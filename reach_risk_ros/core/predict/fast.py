@@ -104,8 +104,10 @@ class FastForward:
     device falls back to torch): about 1.6 times as fast for 16 vehicles, but its float32 rounding
     differs from torch's (other summation orders in every product), up to about 7e-5 on the
     published sigmas of the shipped checkpoints against the model's own forward pass, where the
-    torch rewrite stays within about 1.5e-5; so it is opt-in (``reach-risk bench predictor``
-    reports both).
+    torch rewrite stays within about 1.5e-5. Since issue 14 the online predictor runs it by
+    default on the CPU after a startup check against the model's own forward pass (1e-5 of
+    max(1, |value|), :mod:`~reach_risk_ros.core.predict.backend`; ``reach-risk bench
+    predictor`` reports both).
     """
 
     def __init__(self, model: Predictor, steps: int | None = None, backend: str = "torch") -> None:

@@ -248,6 +248,18 @@ def _decode(gx, w_hh_t, w_head_t, b_head, steps):  # type: ignore[no-untyped-def
 
 
 @njit(cache=True, nogil=True, error_model="numpy")  # type: ignore[untyped-decorator]
+def _affine(x, w_t, b):  # type: ignore[no-untyped-def]
+    """x W^T + b (b broadcast over the rows), float32, with numba's BLAS (the calling thread's
+    thread count, :meth:`FusedForward.raw`; numpy's own OpenBLAS would start its threads)."""
+    y = np.dot(x, w_t)
+    n, m = y.shape
+    for r in range(n):
+        for k in range(m):
+            y[r, k] += b[k]
+    return y
+
+
+@njit(cache=True, nogil=True, error_model="numpy")  # type: ignore[untyped-decorator]
 def _leaky_fc(x, w_t, b):  # type: ignore[no-untyped-def]
     """LeakyReLU(x W^T + b)."""
     y = np.dot(x, w_t)
@@ -399,7 +411,11 @@ class FusedForward:
 
         Runs on the calling thread alone: the products are small (at most a few hundred rows),
         and OpenBLAS's own threads cost more than they save here (and compete with the node's
-        other work); the calling thread's BLAS thread count is restored afterwards."""
+        other work); the calling thread's BLAS thread count is restored afterwards. Every
+        product goes through numba's BLAS (scipy's OpenBLAS, whose thread count is set here):
+        until issue 14 three of them were numpy's ``@``, whose OpenBLAS started its own threads
+        (16 vehicles at load 5: 8.5 ms of CPU and 34 ms of wall time per frame instead of 2.9
+        and 5.7, ``OPENBLAS_NUM_THREADS=1`` gave the latter)."""
         set_threads = _BLAS_THREADS
         previous = set_threads(1) if set_threads is not None else 0
         try:
@@ -443,18 +459,19 @@ class FusedForward:
             self.b2,
         )
         enc = np.concatenate([dyn, pooled], axis=1)  # (B, E)
-        gates = (enc @ self.dec_w_enc_t)[:, None, :] + self.dec_mode  # (B, M, 4H)
+        zero = np.zeros(self.dec_w_enc_t.shape[1], np.float32)
+        gates = _affine(enc, self.dec_w_enc_t, zero)[:, None, :] + self.dec_mode  # (B, M, 4H)
         raw = _decode(
             gates.reshape(b * MANEUVERS, -1), self.dec_w_hh_t, self.head_w_t, self.head_b, k
         ).reshape(b, MANEUVERS, k, 5)
         if self.stage1 is not None:
             s1_enc = self.stage1(np.ascontiguousarray(maneuver_features, np.float32))
             fc = _leaky_fc(s1_enc, self.fc_w_t, self.fc_b)
-            gx = fc @ self.s1_w_ih_t + self.s1_bias
+            gx = _affine(fc, self.s1_w_ih_t, self.s1_bias)
             logits = _decode(gx, self.s1_w_hh_t, self.s1_head_w_t, self.s1_head_b, k)
             log_m = _log_softmax_rows(logits.reshape(b * k, MANEUVERS)).reshape(b, k, MANEUVERS)
             return raw, np.ascontiguousarray(log_m.transpose(0, 2, 1))
         if self.joint_w_t is None or self.joint_b is None:
             raise PredictError("a joint model needs its maneuver head")
-        log_p = _log_softmax_rows((enc @ self.joint_w_t + self.joint_b).astype(np.float32))
+        log_p = _log_softmax_rows(_affine(enc, self.joint_w_t, self.joint_b))
         return raw, np.ascontiguousarray(np.broadcast_to(log_p[:, :, None], (b, MANEUVERS, k)))

@@ -22,6 +22,11 @@
 * **Forward pass:** :class:`~reach_risk_ros.core.predict.fast.FastForward` (the model's forward
   pass rewritten for inference, only the published steps); ``reference=True`` runs the model's
   own ``forward`` instead (the previous path, kept as the reference the tests compare with).
+  ``backend`` (issue 14): "auto" runs the fused numba forward on the CPU where its startup
+  check against the model's own forward passes, else the torch rewrite (GPUs, fallback);
+  "torch" the torch rewrite (the path before issue 14); :mod:`~reach_risk_ros.core.predict.
+  backend`, the choice in ``backend`` (:class:`~reach_risk_ros.core.predict.backend.
+  BackendChoice`).
 * **Sigma calibration** (``calibration``, from the checkpoint): applied to the forward pass's
   table, so each maneuver is published as two modes (core and tail of a scale mixture,
   :mod:`reach_risk_ros.core.predict.calibration`); None publishes the model's sigmas (the
@@ -40,6 +45,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from reach_risk_ros.core.predict.backend import BackendChoice, choose_forward
 from reach_risk_ros.core.predict.calibration import SigmaCalibration
 from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
@@ -178,6 +184,8 @@ class OnlinePredictor:
         device: str = "cpu",
         reference: bool = False,
         calibration: SigmaCalibration | None = None,
+        *,
+        backend: str = "auto",
     ) -> None:
         if not model.spec.outputs_acceleration:
             raise CheckpointError(
@@ -195,7 +203,10 @@ class OnlinePredictor:
         self.device = device
         self.reference = reference
         self.calibration = calibration
-        self._fast = FastForward(self.model, self.settings.published_steps)
+        self._fast: FastForward
+        self.backend: BackendChoice  # the forward pass in use and its startup check
+        self._fast, self.backend = choose_forward(
+            self.model, self.settings.published_steps, device, "torch" if reference else backend)
         self.lanes: LaneGeometry | None = None
         self._histories: dict[int, _History] = {}
         self._last_seen_s: dict[int, float] = {}

@@ -134,7 +134,9 @@ def test_fast_forward_rejects_bad_step_counts_and_trajectory_tables() -> None:
 def test_online_fast_path_equals_reference_path(kind: str) -> None:
     """Every published number of every frame of the simulated sequence, fast vs reference."""
     frames, road = _traffic()
-    fast = OnlinePredictor(_shipped(kind))
+    # the torch fast path (the default before issue 14, the GPU path); the fused numba default
+    # is held to its own criterion against the float64 model in test_backend.py
+    fast = OnlinePredictor(_shipped(kind), backend="torch")
     ref = OnlinePredictor(_shipped(kind), reference=True)
     fast.set_road(road)
     ref.set_road(road)
