@@ -440,3 +440,48 @@ def propagate_means_fast(  # noqa: PLR0917 (one compiled loop, positional)
             out_moments[k, 4] += p * (y * y + src[t, 8])
         out_hit[k] = hit
         n_src = n_t
+
+
+@njit(cache=True, nogil=True, error_model="numpy")  # type: ignore[untyped-decorator]
+def cell_moments_compiled(  # noqa: PLR0917 (numba kernels take positional arrays)
+    edges_x: NDArray[np.float64],
+    edges_y: NDArray[np.float64],
+    input_ax: NDArray[np.float64],
+    input_ay: NDArray[np.float64],
+    ptilde: NDArray[np.float64],
+    m1x: NDArray[np.float64],
+    m1y: NDArray[np.float64],
+    m2x: NDArray[np.float64],
+    m2y: NDArray[np.float64],
+    abar_x: NDArray[np.float64],
+    abar_y: NDArray[np.float64],
+    var_x: NDArray[np.float64],
+    var_y: NDArray[np.float64],
+) -> None:
+    """``moments.cell_moments`` in one compiled loop, the same operations per element (the
+    same bits): abar = m1 / ptilde clipped into the cell (the cell centre ``input_ax`` /
+    ``input_ay`` [nu] where ptilde <= 1e-300), var = m2 / ptilde - abar^2 clipped to [0,
+    width^2 / 4] (0 there). ``edges_x`` [nax + 1], ``edges_y`` [nay + 1]; tables [steps, nu]."""
+    nay = edges_y.shape[0] - 1
+    steps, nu = ptilde.shape
+    for s in range(steps):
+        for u in range(nu):
+            ix = u // nay
+            iy = u - ix * nay
+            lo_x, hi_x = edges_x[ix], edges_x[ix + 1]
+            lo_y, hi_y = edges_y[iy], edges_y[iy + 1]
+            p = ptilde[s, u]
+            if p > 1e-300:
+                ax = min(max(m1x[s, u] / p, lo_x), hi_x)
+                ay = min(max(m1y[s, u] / p, lo_y), hi_y)
+                wx = hi_x - lo_x
+                wy = hi_y - lo_y
+                abar_x[s, u] = ax
+                abar_y[s, u] = ay
+                var_x[s, u] = min(max(m2x[s, u] / p - ax * ax, 0.0), wx * wx / 4)
+                var_y[s, u] = min(max(m2y[s, u] / p - ay * ay, 0.0), wy * wy / 4)
+            else:
+                abar_x[s, u] = input_ax[u]
+                abar_y[s, u] = input_ay[u]
+                var_x[s, u] = 0.0
+                var_y[s, u] = 0.0

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -219,6 +220,11 @@ def _truncated_variance(  # noqa: PLR0917 (numba helper, positional)
     return min(max(1.0 + (ta - tb) / mass - mean * mean, 0.0), 1.0)
 
 
+#: the bounded edges of each grid in use (constant per grid)
+_EDGES: weakref.WeakKeyDictionary[SfrsGrid, tuple[NDArray[np.float64], NDArray[np.float64]]] = (
+    weakref.WeakKeyDictionary())
+
+
 def _bounded_edges(grid: SfrsGrid) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Finite input-cell edges [nax + 1], [nay + 1] (``grid.input_cell_edges``, bounded)."""
     c = grid.config
@@ -259,14 +265,23 @@ def moment_tables(
     b = np.ascontiguousarray(
         belief.detach().cpu().numpy() if isinstance(belief, torch.Tensor) else belief,
         dtype=np.float64).reshape(-1)
+    from reach_risk_ros.core.sfrs.mean_kernel import cell_moments_compiled  # (imports moments)
+
     steps = p.shape[2]
-    ex, ey = _bounded_edges(grid)
-    ptilde, m1x, m1y, m2x, m2y = (np.empty((steps, grid.nu)) for _ in range(5))
+    edges = _EDGES.get(grid)
+    if edges is None:
+        edges = _EDGES.setdefault(grid, _bounded_edges(grid))
+    ex, ey = edges
+    ptilde, m1x, m1y, m2x, m2y, abar_x, abar_y, var_x, var_y = (
+        np.empty((steps, grid.nu)) for _ in range(9))
     mean_ax = np.empty(steps)
     mean_ay = np.empty(steps)
     mixture_moment_tables(p, np.asarray(betas, dtype=np.float64).reshape(-1), b, ex, ey,
                           ptilde, m1x, m1y, m2x, m2y, mean_ax, mean_ay)
-    return (ptilde, *cell_moments(grid, ptilde, m1x, m1y, m2x, m2y), mean_ax, mean_ay)
+    # cell_moments, compiled (the same bits; test_mean_kernel)
+    cell_moments_compiled(ex, ey, grid.input_ax, grid.input_ay, ptilde, m1x, m1y, m2x, m2y,
+                          abar_x, abar_y, var_x, var_y)
+    return ptilde, abar_x, abar_y, var_x, var_y, mean_ax, mean_ay
 
 
 def psrs_mean_tables(

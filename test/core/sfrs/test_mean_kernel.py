@@ -10,10 +10,14 @@ import torch
 
 from reach_risk_ros.core.sfrs.config import Axis, SfrsSettings, load_sfrs_settings
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
+from reach_risk_ros.core.sfrs.mean_kernel import cell_moments_compiled
 from reach_risk_ros.core.sfrs.moments import (
     MeanPropagation,
     MeanPropagator,
+    _bounded_edges,
+    cell_moments,
     mean_start,
+    mixture_moment_tables,
     propagate_means_torch,
     region_table,
 )
@@ -118,3 +122,25 @@ def test_estimator_runs_the_fast_kernel(shipped: SfrsSettings) -> None:
     estimator = SfrsEstimator(shipped)
     assert estimator.means is not None
     assert not estimator.means.reference
+
+
+def test_compiled_cell_moments_equal_the_numpy_ones(shipped: SfrsSettings) -> None:
+    grid = SfrsEstimator(shipped).grid
+    ex, ey = _bounded_edges(grid)
+    rng = np.random.default_rng(2)
+    for trial in range(6):
+        params = _params(rng, wide=trial % 2 == 1).numpy()
+        if trial == 5:
+            params[1] = -9.0  # most cells without mass: the cell-centre branch
+            params[3:5] = 0.01
+        tables = [np.empty((5, grid.nu)) for _ in range(5)]
+        means = np.empty(5), np.empty(5)
+        mixture_moment_tables(np.ascontiguousarray(params), np.asarray(BETAS5),
+                              rng.dirichlet(np.ones(5)), ex, ey, *tables, *means)
+        expected = cell_moments(grid, *tables)
+        got = [np.empty((5, grid.nu)) for _ in range(4)]
+        cell_moments_compiled(ex, ey, grid.input_ax, grid.input_ay, *tables, *got)
+        for a, b in zip(got, expected, strict=True):
+            assert np.array_equal(a, b)
+        if trial == 5:  # the branch of cells without mass was met
+            assert int((tables[0] <= 1e-300).sum()) > 0
