@@ -122,13 +122,20 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     multi: list[float] = []
     old_multi: list[float] = []
     kernel_multi: list[float] = []
+    # the same repetitions as CPU time of this thread (what one core spends; a shared machine
+    # adds its waiting for a core to the wall time only)
+    multi_cpu: list[float] = []
+    kernel_multi_cpu: list[float] = []
+    cpu_of = {id(estimator): multi_cpu, id(kernel_estimator): kernel_multi_cpu}
     for _ in range(max(args.repeats // 5, 3)):
         for est, out in ((estimator, multi), (old_estimator, old_multi),
                          (kernel_estimator, kernel_multi)):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             for case in cases[: args.vehicles]:
                 one(case, est)
             out.append((time.perf_counter() - t0) * 1e3)
+            if id(est) in cpu_of:
+                cpu_of[id(est)].append((time.thread_time() - c0) * 1e3)
     means_figures: dict[str, float] = {}
     if grid.mean_offset and args.method != "hsrs":
         from reach_risk_ros.core.sfrs.moments import (
@@ -171,6 +178,9 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         f"vehicles_{args.vehicles}_median_ms": statistics.median(multi),
         "old_one_vehicle_median_ms": statistics.median(old_single),
         f"old_vehicles_{args.vehicles}_median_ms": statistics.median(old_multi),
+        f"vehicles_{args.vehicles}_cpu_median_ms": statistics.median(multi_cpu),
+        f"kernel_before_vehicles_{args.vehicles}_cpu_median_ms": statistics.median(
+            kernel_multi_cpu),
         "kernel_before_one_vehicle_median_ms": statistics.median(kernel_single),
         f"kernel_before_vehicles_{args.vehicles}_median_ms": statistics.median(kernel_multi),
         f"new_over_kernel_before_vehicles_{args.vehicles}_ratio": (

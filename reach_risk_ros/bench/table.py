@@ -144,8 +144,10 @@ ROWS: list[Row] = [
                f"{_f(f.get('sfrs.one_vehicle_p90_ms'))})",
      "<= 5 ms", lambda f: _le(f, "sfrs.one_vehicle_median_ms", 5.0), "bench sfrs --repeats 30"),
     ("sfrs", "SFRS psrs-5beta, 10 vehicles, median",
-     lambda f: f"{_f(f.get('sfrs.vehicles_10_median_ms'))} ms (kernel before issue 14 "
-               f"{_f(f.get('sfrs.kernel_before_vehicles_10_median_ms'))} ms)", "<= 40 ms",
+     lambda f: f"{_f(f.get('sfrs.vehicles_10_median_ms'))} ms, CPU "
+               f"{_f(f.get('sfrs.vehicles_10_cpu_median_ms'))} ms (kernel before issue 14 "
+               f"{_f(f.get('sfrs.kernel_before_vehicles_10_median_ms'))} ms, CPU "
+               f"{_f(f.get('sfrs.kernel_before_vehicles_10_cpu_median_ms'))} ms)", "<= 40 ms",
      lambda f: _le(f, "sfrs.vehicles_10_median_ms", 40.0), "bench sfrs --repeats 30"),
     ("stages", "nodes' CPU work per frame, bench pipeline traffic, in one process (medians)",
      lambda f: f"{_f(f.get('stages.vehicles'))} vehicles: predictor_node "
