@@ -70,7 +70,7 @@ class Track:
     def is_finite(self) -> bool:
         """True when every kinematic field and the size are finite numbers."""
         values = (self.x, self.y, self.vx, self.vy, self.ax, self.ay, self.length, self.width)
-        return all(math.isfinite(v) for v in values)
+        return all(map(math.isfinite, values))  # map: no generator frame per field (issue 14)
 
     def is_physical(self) -> bool:
         """True when finite and the box has a positive size."""

@@ -276,7 +276,10 @@ class OnlinePredictor:
             present[track.id] = track
         if fresh:
             for tid, track in present.items():
-                self._histories.setdefault(tid, _History()).append(t_s, track, self._keep_s)
+                history = self._histories.get(tid)
+                if history is None:  # (setdefault built a 128 x 5 buffer per vehicle per frame)
+                    history = self._histories[tid] = _History()
+                history.append(t_s, track, self._keep_s)
                 self._last_seen_s[tid] = t_s
             self._last_stamp_ns = frame.stamp_ns
         for tid in [
