@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -219,6 +220,11 @@ def _truncated_variance(  # noqa: PLR0917 (numba helper, positional)
     return min(max(1.0 + (ta - tb) / mass - mean * mean, 0.0), 1.0)
 
 
+#: the bounded edges of each grid in use (constant per grid)
+_EDGES: weakref.WeakKeyDictionary[SfrsGrid, tuple[NDArray[np.float64], NDArray[np.float64]]] = (
+    weakref.WeakKeyDictionary())
+
+
 def _bounded_edges(grid: SfrsGrid) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Finite input-cell edges [nax + 1], [nay + 1] (``grid.input_cell_edges``, bounded)."""
     c = grid.config
@@ -259,14 +265,23 @@ def moment_tables(
     b = np.ascontiguousarray(
         belief.detach().cpu().numpy() if isinstance(belief, torch.Tensor) else belief,
         dtype=np.float64).reshape(-1)
+    from reach_risk_ros.core.sfrs.mean_kernel import cell_moments_compiled  # (imports moments)
+
     steps = p.shape[2]
-    ex, ey = _bounded_edges(grid)
-    ptilde, m1x, m1y, m2x, m2y = (np.empty((steps, grid.nu)) for _ in range(5))
+    edges = _EDGES.get(grid)
+    if edges is None:
+        edges = _EDGES.setdefault(grid, _bounded_edges(grid))
+    ex, ey = edges
+    ptilde, m1x, m1y, m2x, m2y, abar_x, abar_y, var_x, var_y = (
+        np.empty((steps, grid.nu)) for _ in range(9))
     mean_ax = np.empty(steps)
     mean_ay = np.empty(steps)
     mixture_moment_tables(p, np.asarray(betas, dtype=np.float64).reshape(-1), b, ex, ey,
                           ptilde, m1x, m1y, m2x, m2y, mean_ax, mean_ay)
-    return (ptilde, *cell_moments(grid, ptilde, m1x, m1y, m2x, m2y), mean_ax, mean_ay)
+    # cell_moments, compiled (the same bits; test_mean_kernel)
+    cell_moments_compiled(ex, ey, grid.input_ax, grid.input_ay, ptilde, m1x, m1y, m2x, m2y,
+                          abar_x, abar_y, var_x, var_y)
+    return ptilde, abar_x, abar_y, var_x, var_y, mean_ax, mean_ay
 
 
 def psrs_mean_tables(
@@ -646,10 +661,15 @@ def _start_row(grid: SfrsGrid, start: MeanStart) -> NDArray[np.float64]:
 
 class MeanPropagator:
     """Compiled mean-offset propagation on one grid (CPU). Owns about 50 MB of scratch: one
-    instance per thread."""
+    instance per thread. ``reference=True`` runs ``_propagate_means`` (the kernel before issue
+    14) instead of ``mean_kernel.propagate_means_fast``; both give the same bits."""
 
-    def __init__(self, grid: SfrsGrid) -> None:
+    def __init__(self, grid: SfrsGrid, reference: bool = False) -> None:
+        from reach_risk_ros.core.sfrs.mean_kernel import propagate_means_fast  # (imports moments)
+
         self.grid = grid
+        self.reference = reference
+        self._fast_kernel = propagate_means_fast
         c = grid.config
         self.axes = np.array([c.x_m.min, c.x_m.step, c.y_m.min, c.y_m.step, c.vx_mps.min,
                               c.vx_mps.step, c.vy_mps.min, c.vy_mps.step, c.dt_s])
@@ -660,6 +680,8 @@ class MeanPropagator:
         self.acc = np.zeros((grid.n_states, 11))
         self.mark = np.zeros(grid.n_states, dtype=np.bool_)
         self.touched = np.empty(grid.n_states, dtype=np.int64)
+        self.w_list = np.empty((grid.nw, grid.nu), dtype=np.int64)
+        self.slot = np.full(grid.n_states, -1, dtype=np.int64)
 
     def propagate(
         self, start: MeanStart, tables: InputTables, region: NDArray[np.float64]
@@ -671,12 +693,18 @@ class MeanPropagator:
         out_left = np.zeros(steps)
         out_hit = np.zeros(steps)
         out_moments = np.zeros((steps, 5))
-        _propagate_means(
+        inputs = (
             _start_row(g, start), self.axes, self.shape, self.shift_vx, self.shift_vy,
             self.admissible,
             np.ascontiguousarray(tables.ptilde.detach().cpu().numpy(), dtype=np.float64),
             _accel(g, tables), _fallback_data(g, tables), np.ascontiguousarray(region),
-            self.acc, self.mark, self.touched, out_positions, out_left, out_hit, out_moments)
+            self.acc)
+        if self.reference:
+            _propagate_means(*inputs, self.mark, self.touched, out_positions, out_left, out_hit,
+                             out_moments)
+        else:
+            self._fast_kernel(*inputs, self.slot, self.touched, self.w_list, out_positions,
+                              out_left, out_hit, out_moments)
         mean, std = _moments_to_stats(out_moments)
         return MeanPropagation(
             torch.from_numpy(out_positions.reshape(steps, g.nx, g.ny)),
