@@ -80,7 +80,7 @@ $(STAMPS)/package: $(PKG_SOURCES) $(STAMPS)/messages
 ## lint: ruff on everything, mypy (strict) on the package
 lint: setup
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/mypy reach_risk_ros/core reach_risk_ros/offline
+	$(VENV)/bin/mypy reach_risk_ros
 
 pytest: setup
 	$(VPY) -m pytest -q --durations=25

@@ -326,9 +326,10 @@ def stage_breakdown(sent_ns: dict[int, int], *, gate: _Arrivals, predictions: _A
         else:
             own += pred == s
             older += pred != s
-            pred_at = predictions.received_ns.get(pred)
-            if pred_at is None:
+            received = predictions.received_ns.get(pred)
+            if received is None:
                 continue
+            pred_at = received
         ready = max(gate_at, pred_at)
         after.append((written - ready) * ms)
         waited.append(max(0.0, (pred_at - gate_at) * ms))
@@ -344,6 +345,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
              domain: int) -> dict[int, dict[str, float]]:
     """Start the pipeline (or the echo), stream frames, return latency figures per count."""
     import rclpy
+    import rclpy.utilities
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -410,7 +412,8 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
             else:
                 outcomes["built"] += 1
 
-    node.create_subscription(CollisionRiskArray, "/collision_risk", on_risk,
+    # on_risk takes (msg, MessageInfo), which rclpy supports; its type hints say one argument
+    node.create_subscription(CollisionRiskArray, "/collision_risk", on_risk,  # type: ignore[arg-type]
                              qos_for("/collision_risk"))
     # stage arrival times (where the latency goes): /predictions and /brs_gate per stamp
     stages = {"predictions": _Arrivals(), "brs_gate": _Arrivals()}
@@ -539,7 +542,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        rclpy.utilities.try_shutdown(context=context)
         if nodes is not None:
             nodes.stop()
         if echo is not None:

@@ -26,6 +26,7 @@ import tempfile
 import time
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -33,6 +34,9 @@ import torch
 from reach_risk_ros.core import resources
 
 DEFAULT_MODEL = resources.model_path("tlstma")
+
+if TYPE_CHECKING:
+    from reach_risk_ros.core.types import Frame
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
 
 
-def _frames(vehicles: int, count: int, seed: int) -> list[object]:
+def _frames(vehicles: int, count: int, seed: int) -> list[Frame]:
     from reach_risk_ros.core.types import Frame, Track
 
     rng = np.random.default_rng(seed)
@@ -122,7 +126,10 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         reference.update(f)  # type: ignore[arg-type]
         probe.features(f)  # type: ignore[arg-type]
     frame_batches: list[object] = []
-    times, cpu_times, ref_times, ref_cpu_times = [], [], [], []
+    times: list[float] = []
+    cpu_times: list[float] = []
+    ref_times: list[float] = []
+    ref_cpu_times: list[float] = []
     torch_times: list[float] = []
     torch_cpu_times: list[float] = []
     feature_cpu_times: list[float] = []
@@ -230,7 +237,7 @@ def _candidates(
     class _Traced(torch.nn.Module):
         def forward(self, *tensors: torch.Tensor) -> torch.Tensor:
             b = batch  # type: ignore[assignment]
-            tb = TensorBatch(*tensors, b.velocity)  # type: ignore[attr-defined]
+            tb = TensorBatch(*tensors, b.velocity)  # type: ignore[attr-defined,call-arg]
             return torch_fast.acceleration_table(tb)
 
     class _TracedReference(torch.nn.Module):
@@ -239,7 +246,7 @@ def _candidates(
 
         def forward(self, *tensors: torch.Tensor) -> torch.Tensor:
             b = batch  # type: ignore[assignment]
-            tb = TensorBatch(*tensors, b.velocity)  # type: ignore[attr-defined]
+            tb = TensorBatch(*tensors, b.velocity)  # type: ignore[attr-defined,call-arg]
             return _reference_table(frozen(tb), steps)
 
     def args_of(b: object) -> tuple[torch.Tensor, ...]:
@@ -251,7 +258,8 @@ def _candidates(
     try:  # traced with neighbours present (the branches are fixed): every timed batch has some
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore")  # tracer and deprecation warnings of torch.jit
-            traced = torch.jit.trace(_Traced(), example, check_trace=False)
+            traced = torch.jit.trace(  # type: ignore[no-untyped-call]
+                _Traced(), example, check_trace=False)
             script = torch.jit.optimize_for_inference(torch.jit.freeze(traced.eval()))
         fns["torchscript"] = lambda b: script(*args_of(b))
     except Exception as exc:

@@ -24,9 +24,13 @@ import dataclasses
 import os
 import statistics
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
+
+if TYPE_CHECKING:
+    from reach_risk_ros.core.types import AccelPrediction
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the previous scheme timed beside it (with open input cells)")
 
 
-def _predictions(count: int, seed: int) -> list[tuple[object, float, float]]:
+def _predictions(count: int, seed: int) -> list[tuple[AccelPrediction, float, float]]:
     from reach_risk_ros.core.types import AccelPrediction, Maneuver, ManeuverAccel
 
     rng = np.random.default_rng(seed)
@@ -201,12 +205,12 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         )
         tables = (estimator.psrs_tables(params, betas, belief) if args.method != "hsrs"
                   else estimator.hsrs_tables(0.0, 0.0))
-        start = initial_distribution(grid, grid.initial_state(vx, vy))
+        sparse_start = initial_distribution(grid, grid.initial_state(vx, vy))
         compiled_ms = []
         assert estimator.compiled is not None or args.device != "cpu"
         for _ in range(args.repeats if estimator.compiled is not None else 0):
             t0 = time.perf_counter()
-            compiled = estimator.compiled.propagate(start, tables)  # type: ignore[union-attr]
+            compiled = estimator.compiled.propagate(sparse_start, tables)  # type: ignore[union-attr]
             compiled_ms.append((time.perf_counter() - t0) * 1e3)
         # input tables (eq. u-betas-assist + eq. u): compiled kernel vs the torch reference
         tables_ms: dict[bool, list[float]] = {True: [], False: []}
@@ -221,14 +225,15 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         sparse_ms = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            sparse = estimator.propagator.propagate(start, tables)
+            sparse = estimator.propagator.propagate(sparse_start, tables)
             sparse_ms.append((time.perf_counter() - t0) * 1e3)
         dense_ms = []
         for _ in range(max(args.dense_repeats, 1)):
             t0 = time.perf_counter()
-            dense, _ = propagate_dense(grid, start.to_dense(grid.n_states), tables.dense(grid))
+            dense, _ = propagate_dense(grid, sparse_start.to_dense(grid.n_states),
+                                       tables.dense(grid))
             dense_ms.append((time.perf_counter() - t0) * 1e3)
-        full = estimator.propagator.propagate(start, tables, keep_states=True)
+        full = estimator.propagator.propagate(sparse_start, tables, keep_states=True)
         marginal = dense[-1].reshape(grid.nx, grid.ny, -1).sum(-1)
         max_diff = float((sparse.positions[-1] - marginal).abs().max())
     sparse_median = statistics.median(sparse_ms)

@@ -466,7 +466,7 @@ def _crosscheck(args: argparse.Namespace) -> int:
     slices = [exact_slice_figures(reference, grid, t, config) for t in tables]
     for c, exact in zip(comparisons, slices, strict=True):
         c["exact_slice_table"] = exact["table"]
-    result = {
+    result: dict[str, Any] = {
         "config": str(args.config),
         "grid": describe_grid(grid),
         "reference": info,
