@@ -27,8 +27,8 @@ Publishes:
   someone subscribes), /diagnostics (1 Hz, counts per status, the
   compute time, skipped and lost frames and bad input messages: totals and in the last period;
   WARN while the last frame had a degraded status or something was skipped or lost in the last
-  period, see ``diagnostic_reasons``; ERROR while /tracks is stale; one status per input with
-  its last age and rate, ``reach_risk_ros.ros.diagnostics``).
+  period, see ``reach_risk_ros.ros.sfrs_report``; ERROR while /tracks is stale; one status per
+  input with its last age and rate, ``reach_risk_ros.ros.diagnostics``).
 
 "No data" is never "no risk" (issue 15): every ``input_check`` (0.1 s) the node compares the
 wall-clock age of the newest usable /tracks with ``input_stale_after_s``; beyond it (or before
@@ -53,7 +53,6 @@ expected_frame_id (default road): /tracks in another frame -> its vehicles INVAL
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from dataclasses import replace
@@ -94,7 +93,6 @@ from reach_risk_ros.ros.conversions import (
 )
 from reach_risk_ros.ros.diagnostics import (
     DiagnosticsPublisher,
-    PeriodCounts,
     declare_input_limits,
     steady_clock,
 )
@@ -110,10 +108,10 @@ from reach_risk_ros.ros.parameters import (
 )
 from reach_risk_ros.ros.qos import STREAM_DEPTH, qos_for, watched_input
 from reach_risk_ros.ros.sfrs_parameters import declare_settings
+from reach_risk_ros.ros.sfrs_report import DEGRADED, SfrsCounters, SfrsReport
 from reach_risk_ros.ros.worker import InboxWorker
 from reach_risk_ros.ros.writable import WarnThrottle
 
-_DEGRADED = ("DEGRADED", "INVALID_INPUT", "OUT_OF_GRID")
 _INPUTS = ("tracks", "predictions", "brs_gate", "ego_plan")
 #: how much each input matters to the node's /diagnostics level (input_watch.Role)
 _ROLES = {"tracks": Role.REQUIRED, "predictions": Role.SECONDARY, "brs_gate": Role.SECONDARY,
@@ -201,14 +199,8 @@ class SfrsNode(Node):
         self._marker_pub = self.create_publisher(MarkerArray, topics["risk_markers"],
                                                  qos_for("/risk_markers"))
         self._pending_since: float | None = None
-        self._last: MonitorOutput | None = None
-        self._errors = 0
-        #: /tracks and /ego_plan messages in another frame than expected_frame_id (totals)
-        self._wrong_frame = {"tracks": 0, "ego_plan": 0}
-        self._frames = 0
+        self._counts = SfrsCounters()
         self._gaps = SequenceGaps()
-        # (skipped, lost, bad messages, wrong frames) in the last /diagnostics period
-        self._period = PeriodCounts(5)
         self._watch = {name: InputWatch(topics[name], limits, _ROLES[name]) for name in _INPUTS}
         self._inbox = Inbox(STREAM_DEPTH)  # per input, as each DDS queue was
         self._subs = {name: watched_input(self, _TYPES[name], topics[name],
@@ -217,11 +209,12 @@ class SfrsNode(Node):
                                           warn=self._warn.warn).subscription
                       for name in _INPUTS}
         self._last_output_at = time.monotonic()
-        self._heartbeats = 0
         self._worker = InboxWorker(self, self._inbox, self._process, "sfrs_worker")
         self._wait_timer = self.create_timer(max(self._input_wait_s / 4.0, 0.01), self._on_wait)
         self._diagnostics = DiagnosticsPublisher(
-            self, f"{self.get_name()}: collision risk", self._report,
+            self, f"{self.get_name()}: collision risk",
+            SfrsReport(self.monitor, self._counts, self._gaps, self._watch["tracks"],
+                       self._expected_frame),
             inputs=[self._watch[n] for n in _INPUTS], check_period_s=None)
         self._input_timer = self.create_timer(CHECK_PERIOD_S, self._on_input_check,
                                               clock=steady_clock())
@@ -250,14 +243,14 @@ class SfrsNode(Node):
                                       self._subs["tracks"].get_publisher_count())
             if lost:
                 self._inbox.put(Item("lost", lost, received))
-        if name in self._wrong_frame:
+        if name in self._counts.wrong_frame:
             self._check_frame(name, str(msg.header.frame_id))
         try:
             payload: Any = _FROM_MSG[name](msg)
             if name == "tracks":  # an empty, unanswerable frame is not a usable /tracks
                 check_answerable(payload, self._expected_frame)
         except (ReachRiskError, ValueError, TypeError) as err:
-            self._errors += 1
+            self._counts.unreadable += 1
             self._warn.warn(f"bad {name}", f"bad /{name} message skipped: {err}")
             return
         self._watch[name].note()  # a usable message: the input is alive
@@ -314,7 +307,7 @@ class SfrsNode(Node):
             if item.kind == "ego_plan":
                 return monitor.add_plan(item.payload)
         except ReachRiskError as err:
-            self._errors += 1
+            self._counts.refused += 1
             self._warn.warn(f"bad {item.kind}", f"bad /{item.kind} message skipped: {err}")
             return []
         if item.kind == "lost":
@@ -325,15 +318,16 @@ class SfrsNode(Node):
     # ------------------------------------------------------------------ output
     def _publish_heartbeat(self, no_input_yet: bool, age_s: float) -> None:
         """/collision_risk says "risk unknown: /tracks is stale" (never an empty "no risk")."""
-        frame_id = self._expected_frame or (self._last.risks.frame_id if self._last else "")
+        last = self._counts.last
+        frame_id = self._expected_frame or (last.risks.frame_id if last else "")
         self._risk_pub.publish(heartbeat_msg(self.get_clock().now().nanoseconds, frame_id,
                                              no_input_yet, age_s))
-        self._heartbeats += 1
+        self._counts.heartbeats += 1
         self._last_output_at = time.monotonic()
 
     def _publish(self, output: MonitorOutput) -> None:
-        self._frames += 1
-        self._last = output
+        self._counts.frames += 1
+        self._counts.last = output
         risks = output.risks
         self._risk_pub.publish(risk_frame_to_msg(risks, output.frames_skipped,
                                                  output.frames_lost))
@@ -341,7 +335,7 @@ class SfrsNode(Node):
         self._alert_pub.publish(Bool(data=risks.alert))
         if self._markers_wanted():  # nobody looking: not built at all
             self._marker_pub.publish(self._markers(output))
-        bad = {k: v for k, v in output.status_counts.items() if k in _DEGRADED}
+        bad = {k: v for k, v in output.status_counts.items() if k in DEGRADED}
         if bad:
             self._warn.warn("degraded", f"frame {risks.stamp_ns}: {bad}")
         if output.frames_skipped:
@@ -363,7 +357,7 @@ class SfrsNode(Node):
         expected = self._expected_frame
         if not expected or frame_id == expected:
             return
-        self._wrong_frame[name] += 1
+        self._counts.wrong_frame[name] += 1
         what = ("its vehicles are INVALID_INPUT" if name == "tracks"
                 else "the plan is not used (constant-velocity ego)")
         self._warn.warn(f"frame_id {name}", f"/{name} frame_id {frame_id!r}, expected "
@@ -378,59 +372,6 @@ class SfrsNode(Node):
         g = self.monitor.grid.config
         return risk_cells_to_markers(output.cells, output.risks.stamp_ns, output.risks.frame_id,
                                      (g.x_m.step, g.y_m.step))
-
-    def _report(self) -> tuple[str, str, dict[str, object]]:
-        """The node's own /diagnostics status (the inputs' are added by DiagnosticsPublisher,
-        which also raises it to ERROR while /tracks is stale)."""
-        last = self._last
-        counts = last.status_counts if last else {}
-        skipped, lost = self.monitor.frames_skipped, self.monitor.frames_lost
-        recent = self._period.advance((skipped, lost, self._errors,
-                                       self._wrong_frame["tracks"],
-                                       self._wrong_frame["ego_plan"]))
-        recent_skipped, recent_lost, _, wrong_tracks, wrong_plans = recent
-        reasons = diagnostic_reasons(counts, *recent[:3])
-        if wrong_tracks or wrong_plans:
-            reasons.append(f"inputs in another frame than {self._expected_frame!r} in the "
-                           f"last period: /tracks {wrong_tracks}, /ego_plan {wrong_plans} "
-                           "(expected_frame_id; not used)")
-        age = self._watch["tracks"].age_s()
-        values: dict[str, object] = {
-            "method": self.monitor.config.method, "frames": self._frames,
-            "bad_messages": self._errors, "bad_messages_last_period": recent[2],
-            "last_compute_ms": f"{last.compute_ms:.3f}" if last else "",
-            "frame_policy": self.monitor.config.frame_policy,
-            "frames_skipped": skipped, "frames_skipped_last_period": recent_skipped,
-            "frames_lost": lost, "frames_lost_last_period": recent_lost,
-            "lost_frame_detection": self._gaps.detection,
-            "pending_frames": self.monitor.pending_frames,
-            "tracks_age_s": "never" if math.isinf(age) else f"{age:.3f}",
-            "heartbeats": self._heartbeats,
-            "expected_frame_id": self._expected_frame,
-            "tracks_wrong_frame_id": self._wrong_frame["tracks"],
-            "ego_plan_wrong_frame_id": self._wrong_frame["ego_plan"],
-        }
-        values.update({f"status_{k}": v for k, v in sorted(counts.items())})
-        return ("warn" if reasons else "ok"), "; ".join(reasons) or "ok", values
-
-
-def diagnostic_reasons(
-    last_counts: dict[str, int], skipped: int, lost: int, bad_messages: int
-) -> list[str]:
-    """Why /diagnostics says WARN (empty: OK). ``last_counts``: statuses of the last
-    published frame; the others: counts in the last period, so one bad message or one
-    skipped frame gives one WARN period, not a WARN forever."""
-    reasons = []
-    bad = {k: v for k, v in sorted(last_counts.items()) if k in _DEGRADED}
-    if bad:
-        reasons.append(f"degraded: last frame {bad}")
-    if bad_messages:
-        reasons.append(f"{bad_messages} bad input message(s) skipped in the last period")
-    if skipped:
-        reasons.append(f"behind: skipped {skipped} /tracks frames in the last period")
-    if lost:
-        reasons.append(f"lost {lost} /tracks frames before the node in the last period")
-    return reasons
 
 
 def _installed_config() -> str | None:

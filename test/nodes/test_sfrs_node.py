@@ -203,7 +203,8 @@ def test_bad_config_file_stops_the_node(ros_env: dict[str, str], tmp_path: Path)
 def test_diagnostic_reasons_cover_the_last_period_only() -> None:
     """One bad message, skipped or lost frame makes one WARN period, not a WARN forever; a
     degraded status counts while the last frame has it."""
-    from reach_risk_ros.nodes.sfrs_node import PeriodCounts, diagnostic_reasons
+    from reach_risk_ros.ros.diagnostics import PeriodCounts
+    from reach_risk_ros.ros.sfrs_report import diagnostic_reasons
 
     assert diagnostic_reasons({"ESTIMATED": 3, "SAFE_BY_BRS": 1}, 0, 0, 0) == []
     # what _publish_diagnostics does each period: running totals (skipped, lost, bad messages)
