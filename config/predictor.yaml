@@ -17,6 +17,13 @@ predictor_node:
     forget_after_s: 1.0
     # Longest gap between two inputs of a vehicle that is bridged by interpolation [s]
     max_gap_s: 0.5
+    # Causal least-squares smoothing of every vehicle's 5 Hz position history (line or
+    # quadratic over the last history_smoothing_window samples, 0.2 s apart) before the
+    # features, for noisy tracks (core/predict/smoothing.py). 0 = off: the raw positions, as
+    # the shipped models were trained. Measured on 0.05 m noise (docs/predict/README.md,
+    # "Noisy tracks"). Read-only.
+    history_smoothing_window: 0
+    history_smoothing_degree: 1
     # fitted: the checkpoint's sigma calibration (`reach-risk predict calibrate`; per step a
     # core/tail scale mixture, two modes per maneuver; per-step accelerations calibrated
     # within 5 pp on held-out traffic, docs/predict/README.md); paper: the model's raw sigmas

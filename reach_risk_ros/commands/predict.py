@@ -46,6 +46,7 @@ def register(subparsers: Any) -> None:
     train.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     train.add_argument("--device", default="cpu")
     train.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    _add_smoothing(train)
     train.add_argument("--json", action="store_true", help="print one JSON object")
     train.set_defaults(func=_train)
 
@@ -73,6 +74,11 @@ def register(subparsers: Any) -> None:
                     help="evaluate each recording (simulator seed) on its own and report the "
                          "mean, spread and paired differences to --reference at 2 s")
     ev.add_argument("--reference", default="tlstma", help="model the differences are to")
+    ev.add_argument("--truth-data", type=Path, default=None,
+                    help="take the ground-truth future from these recordings instead (same "
+                         "ids and traffic, e.g. the noise-free twins of noisy --data): "
+                         "noisy inputs against the true displacement")
+    _add_smoothing(ev)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.set_defaults(func=_evaluate)
 
@@ -91,6 +97,7 @@ def register(subparsers: Any) -> None:
     cal.add_argument("--remove", action="store_true", help="remove the calibration instead")
     cal.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     cal.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    _add_smoothing(cal)
     cal.add_argument("--json", action="store_true", help="print one JSON object")
     cal.set_defaults(func=_calibrate)
 
@@ -110,8 +117,30 @@ def register(subparsers: Any) -> None:
                      help="rosbag2 bag(s) to replay (default bags/highway_60s when present)")
     rep.add_argument("--out", type=Path, required=True, help="directory for PNG, JSON, table")
     rep.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    _add_smoothing(rep)
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.set_defaults(func=_calibration_report)
+
+
+def _add_smoothing(parser: Any) -> None:
+    """``--smoothing-window K`` / ``--smoothing-degree D`` (core/predict/smoothing.py)."""
+    parser.add_argument("--smoothing-window", type=int, default=0,
+                        help="causal least-squares smoothing of the 5 Hz position histories "
+                             "over the last K samples before the features (0: off, the raw "
+                             "positions; docs/predict/README.md, 'Noisy tracks')")
+    parser.add_argument("--smoothing-degree", type=int, default=1, choices=(1, 2),
+                        help="polynomial degree of --smoothing-window (1 line, 2 quadratic)")
+
+
+def _smoothing(args: argparse.Namespace) -> Any:
+    from reach_risk_ros.core.predict.smoothing import parse_smoothing
+
+    return parse_smoothing(args.smoothing_window, args.smoothing_degree)
+
+
+def _describe_smoothing(args: argparse.Namespace) -> str:
+    smoothing = _smoothing(args)
+    return "off" if smoothing is None else smoothing.describe()
 
 
 def _kinds(text: str) -> tuple[str, ...]:
@@ -204,7 +233,8 @@ def _train(args: argparse.Namespace) -> int:
     train_ids, val_ids, test_ids = split_recordings(
         ids, args.val_fraction, args.test_fraction, args.seed
     )
-    common = {"balance": True, "max_samples_per_recording": args.max_samples_per_recording}
+    common = {"balance": True, "max_samples_per_recording": args.max_samples_per_recording,
+              "smoothing": _smoothing(args)}
     train = build_samples(args.data, train_ids, config, seed=args.seed, **common)
     val = build_samples(args.data, val_ids, config, seed=args.seed + 1, **common)
     test = (
@@ -229,7 +259,9 @@ def _train(args: argparse.Namespace) -> int:
             show_progress=not args.no_progress,
         ),
         time_budget_s=60.0 * args.time_budget_min,
-        data_description=f"highD-format recordings {ids} in {args.data}",
+        data_description=f"highD-format recordings {ids} in {args.data}"
+        + ("" if _smoothing(args) is None
+           else f"; position histories smoothed: {_describe_smoothing(args)}"),
         epoch_caps=_epoch_caps(args.epochs),
     )
     summaries = train_all(job, config, train, val, test)
@@ -260,7 +292,11 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     from reach_risk_ros.cli import print_json
     from reach_risk_ros.core.predict.checkpoint import load_checkpoint
-    from reach_risk_ros.core.predict.dataset import build_samples, find_recording_ids
+    from reach_risk_ros.core.predict.dataset import (
+        build_samples,
+        find_recording_ids,
+        with_future_from,
+    )
     from reach_risk_ros.core.predict.pipeline import (
         default_model_paths,
         evaluate_models,
@@ -285,7 +321,10 @@ def _evaluate(args: argparse.Namespace) -> int:
         balance=not args.natural,
         seed=args.seed,
         max_samples_per_recording=args.max_samples_per_recording,
+        smoothing=_smoothing(args),
     )
+    if args.truth_data is not None:
+        samples = with_future_from(samples, args.truth_data, config)
     results = evaluate_models(paths, samples, device=args.device)
     if args.json:
         print_json(
@@ -295,6 +334,8 @@ def _evaluate(args: argparse.Namespace) -> int:
                     "samples": samples.counts(),
                     "recordings": ids,
                     "balanced": not args.natural,
+                    "smoothing": _describe_smoothing(args),
+                    "truth_data": None if args.truth_data is None else str(args.truth_data),
                 }
             )
         )
@@ -309,7 +350,7 @@ def _evaluate_per_recording(args: argparse.Namespace, paths: dict[str, Path], co
     from tqdm import tqdm
 
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.predict.dataset import build_samples
+    from reach_risk_ros.core.predict.dataset import build_samples, with_future_from
     from reach_risk_ros.core.predict.errors import PredictError
     from reach_risk_ros.core.predict.pipeline import (
         display_name,
@@ -326,14 +367,18 @@ def _evaluate_per_recording(args: argparse.Namespace, paths: dict[str, Path], co
     for rid in tqdm(ids, desc="evaluate per recording", disable=args.json):
         samples = build_samples(args.data, [rid], config, balance=not args.natural,
                                 seed=args.seed,
-                                max_samples_per_recording=args.max_samples_per_recording)
+                                max_samples_per_recording=args.max_samples_per_recording,
+                                smoothing=_smoothing(args))
+        if args.truth_data is not None:
+            samples = with_future_from(samples, args.truth_data, config)
         for name, metrics in evaluate_models(paths, samples, device=args.device).items():
             per.setdefault(name, []).append(metrics)
     reference = display_name(args.reference)
     summaries = spread_summaries(per, reference)
     if args.json:
         print_json(_clean({
-            "recordings": ids, "reference": reference,
+            "recordings": ids, "reference": reference, "smoothing": _describe_smoothing(args),
+            "truth_data": None if args.truth_data is None else str(args.truth_data),
             "models": {name: {metric: {"values": list(s.values), "mean": s.mean, "sd": s.sd,
                                        "diff_mean": s.diff_mean,
                                        "diff_half_width_95": s.diff_half_width_95,
@@ -373,7 +418,8 @@ def _calibrate(args: argparse.Namespace) -> int:
         with tqdm(total=args.recordings, desc=f"{kind}: predict on calibration recordings",
                   disable=quiet) as bar:
             data = fit_data(loaded.model, args.recordings, args.duration,
-                            progress=lambda _i: bar.update(1), noise_sigma_m=args.noise_sigma)
+                            progress=lambda _i: bar.update(1), noise_sigma_m=args.noise_sigma,
+                            smoothing=_smoothing(args))
         params, observed = data.arrays()
         with tqdm(total=params.shape[-1], desc=f"{kind}: fit per step", disable=quiet) as bar:
             calibration = fit_calibration(
@@ -439,11 +485,12 @@ def _calibration_report(args: argparse.Namespace) -> int:
         for kind, scheme in jobs:
             loaded = load_checkpoint(args.models_dir / f"{kind}.pt")
             calibration = resolve(scheme, loaded.calibration, str(loaded.path))
-            sets = [recordings_data(loaded.model, recordings, held_out, calibration)]
+            sets = [recordings_data(loaded.model, recordings, held_out, calibration,
+                                    smoothing=_smoothing(args))]
             bar.update(1)
             for name, frames, road in bag_inputs:
                 sets.append(bag_data(loaded.model, frames, road, f"bag {name}",
-                                     calibration=calibration))
+                                     calibration=calibration, smoothing=_smoothing(args)))
                 bar.update(1)
             for data in sets:
                 steps, pooled = coverage_by_step(data)
@@ -455,6 +502,7 @@ def _calibration_report(args: argparse.Namespace) -> int:
     payload = {"rows": [r.to_dict() for r in rows],
                "held_out_recordings": [r.recording_id for r in recordings],
                "duration_s": args.duration, "noise_sigma_m": args.noise_sigma,
+               "smoothing": _describe_smoothing(args),
                "bags": [str(b) for b in bags],
                "plot": str(args.out / "calibration_pit.png")}
     (args.out / "calibration.json").write_text(json.dumps(_clean(payload), indent=1),

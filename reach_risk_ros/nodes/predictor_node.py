@@ -36,6 +36,10 @@ Parameters (config/predictor.yaml, section predictor_node):
   published_steps (int, read-only): steps of 0.4 s per mode (default 5 = 2 s, the SFRS horizon)
   forget_after_s (double, read-only): history of a vanished vehicle is kept this long [s]
   max_gap_s (double, read-only): longest input gap bridged by interpolation [s]
+  history_smoothing_window, history_smoothing_degree (int, read-only): causal least-squares
+    smoothing of every vehicle's 5 Hz position history over the last window samples with a
+    polynomial of that degree before the features (0: off; core/predict/smoothing.py; for
+    noisy tracks, docs/predict/README.md)
   sigma_calibration (string, read-only): fitted (the checkpoint's calibration; a checkpoint
     without one stops the node with the command that adds it) | paper (raw sigmas)
   device (string, read-only): torch device, "cpu" by default
@@ -71,6 +75,7 @@ from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
+from reach_risk_ros.core.predict.smoothing import DEFAULT_SMOOTHING, parse_smoothing
 from reach_risk_ros.core.sfrs.monitor import SequenceGaps
 from reach_risk_ros.core.types import PredictionFrame
 from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
@@ -119,6 +124,27 @@ class PredictorNode(Node):
                 floating_point_range=seconds, **ro,
             )
         )  # fmt: skip
+        window = int(
+            self._declare(
+                "history_smoothing_window", DEFAULT_SMOOTHING.window if DEFAULT_SMOOTHING else 0,
+                "causal least-squares smoothing of the 5 Hz position histories over this many "
+                "samples (0: off)",
+                integer_range=[IntegerRange(from_value=0, to_value=11, step=1)], **ro,
+            )
+        )  # fmt: skip
+        degree = int(
+            self._declare(
+                "history_smoothing_degree", DEFAULT_SMOOTHING.degree if DEFAULT_SMOOTHING else 1,
+                "polynomial degree of the history smoothing (1 line, 2 quadratic)",
+                integer_range=[IntegerRange(from_value=1, to_value=2, step=1)], **ro,
+            )
+        )  # fmt: skip
+        try:
+            smoothing = parse_smoothing(window, degree)
+        except PredictError as err:
+            raise PredictError(
+                f"parameters history_smoothing_window {window} / history_smoothing_degree "
+                f"{degree}: {err} (config/predictor.yaml)") from err
         scheme = str(self._declare(
             "sigma_calibration", "fitted",
             "fitted: the checkpoint's sigma calibration; paper: the model's raw sigmas", **ro))
@@ -142,7 +168,8 @@ class PredictorNode(Node):
             )
         try:
             settings = OnlineSettings(
-                forget_after_s=forget_s, max_gap_s=gap_s, published_steps=steps
+                forget_after_s=forget_s, max_gap_s=gap_s, published_steps=steps,
+                smoothing=smoothing,
             )
             calibration = resolve(scheme, loaded.calibration, str(path))
             self.predictor = OnlinePredictor(loaded.model, settings, device=device,
@@ -153,7 +180,8 @@ class PredictorNode(Node):
         self.get_logger().info(
             f"model {path}: {loaded.model.spec.display_name}, {steps} steps of "
             f"{loaded.config.step_dt_s} s, trained on {loaded.info.get('data', 'unknown data')}"
-            f"; sigmas: {scheme}"
+            f"; sigmas: {scheme}; history smoothing: "
+            f"{'off' if smoothing is None else smoothing.describe()}"
             + (f" (calibrated on {calibration.fitted_on})" if calibration is not None else "")
         )
         self._publisher = self.create_publisher(

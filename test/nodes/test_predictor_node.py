@@ -43,10 +43,10 @@ def _checkpoint(path: Path, kind: str = "tlstma", calibrated: bool = True) -> Pa
     return path
 
 
-def _start(model: str, env: dict[str, str]) -> subprocess.Popen[str]:
+def _start(model: str, env: dict[str, str], *params: str) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-m", "reach_risk_ros.nodes.predictor_node", "--ros-args",
-         "-p", f"model_path:={model}"],
+         "-p", f"model_path:={model}", *(a for p in params for a in ("-p", p))],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
 
@@ -331,3 +331,21 @@ def test_bad_checkpoint_stops_the_node_at_start(
     if kind == "uncalibrated":
         assert "reach-risk predict calibrate" in err
         assert "sigma_calibration" in err
+
+
+def test_too_short_history_smoothing_window_stops_the_node_at_start(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    # a line through 2 samples smooths nothing: refused with the parameter names and the file
+    path = _checkpoint(tmp_path / "tlstma.pt")
+    process = _start(str(path), ros_env, "history_smoothing_window:=2",
+                     "history_smoothing_degree:=1")
+    try:
+        _, err = process.communicate(timeout=WAIT_S)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        pytest.fail("the node kept running with a 2-sample smoothing window")
+    assert process.returncode == 1
+    assert "history_smoothing_window 2" in err
+    assert "config/predictor.yaml" in err
+    assert ">= degree + 2 = 3" in err

@@ -42,6 +42,7 @@ from reach_risk_ros.core.predict.coverage import (
 )
 from reach_risk_ros.core.predict.errors import PredictError
 from reach_risk_ros.core.predict.models import Predictor
+from reach_risk_ros.core.predict.smoothing import HistorySmoothing
 from reach_risk_ros.core.types import Frame, RoadGeometry
 
 FloatArray = NDArray[np.float64]
@@ -63,8 +64,10 @@ def fit_recording(index: int, duration_s: float, noise_sigma_m: float = 0.0) -> 
 
 
 def recordings_data(model: Predictor, recordings: Sequence[Recording], name: str,
-                    calibration: SigmaCalibration | None = None) -> CalibrationData:
-    """Predictions of ``model`` on ``recordings`` (both directions, frames every 0.2 s)."""
+                    calibration: SigmaCalibration | None = None, *,
+                    smoothing: HistorySmoothing | None = None) -> CalibrationData:
+    """Predictions of ``model`` on ``recordings`` (both directions, frames every 0.2 s);
+    ``smoothing`` of the position histories as the node's ``history_smoothing_window``."""
     from reach_risk_ros.core.predict.online import OnlinePredictor
 
     data = CalibrationData(name)
@@ -74,7 +77,8 @@ def recordings_data(model: Predictor, recordings: Sequence[Recording], name: str
             mine = [t for t in tracks.values() if t.driving_direction == direction]
             if not mine:
                 continue
-            predictor = OnlinePredictor(model, calibration=calibration)
+            predictor = OnlinePredictor(model, _settings(model, smoothing),
+                                        calibration=calibration)
             predictor.set_road(RoadGeometry(0, FRAME_ID, road_lane_markings(rec, direction),
                                             float(rec.speed_limit_mps)))
             collect(predictor, list(traffic_frames(mine, rec.frame_rate_hz)),
@@ -82,9 +86,17 @@ def recordings_data(model: Predictor, recordings: Sequence[Recording], name: str
     return data
 
 
+def _settings(model: Predictor, smoothing: HistorySmoothing | None) -> Any:
+    """The online defaults with ``smoothing``."""
+    from reach_risk_ros.core.predict.online import OnlineSettings
+
+    return OnlineSettings(published_steps=model.config.published_steps, smoothing=smoothing)
+
+
 def bag_data(model: Predictor, frames: Sequence[Frame], road: RoadGeometry, name: str, *,
              calibration: SigmaCalibration | None = None,
-             steps: int = STEPS) -> CalibrationData:
+             steps: int = STEPS,
+             smoothing: HistorySmoothing | None = None) -> CalibrationData:
     """Predictions of ``model`` on every frame of a bag; the observed a_j of an object from
     its velocities in the frames stamped t_p + j dt (exact stamps; rows with a missing frame
     are left out)."""
@@ -96,7 +108,7 @@ def bag_data(model: Predictor, frames: Sequence[Frame], road: RoadGeometry, name
     for frame in frames:
         for track in (frame.ego, *frame.objects):
             velocity[(track.id, frame.stamp_ns)] = (track.vx, track.vy)
-    predictor = OnlinePredictor(model, calibration=calibration)
+    predictor = OnlinePredictor(model, _settings(model, smoothing), calibration=calibration)
     predictor.set_road(road)
     data = CalibrationData(name)
     for frame in frames:
@@ -228,7 +240,8 @@ def plot_pit(rows: Sequence[ReportRow], path: Path) -> None:
 
 def fit_data(model: Predictor, recordings: int, duration_s: float,
              progress: Callable[[int], None] | None = None,
-             noise_sigma_m: float = 0.0) -> CalibrationData:
+             noise_sigma_m: float = 0.0, *,
+             smoothing: HistorySmoothing | None = None) -> CalibrationData:
     """The model's raw predictions on the calibration recordings 1..``recordings`` (position
     noise ``noise_sigma_m`` [m] when > 0); ``progress(i)`` after recording i is simulated and
     predicted."""
@@ -238,7 +251,8 @@ def fit_data(model: Predictor, recordings: int, duration_s: float,
     data = CalibrationData(f"fit recordings (seeds {FIT_SEED_BASE + 1}.."
                            f"{FIT_SEED_BASE + recordings}{noise})")
     for i in range(1, recordings + 1):
-        part = recordings_data(model, [fit_recording(i, duration_s, noise_sigma_m)], data.name)
+        part = recordings_data(model, [fit_recording(i, duration_s, noise_sigma_m)], data.name,
+                               smoothing=smoothing)
         data.params.extend(part.params)
         data.observed.extend(part.observed)
         if progress is not None:

@@ -23,6 +23,7 @@ Splits are by recording (:func:`split_recordings`), so no vehicle appears in two
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,6 +37,7 @@ from reach_risk_ros.core.highd.road_frame import RoadTrack, road_frame_tracks, r
 from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import DatasetError
 from reach_risk_ros.core.predict.features import FeatureBatch, LaneGeometry, Scene, encode_scene
+from reach_risk_ros.core.predict.smoothing import HistorySmoothing
 from reach_risk_ros.core.types import Maneuver
 
 
@@ -218,6 +220,7 @@ def _encode_chosen(
     config: PredictorConfig,
     cands: _RecordingCandidates,
     keep: NDArray[np.int64],
+    smoothing: HistorySmoothing | None = None,
 ) -> SampleSet | None:
     chosen = [cands.flat[int(i)] for i in keep]
     parts: list[SampleSet] = []
@@ -226,7 +229,8 @@ def _encode_chosen(
         if mine:
             parts.append(
                 _encode_candidates(
-                    recording, tracks, lanes, mine, config, stride=cands.stride, steps=cands.steps
+                    recording, tracks, lanes, mine, config, stride=cands.stride,
+                    steps=cands.steps, smoothing=smoothing,
                 )
             )
     return concatenate(parts) if parts else None
@@ -255,11 +259,14 @@ def samples_from_recording(
     balance: bool,
     rng: np.random.Generator,
     max_samples: int | None = None,
+    *,
+    smoothing: HistorySmoothing | None = None,
 ) -> SampleSet | None:
     """All (or balanced / capped) samples of one recording; None when it yields none.
 
     ``max_samples`` caps the count after balancing (keeping the balance: each maneuver keeps
-    max_samples // 3 when balanced, a random subset otherwise).
+    max_samples // 3 when balanced, a random subset otherwise). ``smoothing``: of the
+    position histories before the features (:func:`features.encode_scene`).
     """
     cands = _recording_candidates(recording, config)
     if not cands.flat:
@@ -268,7 +275,7 @@ def samples_from_recording(
     keep = balance_candidates(labels, rng) if balance else np.arange(labels.shape[0])
     if max_samples is not None:
         keep = _cap(keep, labels, max_samples, balance, rng)
-    return _encode_chosen(recording, config, cands, keep)
+    return _encode_chosen(recording, config, cands, keep, smoothing)
 
 
 def _encode_candidates(
@@ -280,6 +287,7 @@ def _encode_candidates(
     *,
     stride: int,
     steps: int,
+    smoothing: HistorySmoothing | None = None,
 ) -> SampleSet:
     first = np.array([int(t.frame[0]) for t in tracks], np.int64)
     last = np.array([int(t.frame[-1]) for t in tracks], np.int64)
@@ -309,7 +317,7 @@ def _encode_candidates(
             now = frame - int(tr.frame[0])
             vel[k] = (tr.vx[now], tr.vy[now])
         targets = np.array([slot_of[c.track_index] for c in group], np.int64)
-        batch, _ = encode_scene(Scene(pos, acc, valid, vel), targets, lanes, config)
+        batch, _ = encode_scene(Scene(pos, acc, valid, vel), targets, lanes, config, smoothing)
         fut = np.zeros((len(group), config.horizon_steps, 2), np.float32)
         for n, c in enumerate(group):
             tr = tracks[c.track_index]
@@ -376,8 +384,12 @@ def build_samples(
     balance: bool,
     seed: int,
     max_samples_per_recording: int | None = None,
+    smoothing: HistorySmoothing | None = None,
 ) -> SampleSet:
     """Samples of the given recordings of ``data_dir`` (see the module docstring).
+
+    ``smoothing``: causal smoothing of the position histories before the features (None: raw;
+    the shipped checkpoints were trained on raw histories).
 
     Balancing is over all the given recordings together (a recording may lack a maneuver);
     ``max_samples_per_recording`` caps the total at that many times the number of recordings.
@@ -402,9 +414,44 @@ def build_samples(
         if mine.size == 0:
             continue
         rec = read_recording(data_dir, int(rid))
-        part = _encode_chosen(rec, config, _recording_candidates(rec, config), mine)
+        part = _encode_chosen(rec, config, _recording_candidates(rec, config), mine, smoothing)
         if part is not None:
             sets.append(part)
     if not sets:
         raise DatasetError(f"recordings {list(recording_ids)} of {data_dir} gave no samples")
     return concatenate(sets)
+
+
+def with_future_from(samples: SampleSet, truth_dir: Path, config: PredictorConfig) -> SampleSet:
+    """``samples`` with ``future`` (N, K, 2) [m] recomputed from the recordings of ``truth_dir``.
+
+    For separating what tracking noise does to a model's *inputs* from the noise on the
+    ground truth itself: features from a noisy recording, truth from its noise-free twin
+    (same recording ids, tracks and frames, e.g. ``simulate traffic`` with and without
+    ``--noise`` for one seed). The future is the twin's displacement from its own position at
+    the sample's frame (the true displacement), at the same step times as
+    :func:`build_samples`. Raises :class:`DatasetError` naming the file when a sample's track
+    or frames are missing there.
+    """
+    future = np.empty_like(samples.future)
+    steps = round(config.step_dt_s / config.history_dt_s)
+    for rid in np.unique(samples.recording_id):
+        rec = read_recording(truth_dir, int(rid))
+        stride = frames_per_history_step(rec.frame_rate_hz, config)
+        offsets = stride * steps * np.arange(1, config.horizon_steps + 1)
+        tracks = road_frame_tracks(rec)
+        where = f"{truth_dir}/{int(rid):02d}_tracks.csv"
+        for n in np.flatnonzero(samples.recording_id == rid):
+            track = tracks.get(int(samples.track_id[n]))
+            if track is None:
+                raise DatasetError(f"{where}: no track {int(samples.track_id[n])} (the truth "
+                                   "recordings must be the same traffic as --data)")
+            row = int(samples.frame[n]) - int(track.frame[0])
+            rows = row + offsets
+            if row < 0 or rows[-1] >= track.frame.shape[0]:
+                first = int(samples.frame[n])
+                raise DatasetError(f"{where}: track {track.track_id} lacks frames "
+                                   f"{first}..{first + int(offsets[-1])}")
+            future[n, :, 0] = track.x[rows] - track.x[row]
+            future[n, :, 1] = track.y[rows] - track.y[row]
+    return dataclasses.replace(samples, future=future)

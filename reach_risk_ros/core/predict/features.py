@@ -24,6 +24,10 @@ indices of the vehicles to predict into the model inputs, vectorised over target
 
 History samples a vehicle does not have (it entered the scene less than 2 s ago) are filled by
 holding its nearest known sample (earliest for leading gaps, latest for inner gaps).
+
+With ``smoothing`` (:mod:`reach_risk_ros.core.predict.smoothing`), every vehicle's history
+positions are first replaced by a causal local least-squares fit (for noisy tracks); the
+accelerations and the current velocity are used as given.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from numpy.typing import NDArray
 
 from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import PredictError
+from reach_risk_ros.core.predict.smoothing import HistorySmoothing
 
 FloatArray = NDArray[np.float64]
 
@@ -126,8 +131,11 @@ def encode_scene(
     targets: NDArray[np.int64],
     lanes: LaneGeometry,
     config: PredictorConfig,
+    smoothing: HistorySmoothing | None = None,
 ) -> tuple[FeatureBatch, NDArray[np.bool_]]:
     """Features of the vehicles ``targets`` (B,) of ``scene``; see the module docstring.
+
+    ``smoothing``: causal smoothing of the position histories first (None: raw positions).
 
     Returns the batch and ``on_road`` (B,): False for targets whose current position lies
     outside the lane markings (their features are still computed, with lane-dependent parts
@@ -136,7 +144,10 @@ def encode_scene(
     t_count = config.history_points
     if scene.pos.shape[1] != t_count:
         raise PredictError(f"scene has {scene.pos.shape[1]} history samples, need {t_count}")
-    pos = fill_history(scene.pos, scene.valid)
+    raw_pos = scene.pos
+    if smoothing is not None:
+        raw_pos, _ = smoothing.smooth(scene.pos, scene.valid, config.history_dt_s)
+    pos = fill_history(raw_pos, scene.valid)
     acc = fill_history(scene.acc, scene.valid)
     targets = np.asarray(targets, np.int64)
     b_count = targets.shape[0]

@@ -19,6 +19,10 @@
 * **Time going backwards** (stamp smaller than the last one: a replay restarted): every
   history is erased before the frame is used (``reset`` in the result). A frame with the same
   stamp as the last one is not appended again (its predictions are made from the history as is).
+* **History smoothing** (``settings.smoothing``, node parameter ``history_smoothing_window``):
+  the resampled position histories are smoothed by a causal local least-squares fit inside
+  :func:`~reach_risk_ros.core.predict.features.encode_scene`, the same code as the dataset's
+  (:mod:`reach_risk_ros.core.predict.smoothing`); None (default) uses them as they are.
 * **Forward pass:** :class:`~reach_risk_ros.core.predict.fast.FastForward` (the model's forward
   pass rewritten for inference, only the published steps); ``reference=True`` runs the model's
   own ``forward`` instead (the previous path, kept as the reference the tests compare with).
@@ -46,6 +50,7 @@ from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.fast import FastForward
 from reach_risk_ros.core.predict.features import FeatureBatch, LaneGeometry, Scene, encode_scene
 from reach_risk_ros.core.predict.models import MANEUVERS, Predictor, PredictorOutput, TensorBatch
+from reach_risk_ros.core.predict.smoothing import HistorySmoothing
 from reach_risk_ros.core.types import (
     AccelPrediction,
     Frame,
@@ -61,12 +66,14 @@ _MANEUVER_ORDER = tuple(Maneuver(m) for m in range(MANEUVERS))
 
 @dataclass(frozen=True)
 class OnlineSettings:
-    """Online behaviour (module docstring); times in seconds."""
+    """Online behaviour (module docstring); times in seconds. ``smoothing``: causal smoothing
+    of the 5 Hz position histories before the features (None: raw positions)."""
 
     forget_after_s: float = 1.0
     max_gap_s: float = 0.5
     start_tolerance_s: float = 0.02
     published_steps: int = 5
+    smoothing: HistorySmoothing | None = None
 
     def __post_init__(self) -> None:
         """Reject non-positive times."""
@@ -355,7 +362,8 @@ class OnlinePredictor:
             return [], None
         target_idx = np.array([slot[t] for t in candidates], np.int64)
         batch, on_road = encode_scene(
-            Scene(pos, acc, valid, vel), target_idx, self.lanes, self.config
+            Scene(pos, acc, valid, vel), target_idx, self.lanes, self.config,
+            self.settings.smoothing,
         )
         for i in np.flatnonzero(~on_road):
             skipped[candidates[int(i)]] = "off_road"

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from reach_risk_ros.core.highd.noise import add_position_noise
 from reach_risk_ros.core.highd.reader import Recording, write_recording
 from reach_risk_ros.core.highd.road_frame import road_frame_tracks, road_lane_markings
 from reach_risk_ros.core.predict.config import PredictorConfig
@@ -17,6 +18,7 @@ from reach_risk_ros.core.predict.dataset import (
     lane_change_labels,
     samples_from_recording,
     split_recordings,
+    with_future_from,
 )
 from reach_risk_ros.core.predict.errors import DatasetError
 from reach_risk_ros.core.predict.features import LaneGeometry
@@ -122,3 +124,27 @@ def test_missing_directory_and_empty_directory(tmp_path: Path) -> None:
         find_recording_ids(tmp_path / "nope")
     with pytest.raises(DatasetError, match="no highD recordings"):
         find_recording_ids(tmp_path)
+
+
+def test_future_from_the_noise_free_twin(
+    tmp_path: Path, toy_factory: Callable[..., Recording]
+) -> None:
+    # features from a noisy copy, truth from the clean recording: the future is the clean
+    # displacement; a recording of other traffic is refused naming the file
+    clean_dir, noisy_dir, other_dir = tmp_path / "clean", tmp_path / "noisy", tmp_path / "other"
+    clean = toy_factory(3, seed=3, vehicles=10)
+    write_recording(clean_dir, clean)
+    write_recording(noisy_dir, add_position_noise(clean, 0.05, np.random.default_rng(0)))
+    write_recording(other_dir, toy_factory(3, seed=4, vehicles=4))
+    truth = build_samples(clean_dir, [3], CFG, balance=False, seed=0)
+    noisy = build_samples(noisy_dir, [3], CFG, balance=False, seed=0)
+    same = (noisy.track_id[:, None] == truth.track_id[None]) & (
+        noisy.frame[:, None] == truth.frame[None])
+    pairs = np.argwhere(same)
+    assert pairs.shape[0] >= 0.9 * truth.size  # noise moves few samples on / off the road
+    assert np.abs(noisy.future[pairs[:, 0]] - truth.future[pairs[:, 1]]).max() > 0.05
+    fixed = with_future_from(noisy, clean_dir, CFG)
+    np.testing.assert_allclose(fixed.future[pairs[:, 0]], truth.future[pairs[:, 1]], atol=1e-5)
+    np.testing.assert_array_equal(fixed.features.target_pos, noisy.features.target_pos)
+    with pytest.raises(DatasetError, match=r"03_tracks\.csv"):
+        with_future_from(noisy, other_dir, CFG)

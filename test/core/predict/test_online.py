@@ -15,6 +15,7 @@ from reach_risk_ros.core.predict.dataset import samples_from_recording
 from reach_risk_ros.core.predict.errors import CheckpointError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings, finite_prediction
+from reach_risk_ros.core.predict.smoothing import HistorySmoothing
 from reach_risk_ros.core.types import Frame, Maneuver, RoadGeometry, Track
 
 CFG = PredictorConfig()
@@ -37,15 +38,19 @@ def _frame(k: int, ids: list[int], rate_hz: float = 25.0, t0_s: float = 0.0) -> 
     return Frame(stamp_ns=round(t * 1e9), frame_id="road", ego=FAR_EGO, objects=objs)
 
 
-def test_online_features_equal_dataset_features(toy_recording: Recording) -> None:
-    samples = samples_from_recording(toy_recording, CFG, False, np.random.default_rng(0))
+@pytest.mark.parametrize("smoothing", [None, HistorySmoothing(5, 1), HistorySmoothing(6, 2)])
+def test_online_features_equal_dataset_features(
+    toy_recording: Recording, smoothing: HistorySmoothing | None
+) -> None:
+    samples = samples_from_recording(toy_recording, CFG, False, np.random.default_rng(0),
+                                     smoothing=smoothing)
     assert samples is not None
     tracks = [t for t in road_frame_tracks(toy_recording).values() if t.driving_direction == 2]
     markings = road_lane_markings(toy_recording, 2)
     direction2_ids = [t.track_id for t in tracks]
     in_dir2 = np.isin(samples.track_id, direction2_ids)
     frame_of_interest = int(np.bincount(samples.frame[in_dir2]).argmax())  # busiest frame
-    online = OnlinePredictor(_model())
+    online = OnlinePredictor(_model(), OnlineSettings(smoothing=smoothing))
     online.set_road(RoadGeometry(0, "road", markings))
     first = min(int(t.frame[0]) for t in tracks)
     targets: list[int] = []
