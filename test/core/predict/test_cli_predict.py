@@ -90,3 +90,41 @@ def test_no_time_limit_and_epoch_caps_retrain_the_same_weights(
     # a cap for a stage that is not trained is an error, not silently ignored
     assert main([*base, "--out", str(tmp_path / "d"), "--epochs", "slstm=3"]) == 1
     assert "not trained" in capsys.readouterr().err
+
+
+def test_evaluate_with_smoothing_and_true_displacement(
+    tmp_path: Path, toy_factory: Callable[..., Recording], capsys: pytest.CaptureFixture[str]
+) -> None:
+    # shipped checkpoints on a noisy toy recording: --truth-data scores against its clean
+    # twin, --smoothing-window changes what T-LSTMa sees and nothing of CV (velocity only)
+    import numpy as np
+
+    from reach_risk_ros.core.highd.noise import add_position_noise
+
+    clean, noisy = tmp_path / "clean", tmp_path / "noisy"
+    recording = toy_factory(5, seed=5, vehicles=16)
+    write_recording(clean, recording)
+    write_recording(noisy, add_position_noise(recording, 0.05, np.random.default_rng(1)))
+
+    def run(*extra: str) -> dict[str, dict[str, float]]:
+        code = main(["predict", "evaluate", "--data", str(noisy), "--models", "tlstma,cv",
+                     "--json", *extra])
+        assert code == 0
+        out = json.loads(capsys.readouterr().out)
+        return out
+
+    raw = run()
+    true = run("--truth-data", str(clean))
+    smooth = run("--truth-data", str(clean), "--smoothing-window", "7")
+    assert raw["smoothing"] == "off"
+    assert smooth["smoothing"] == "line over 7 samples"
+    assert smooth["truth_data"] == str(clean)
+    key = "ade_m_2s_overall"
+    # the truth's own noise is gone: CV's error drops, and smoothing leaves CV alone
+    assert true["models"]["CV"][key] < raw["models"]["CV"][key]
+    assert smooth["models"]["CV"][key] == true["models"]["CV"][key]
+    assert smooth["models"]["T-LSTMa"][key] != true["models"]["T-LSTMa"][key]
+    code = main(["predict", "evaluate", "--data", str(noisy), "--models", "cv",
+                 "--smoothing-window", "2"])
+    assert code == 1
+    assert ">= degree + 2 = 3" in capsys.readouterr().err
