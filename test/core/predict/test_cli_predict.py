@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -106,12 +107,12 @@ def test_evaluate_with_smoothing_and_true_displacement(
     write_recording(clean, recording)
     write_recording(noisy, add_position_noise(recording, 0.05, np.random.default_rng(1)))
 
-    def run(*extra: str) -> dict[str, dict[str, float]]:
+    def run(*extra: str) -> dict[str, Any]:
         code = main(["predict", "evaluate", "--data", str(noisy), "--models", "tlstma,cv",
                      "--json", *extra])
         assert code == 0
-        out = json.loads(capsys.readouterr().out)
-        return out
+        result: dict[str, Any] = json.loads(capsys.readouterr().out)
+        return result
 
     raw = run()
     true = run("--truth-data", str(clean))
