@@ -29,6 +29,7 @@ such bias and reduces the noise less.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -89,8 +90,13 @@ class HistorySmoothing:
         count = w.sum(axis=2)  # (V, T)
         tau = -lags.astype(np.float64)  # time of each window sample relative to j [samples]
         full = valid & (count >= self.degree + 2)
+        whole = full & (count == k)  # every sample of the window: fixed weights (fast path)
         line = valid & ~full & (count >= 3)  # degree 2 with 3 samples: a line
-        for degree, usable in ((self.degree, full), (1, line)):
+        if np.any(whole):
+            coef = np.einsum("ak,nkd->nad", _full_window_weights(k, self.degree), y[whole])
+            out[whole] = coef[:, 0, :]
+            vel[whole] = coef[:, 1, :] / dt_s
+        for degree, usable in ((self.degree, full & ~whole), (1, line)):
             if not np.any(usable):
                 continue
             x = np.stack([tau**p for p in range(degree + 1)], axis=1)  # (k, degree + 1)
@@ -113,6 +119,15 @@ class HistorySmoothing:
         x = np.stack([tau**p for p in range(self.degree + 1)], axis=1)
         cov = np.linalg.inv(x.T @ x)  # coefficient covariance / sigma^2
         return float(cov[0, 0]), float(cov[1, 1]) / 2.0
+
+
+@lru_cache(maxsize=16)
+def _full_window_weights(window: int, degree: int) -> FloatArray:
+    """(degree + 1, window) least-squares weights of the coefficients on the samples at
+    tau = 0, -1, .., -(window - 1) (the pseudo-inverse of the design matrix)."""
+    tau = -np.arange(window, dtype=np.float64)
+    weights: FloatArray = np.linalg.pinv(np.stack([tau**p for p in range(degree + 1)], axis=1))
+    return weights
 
 
 #: The node's and the evaluation's default (docs/predict/README.md, "Noisy tracks").

@@ -122,6 +122,35 @@ def test_short_windows_at_the_start_of_a_history() -> None:
     assert np.ptp(out[0, 4:, 0]) < np.ptp(pos[0, 4:, 0])
 
 
+@pytest.mark.parametrize(("window", "degree"), [(3, 1), (7, 1), (4, 2), (7, 2)])
+def test_against_a_per_sample_polyfit_reference(window: int, degree: int) -> None:
+    # the vectorised fit (fixed weights for full windows, normal equations otherwise) equals
+    # numpy's polyfit over each sample's valid window, sample by sample
+    rng = np.random.default_rng(window * 10 + degree)
+    v_count = 6
+    values = rng.normal(0.0, 1.0, (v_count, T, 2)) + np.arange(T)[None, :, None]
+    valid = rng.random((v_count, T)) > 0.25
+    valid[:, -1] = True
+    valid[0] = True
+    out, vel = HistorySmoothing(window, degree).smooth(values, valid, H)
+    for i in range(v_count):
+        for j in range(T):
+            if not valid[i, j]:
+                np.testing.assert_array_equal(out[i, j], values[i, j])
+                continue
+            lo = max(0, j - window + 1)
+            rows = [r for r in range(lo, j + 1) if valid[i, r]]
+            deg = degree if len(rows) >= degree + 2 else 1 if len(rows) >= 3 else None
+            if deg is None:
+                np.testing.assert_array_equal(out[i, j], values[i, j])
+                continue
+            tau = np.array(rows, float) - j
+            for d in range(2):
+                c = np.polyfit(tau, values[i, rows, d], deg)  # highest power first
+                assert out[i, j, d] == pytest.approx(c[-1], abs=1e-9)
+                assert vel[i, j, d] == pytest.approx(c[-2] / H, abs=1e-8)
+
+
 @pytest.mark.parametrize(("window", "degree"), [(2, 1), (3, 2), (5, 3), (5, 0)])
 def test_bad_settings_raise(window: int, degree: int) -> None:
     with pytest.raises(PredictError, match="smoothing"):
