@@ -29,13 +29,14 @@ def live_pipeline(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeProc
     yield from _pipeline(tmp_path_factory, use_sim_time=False)
 
 
-def _pipeline(tmp_path_factory: pytest.TempPathFactory,
-              use_sim_time: bool) -> Iterator[NodeProcesses]:
+def _pipeline(tmp_path_factory: pytest.TempPathFactory, use_sim_time: bool,
+              extra_args: dict[str, list[str]] | None = None) -> Iterator[NodeProcesses]:
     env = isolated_env(next(_domains))
     saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
     os.environ.update({k: env[k] for k in saved})
     logs = tmp_path_factory.mktemp("node_logs")
-    nodes = NodeProcesses(use_sim_time=use_sim_time, env=env, log_dir=logs)
+    nodes = NodeProcesses(use_sim_time=use_sim_time, env=env, log_dir=logs,
+                          extra_args=extra_args or {})
     with nodes:
         yield nodes
     for key, value in saved.items():
@@ -43,6 +44,24 @@ def _pipeline(tmp_path_factory: pytest.TempPathFactory,
             os.environ.pop(key, None)
         else:
             os.environ[key] = value
+
+
+@pytest.fixture(scope="module")
+def smoothed_slstma_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """A connected ``PipelineClient`` of a wall-clock pipeline whose predictor runs the
+    shipped S-LSTMa with ``history_smoothing_window`` 7 (the noisy-track configuration of
+    docs/predict/README.md)."""
+    from reach_risk_ros.core import resources
+
+    from .client import PipelineClient
+
+    args = {"predictor_node": ["-p", f"model_path:={resources.model_path('slstma')}",
+                               "-p", "history_smoothing_window:=7"]}
+    for _ in _pipeline(tmp_path_factory, use_sim_time=False, extra_args=args):
+        c = PipelineClient()
+        c.wait_for_pipeline()
+        yield c
+        c.close()
 
 
 @pytest.fixture(scope="module")
