@@ -60,6 +60,7 @@ from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
+from reach_risk_ros.core.predict.smoothing import DEFAULT_SMOOTHING, parse_smoothing
 from reach_risk_ros.core.sfrs.monitor import SequenceGaps
 from reach_risk_ros.core.types import PredictionFrame
 from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
@@ -87,6 +88,12 @@ PARAMETERS = (
           range=(1, 8)),
     Param("forget_after_s", 1.0, "keep a vanished vehicle's history [s]", range=_SECONDS),
     Param("max_gap_s", 0.5, "longest input gap bridged by interpolation [s]", range=_SECONDS),
+    Param("history_smoothing_window", DEFAULT_SMOOTHING.window if DEFAULT_SMOOTHING else 0,
+          "causal least-squares smoothing of every vehicle's 5 Hz position history over this "
+          "many samples before the features (0: off; core/predict/smoothing.py, for noisy "
+          "tracks: docs/predict/README.md)", range=(0, 11)),
+    Param("history_smoothing_degree", DEFAULT_SMOOTHING.degree if DEFAULT_SMOOTHING else 1,
+          "polynomial degree of the history smoothing (1 line, 2 quadratic)", range=(1, 2)),
     Param("sigma_calibration", "fitted", "fitted: the checkpoint's sigma calibration; paper: "
           "the model's raw sigmas", choices=SCHEMES),
     DEVICE,
@@ -109,6 +116,13 @@ class PredictorNode(Node):
         out_topic, steps = p["predictions_topic"], int(p["published_steps"])
         forget_s, gap_s = float(p["forget_after_s"]), float(p["max_gap_s"])
         self._expected_frame = str(p["expected_frame_id"])
+        window, degree = int(p["history_smoothing_window"]), int(p["history_smoothing_degree"])
+        try:
+            smoothing = parse_smoothing(window, degree)
+        except PredictError as err:
+            raise PredictError(
+                f"parameters history_smoothing_window {window} / history_smoothing_degree "
+                f"{degree}: {err} (config/predictor.yaml)") from err
         self._warn = WarnThrottle(self)  # the one writable parameter
         torch.set_num_threads(threads)
         path = Path(str(model_path) or str(DEFAULT_MODEL))
@@ -119,7 +133,8 @@ class PredictorNode(Node):
             )
         try:
             settings = OnlineSettings(
-                forget_after_s=forget_s, max_gap_s=gap_s, published_steps=steps
+                forget_after_s=forget_s, max_gap_s=gap_s, published_steps=steps,
+                smoothing=smoothing,
             )
             calibration = resolve(scheme, loaded.calibration, str(path))
             self.predictor = OnlinePredictor(loaded.model, settings, device=device,
@@ -130,7 +145,8 @@ class PredictorNode(Node):
         self.get_logger().info(
             f"model {path}: {loaded.model.spec.display_name}, {steps} steps of "
             f"{loaded.config.step_dt_s} s, trained on {loaded.info.get('data', 'unknown data')}"
-            f"; sigmas: {scheme}"
+            f"; sigmas: {scheme}; history smoothing: "
+            f"{'off' if smoothing is None else smoothing.describe()}"
             + (f" (calibrated on {calibration.fitted_on})" if calibration is not None else "")
             + f"; forward pass: {self._backend_text()}"
         )
