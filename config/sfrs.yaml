@@ -1,6 +1,6 @@
 # SFRS node and grid settings (docs/design.md, "Grids and numbers"; paper section 3 and section 5.1 "setup").
 # ROS parameter file (node_name: ros__parameters: ...). The node declares the scalar
-# parameters; the core reads the whole file (reach_risk_ros.core.sfrs.config.load_sfrs_settings)
+# parameters; the core reads the whole file (reach_risk_ros.core.sfrs.config.load_sfrs_config)
 # for the grid, constraints, beta sets and HSRS heuristics (nested keys = dotted ROS names,
 # which the node does not declare; they are read from ``config_file``).
 sfrs_node:

@@ -29,7 +29,7 @@ from reach_risk_msgs.msg import CollisionRiskArray
 from rosbags.rosbag2 import Reader
 
 from reach_risk_ros.ros.launcher import NODES, NodeProcesses, _die_with_parent
-from reach_risk_ros.ros.replay import ReplayOptions, replay_bag
+from reach_risk_ros.ros.replay import ReplayConfig, replay_bag
 
 REPO = Path(__file__).resolve().parents[1]
 SOURCES = ["package.xml", "setup.py", "setup.cfg", "resource", "reach_risk_ros", "config",
@@ -255,7 +255,7 @@ def test_installed_system_answers_a_replayed_bag_as_the_source_tree_does(
     os.environ.update(domain)
     try:
         with NodeProcesses(use_sim_time=True, env=ros_env, log_dir=tmp_path / "src_logs"):
-            result = replay_bag(REPO / "bags" / BAG, ReplayOptions(
+            result = replay_bag(REPO / "bags" / BAG, ReplayConfig(
                 lockstep=True, record=tmp_path / "source", wait_for_subscribers=3,
                 connect_timeout_s=120.0, frame_timeout_s=30.0))
     finally:

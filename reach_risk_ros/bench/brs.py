@@ -111,12 +111,12 @@ def _small_config() -> BrsConfig:
     from reach_risk_ros.commands.brs import DEFAULT_CONFIG
     from reach_risk_ros.core.brs.grid import Grid
     from reach_risk_ros.offline.brs.config import load_config
-    from reach_risk_ros.offline.brs.solver import SolverSettings
+    from reach_risk_ros.offline.brs.solver import SolverConfig
 
     base = load_config(DEFAULT_CONFIG)
     grid = Grid.from_steps(
         (-10.0, -4.0, -math.pi / 4, 20.0, 20.0), (40.0, 4.0, math.pi / 4, 40.0, 40.0),
         (2.0, 0.8, math.pi / 8, 2.0, 2.0),
     )
-    return replace(base, grid=grid, pad_cells=((0, 0),) * 5, solver=SolverSettings(),
+    return replace(base, grid=grid, pad_cells=((0, 0),) * 5, solver=SolverConfig(),
                    storage_dtype="float32")

@@ -75,13 +75,13 @@ def _predictions(count: int, seed: int) -> list[tuple[AccelPrediction, float, fl
 
 def run(args: argparse.Namespace) -> dict[str, float]:
     """Measure and return the figures (keys carry units)."""
-    from reach_risk_ros.core.sfrs.config import load_sfrs_settings
+    from reach_risk_ros.core.sfrs.config import load_sfrs_config
     from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
     from reach_risk_ros.core.sfrs.inputs import prediction_tensor, psrs_input_tables
     from reach_risk_ros.core.sfrs.propagate import initial_distribution, propagate_dense
 
     torch.set_num_threads(args.threads)
-    settings = load_sfrs_settings()
+    settings = load_sfrs_config()
     if args.position_rounding is not None:
         settings = dataclasses.replace(settings, grid=dataclasses.replace(
             settings.grid, position_rounding=args.position_rounding))

@@ -56,8 +56,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from reach_risk_ros.core.brs.relative import gate_frame
     from reach_risk_ros.core.brs.table import default_table_path, load_table
     from reach_risk_ros.core.predict.checkpoint import load_checkpoint
-    from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
-    from reach_risk_ros.core.sfrs.config import load_sfrs_settings
+    from reach_risk_ros.core.predict.online import OnlinePredictor, OnlinePredictorConfig
+    from reach_risk_ros.core.sfrs.config import load_sfrs_config
     from reach_risk_ros.core.sfrs.monitor import RiskMonitor, monitor_config_from
     from reach_risk_ros.core.types import RoadGeometry
     from reach_risk_ros.ros import conversions as conv
@@ -65,13 +65,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(1)  # as the nodes (torch_threads 1; sfrs_node sets 1)
     table = load_table(default_table_path())
     model = load_checkpoint(_default_model()).model
-    settings = OnlineSettings(forget_after_s=1.0, max_gap_s=0.5, published_steps=5)
+    settings = OnlinePredictorConfig(forget_after_s=1.0, max_gap_s=0.5, published_steps=5)
     predictor = OnlinePredictor(model, settings)  # type: ignore[arg-type]
     twin = OnlinePredictor(model, settings)  # type: ignore[arg-type]
     road = RoadGeometry(0, "road", MARKINGS, -1.0)
     predictor.set_road(road)
     twin.set_road(road)
-    sfrs_settings = load_sfrs_settings()
+    sfrs_settings = load_sfrs_config()
     monitor = RiskMonitor(sfrs_settings, monitor_config_from(
         sfrs_settings, prediction_wait=args.prediction_wait))
     monitor.emit_cells = False  # as the node while nobody subscribes to /risk_markers

@@ -67,7 +67,7 @@ def register(subparsers: Any) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from reach_risk_ros.offline.bagio.highd_bag import (
-        ConvertOptions,
+        ConvertConfig,
         choose_ego,
         convert_recording,
     )
@@ -83,7 +83,7 @@ def _run(args: argparse.Namespace) -> int:
         recording = add_position_noise(recording, args.position_noise,
                                        np.random.default_rng(args.noise_seed))
     ego = args.ego if isinstance(args.ego, int) else choose_ego(road_frame_tracks(recording))
-    options = ConvertOptions(
+    options = ConvertConfig(
         start_frame=args.start_frame,
         end_frame=args.end_frame,
         duration_s=args.duration,

@@ -224,7 +224,7 @@ def _train(args: argparse.Namespace) -> int:
         split_recordings,
     )
     from reach_risk_ros.offline.predict.pipeline import TrainJob, display_name, train_all
-    from reach_risk_ros.offline.predict.train import TrainSettings
+    from reach_risk_ros.offline.predict.train import TrainConfig
 
     torch.set_num_threads(max(args.threads, 1))
     kinds = _kinds(args.models)
@@ -250,7 +250,7 @@ def _train(args: argparse.Namespace) -> int:
     job = TrainJob(
         kinds=kinds,
         out_dir=args.out,
-        settings=TrainSettings(
+        settings=TrainConfig(
             batch_size=args.batch_size,
             max_epochs=args.max_epochs,
             patience=args.patience,

@@ -29,9 +29,9 @@ def register(subparsers: Any) -> None:
 
 def _reproduce(args: argparse.Namespace) -> int:
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.offline.reproduce.runner import RunOptions, run_all
+    from reach_risk_ros.offline.reproduce.runner import ReproduceConfig, run_all
 
-    path, claims = run_all(RunOptions(
+    path, claims = run_all(ReproduceConfig(
         out_dir=args.out, quick=args.quick, table_path=args.brs_table,
         models_dir=args.models_dir, seed=args.seed, previous=args.previous,
         progress=not args.no_progress and not args.json))

@@ -52,10 +52,10 @@ def _node_parameters() -> dict[str, Any]:
     file config/reach_risk.yaml (whose values win)."""
     import yaml
 
-    from reach_risk_ros.core.sfrs.config import load_sfrs_settings
+    from reach_risk_ros.core.sfrs.config import load_sfrs_config
     from reach_risk_ros.ros.launcher import default_params_file
 
-    params = dict(load_sfrs_settings().node)
+    params = dict(load_sfrs_config().node)
     raw = yaml.safe_load(default_params_file().read_text()) or {}
     system = (raw.get("sfrs_node") or {}).get("ros__parameters") or {}
     params.update({k: v for k, v in system.items() if isinstance(v, bool | int | float | str)})
@@ -92,7 +92,7 @@ def _replay(bag: Path, out: Path, recording: Path, quiet: bool) -> Any:
 
     from reach_risk_ros.commands.system import private_ros_env
     from reach_risk_ros.ros.launcher import NodeProcesses
-    from reach_risk_ros.ros.replay import ReplayOptions, replay_bag
+    from reach_risk_ros.ros.replay import ReplayConfig, replay_bag
 
     domain, env = private_ros_env()
     if not quiet:
@@ -105,7 +105,7 @@ def _replay(bag: Path, out: Path, recording: Path, quiet: bool) -> Any:
             bar.update(done - bar.n)
             nodes.check_alive()
 
-        return replay_bag(bag, ReplayOptions(lockstep=True, wait_for_subscribers=3,
+        return replay_bag(bag, ReplayConfig(lockstep=True, wait_for_subscribers=3,
                                              connect_timeout_s=120.0, record=recording),
                           on_frame=progress)
 
@@ -115,7 +115,7 @@ def _sfrs_reference(args: argparse.Namespace) -> int:
 
     from reach_risk_ros.cli import print_json
     from reach_risk_ros.core.errors import ReachRiskError
-    from reach_risk_ros.core.sfrs.config import load_sfrs_settings
+    from reach_risk_ros.core.sfrs.config import load_sfrs_config
     from reach_risk_ros.core.sfrs.monitor import monitor_config_from
     from reach_risk_ros.offline.sfrs.reference_check import (
         check_reference,
@@ -136,7 +136,7 @@ def _sfrs_reference(args: argparse.Namespace) -> int:
     if recording.exists():
         raise ReachRiskError(f"{recording} exists; remove it or choose another --out")
     args.out.mkdir(parents=True, exist_ok=True)
-    settings = load_sfrs_settings()
+    settings = load_sfrs_config()
     config = monitor_config_from(settings, **_node_parameters())
 
     result = _replay(args.bag, args.out, recording, quiet=args.json)

@@ -79,7 +79,7 @@ def _bag_arguments(parser: argparse.ArgumentParser, default_ego: str | None) -> 
 def _write_bag(args: argparse.Namespace, ego: int | str) -> dict[str, Any]:
     """Read the files just written back (as convert-highd would) and convert them."""
     from reach_risk_ros.offline.bagio.highd_bag import (
-        ConvertOptions,
+        ConvertConfig,
         choose_ego,
         convert_recording,
     )
@@ -92,7 +92,7 @@ def _write_bag(args: argparse.Namespace, ego: int | str) -> dict[str, Any]:
         recording,
         ego_id,
         args.bag,
-        ConvertOptions(
+        ConvertConfig(
             duration_s=args.bag_duration, max_distance_m=args.max_distance, overwrite=args.force
         ),
     )

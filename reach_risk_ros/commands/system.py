@@ -152,9 +152,9 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _replay_options(args: argparse.Namespace) -> Any:
-    from reach_risk_ros.ros.replay import ReplayOptions
+    from reach_risk_ros.ros.replay import ReplayConfig
 
-    return ReplayOptions(rate=args.rate, lockstep=args.lockstep, record=args.record,
+    return ReplayConfig(rate=args.rate, lockstep=args.lockstep, record=args.record,
                          connect_timeout_s=args.connect_timeout,
                          frame_timeout_s=args.frame_timeout,
                          wait_for_subscribers=args.subscribers)
@@ -196,7 +196,7 @@ def _demo(args: argparse.Namespace) -> int:
         timeline_rows,
     )
     from reach_risk_ros.ros.launcher import NodeProcesses
-    from reach_risk_ros.ros.replay import ReplayOptions, replay_bag
+    from reach_risk_ros.ros.replay import ReplayConfig, replay_bag
 
     if args.bag is None:
         args.bag = resources.bag_dir(DEMO_BAG)
@@ -214,7 +214,7 @@ def _demo(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
             nodes.check_alive()
 
-        result = replay_bag(args.bag, ReplayOptions(lockstep=True, wait_for_subscribers=3,
+        result = replay_bag(args.bag, ReplayConfig(lockstep=True, wait_for_subscribers=3,
                                                     connect_timeout_s=120.0),
                             on_frame=progress)
     object_id = args.object_id if args.object_id is not None else _riskiest(result)

@@ -59,7 +59,7 @@ from reach_risk_ros.core.predict.calibration import SCHEMES, resolve
 from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
-from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings
+from reach_risk_ros.core.predict.online import OnlinePredictor, OnlinePredictorConfig
 from reach_risk_ros.core.predict.smoothing import DEFAULT_SMOOTHING, parse_smoothing
 from reach_risk_ros.core.sfrs.monitor import SequenceGaps
 from reach_risk_ros.core.types import PredictionFrame
@@ -132,7 +132,7 @@ class PredictorNode(Node):
                 f"{path} holds a {loaded.kind!r} kinematic model; the node needs tlstma or slstma"
             )
         try:
-            settings = OnlineSettings(
+            settings = OnlinePredictorConfig(
                 forget_after_s=forget_s, max_gap_s=gap_s, published_steps=steps,
                 smoothing=smoothing,
             )

@@ -71,7 +71,7 @@ from std_msgs.msg import Bool
 from visualization_msgs.msg import MarkerArray
 
 from reach_risk_ros.core.errors import ReachRiskError
-from reach_risk_ros.core.sfrs.config import METHODS, load_sfrs_settings
+from reach_risk_ros.core.sfrs.config import METHODS, load_sfrs_config
 from reach_risk_ros.core.sfrs.inbox import Batch, Inbox, Item
 from reach_risk_ros.core.sfrs.monitor import (
     FRAME_POLICIES,
@@ -178,7 +178,7 @@ class SfrsNode(Node):
         self._heartbeat_s = float(p["heartbeat_period_s"])
         self._expected_frame = str(p["expected_frame_id"])
         source = str(p["config_file"]) or _installed_config()
-        settings = load_sfrs_settings(source)
+        settings = load_sfrs_config(source)
         # the effective grid, constraints, betas, belief and HSRS settings, read-only, under
         # their config/sfrs.yaml names (visible to `ros2 param dump`, refused when a parameter
         # file says otherwise)

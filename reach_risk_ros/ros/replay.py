@@ -89,7 +89,7 @@ class ReplayResult:
 
 
 @dataclass(frozen=True)
-class ReplayOptions:
+class ReplayConfig:
     """How to replay (see the module docstring)."""
 
     rate: float = 1.0
@@ -145,7 +145,7 @@ def _group_by_stamp(rows: list[tuple[int, str, str, bytes]]) -> Iterator[
         yield stamp, current
 
 
-def replay_bag(bag: Path, options: ReplayOptions = ReplayOptions(),
+def replay_bag(bag: Path, options: ReplayConfig = ReplayConfig(),
                on_frame: Callable[[int, int], None] | None = None) -> ReplayResult:
     """Publish ``bag`` to the running nodes; returns what was published and received.
 
@@ -237,7 +237,7 @@ def replay_bag(bag: Path, options: ReplayOptions = ReplayOptions(),
 
 
 def _wait_for_nodes(node: Node, executor: SingleThreadedExecutor, tracks_pub: Any,
-                    options: ReplayOptions) -> None:
+                    options: ReplayConfig) -> None:
     deadline = time.monotonic() + options.connect_timeout_s
     # With the whole pipeline (3 subscribers on /tracks), its internal topics must be up too,
     # or the first frames would be processed before the nodes see each other.
@@ -264,7 +264,7 @@ def _wait_for_nodes(node: Node, executor: SingleThreadedExecutor, tracks_pub: An
 
 
 def _wait_for_stamp(executor: SingleThreadedExecutor, risk_stamps: set[int], stamp_ns: int,
-                    options: ReplayOptions) -> None:
+                    options: ReplayConfig) -> None:
     deadline = time.monotonic() + options.frame_timeout_s
     while stamp_ns not in risk_stamps:
         if time.monotonic() > deadline:
@@ -273,7 +273,7 @@ def _wait_for_stamp(executor: SingleThreadedExecutor, risk_stamps: set[int], sta
 
 
 def _drain(executor: SingleThreadedExecutor, stamps: list[int], risk_stamps: set[int],
-           reported: dict[int, tuple[int, int]], options: ReplayOptions) -> None:
+           reported: dict[int, tuple[int, int]], options: ReplayConfig) -> None:
     """Spin until every frame is answered or accounted for, at most ``drain_s``."""
     deadline = time.monotonic() + options.drain_s
     while time.monotonic() < deadline:

@@ -23,12 +23,12 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from reach_risk_ros.core.errors import ReachRiskError
-from reach_risk_ros.core.sfrs.config import METHODS, SfrsSettings
+from reach_risk_ros.core.sfrs.config import METHODS, SfrsConfig
 
 _AXES = ("x_m", "y_m", "vx_mps", "vy_mps", "ax_mps2", "ay_mps2")
 
 
-def settings_parameters(settings: SfrsSettings) -> dict[str, Any]:
+def settings_parameters(settings: SfrsConfig) -> dict[str, Any]:
     """Dotted config/sfrs.yaml name -> effective value, for every setting the core uses
     (``betas.hsrs`` is always empty and has no parameter: an empty array has no type)."""
     g, c, b, h = settings.grid, settings.constraints, settings.belief, settings.hsrs
@@ -57,7 +57,7 @@ def settings_parameters(settings: SfrsSettings) -> dict[str, Any]:
     return params
 
 
-def declare_settings(node: Node, settings: SfrsSettings, source: str,
+def declare_settings(node: Node, settings: SfrsConfig, source: str,
                      explicit_file: bool) -> dict[str, Any]:
     """Declare every effective setting read-only with its effective value; a differing
     parameter override (a parameter file, ``-p``) raises ReachRiskError unless

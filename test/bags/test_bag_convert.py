@@ -12,7 +12,7 @@ import pytest
 from reach_risk_ros.offline.bagio.errors import BagError, ConversionError
 from reach_risk_ros.offline.bagio.highd_bag import (
     RECORDING_START_NS,
-    ConvertOptions,
+    ConvertConfig,
     choose_ego,
     convert_recording,
 )
@@ -100,7 +100,7 @@ def test_bag_coordinates_both_directions(  # noqa: PLR0917
 ) -> None:
     rec = read_recording(data_dir, 4)
     bag = tmp_path / f"bag_{ego}"
-    result = convert_recording(rec, ego, bag, ConvertOptions())
+    result = convert_recording(rec, ego, bag, ConvertConfig())
     assert result.topic_counts == {"/road": 1, "/ego_plan": N, "/tracks": N}
     connections, messages = read_rosbags(bag)
     tracks = [m for topic, _, m in messages if topic == "/tracks"]
@@ -136,7 +136,7 @@ def test_bag_coordinates_both_directions(  # noqa: PLR0917
 def test_stamps_come_from_frame_numbers(data_dir: Path, tmp_path: Path, read_rosbags: Any) -> None:
     rec = read_recording(data_dir, 4)
     bag = tmp_path / "bag"
-    convert_recording(rec, 1, bag, ConvertOptions(start_frame=11, duration_s=1.0))
+    convert_recording(rec, 1, bag, ConvertConfig(start_frame=11, duration_s=1.0))
     _, messages = read_rosbags(bag)
     times = [t for topic, t, _ in messages if topic == "/tracks"]
     # frame 1 is the recording start, 2024-05-23T00:00:00Z, never the "unset" stamp 0
@@ -146,14 +146,14 @@ def test_stamps_come_from_frame_numbers(data_dir: Path, tmp_path: Path, read_ros
     assert [h.sec * 10**9 + h.nanosec for h in headers] == times
     # another recording start moves every stamp by the same amount
     other = tmp_path / "other"
-    convert_recording(rec, 1, other, ConvertOptions(start_frame=11, duration_s=1.0,
+    convert_recording(rec, 1, other, ConvertConfig(start_frame=11, duration_s=1.0,
                                                     recording_start_ns=5 * 10**9))
     _, shifted = read_rosbags(other)
     assert [t for topic, t, _ in shifted if topic == "/tracks"] == [
         t - RECORDING_START_NS + 5 * 10**9 for t in times
     ]
     with pytest.raises(ConversionError, match="recording_start_ns"):
-        convert_recording(rec, 1, tmp_path / "neg", ConvertOptions(recording_start_ns=-1))
+        convert_recording(rec, 1, tmp_path / "neg", ConvertConfig(recording_start_ns=-1))
 
 
 def test_ego_choice_and_errors(data_dir: Path, tmp_path: Path) -> None:
@@ -162,11 +162,11 @@ def test_ego_choice_and_errors(data_dir: Path, tmp_path: Path) -> None:
     with pytest.raises(ConversionError, match="ego id 9 is not a track"):
         convert_recording(rec, 9, tmp_path / "x")
     with pytest.raises(ConversionError, match="does not overlap"):
-        convert_recording(rec, 1, tmp_path / "x", ConvertOptions(start_frame=100))
+        convert_recording(rec, 1, tmp_path / "x", ConvertConfig(start_frame=100))
     convert_recording(rec, 1, tmp_path / "bag")
     with pytest.raises(BagError, match="exists"):
         convert_recording(rec, 1, tmp_path / "bag")
     (tmp_path / "plain").mkdir()
     with pytest.raises(BagError, match="not a bag"):
-        convert_recording(rec, 1, tmp_path / "plain", ConvertOptions(overwrite=True))
+        convert_recording(rec, 1, tmp_path / "plain", ConvertConfig(overwrite=True))
     assert not math.isnan(rec.speed_limit_mps)

@@ -29,7 +29,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from reach_risk_msgs.msg import BrsGateArray, ObjectTrackArray  # noqa: E402
 
-from reach_risk_ros.core.sfrs.config import load_sfrs_settings  # noqa: E402
+from reach_risk_ros.core.sfrs.config import load_sfrs_config  # noqa: E402
 from reach_risk_ros.core.types import Frame, Track  # noqa: E402
 from reach_risk_ros.ros.conversions import frame_to_msg, stamp_to_ns  # noqa: E402
 from reach_risk_ros.ros.qos import qos_for  # noqa: E402
@@ -99,7 +99,7 @@ def test_sfrs_settings_are_visible_and_read_only(ros_env: dict[str, str],
     client = _Client(process, name)
     try:
         client.ready()
-        effective = settings_parameters(load_sfrs_settings())
+        effective = settings_parameters(load_sfrs_config())
         assert len(effective) > 40
         listed = set(client.call(client.params.list_parameters()).result.names)
         assert set(effective) <= listed, set(effective) - listed

@@ -25,7 +25,7 @@ from reach_risk_msgs.msg import (  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
-from reach_risk_ros.core.sfrs.config import load_sfrs_settings  # noqa: E402
+from reach_risk_ros.core.sfrs.config import load_sfrs_config  # noqa: E402
 from reach_risk_ros.core.sfrs.monitor import MonitorConfig, RiskMonitor  # noqa: E402
 from reach_risk_ros.core.types import (  # noqa: E402
     Frame,
@@ -119,7 +119,7 @@ def test_node_publishes_the_monitor_risks(
             prediction_frame_to_msg(PredictionFrame(10 * NS, "road", (PRED,))))
         _spin_until(executor, lambda: risks and alerts and markers, process, "/collision_risk")
 
-        expected = RiskMonitor(load_sfrs_settings(), MonitorConfig(alert_threshold=0.05))
+        expected = RiskMonitor(load_sfrs_config(), MonitorConfig(alert_threshold=0.05))
         expected.add_tracks(frame)
         expected.add_gate(GateFrame(10 * NS, "road", GATES))
         want = expected.add_predictions(PredictionFrame(10 * NS, "road", (PRED,)))[0]

@@ -16,7 +16,7 @@ from reach_risk_ros.core.types import Frame, Track
 from reach_risk_ros.offline.bagio.msgdefs import build_typestore
 from reach_risk_ros.ros import conversions as conv
 from reach_risk_ros.ros.bag_bridge import encode_for_bag
-from reach_risk_ros.ros.replay import ReplayError, ReplayOptions, replay_bag
+from reach_risk_ros.ros.replay import ReplayConfig, ReplayError, replay_bag
 
 ECHO = Path(__file__).with_name("risk_echo.py")
 FRAMES = 25  # 1 s at 25 Hz
@@ -64,7 +64,7 @@ def test_lockstep_answers_every_frame_and_records_deterministically(
     results = []
     for run in range(2):
         out = tmp_path / f"rec{run}"
-        result = replay_bag(bag, ReplayOptions(lockstep=True, record=out))
+        result = replay_bag(bag, ReplayConfig(lockstep=True, record=out))
         assert (result.frames, result.answered, result.dropped) == (FRAMES, FRAMES, 0)
         stamps = [f.stamp_ns for f in result.risk_frames]
         assert stamps == [f.stamp_ns for f in result.input_frames]
@@ -87,7 +87,7 @@ def test_rate_follows_bag_time(tmp_path: Path, echo: dict[str, str],
     bag = tmp_path / "in"
     _write_bag(bag)
     start = time.monotonic()
-    result = replay_bag(bag, ReplayOptions(rate=2.0, drain_s=3.0))
+    result = replay_bag(bag, ReplayConfig(rate=2.0, drain_s=3.0))
     elapsed = time.monotonic() - start
     bag_span_s = (FRAMES - 1) * STEP_NS / 1e9
     assert result.frames == result.answered == FRAMES
@@ -107,7 +107,7 @@ def test_every_frame_is_answered_skipped_lost_or_dropped(
         _in_env(ros_env, monkeypatch)
         bag = tmp_path / "in"
         _write_bag(bag)
-        result = replay_bag(bag, ReplayOptions(rate=2.0, drain_s=2.0))
+        result = replay_bag(bag, ReplayConfig(rate=2.0, drain_s=2.0))
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=10)
@@ -127,4 +127,4 @@ def test_missing_nodes_and_bad_bag_are_reported(tmp_path: Path, ros_env: dict[st
     bag = tmp_path / "in"
     _write_bag(bag)
     with pytest.raises(ReplayError, match="nodes not found within 1 s"):
-        replay_bag(bag, ReplayOptions(connect_timeout_s=1.0))
+        replay_bag(bag, ReplayConfig(connect_timeout_s=1.0))

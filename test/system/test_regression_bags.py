@@ -16,14 +16,14 @@ from rosbags.rosbag2 import Reader
 
 from reach_risk_ros.core.types import RiskStatus
 from reach_risk_ros.ros.launcher import NodeProcesses
-from reach_risk_ros.ros.replay import ReplayOptions, ReplayResult, replay_bag
+from reach_risk_ros.ros.replay import ReplayConfig, ReplayResult, replay_bag
 
 from .conftest import BAGS
 
 CUT_IN_ID = 2  # the cut-in vehicle of the simulated scenario (offline/sim/cutin.py)
 # frame_timeout_s: a guard against a hang only (lockstep results do not depend on timing); the
 # default 5 s was once exceeded by a frame under heavy load (a clean-clone CI beside 3 jobs)
-OPTIONS = ReplayOptions(lockstep=True, wait_for_subscribers=3, connect_timeout_s=120.0,
+OPTIONS = ReplayConfig(lockstep=True, wait_for_subscribers=3, connect_timeout_s=120.0,
                         frame_timeout_s=30.0)
 
 
@@ -100,7 +100,7 @@ def test_two_replays_give_bit_identical_collision_risk(pipeline: NodeProcesses,
     recordings = []
     for run in range(2):
         out = tmp_path / f"run{run}"
-        result = replay_bag(BAGS / "cutin_30_25", ReplayOptions(
+        result = replay_bag(BAGS / "cutin_30_25", ReplayConfig(
             lockstep=True, record=out, wait_for_subscribers=3, connect_timeout_s=120.0,
             frame_timeout_s=30.0))
         assert result.answered == result.frames

@@ -71,7 +71,7 @@ _MANEUVER_ORDER = tuple(Maneuver(m) for m in range(MANEUVERS))
 
 
 @dataclass(frozen=True)
-class OnlineSettings:
+class OnlinePredictorConfig:
     """Online behaviour (module docstring); times in seconds. ``smoothing``: causal smoothing
     of the 5 Hz position histories before the features (None: raw positions)."""
 
@@ -187,7 +187,7 @@ class OnlinePredictor:
     def __init__(
         self,
         model: Predictor,
-        settings: OnlineSettings | None = None,
+        settings: OnlinePredictorConfig | None = None,
         device: str = "cpu",
         reference: bool = False,
         calibration: SigmaCalibration | None = None,
@@ -201,7 +201,8 @@ class OnlinePredictor:
             )
         self.model = model.to(device).eval()
         self.config: PredictorConfig = model.config
-        self.settings = settings or OnlineSettings(published_steps=self.config.published_steps)
+        self.settings = settings or OnlinePredictorConfig(
+            published_steps=self.config.published_steps)
         if self.settings.published_steps > self.config.horizon_steps:
             raise PredictError(
                 f"published_steps {self.settings.published_steps} > model horizon "

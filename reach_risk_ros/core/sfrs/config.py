@@ -110,7 +110,7 @@ def _default_betas() -> dict[str, tuple[float, ...]]:
 
 
 @dataclass(frozen=True)
-class SfrsSettings:
+class SfrsConfig:
     """Everything the SFRS core needs, plus the node's scalar parameters."""
 
     grid: GridConfig = GridConfig()
@@ -136,7 +136,7 @@ def _axis(raw: dict[str, Any], name: str) -> Axis:
     return axis
 
 
-def settings_from_dict(raw: dict[str, Any]) -> SfrsSettings:
+def settings_from_dict(raw: dict[str, Any]) -> SfrsConfig:
     """Build and validate settings from ``sfrs_node.ros__parameters`` of the YAML document."""
     try:
         g = raw["grid"]
@@ -171,12 +171,12 @@ def settings_from_dict(raw: dict[str, Any]) -> SfrsSettings:
         raise SfrsConfigError(f"SFRS config: missing or malformed entry {err}") from err
     scalars = (bool, int, float, str)
     node = {k: v for k, v in raw.items() if isinstance(v, scalars)}
-    settings = SfrsSettings(grid, constraints, betas, belief, hsrs, node)
+    settings = SfrsConfig(grid, constraints, betas, belief, hsrs, node)
     validate_settings(settings)
     return settings
 
 
-def validate_settings(settings: SfrsSettings) -> None:
+def validate_settings(settings: SfrsConfig) -> None:
     """Raise SfrsConfigError on values the SFRS cannot work with."""
     g = settings.grid
     if not (g.dt_s > 0 and g.steps >= 1):
@@ -200,7 +200,7 @@ def validate_settings(settings: SfrsSettings) -> None:
         raise SfrsConfigError("hsrs: magnitude_scale and change_scale must be > 0")
 
 
-def load_sfrs_settings(path: str | Path | None = None) -> SfrsSettings:
+def load_sfrs_config(path: str | Path | None = None) -> SfrsConfig:
     """Read ``path`` (default: the package's config/sfrs.yaml, ``core.resources``) into
     validated settings."""
     if path:

@@ -15,7 +15,7 @@ from reach_risk_ros.core.sfrs.collision import (
     overlap_masks,
     step_collision_probabilities,
 )
-from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.config import SfrsConfig
 from reach_risk_ros.core.sfrs.fast_inputs import warm_up as fast_inputs_warm_up
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.hsrs import gamma_matrix, hsrs_input_probabilities
@@ -64,7 +64,7 @@ class SfrsEstimator:
     """
 
     def __init__(
-        self, settings: SfrsSettings, device: str | torch.device = "cpu", compiled: bool = True,
+        self, settings: SfrsConfig, device: str | torch.device = "cpu", compiled: bool = True,
         reference_kernel: bool = False,
     ) -> None:
         self.settings = settings

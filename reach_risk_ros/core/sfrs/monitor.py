@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import torch
 
-from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.config import SfrsConfig
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.monitor_config import (
     FRAME_POLICIES,
@@ -85,7 +85,7 @@ class RiskMonitor:
 
     def __init__(
         self,
-        settings: SfrsSettings,
+        settings: SfrsConfig,
         config: MonitorConfig | None = None,
         device: str | torch.device = "cpu",
         keep_estimates: bool = False,

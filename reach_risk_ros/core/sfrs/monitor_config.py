@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from reach_risk_ros.core.sfrs.config import METHODS, SfrsSettings
+from reach_risk_ros.core.sfrs.config import METHODS, SfrsConfig
 from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 
 #: ``MonitorConfig.frame_policy`` values: compute the newest due frame / every frame
@@ -58,7 +58,7 @@ class MonitorConfig:
                 f"prediction_wait {self.prediction_wait!r} is not one of {PREDICTION_WAITS}")
 
 
-def monitor_config_from(settings: SfrsSettings, **overrides: object) -> MonitorConfig:
+def monitor_config_from(settings: SfrsConfig, **overrides: object) -> MonitorConfig:
     """MonitorConfig from the ``sfrs_node`` section of the settings, with overrides."""
     node = dict(settings.node)
     node.update(overrides)

@@ -67,7 +67,7 @@ _NEIGHBOUR_FIELDS = (
 
 
 @dataclass(frozen=True)
-class ConvertOptions:
+class ConvertConfig:
     """What to put in the bag; frames are highD frame numbers (inclusive, None = ego's life)."""
 
     start_frame: int | None = None
@@ -162,7 +162,7 @@ class _Builder:
 def recording_messages(
     recording: Recording,
     ego_id: int,
-    options: ConvertOptions,
+    options: ConvertConfig,
     typestore: Any,
 ) -> tuple[int, int, Iterator[tuple[str, int, Any]]]:
     """(first frame, last frame, messages in write order) for one ego."""
@@ -251,12 +251,12 @@ def convert_recording(
     recording: Recording,
     ego_id: int,
     out: Path,
-    options: ConvertOptions | None = None,
+    options: ConvertConfig | None = None,
 ) -> ConvertResult:
     """Write the bag of ``recording`` seen from ``ego_id`` to the directory ``out``."""
     from reach_risk_ros.offline.bagio.msgdefs import build_typestore
 
-    options = options or ConvertOptions()
+    options = options or ConvertConfig()
     typestore = build_typestore()
     first, last, messages = recording_messages(recording, ego_id, options, typestore)
     counts = write_bag(Path(out), TOPICS, messages, typestore, overwrite=options.overwrite)

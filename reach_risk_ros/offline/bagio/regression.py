@@ -12,7 +12,7 @@ from pathlib import Path
 
 from reach_risk_ros.offline.bagio.errors import BagError
 from reach_risk_ros.offline.bagio.highd_bag import (
-    ConvertOptions,
+    ConvertConfig,
     ConvertResult,
     choose_ego,
     convert_recording,
@@ -97,7 +97,7 @@ def regenerate(name: str, bag_dir: Path, work_dir: Path, overwrite: bool = False
         ego = choose_ego(road_frame_tracks(recording))
     else:
         raise BagError(f"unknown regression bag kind {spec.kind!r}")
-    options = ConvertOptions(
+    options = ConvertConfig(
         duration_s=spec.bag_duration_s, max_distance_m=spec.max_distance_m, overwrite=overwrite
     )
     return convert_recording(recording, ego, bag_dir, options)

@@ -27,7 +27,7 @@ from reach_risk_ros.core.brs.grid import Grid
 from reach_risk_ros.offline.brs.compute import crop_padding
 from reach_risk_ros.offline.brs.config import BrsConfig
 from reach_risk_ros.offline.brs.dynamics import target_values
-from reach_risk_ros.offline.brs.solver import SolverSettings, solve
+from reach_risk_ros.offline.brs.solver import SolverConfig, solve
 
 STUDY_GRID = Grid.from_steps(
     (-10.0, -4.0, -math.radians(9.0), 20.0, 20.0),
@@ -51,7 +51,7 @@ def run_study(
     for name, (boundary, pads) in VARIANTS.items():
         config = replace(
             base, grid=STUDY_GRID, pad_cells=pads, speed_boundary=boundary,
-            solver=SolverSettings(compile=compile_step), storage_dtype="float32",
+            solver=SolverConfig(compile=compile_step), storage_dtype="float32",
         )
         problem = config.problem()
         target = target_values(problem.grid, config.vehicle_length_m, config.vehicle_width_m)

@@ -13,7 +13,7 @@ from reach_risk_ros.core.brs.errors import BrsConfigError
 from reach_risk_ros.core.brs.grid import Grid
 from reach_risk_ros.offline.brs.bounds import AppendixRanges, InputBounds, derive_input_bounds
 from reach_risk_ros.offline.brs.dynamics import SPEED_BOUNDARIES, RelativeProblem
-from reach_risk_ros.offline.brs.solver import SolverSettings
+from reach_risk_ros.offline.brs.solver import SolverConfig
 
 STORAGE_DTYPES: tuple[str, ...] = ("float16", "float32")
 SCHEME_TEXT: dict[str, str] = {
@@ -37,7 +37,7 @@ class BrsConfig:
     speed_boundary: str
     ranges: AppendixRanges
     horizon_s: float
-    solver: SolverSettings
+    solver: SolverConfig
     storage_dtype: str = "float16"
 
     def __post_init__(self) -> None:
@@ -155,7 +155,7 @@ def config_from_dict(raw: dict[str, Any]) -> BrsConfig:
                 vy_max=float(rng["vy_max_mps"]),
             ),
             horizon_s=float(raw["horizon_s"]),
-            solver=SolverSettings(
+            solver=SolverConfig(
                 cfl=float(sol["cfl"]),
                 integrator=str(sol["integrator"]),
                 dtype=str(sol["dtype"]),

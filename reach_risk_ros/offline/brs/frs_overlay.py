@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from reach_risk_ros.core.sfrs.config import load_sfrs_settings
+from reach_risk_ros.core.sfrs.config import load_sfrs_config
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.inputs import input_tables
 
@@ -32,7 +32,7 @@ def frs_unsafe_mask(
     vy_sur: float = 0.0,
 ) -> NDArray[np.bool_]:
     """Bool [len(xs), len(ys)]: FRS-unsafe initial relative positions (module doc)."""
-    estimator = SfrsEstimator(load_sfrs_settings())
+    estimator = SfrsEstimator(load_sfrs_config())
     grid = estimator.grid
     steps = estimator.steps
     dt = estimator.settings.grid.dt_s

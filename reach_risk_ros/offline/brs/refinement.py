@@ -36,7 +36,7 @@ from reach_risk_ros.offline.brs.config import BrsConfig
 from reach_risk_ros.offline.brs.crossing import SpeedLimits, crossing_bounds
 from reach_risk_ros.offline.brs.dynamics import RelativeProblem, target_values
 from reach_risk_ros.offline.brs.longitudinal import aligned_following_value
-from reach_risk_ros.offline.brs.solver import SolverSettings, solve
+from reach_risk_ros.offline.brs.solver import SolverConfig, solve
 
 FloatArray = NDArray[np.float64]
 MARGINS_M: tuple[float, ...] = (0.0, 0.5, 1.0, 2.5)
@@ -132,14 +132,14 @@ def error_figures(stored: FloatArray, exact: FloatArray) -> dict[str, float]:
 
 
 def _solve(problem: RelativeProblem, config: BrsConfig, pads: tuple[tuple[int, int], ...],
-           settings: SolverSettings, progress: bool) -> tuple[FloatArray, float]:
+           settings: SolverConfig, progress: bool) -> tuple[FloatArray, float]:
     target = target_values(problem.grid, config.vehicle_length_m, config.vehicle_width_m)
     result = solve(problem, target, config.horizon_s, settings, progress=progress)
     return crop_padding(result.values, pads).astype(np.float64), result.seconds
 
 
 def aligned_case(
-    base: BrsConfig, level: Level, settings: SolverSettings, progress: bool = True,
+    base: BrsConfig, level: Level, settings: SolverConfig, progress: bool = True,
     compare: Level = COMPARE,
 ) -> dict[str, float]:
     """Solve the full model on ``level`` and compare on the exact aligned slice at the nodes
@@ -165,7 +165,7 @@ def aligned_case(
 
 
 def crossing_case(
-    base: BrsConfig, level: Level, settings: SolverSettings, progress: bool = True,
+    base: BrsConfig, level: Level, settings: SolverConfig, progress: bool = True,
     compare: Level = COMPARE,
 ) -> dict[str, float]:
     """Solve the model without lateral inputs on ``level``; compare where the bounds agree,
@@ -198,7 +198,7 @@ def crossing_exact(config: BrsConfig, compute_grid: Grid, mesh: Sequence[FloatAr
     return upper, (upper - lower) <= TIGHT_M
 
 
-CASES: dict[str, Callable[[BrsConfig, Level, SolverSettings, bool], dict[str, float]]] = {
+CASES: dict[str, Callable[[BrsConfig, Level, SolverConfig, bool], dict[str, float]]] = {
     "aligned": aligned_case,
     "crossing": crossing_case,
 }

@@ -70,7 +70,7 @@ class HamiltonianProblem(Protocol):
 
 
 @dataclass(frozen=True)
-class SolverSettings:
+class SolverConfig:
     """Solver options. ``cfl`` in (0, 1]; ``integrator`` rk2 | rk3; ``dtype`` float32 | float64;
     ``device`` a torch device string; ``checkpoint_every_steps`` (0 = never); ``compile``: fuse
     one time step with ``torch.compile`` (about 30 s to compile, about 7x faster per step on the
@@ -253,7 +253,7 @@ def solve(
     problem: HamiltonianProblem,
     target: NDArray[np.float64] | NDArray[np.float32],
     horizon_s: float,
-    settings: SolverSettings,
+    settings: SolverConfig,
     *,
     snapshot_taus: Sequence[float] = (),
     checkpoint_path: Path | None = None,

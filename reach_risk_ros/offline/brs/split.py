@@ -43,8 +43,8 @@ from reach_risk_ros.core.brs.errors import BrsConfigError
 from reach_risk_ros.core.brs.grid import Grid
 from reach_risk_ros.offline.brs.solver import (
     DTYPES,
+    SolverConfig,
     SolveResult,
-    SolverSettings,
     _load_checkpoint,
     _save_checkpoint,
     cfl_time_step,
@@ -135,7 +135,7 @@ def solve_split(
     problem: SplitProblem,
     target: NDArray[np.float64] | NDArray[np.float32],
     horizon_s: float,
-    settings: SolverSettings,
+    settings: SolverConfig,
     *,
     snapshot_taus: Sequence[float] = (),
     checkpoint_path: Path | None = None,

@@ -88,9 +88,9 @@ def recordings_data(model: Predictor, recordings: Sequence[Recording], name: str
 
 def _settings(model: Predictor, smoothing: HistorySmoothing | None) -> Any:
     """The online defaults with ``smoothing``."""
-    from reach_risk_ros.core.predict.online import OnlineSettings
+    from reach_risk_ros.core.predict.online import OnlinePredictorConfig
 
-    return OnlineSettings(published_steps=model.config.published_steps, smoothing=smoothing)
+    return OnlinePredictorConfig(published_steps=model.config.published_steps, smoothing=smoothing)
 
 
 def bag_data(model: Predictor, frames: Sequence[Frame], road: RoadGeometry, name: str, *,

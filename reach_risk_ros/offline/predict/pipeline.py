@@ -32,7 +32,7 @@ from reach_risk_ros.offline.predict.dataset import SampleSet
 from reach_risk_ros.offline.predict.metrics import HORIZONS_S, evaluate_output, metric_key
 from reach_risk_ros.offline.predict.train import (
     TensorSamples,
-    TrainSettings,
+    TrainConfig,
     fit_kinematic,
     sample_summary,
     train_maneuver_net,
@@ -58,7 +58,7 @@ class TrainJob:
 
     kinds: tuple[str, ...]
     out_dir: Path
-    settings: TrainSettings
+    settings: TrainConfig
     #: wall-clock budget of all models together [s]; <= 0: none (training then stops only on
     #: patience / max epochs, so a rerun gives bit-identical weights on the same machine)
     time_budget_s: float
@@ -132,7 +132,7 @@ def train_all(
         left = sum(v for k, v in shares.items() if k not in summaries)
         return max(remaining * shares[share_key] / max(left, 1e-9), 1.0)
 
-    def stage_settings(share_key: str) -> TrainSettings:
+    def stage_settings(share_key: str) -> TrainConfig:
         """The job's settings with this stage's time share and epoch cap."""
         epochs = min(job.settings.max_epochs, job.epoch_caps.get(share_key,
                                                                   job.settings.max_epochs))

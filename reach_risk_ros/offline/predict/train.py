@@ -38,7 +38,7 @@ from reach_risk_ros.offline.predict.dataset import SampleSet
 
 
 @dataclass(frozen=True)
-class TrainSettings:
+class TrainConfig:
     """Optimiser and stopping settings of one training run."""
 
     batch_size: int = 128
@@ -137,7 +137,7 @@ def fit(
     *,
     train: TensorSamples,
     val: TensorSamples,
-    settings: TrainSettings,
+    settings: TrainConfig,
     description: str,
 ) -> TrainReport:
     """Minimise ``loss_fn(samples, use_nll)`` over ``parameters`` with early stopping.
@@ -204,14 +204,14 @@ def fit(
 
 
 def train_maneuver_net(
-    net: ManeuverNet, train: TensorSamples, val: TensorSamples, settings: TrainSettings
+    net: ManeuverNet, train: TensorSamples, val: TensorSamples, settings: TrainConfig
 ) -> TrainReport:
     """Stage 1: NLL of the true maneuver (no warm-up needed)."""
 
     def loss_fn(samples: TensorSamples, _use_nll: bool) -> torch.Tensor:
         return maneuver_nll(net(samples.batch.maneuver_features), samples.label)
 
-    stage1 = TrainSettings(**{**settings.__dict__, "warmup_epochs": 0})
+    stage1 = TrainConfig(**{**settings.__dict__, "warmup_epochs": 0})
     return fit(
         net,
         list(net.parameters()),
@@ -224,7 +224,7 @@ def train_maneuver_net(
 
 
 def train_motion(
-    model: Predictor, train: TensorSamples, val: TensorSamples, settings: TrainSettings
+    model: Predictor, train: TensorSamples, val: TensorSamples, settings: TrainConfig
 ) -> TrainReport:
     """Stage 2 of a two-stage model (stage 1 frozen) or the whole of a joint model."""
     net = model.motion_net

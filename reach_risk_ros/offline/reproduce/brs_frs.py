@@ -24,12 +24,12 @@ from reach_risk_ros.offline.reproduce.plots import pyplot, save
 from reach_risk_ros.offline.reproduce.report import Claim, Section, Table, fmt
 
 if TYPE_CHECKING:
-    from reach_risk_ros.offline.reproduce.runner import RunOptions
+    from reach_risk_ros.offline.reproduce.runner import ReproduceConfig
 
 V_EGO, V_SUR = 30.0, 28.0
 
 
-def brs_frs_section(res: ExperimentInputs, out: Path, options: RunOptions) -> Section:
+def brs_frs_section(res: ExperimentInputs, out: Path, options: ReproduceConfig) -> Section:
     """Areas [m^2] of both unsafe sets in both settings, and whether BRS is inside FRS."""
     from reach_risk_ros.offline.brs.frs_overlay import LATERAL_LIMIT_M, frs_unsafe_mask
 

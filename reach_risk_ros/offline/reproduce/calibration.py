@@ -57,7 +57,7 @@ from reach_risk_ros.offline.reproduce.report import Claim, Section, Table
 from reach_risk_ros.offline.reproduce.scenario import FRAME_ID
 
 if TYPE_CHECKING:
-    from reach_risk_ros.offline.reproduce.runner import RunOptions
+    from reach_risk_ros.offline.reproduce.runner import ReproduceConfig
 
 TOLERANCE_PP = 5.0  # the claim's tolerance [percentage points]
 PAPER_NONE = "n/a (paper reports none)"
@@ -165,7 +165,7 @@ def plot_calibration(summaries: dict[str, list[StepCalibration]], path: Path) ->
     save(fig, path)
 
 
-def calibration_section(res: ExperimentInputs, out: Path, options: RunOptions) -> Section:
+def calibration_section(res: ExperimentInputs, out: Path, options: ReproduceConfig) -> Section:
     """Coverage and NLL of the shipped predictor's acceleration distributions (module doc)."""
     start = time.perf_counter()
     section = Section("Predictor calibration (no paper counterpart)")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.config import SfrsConfig
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.types import RiskStatus
 from reach_risk_ros.offline.reproduce.accuracy import accuracy_per_step, true_offsets
@@ -97,7 +97,7 @@ def _accuracy_at(run: PipelineRun, scenario: Scenario, res: ExperimentInputs, t_
     return 100.0 * statistics.fmean(accuracy_per_step(grid, result.estimate, offsets))
 
 
-def other_rounding(res: ExperimentInputs) -> tuple[str, SfrsSettings]:
+def other_rounding(res: ExperimentInputs) -> tuple[str, SfrsConfig]:
     """The rounding compared with the shipped one (mean_offset or nearest -> split, split ->
     nearest), and its settings."""
     other = "nearest" if res.rounding == "split" else "split"

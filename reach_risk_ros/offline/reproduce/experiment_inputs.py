@@ -14,7 +14,7 @@ from pathlib import Path
 from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
 from reach_risk_ros.core.predict.calibration import SigmaCalibration, resolve
 from reach_risk_ros.core.predict.models import Predictor
-from reach_risk_ros.core.sfrs.config import SfrsSettings, load_sfrs_settings
+from reach_risk_ros.core.sfrs.config import SfrsConfig, load_sfrs_config
 
 METHODS = ("hsrs", "psrs", "psrs-3beta", "psrs-5beta")
 METHOD_NAMES = {"hsrs": "HSRS", "psrs": "PSRS", "psrs-3beta": "PSRS-3β", "psrs-5beta": "PSRS-5β"}
@@ -31,7 +31,7 @@ def default_models_dir() -> Path:
 class ExperimentInputs:
     """Loaded inputs and, for each missing one, why."""
 
-    settings: SfrsSettings
+    settings: SfrsConfig
     table: ValueTable | None
     model: Predictor | None
     models_dir: Path
@@ -83,7 +83,7 @@ def load_experiment_inputs(table_path: Path | None = None,
         missing["tlstma"] = f"{ckpt}: {err}"
     scheme = sigma_scheme()
     calibration = resolve(scheme, fitted, str(ckpt)) if model is not None else None
-    return ExperimentInputs(load_sfrs_settings(), table, model, models_dir, missing,
+    return ExperimentInputs(load_sfrs_config(), table, model, models_dir, missing,
                      gate_margin_m=gate_margin(), calibration=calibration,
                      fitted_calibration=fitted, sigma_scheme=scheme)
 

@@ -24,7 +24,7 @@ from reach_risk_ros.core.brs.table import ValueTable
 from reach_risk_ros.core.predict.calibration import SigmaCalibration
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor
-from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.config import SfrsConfig
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimate
 from reach_risk_ros.core.sfrs.monitor import MonitorConfig, MonitorOutput, RiskMonitor
 from reach_risk_ros.core.types import (
@@ -117,7 +117,7 @@ def _shift_plan(plan: EgoPlan, offset_ns: int) -> EgoPlan:
 
 def run_pipeline(
     scenario: Scenario,
-    settings: SfrsSettings,
+    settings: SfrsConfig,
     method: str,
     target_id: int,
     *,

@@ -45,7 +45,7 @@ from reach_risk_ros.offline.reproduce.report import Claim, Section, Table, fmt
 from reach_risk_ros.offline.reproduce.scenario import FRAME_ID
 
 if TYPE_CHECKING:
-    from reach_risk_ros.offline.reproduce.runner import RunOptions
+    from reach_risk_ros.offline.reproduce.runner import ReproduceConfig
 
 PAPER_TABLE4 = {  # method -> (2.0 LK, 2.0 LC, 1.2 LK, 1.2 LC, 0.4 LK, 0.4 LC)
     "hsrs": (43.08, 26.81, 79.45, 50.01, 100.00, 87.08),
@@ -189,7 +189,7 @@ def _evaluate_recording(res: ExperimentInputs, points: list[Point], tracks: dict
                         offsets)
 
 
-def position_section(res: ExperimentInputs, out: Path, options: RunOptions) -> Section:
+def position_section(res: ExperimentInputs, out: Path, options: ReproduceConfig) -> Section:
     """Table 4 over held-out simulated trajectories, with example figures."""
     start = time.perf_counter()
     section = Section("Position-prediction accuracy (Table 4), Figs. SFRS_LK, SFRS_LC, "

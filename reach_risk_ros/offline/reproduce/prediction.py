@@ -13,7 +13,7 @@ from reach_risk_ros.offline.reproduce.experiment_inputs import ExperimentInputs
 from reach_risk_ros.offline.reproduce.report import Claim, Section, Table, fmt
 
 if TYPE_CHECKING:
-    from reach_risk_ros.offline.reproduce.runner import RunOptions
+    from reach_risk_ros.offline.reproduce.runner import ReproduceConfig
 
 KINDS = ("tlstma", "slstma", "tlstm", "slstm")
 NAMES = ("T-LSTMa", "S-LSTMa", "T-LSTM", "S-LSTM")
@@ -63,7 +63,7 @@ def _train_samples(path: Path) -> str:
     return "an unknown number of"
 
 
-def prediction_section(res: ExperimentInputs, out: Path, options: RunOptions) -> Section:
+def prediction_section(res: ExperimentInputs, out: Path, options: ReproduceConfig) -> Section:
     """Tables 2 and 3 with paper / ours in every cell."""
     from reach_risk_ros.core.errors import ReachRiskError
     from reach_risk_ros.core.predict.checkpoint import load_checkpoint

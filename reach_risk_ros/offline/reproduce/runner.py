@@ -23,7 +23,7 @@ from reach_risk_ros.offline.reproduce.report import (
 
 
 @dataclass(frozen=True)
-class RunOptions:
+class ReproduceConfig:
     """What to run; ``quick`` shrinks every data set (same code paths); ``previous``: a
     claims.json of an earlier run to compare with (section "Changes against the previous
     report")."""
@@ -64,7 +64,7 @@ def _relative(path: Path) -> str:
         return str(path)
 
 
-def run_all(options: RunOptions) -> tuple[Path, dict[str, dict[str, object]]]:
+def run_all(options: ReproduceConfig) -> tuple[Path, dict[str, dict[str, object]]]:
     """Run the experiments, write REPORT.md, PNGs and claims.json; (report path, claims).
 
     ReproduceError before any experiment runs when ``options.previous`` cannot be read.
@@ -84,7 +84,7 @@ def run_all(options: RunOptions) -> tuple[Path, dict[str, dict[str, object]]]:
     res = load_experiment_inputs(options.table_path, options.models_dir)
     out = options.out_dir
     out.mkdir(parents=True, exist_ok=True)
-    steps: list[tuple[str, Callable[[ExperimentInputs, Path, RunOptions], Section]]] = [
+    steps: list[tuple[str, Callable[[ExperimentInputs, Path, ReproduceConfig], Section]]] = [
         ("cut-in four methods", lambda r, o, opt: four_methods_section(r, o)),
         ("framework cut-ins", lambda r, o, opt: framework_section(r, o)),
         ("sweep timeliness", sweep_section),

@@ -21,7 +21,7 @@ from reach_risk_ros.offline.reproduce.report import Claim, Section, Table, fmt
 from reach_risk_ros.offline.sim.cutin import CUT_IN_ID, sweep_cutin
 
 if TYPE_CHECKING:
-    from reach_risk_ros.offline.reproduce.runner import RunOptions
+    from reach_risk_ros.offline.reproduce.runner import ReproduceConfig
 
 THRESHOLDS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
 SPEEDS = range(20, 36)
@@ -44,7 +44,7 @@ def _crash_map(sweep: list[tuple[float, float, bool, float | None]], path: Path)
     save(fig, path)
 
 
-def sweep_section(res: ExperimentInputs, out: Path, options: RunOptions) -> Section:
+def sweep_section(res: ExperimentInputs, out: Path, options: ReproduceConfig) -> Section:
     """Crash map of 16 x 16 events and the timeliness of every method over the crashes."""
     start = time.perf_counter()
     section = Section("The 256-event sweep: crash map and timeliness (Fig. col_statistic)")

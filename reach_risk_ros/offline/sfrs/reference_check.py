@@ -37,7 +37,7 @@ import torch
 from numpy.typing import NDArray
 
 from reach_risk_ros.core.sfrs.collision import half_extents
-from reach_risk_ros.core.sfrs.config import ROUNDINGS, SfrsSettings
+from reach_risk_ros.core.sfrs.config import ROUNDINGS, SfrsConfig
 from reach_risk_ros.core.sfrs.errors import OutOfGridError, PredictionError
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.inputs import prediction_tensor
@@ -231,7 +231,7 @@ def build_inputs(
     plans: Sequence[EgoPlan],
     predictions: Sequence[PredictionFrame],
     risks: Sequence[RiskFrame],
-    settings: SfrsSettings,
+    settings: SfrsConfig,
     *,
     plan_max_age_s: float | None = None,
     expected_frame_id: str | None = None,
@@ -338,7 +338,7 @@ def position_moments(
 class SchemeEstimators:
     """One ``SfrsEstimator`` per ``position_rounding`` scheme, built once (a few s each)."""
 
-    def __init__(self, settings: SfrsSettings, schemes: Sequence[str]) -> None:
+    def __init__(self, settings: SfrsConfig, schemes: Sequence[str]) -> None:
         unknown = [s for s in schemes if s not in ROUNDINGS]
         if unknown:
             raise ValueError(f"unknown position_rounding scheme(s) {unknown}; one of {ROUNDINGS}")
@@ -369,7 +369,7 @@ def check_reference(
     plans: Sequence[EgoPlan],
     predictions: Sequence[PredictionFrame],
     risks: Sequence[RiskFrame],
-    settings: SfrsSettings,
+    settings: SfrsConfig,
     *,
     schemes: Sequence[str] = (),
     samples: int = 20000,

@@ -19,7 +19,7 @@ from reach_risk_ros.offline.predict.dataset import SampleSet, samples_from_recor
 from reach_risk_ros.offline.predict.pipeline import model_metrics
 from reach_risk_ros.offline.predict.train import (
     TensorSamples,
-    TrainSettings,
+    TrainConfig,
     train_maneuver_net,
     train_motion,
 )
@@ -90,7 +90,7 @@ def test_short_training_learns(toy_samples: SampleSet) -> None:
     order = np.random.default_rng(0).permutation(n)
     train = TensorSamples.from_samples(toy_samples.subset(order[: int(0.75 * n)]))
     val = TensorSamples.from_samples(toy_samples.subset(order[int(0.75 * n) :]))
-    settings = TrainSettings(
+    settings = TrainConfig(
         batch_size=32, max_epochs=6, warmup_epochs=2, patience=10, show_progress=False
     )
     torch.manual_seed(0)

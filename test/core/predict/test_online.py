@@ -11,7 +11,11 @@ import torch
 from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import CheckpointError
 from reach_risk_ros.core.predict.models import Predictor
-from reach_risk_ros.core.predict.online import OnlinePredictor, OnlineSettings, finite_prediction
+from reach_risk_ros.core.predict.online import (
+    OnlinePredictor,
+    OnlinePredictorConfig,
+    finite_prediction,
+)
 from reach_risk_ros.core.predict.smoothing import HistorySmoothing
 from reach_risk_ros.core.types import Frame, Maneuver, RoadGeometry, Track
 from reach_risk_ros.offline.highd.reader import Recording
@@ -50,7 +54,7 @@ def test_online_features_equal_dataset_features(
     direction2_ids = [t.track_id for t in tracks]
     in_dir2 = np.isin(samples.track_id, direction2_ids)
     frame_of_interest = int(np.bincount(samples.frame[in_dir2]).argmax())  # busiest frame
-    online = OnlinePredictor(_model(), OnlineSettings(smoothing=smoothing))
+    online = OnlinePredictor(_model(), OnlinePredictorConfig(smoothing=smoothing))
     online.set_road(RoadGeometry(0, "road", markings))
     first = min(int(t.frame[0]) for t in tracks)
     targets: list[int] = []
@@ -139,7 +143,7 @@ def test_lower_input_rate_gives_the_same_history() -> None:
 
 
 def test_vanishing_vehicle_is_forgotten_and_needs_new_history() -> None:
-    online = OnlinePredictor(_model(), OnlineSettings(forget_after_s=1.0, max_gap_s=0.5))
+    online = OnlinePredictor(_model(), OnlinePredictorConfig(forget_after_s=1.0, max_gap_s=0.5))
     online.set_road(ROAD)
     for k in range(60):
         online.update(_frame(k, [1, 2]))

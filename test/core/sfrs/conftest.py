@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from reach_risk_ros.core.sfrs.config import Axis, GridConfig, SfrsSettings
+from reach_risk_ros.core.sfrs.config import Axis, GridConfig, SfrsConfig
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.types import AccelPrediction, Maneuver, ManeuverAccel
 
@@ -34,9 +34,9 @@ def coarse_grid() -> SfrsGrid:
 
 
 @pytest.fixture(scope="session")
-def coarse_settings() -> SfrsSettings:
+def coarse_settings() -> SfrsConfig:
     """Settings with the coarse grid."""
-    return SfrsSettings(grid=COARSE)
+    return SfrsConfig(grid=COARSE)
 
 
 def make_prediction(

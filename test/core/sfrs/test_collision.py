@@ -13,7 +13,7 @@ from reach_risk_ros.core.sfrs.collision import (
     position_accuracy,
     step_collision_probabilities,
 )
-from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.config import SfrsConfig
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.inputs import prediction_tensor
@@ -24,7 +24,7 @@ from .conftest import make_prediction
 
 @pytest.fixture(scope="module")
 def estimator() -> SfrsEstimator:
-    return SfrsEstimator(SfrsSettings())
+    return SfrsEstimator(SfrsConfig())
 
 
 def test_collision_probability_formula() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.config import SfrsConfig
 from reach_risk_ros.core.sfrs.errors import EmptyFrameError
 from reach_risk_ros.core.sfrs.monitor import MonitorConfig, RiskMonitor
 from reach_risk_ros.core.types import Frame, Track
@@ -16,11 +16,11 @@ ZERO_EGO = Track(0, x=0.0, y=0.0, vx=0.0, vy=0.0, length=0.0, width=0.0)
 
 
 @pytest.fixture(scope="module")
-def settings() -> SfrsSettings:
-    return SfrsSettings()
+def settings() -> SfrsConfig:
+    return SfrsConfig()
 
 
-def test_broken_empty_frames_are_refused_and_change_nothing(settings: SfrsSettings) -> None:
+def test_broken_empty_frames_are_refused_and_change_nothing(settings: SfrsConfig) -> None:
     monitor = RiskMonitor(settings, MonitorConfig(wait_for_inputs=False))
     (first,) = monitor.add_tracks(Frame(5 * NS, "road", EGO, ()))  # valid: nothing around
     assert first.risks.risks == ()

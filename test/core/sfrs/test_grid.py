@@ -14,8 +14,8 @@ from reach_risk_ros.core.sfrs.config import (
     Axis,
     ConstraintConfig,
     GridConfig,
-    SfrsSettings,
-    load_sfrs_settings,
+    SfrsConfig,
+    load_sfrs_config,
 )
 from reach_risk_ros.core.sfrs.errors import OutOfGridError, SfrsConfigError
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
@@ -133,14 +133,14 @@ def test_initial_state_interpolates_velocity(paper_grid: SfrsGrid) -> None:
 
 
 def test_config_file_gives_the_defaults() -> None:
-    settings = load_sfrs_settings(DEFAULT_CONFIG_PATH)
+    settings = load_sfrs_config(DEFAULT_CONFIG_PATH)
     # The shipped file deliberately uses mean-offset cells and bounded inputs (config/sfrs.yaml,
     # issue 13); the dataclass
     # default stays the paper's nearest-cell snapping, the paper's formulation.
     assert settings.grid == dataclasses.replace(GridConfig(), position_rounding="mean_offset",
                                                 input_cells="bounded")
     assert settings.constraints == ConstraintConfig()
-    assert settings.betas == SfrsSettings().betas
+    assert settings.betas == SfrsConfig().betas
     assert settings.node["method"] == "psrs-5beta"
     assert settings.betas_for("psrs-3beta") == (0.5, 1.0, 2.0)
     with pytest.raises(SfrsConfigError, match="unknown SFRS method"):
@@ -153,13 +153,13 @@ def test_bad_config_files_are_named(tmp_path: object) -> None:
     path = Path(str(tmp_path)) / "broken.yaml"
     path.write_text("grid: [1, 2\n")
     with pytest.raises(SfrsConfigError, match="not valid YAML"):
-        load_sfrs_settings(path)
+        load_sfrs_config(path)
     text = DEFAULT_CONFIG_PATH.read_text().replace("step: 0.4}", "step: 0.0}")
     path.write_text(text)
     with pytest.raises(SfrsConfigError, match="vx_mps"):
-        load_sfrs_settings(path)
+        load_sfrs_config(path)
     with pytest.raises(SfrsConfigError, match="cannot read"):
-        load_sfrs_settings(Path(str(tmp_path)) / "missing.yaml")
+        load_sfrs_config(Path(str(tmp_path)) / "missing.yaml")
 
 
 def test_axis_validation() -> None:
@@ -175,7 +175,7 @@ def test_position_rounding_is_validated(tmp_path: object) -> None:
     path.write_text(DEFAULT_CONFIG_PATH.read_text().replace(
         "position_rounding: mean_offset", "position_rounding: stochastic"))
     with pytest.raises(SfrsConfigError, match="position_rounding must be one of"):
-        load_sfrs_settings(path)
+        load_sfrs_config(path)
     split = SfrsGrid(dataclasses.replace(GridConfig(), position_rounding="split"))
     ivx30 = 25  # 30 m/s, ax = 0: 12 m = exactly 6 cells, nothing to share
     u0 = 5 * split.nay + 3

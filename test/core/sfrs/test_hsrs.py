@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from reach_risk_ros.core.sfrs.config import HsrsConfig, SfrsSettings
+from reach_risk_ros.core.sfrs.config import HsrsConfig, SfrsConfig
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.hsrs import gamma_matrix, hsrs_input_probabilities, input_cell
@@ -45,7 +45,7 @@ def test_input_cell_uses_midpoint_boundaries(paper_grid: SfrsGrid) -> None:
 
 
 def test_hsrs_inputs_and_propagation_conserve_mass() -> None:
-    est = SfrsEstimator(SfrsSettings())
+    est = SfrsEstimator(SfrsConfig())
     pi = hsrs_input_probabilities(est.grid, est.gamma, 0.2, 0.1, 5)
     torch.testing.assert_close(pi.sum(dim=1), torch.ones(5, dtype=torch.float64))
     assert float(pi[0].max()) == pytest.approx(0.6, abs=1e-15)  # kept input after one step

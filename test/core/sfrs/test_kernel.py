@@ -13,7 +13,7 @@ import dataclasses
 import pytest
 import torch
 
-from reach_risk_ros.core.sfrs.config import ConstraintConfig, GridConfig, SfrsSettings
+from reach_risk_ros.core.sfrs.config import ConstraintConfig, GridConfig, SfrsConfig
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.inputs import input_tables, prediction_tensor
 from reach_risk_ros.core.sfrs.kernel import CompiledPropagator
@@ -23,11 +23,11 @@ from reach_risk_ros.core.types import Maneuver
 from .conftest import COARSE, make_prediction
 
 BETAS = (1 / 3, 0.5, 1.0, 2.0, 3.0)
-PAPER_SPLIT = SfrsSettings(grid=GridConfig(position_rounding="split"))
+PAPER_SPLIT = SfrsConfig(grid=GridConfig(position_rounding="split"))
 BELIEF = torch.tensor([0.1, 0.2, 0.4, 0.2, 0.1], dtype=torch.float64)
 
 
-def _both(settings: SfrsSettings, modes: tuple, vx: float, vy: float):  # type: ignore[no-untyped-def]
+def _both(settings: SfrsConfig, modes: tuple, vx: float, vy: float):  # type: ignore[no-untyped-def]
     est = SfrsEstimator(settings)
     assert est.compiled is not None  # CPU: the compiled path is the default
     grid = est.grid
@@ -66,7 +66,7 @@ def test_paper_grid_split_with_fallback_rows() -> None:
 def test_velocity_leaving_the_axes_is_counted() -> None:
     """With ``next_velocity_in_grid`` off, inputs may leave the velocity axes: that mass is
     reported as left the grid, the same as the torch path and the dense reference."""
-    settings = SfrsSettings(grid=dataclasses.replace(COARSE, position_rounding="split"),
+    settings = SfrsConfig(grid=dataclasses.replace(COARSE, position_rounding="split"),
                             constraints=ConstraintConfig(next_velocity_in_grid=False))
     modes = ((Maneuver.KEEP, 1.0, 2.0, 0.8, 1.5, 0.6, 0.2),)
     est, tables, start, compiled, torch_path = _both(settings, modes, 29.2, 0.9)
@@ -97,7 +97,7 @@ def test_repeated_calls_are_bit_identical() -> None:
 
 
 def test_torch_path_on_request() -> None:
-    est = SfrsEstimator(SfrsSettings(grid=COARSE), compiled=False)
+    est = SfrsEstimator(SfrsConfig(grid=COARSE), compiled=False)
     assert est.compiled is None
     assert isinstance(CompiledPropagator(est.propagator), CompiledPropagator)
 
@@ -108,7 +108,7 @@ def test_all_mass_leaving_before_the_last_step() -> None:
     from reach_risk_ros.core.sfrs.config import Axis
 
     for steps in (2, 3):
-        settings = SfrsSettings(grid=GridConfig(x_m=Axis(-4.0, 4.0, 2.0), steps=steps))
+        settings = SfrsConfig(grid=GridConfig(x_m=Axis(-4.0, 4.0, 2.0), steps=steps))
         torch_est = SfrsEstimator(settings, compiled=False)
         compiled_est = SfrsEstimator(settings)
         a = torch_est.propagate(30.0, 0.0, torch_est.hsrs_tables(0.0, 0.0))

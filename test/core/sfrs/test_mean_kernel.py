@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from reach_risk_ros.core.sfrs.config import Axis, SfrsSettings, load_sfrs_settings
+from reach_risk_ros.core.sfrs.config import Axis, SfrsConfig, load_sfrs_config
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.mean_kernel import cell_moments_compiled
 from reach_risk_ros.core.sfrs.moments import (
@@ -26,8 +26,8 @@ BETAS5 = (1 / 3, 0.5, 1.0, 2.0, 3.0)
 
 
 @pytest.fixture(scope="module")
-def shipped() -> SfrsSettings:
-    return load_sfrs_settings()
+def shipped() -> SfrsConfig:
+    return load_sfrs_config()
 
 
 def _params(rng: np.random.Generator, wide: bool) -> torch.Tensor:
@@ -85,7 +85,7 @@ def _cases(estimator: SfrsEstimator, seed: int, count: int) -> list[tuple[object
     return out
 
 
-def test_fast_kernel_is_bit_identical_to_the_reference_kernel(shipped: SfrsSettings) -> None:
+def test_fast_kernel_is_bit_identical_to_the_reference_kernel(shipped: SfrsConfig) -> None:
     estimator = SfrsEstimator(shipped)
     grid = estimator.grid
     fast, reference = MeanPropagator(grid), MeanPropagator(grid, reference=True)
@@ -101,7 +101,7 @@ def test_fast_kernel_is_bit_identical_to_the_reference_kernel(shipped: SfrsSetti
     assert hits >= 5  # the P_col branch itself was exercised, not only its skip
 
 
-def test_fast_kernel_with_non_power_of_two_position_steps(shipped: SfrsSettings) -> None:
+def test_fast_kernel_with_non_power_of_two_position_steps(shipped: SfrsConfig) -> None:
     # the division path of the position cell (a 2 m / 1 m step is multiplied by its inverse)
     grid_config = dataclasses.replace(shipped.grid, x_m=Axis(-4.5, 79.5, 1.5),
                                       y_m=Axis(-4.2, 4.2, 0.7))
@@ -118,13 +118,13 @@ def test_fast_kernel_with_non_power_of_two_position_steps(shipped: SfrsSettings)
                                    atol=1e-11)
 
 
-def test_estimator_runs_the_fast_kernel(shipped: SfrsSettings) -> None:
+def test_estimator_runs_the_fast_kernel(shipped: SfrsConfig) -> None:
     estimator = SfrsEstimator(shipped)
     assert estimator.means is not None
     assert not estimator.means.reference
 
 
-def test_compiled_cell_moments_equal_the_numpy_ones(shipped: SfrsSettings) -> None:
+def test_compiled_cell_moments_equal_the_numpy_ones(shipped: SfrsConfig) -> None:
     grid = SfrsEstimator(shipped).grid
     ex, ey = _bounded_edges(grid)
     rng = np.random.default_rng(2)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from reach_risk_ros.core.sfrs.config import GridConfig, SfrsSettings, load_sfrs_settings
+from reach_risk_ros.core.sfrs.config import GridConfig, SfrsConfig, load_sfrs_config
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.inputs import normalised_input_table, prediction_tensor
@@ -26,12 +26,12 @@ BETAS5 = (1 / 3, 0.5, 1.0, 2.0, 3.0)
 
 
 @pytest.fixture(scope="module")
-def mean_grid_settings() -> SfrsSettings:
-    return load_sfrs_settings()  # the shipped file: mean_offset, bounded input cells
+def mean_grid_settings() -> SfrsConfig:
+    return load_sfrs_config()  # the shipped file: mean_offset, bounded input cells
 
 
 @pytest.fixture(scope="module")
-def estimator(mean_grid_settings: SfrsSettings) -> SfrsEstimator:
+def estimator(mean_grid_settings: SfrsConfig) -> SfrsEstimator:
     return SfrsEstimator(mean_grid_settings)
 
 
@@ -196,7 +196,7 @@ def test_collision_probability_rises_monotonically_as_the_ego_closes_in(
     assert int((diffs[:20] > 0).sum()) >= 18
 
 
-def test_beta_limits_on_bounded_cells(mean_grid_settings: SfrsSettings) -> None:
+def test_beta_limits_on_bounded_cells(mean_grid_settings: SfrsConfig) -> None:
     grid = SfrsGrid(mean_grid_settings.grid, mean_grid_settings.constraints)
     params = _params(((1.0, 2.2, 0.9, 0.8, 0.3, 0.4),), steps=1)
     wide, *_ = moment_tables(grid, params, (1e4,), np.ones(1))

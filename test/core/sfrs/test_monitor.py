@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.config import SfrsConfig
 from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 from reach_risk_ros.core.sfrs.inputs import prediction_tensor
 from reach_risk_ros.core.sfrs.monitor import (
@@ -45,11 +45,11 @@ FAR_PRED = make_prediction(6, modes=((Maneuver.KEEP, 1.0, 0.0, 0.0, 0.8, 0.3, 0.
 
 
 @pytest.fixture(scope="module")
-def settings() -> SfrsSettings:
-    return SfrsSettings()
+def settings() -> SfrsConfig:
+    return SfrsConfig()
 
 
-def _monitor(settings: SfrsSettings, **kw: object) -> RiskMonitor:
+def _monitor(settings: SfrsConfig, **kw: object) -> RiskMonitor:
     return RiskMonitor(settings, MonitorConfig(**kw))  # type: ignore[arg-type]
 
 
@@ -73,7 +73,7 @@ def _run(monitor: RiskMonitor, t_ns: int, objects: tuple[Track, ...],
     return out
 
 
-def test_statuses_per_object_in_input_order(settings: SfrsSettings) -> None:
+def test_statuses_per_object_in_input_order(settings: SfrsConfig) -> None:
     monitor = _monitor(settings)
     safe = GateResult(6, 3.2, True, GateStatus.IN_DOMAIN)
     bad = Track(7, x=math.nan, y=0.0, vx=30.0, vy=0.0)
@@ -100,7 +100,7 @@ def test_statuses_per_object_in_input_order(settings: SfrsSettings) -> None:
     assert "no /ego_plan" in cut.detail
 
 
-def test_alert_follows_the_threshold(settings: SfrsSettings) -> None:
+def test_alert_follows_the_threshold(settings: SfrsConfig) -> None:
     p = _run(_monitor(settings), NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0]
     prob = p.risks.risks[0].collision_probability  # type: ignore[attr-defined]
     assert 0.0 < prob < 1.0
@@ -113,7 +113,7 @@ def test_alert_follows_the_threshold(settings: SfrsSettings) -> None:
     assert not high.risks.alert  # type: ignore[attr-defined]
 
 
-def test_vehicle_out_of_reach_gets_zero_without_an_sfrs(settings: SfrsSettings) -> None:
+def test_vehicle_out_of_reach_gets_zero_without_an_sfrs(settings: SfrsConfig) -> None:
     """FAR (48 m ahead, 3 m/s faster) cannot come back to the ego within 2 s: ESTIMATED,
     P_col exactly 0 per step, no markers; with a stale prediction the status stays DEGRADED."""
     monitor = _monitor(settings)
@@ -140,13 +140,13 @@ def test_vehicle_out_of_reach_gets_zero_without_an_sfrs(settings: SfrsSettings) 
     assert {c.object_id for c in built.cells} == {5, 6}  # type: ignore[attr-defined]
 
 
-def test_out_of_domain_gate_is_not_called_safe(settings: SfrsSettings) -> None:
+def test_out_of_domain_gate_is_not_called_safe(settings: SfrsConfig) -> None:
     gate = GateResult(5, 5.0, True, GateStatus.OUT_OF_DOMAIN)
     out = _run(_monitor(settings), NS, (CUT_IN,), (CUT_IN_PRED,), (gate,))[0]
     assert out.risks.risks[0].status == RiskStatus.ESTIMATED  # type: ignore[attr-defined]
 
 
-def test_missing_stale_or_invalid_prediction_degrades_to_hsrs(settings: SfrsSettings) -> None:
+def test_missing_stale_or_invalid_prediction_degrades_to_hsrs(settings: SfrsConfig) -> None:
     monitor = _monitor(settings, prediction_max_age_s=0.6)
     out = _run(monitor, NS, (CUT_IN,), (), (_unsafe(5),))[0]
     risk = out.risks.risks[0]  # type: ignore[attr-defined]
@@ -166,7 +166,7 @@ def test_missing_stale_or_invalid_prediction_degrades_to_hsrs(settings: SfrsSett
     assert hsrs.collision_probability == pytest.approx(risk.collision_probability, abs=1e-12)
 
 
-def test_plan_or_constant_velocity_ego(settings: SfrsSettings) -> None:
+def test_plan_or_constant_velocity_ego(settings: SfrsConfig) -> None:
     monitor = _monitor(settings)
     # a plan that brakes: positions differ from the constant-velocity extrapolation
     poses = tuple(PlanPose(NS + round(i * 0.1 * NS), 25.0 * i * 0.1, -0.5 * i * 0.1)
@@ -195,7 +195,7 @@ def test_plan_or_constant_velocity_ego(settings: SfrsSettings) -> None:
     assert positions[4] == pytest.approx((60.0, 0.0))
 
 
-def test_frames_wait_for_their_prediction_and_gate(settings: SfrsSettings) -> None:
+def test_frames_wait_for_their_prediction_and_gate(settings: SfrsConfig) -> None:
     monitor = _monitor(settings)
     assert monitor.add_tracks(_frame(NS, CUT_IN)) == []
     assert monitor.add_gate(_gate(NS, _unsafe(5))) == []
@@ -211,7 +211,7 @@ def test_frames_wait_for_their_prediction_and_gate(settings: SfrsSettings) -> No
     assert len(immediate.add_tracks(_frame(NS, CUT_IN))) == 1
 
 
-def test_markers_are_the_cells_above_the_threshold(settings: SfrsSettings) -> None:
+def test_markers_are_the_cells_above_the_threshold(settings: SfrsConfig) -> None:
     out = _run(_monitor(settings), NS, (CUT_IN,), (CUT_IN_PRED,), (_unsafe(5),))[0]
     cells = out.cells  # type: ignore[attr-defined]
     assert cells
@@ -224,7 +224,7 @@ def test_markers_are_the_cells_above_the_threshold(settings: SfrsSettings) -> No
     assert out.status_counts == {"ESTIMATED": 1}  # type: ignore[attr-defined]
 
 
-def test_belief_is_updated_per_vehicle_from_the_stream(settings: SfrsSettings) -> None:
+def test_belief_is_updated_per_vehicle_from_the_stream(settings: SfrsConfig) -> None:
     monitor = _monitor(settings)
     pred = make_prediction(5, modes=((Maneuver.KEEP, 1.0, 0.0, 0.0, 0.6, 0.3, 0.0),))
     for i in range(30):  # 10 Hz, constant velocity: the prediction (mean 0) is right
@@ -238,7 +238,7 @@ def test_belief_is_updated_per_vehicle_from_the_stream(settings: SfrsSettings) -
     assert monitor.belief_of(99) == ()
 
 
-def test_config_validation(settings: SfrsSettings) -> None:
+def test_config_validation(settings: SfrsConfig) -> None:
     with pytest.raises(SfrsConfigError, match="method"):
         RiskMonitor(settings, MonitorConfig(method="psrs-9beta"))
     with pytest.raises(SfrsConfigError, match="alert_threshold"):
@@ -248,7 +248,7 @@ def test_config_validation(settings: SfrsSettings) -> None:
     assert cfg.alert_threshold == 0.05
 
 
-def test_a_late_frame_uses_its_own_prediction(settings: SfrsSettings) -> None:
+def test_a_late_frame_uses_its_own_prediction(settings: SfrsConfig) -> None:
     monitor = _monitor(settings)
     assert monitor.add_tracks(_frame(NS, CUT_IN)) == []  # waits
     monitor.add_gate(_gate(NS, _unsafe(5)))
@@ -296,7 +296,7 @@ def _stream(monitor: RiskMonitor, predictions_first: bool, start_ns: int = NS,
     return [o.risks for o in outputs]  # type: ignore[attr-defined]
 
 
-def test_output_does_not_depend_on_message_interleaving(settings: SfrsSettings) -> None:
+def test_output_does_not_depend_on_message_interleaving(settings: SfrsConfig) -> None:
     """Predictions before or after their /tracks frame: identical risks and beliefs."""
     before = _stream(_monitor(settings), predictions_first=True)
     after = _stream(_monitor(settings), predictions_first=False)
@@ -307,7 +307,7 @@ def test_output_does_not_depend_on_message_interleaving(settings: SfrsSettings) 
     assert all(r.risks[0].detail.startswith("ego: /ego_plan") for r in before[1:])
 
 
-def test_time_going_backwards_restarts_like_a_fresh_monitor(settings: SfrsSettings) -> None:
+def test_time_going_backwards_restarts_like_a_fresh_monitor(settings: SfrsConfig) -> None:
     """A replay restarting (stamps jump back) gives exactly what a fresh monitor gives."""
     fresh = _stream(_monitor(settings), predictions_first=True)
     reused = _monitor(settings)
@@ -322,7 +322,7 @@ def test_time_going_backwards_restarts_like_a_fresh_monitor(settings: SfrsSettin
     assert reused.time_resets == 3
 
 
-def test_worker_threads_give_identical_outputs(settings: SfrsSettings) -> None:
+def test_worker_threads_give_identical_outputs(settings: SfrsConfig) -> None:
     """threads=3 (vehicles of a frame in parallel) == threads=1, bit for bit, on 10-vehicle
     traffic (the pipeline benchmark's), risks and marker cells."""
     from reach_risk_ros.bench.pipeline import synthetic_frame
@@ -348,7 +348,7 @@ def test_worker_threads_give_identical_outputs(settings: SfrsSettings) -> None:
     assert built >= 10  # the threads had SFRSs to build
 
 
-def test_cells_only_when_asked(settings: SfrsSettings) -> None:
+def test_cells_only_when_asked(settings: SfrsConfig) -> None:
     """emit_cells = False (nobody subscribes to the markers): same risks, no cells."""
     on, off = _monitor(settings), _monitor(settings)
     off.emit_cells = False
@@ -375,7 +375,7 @@ def test_aligned_prediction_shifts_by_age_and_holds_the_last_step() -> None:
     assert torch.equal(older[0, 0], params[0, 0, [2, 3, 4, 4, 4]])
 
 
-def test_an_older_prediction_is_used_aligned_and_said(settings: SfrsSettings) -> None:
+def test_an_older_prediction_is_used_aligned_and_said(settings: SfrsConfig) -> None:
     # a prediction issued 0.4 s before the frame: its steps 1.. are this frame's steps 0..
     ramp = AccelPrediction(5, 0.4, tuple(
         ManeuverAccel(Maneuver.KEEP, (1.0,) * 6, (0.0,) * 6, tuple(0.2 * j for j in range(6)),
@@ -398,7 +398,7 @@ def test_an_older_prediction_is_used_aligned_and_said(settings: SfrsSettings) ->
     assert risk.step_probabilities == pytest.approx(want.step_probabilities, abs=1e-12)
 
 
-def test_recent_predictions_let_a_live_frame_go_without_waiting(settings: SfrsSettings) -> None:
+def test_recent_predictions_let_a_live_frame_go_without_waiting(settings: SfrsConfig) -> None:
     # prediction_wait "recent": frame 2 is computed as soon as its gate is in, with the
     # prediction of frame 1 (one frame old, aligned by its age: shift 0), and says so
     step = 40_000_000
@@ -428,7 +428,7 @@ def test_recent_predictions_let_a_live_frame_go_without_waiting(settings: SfrsSe
         _monitor(settings, prediction_wait="never")
 
 
-def test_inputs_in_another_frame_are_never_mixed(settings: SfrsSettings) -> None:
+def test_inputs_in_another_frame_are_never_mixed(settings: SfrsConfig) -> None:
     monitor = _monitor(settings)  # expected_frame_id "road"
     out = monitor.add_tracks(Frame(NS, "map", EGO, (CUT_IN,)))
     out += monitor.add_predictions(PredictionFrame(NS, "map", (CUT_IN_PRED,)))

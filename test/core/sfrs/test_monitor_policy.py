@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.config import SfrsConfig
 from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 from reach_risk_ros.core.sfrs.monitor import (
     MonitorConfig,
@@ -30,11 +30,11 @@ STEP_NS = NS // 25
 
 
 @pytest.fixture(scope="module")
-def settings() -> SfrsSettings:
-    return SfrsSettings()
+def settings() -> SfrsConfig:
+    return SfrsConfig()
 
 
-def _monitor(settings: SfrsSettings, policy: str) -> RiskMonitor:
+def _monitor(settings: SfrsConfig, policy: str) -> RiskMonitor:
     return RiskMonitor(settings, MonitorConfig(frame_policy=policy))
 
 
@@ -65,7 +65,7 @@ def _stamps(outputs: list[MonitorOutput]) -> list[int]:
 
 
 @pytest.mark.parametrize("policy", ["latest", "all"])
-def test_one_frame_at_a_time_both_policies_agree(settings: SfrsSettings, policy: str) -> None:
+def test_one_frame_at_a_time_both_policies_agree(settings: SfrsConfig, policy: str) -> None:
     """Lockstep (never two frames pending): every frame computed, nothing skipped."""
     reference = _monitor(settings, "all")
     monitor = _monitor(settings, policy)
@@ -78,7 +78,7 @@ def test_one_frame_at_a_time_both_policies_agree(settings: SfrsSettings, policy:
 
 
 def test_latest_computes_the_newest_complete_frame_and_counts_the_rest(
-        settings: SfrsSettings) -> None:
+        settings: SfrsConfig) -> None:
     """Ten frames queued while busy: ``latest`` computes the newest, skips 9 and says so."""
     latest = _monitor(settings, "latest")
     every = _monitor(settings, "all")
@@ -104,7 +104,7 @@ def test_latest_computes_the_newest_complete_frame_and_counts_the_rest(
     assert nxt[0].frames_skipped == 0
 
 
-def test_latest_prefers_a_complete_frame_and_the_newest_waits(settings: SfrsSettings) -> None:
+def test_latest_prefers_a_complete_frame_and_the_newest_waits(settings: SfrsConfig) -> None:
     """The newest frame's inputs are still on their way: compute the newest complete one."""
     monitor = _monitor(settings, "latest")
     monitor.hold()
@@ -121,7 +121,7 @@ def test_latest_prefers_a_complete_frame_and_the_newest_waits(settings: SfrsSett
     assert out[0].frames_skipped == 0
 
 
-def test_latest_without_a_complete_frame(settings: SfrsSettings) -> None:
+def test_latest_without_a_complete_frame(settings: SfrsConfig) -> None:
     """No frame complete: the newest superseded one is computed; flush computes the newest."""
     monitor = _monitor(settings, "latest")
     monitor.hold()
@@ -147,7 +147,7 @@ def test_latest_without_a_complete_frame(settings: SfrsSettings) -> None:
 
 
 @pytest.mark.parametrize("policy", ["latest", "all"])
-def test_lost_frames_are_reported_with_the_frame_after_the_gap(settings: SfrsSettings,
+def test_lost_frames_are_reported_with_the_frame_after_the_gap(settings: SfrsConfig,
                                                                policy: str) -> None:
     monitor = _monitor(settings, policy)
     monitor.note_lost(3)
@@ -188,12 +188,12 @@ def test_sequence_gaps() -> None:
     assert gaps.lost == 9
 
 
-def test_unknown_policy_is_refused(settings: SfrsSettings) -> None:
+def test_unknown_policy_is_refused(settings: SfrsConfig) -> None:
     with pytest.raises(SfrsConfigError, match="frame_policy"):
         _monitor(settings, "newest")
 
 
-def test_a_restart_keeps_its_first_plan_after_a_long_run(settings: SfrsSettings) -> None:
+def test_a_restart_keeps_its_first_plan_after_a_long_run(settings: SfrsConfig) -> None:
     """More than 64 plans of a previous run, then time goes back with the plan first (as the
     drained batch feeds it): the new run's first frame still finds its own plan."""
     monitor = _monitor(settings, "latest")

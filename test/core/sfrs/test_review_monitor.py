@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from reach_risk_ros.core.sfrs.config import SfrsSettings
+from reach_risk_ros.core.sfrs.config import SfrsConfig
 from reach_risk_ros.core.sfrs.monitor import MonitorConfig, RiskMonitor
 from reach_risk_ros.core.types import Frame, GateFrame, RiskStatus, Track
 
@@ -21,7 +21,7 @@ def test_overflowing_relative_position_is_invalid_input(
 ) -> None:
     """Was: OverflowError out of grid.position_cell (support.misses, occupancy_mask); the
     frame was dropped from the queue and the error escaped the node's handler."""
-    monitor = RiskMonitor(SfrsSettings(), MonitorConfig(method="hsrs",
+    monitor = RiskMonitor(SfrsConfig(), MonitorConfig(method="hsrs",
                                                         build_out_of_reach=build_out_of_reach))
     normal = Track(8, x=10.0, y=0.0, vx=30.0, vy=0.0)
     monitor.add_tracks(Frame(1, "road", ego, (other, normal)))

@@ -7,7 +7,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from reach_risk_ros.core.sfrs.config import GridConfig, SfrsSettings
+from reach_risk_ros.core.sfrs.config import GridConfig, SfrsConfig
 from reach_risk_ros.core.sfrs.estimator import SfrsEstimator
 from reach_risk_ros.core.sfrs.inputs import prediction_tensor
 from reach_risk_ros.core.types import AccelPrediction
@@ -20,7 +20,7 @@ _EST: list[SfrsEstimator] = []
 
 def _estimator() -> SfrsEstimator:
     if not _EST:
-        _EST.append(SfrsEstimator(SfrsSettings(grid=GridConfig(position_rounding="split"))))
+        _EST.append(SfrsEstimator(SfrsConfig(grid=GridConfig(position_rounding="split"))))
     return _EST[0]
 
 

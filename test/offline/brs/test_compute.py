@@ -18,7 +18,7 @@ from reach_risk_ros.core.brs.table import load_table
 from reach_risk_ros.offline.brs.compute import compute_table, load_snapshots
 from reach_risk_ros.offline.brs.config import BrsConfig, load_config
 from reach_risk_ros.offline.brs.dynamics import target_values
-from reach_risk_ros.offline.brs.solver import SolverSettings, solve
+from reach_risk_ros.offline.brs.solver import SolverConfig, solve
 
 torch.set_num_threads(1)
 TINY = Grid.from_steps(
@@ -45,7 +45,7 @@ def main(argv: list[str]) -> int:
 def _tiny_config() -> BrsConfig:
     base = load_config(DEFAULT_CONFIG)
     return replace(base, grid=TINY, pad_cells=((0, 0),) * 5,
-                   solver=SolverSettings(dtype="float64", checkpoint_every_steps=5),
+                   solver=SolverConfig(dtype="float64", checkpoint_every_steps=5),
                    storage_dtype="float32")
 
 

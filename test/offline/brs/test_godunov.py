@@ -12,11 +12,11 @@ from reach_risk_ros.commands.brs import DEFAULT_CONFIG
 from reach_risk_ros.core.brs.grid import Grid
 from reach_risk_ros.offline.brs.config import load_config
 from reach_risk_ros.offline.brs.dynamics import RelativeProblem
-from reach_risk_ros.offline.brs.solver import SolverSettings, godunov_along_axis, solve
+from reach_risk_ros.offline.brs.solver import SolverConfig, godunov_along_axis, solve
 from reach_risk_ros.offline.brs.validation import IntegratorPursuit, disk_target
 
 torch.set_num_threads(1)
-F64 = SolverSettings(dtype="float64", cfl=0.5, integrator="rk3")
+F64 = SolverConfig(dtype="float64", cfl=0.5, integrator="rk3")
 
 
 def test_flux_of_a_pursuit_kink_is_exact() -> None:
@@ -40,7 +40,7 @@ def test_godunov_axis_beats_lax_friedrichs_on_the_pursuit_problem() -> None:
         x, y = np.meshgrid(grid.axis(0), grid.axis(1), indexing="ij")
         band = np.abs(np.hypot(x, y) - 2.0) < 0.6
         for name, axis in (("lf", None), ("godunov", 0)):
-            settings = SolverSettings(dtype="float64", cfl=0.5, integrator="rk3",
+            settings = SolverConfig(dtype="float64", cfl=0.5, integrator="rk3",
                                       godunov_axis=axis)
             values = solve(problem, target, horizon, settings, progress=False).values
             errors[name].append(float(np.abs(values - exact)[band].max()))

@@ -29,7 +29,7 @@ from reach_risk_ros.offline.brs.dynamics import (
     relative_dynamics,
     target_values,
 )
-from reach_risk_ros.offline.brs.solver import SolveResult, SolverSettings, solve
+from reach_risk_ros.offline.brs.solver import SolverConfig, SolveResult, solve
 
 torch.set_num_threads(1)
 BOUNDS = derive_input_bounds(AppendixRanges(), l_r=1.738)
@@ -54,7 +54,7 @@ def coarse_solution() -> SolveResult:
     target = target_values(COARSE, 4.0, 2.0)
     taus = [0.1 * k for k in range(21)]
     return solve(
-        problem, target, HORIZON, SolverSettings(dtype="float64"), snapshot_taus=taus,
+        problem, target, HORIZON, SolverConfig(dtype="float64"), snapshot_taus=taus,
         progress=False,
     )
 

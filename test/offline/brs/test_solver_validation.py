@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from reach_risk_ros.core.brs.grid import Grid
-from reach_risk_ros.offline.brs.solver import SolverSettings, eno2_derivatives, solve
+from reach_risk_ros.offline.brs.solver import SolverConfig, eno2_derivatives, solve
 from reach_risk_ros.offline.brs.validation import (
     IntegratorPursuit,
     RigidRotation,
@@ -18,7 +18,7 @@ from reach_risk_ros.offline.brs.validation import (
 )
 
 torch.set_num_threads(1)
-F64 = SolverSettings(dtype="float64", cfl=0.5, integrator="rk3")
+F64 = SolverConfig(dtype="float64", cfl=0.5, integrator="rk3")
 
 
 def test_eno2_is_second_order_on_a_smooth_function() -> None:
@@ -77,7 +77,7 @@ def test_float32_and_rk2_agree_with_float64_rk3() -> None:
     grid = Grid((-4.0, -4.0), (4.0, 4.0), (41, 41))
     problem = IntegratorPursuit(grid, a_ego=0.5, a_sur=1.5)
     target = disk_target(grid, (0.0, 0.0), 1.0)
-    fast = solve(problem, target, 1.0, SolverSettings(), progress=False)
+    fast = solve(problem, target, 1.0, SolverConfig(), progress=False)
     ref = solve(problem, target, 1.0, F64, progress=False)
     assert fast.values.dtype == np.float32
     x, y = np.meshgrid(grid.axis(0), grid.axis(1), indexing="ij")

@@ -23,7 +23,7 @@ from reach_risk_ros.offline.brs.refinement import (
     crossing_exact,
     error_figures,
 )
-from reach_risk_ros.offline.brs.solver import SolverSettings, solve
+from reach_risk_ros.offline.brs.solver import SolverConfig, solve
 from reach_risk_ros.offline.brs.split import _Shift, shift_candidates, speed_step_length
 
 torch.set_num_threads(1)
@@ -64,7 +64,7 @@ def test_sl_speed_is_accurate_on_the_crossing_case_and_beats_lax_friedrichs() ->
     assert tight.mean() > 0.8
     figures = {}
     for scheme in ("lf", "sl_speed"):
-        result = solve(problem, target, 2.0, SolverSettings(scheme=scheme), progress=False)
+        result = solve(problem, target, 2.0, SolverConfig(scheme=scheme), progress=False)
         stored = crop_padding(result.values, PADS)[:, :, 1].reshape(-1).astype(np.float64)
         figures[scheme] = error_figures(stored[tight], exact[tight])
     sl, lf = figures["sl_speed"], figures["lf"]
@@ -85,7 +85,7 @@ def test_sl_speed_resumes_from_its_checkpoint(tmp_path: Path) -> None:
     base = load_config(DEFAULT_CONFIG)
     problem = RelativeProblem(base.bounds, grid, "saturate")
     target = target_values(grid, 4.0, 2.0)
-    settings = SolverSettings(scheme="sl_speed", dtype="float64", checkpoint_every_steps=1)
+    settings = SolverConfig(scheme="sl_speed", dtype="float64", checkpoint_every_steps=1)
     full = solve(problem, target, 1.0, settings, progress=False)
     ckpt = tmp_path / "t.ckpt"
 
@@ -110,7 +110,7 @@ def test_sl_speed_refuses_a_problem_without_speed_axes() -> None:
     grid = Grid((-2.0, -2.0), (2.0, 2.0), (9, 9))
     with pytest.raises(BrsConfigError, match="sl_speed"):
         solve(IntegratorPursuit(grid, 0.5, 1.0), disk_target(grid, (0.0, 0.0), 1.0), 1.0,
-              SolverSettings(scheme="sl_speed"), progress=False)
+              SolverConfig(scheme="sl_speed"), progress=False)
 
 
 def test_split_with_godunov_psi_is_less_optimistic_on_the_aligned_slice() -> None:
@@ -118,8 +118,8 @@ def test_split_with_godunov_psi_is_less_optimistic_on_the_aligned_slice() -> Non
     # on the exact aligned slice; docs/brs/refinement.md has the finer levels
     base = load_config(DEFAULT_CONFIG)
     level = Level("test", 2.0, 0.8, 1.0)
-    lf = aligned_case(base, level, SolverSettings(), progress=False, compare=level)
-    new = aligned_case(base, level, SolverSettings(scheme="sl_speed", godunov_axis=2),
+    lf = aligned_case(base, level, SolverConfig(), progress=False, compare=level)
+    new = aligned_case(base, level, SolverConfig(scheme="sl_speed", godunov_axis=2),
                        progress=False, compare=level)
     assert lf["nodes"] == new["nodes"] > 1500
     assert lf["max_optimistic_error_m"] > 2.5, lf  # the dissipation issue 16 is about

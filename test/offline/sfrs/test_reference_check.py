@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from reach_risk_ros.core.sfrs.config import SfrsSettings, load_sfrs_settings
+from reach_risk_ros.core.sfrs.config import SfrsConfig, load_sfrs_config
 from reach_risk_ros.core.sfrs.inputs import prediction_tensor
 from reach_risk_ros.core.sfrs.monitor import (
     OUT_OF_REACH_NOTE,
@@ -116,7 +116,7 @@ def _inputs(t_s: float = 0.0, oid: int = 2) -> RowInputs:
 
 # ----------------------------------------------------------------------------- inputs
 def test_rows_use_the_monitors_prediction_plan_and_sizes() -> None:
-    settings = SfrsSettings()
+    settings = SfrsConfig()
     stamps = [k * DT_NS for k in range(6)]  # 0.0 .. 1.0 s
     frames = [Frame(t, "road", _ego(t), (_object(t), OTHER)) for t in stamps]
     plans = [_plan(t) for t in stamps]
@@ -164,7 +164,7 @@ def test_rows_use_the_monitors_prediction_plan_and_sizes() -> None:
 
 
 def test_stale_plan_falls_back_like_the_monitor_and_bad_rows_are_skipped() -> None:
-    settings = SfrsSettings()
+    settings = SfrsConfig()
     t = 2 * NS
     frame = Frame(t, "road", _ego(t), (_object(t), OTHER))
     old_plan = _plan(0, poses_n=31)  # 2 s old, covers 6 s
@@ -188,7 +188,7 @@ def test_stale_plan_falls_back_like_the_monitor_and_bad_rows_are_skipped() -> No
 
 def test_published_risk_of_the_node_scheme_is_reproduced_exactly() -> None:
     """A RiskMonitor's own outputs, checked: the scheme it runs gives its P_col to rounding."""
-    settings = load_sfrs_settings()
+    settings = load_sfrs_config()
     monitor = RiskMonitor(settings, MonitorConfig())
     stamps = [k * DT_NS for k in range(8)]
     frames, plans, predictions, risks = [], [], [], []
