@@ -127,14 +127,19 @@ def test_cpu_figures_see_the_work_done_between_two_snapshots() -> None:
 
     with burners(1) as state:
         before = _cpu_snapshot({"burner": state.procs[0].pid})
+        cpu_start = time.process_time()
         end = time.perf_counter() + 0.4
         while time.perf_counter() < end:  # this process busy too
             pass
+        used_ms = (time.process_time() - cpu_start) * 1e3
         after = _cpu_snapshot({"burner": state.procs[0].pid})
     figures = cpu_figures(before, after, frames=4)
-    # 0.4 s busy over 4 frames: about 100 ms per frame for this process (less when the
-    # shared machine took the core away), and the burner got its share as well
-    assert 20.0 < figures["cpu_bench_per_frame_ms"] <= 105.0
+    # 0.4 s busy over 4 frames: at most about 100 ms per frame for this process, as much as
+    # the shared machine gave it, which this process measures itself (the /proc figures
+    # count in clock ticks of 10 ms: 2.5 ms per frame); the burner got its share as well
+    assert used_ms > 0.0
+    assert figures["cpu_bench_per_frame_ms"] <= 105.0
+    assert figures["cpu_bench_per_frame_ms"] == pytest.approx(used_ms / 4, rel=0.1, abs=3.0)
     assert figures["cpu_burner_per_frame_ms"] > 10.0
     assert figures["cores_pipeline_and_bench"] > 0.3
     assert figures["cores_machine"] >= figures["cores_pipeline_and_bench"] - 0.1
