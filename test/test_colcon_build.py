@@ -139,7 +139,7 @@ def test_colcon_build_gives_ament_layout(installed: Installed) -> None:
 
 def _resources(env: dict[str, str], cwd: Path) -> dict[str, str]:
     probe = ("import json; from reach_risk_ros.core import resources as r; from reach_risk_ros."
-             "core.msgdefs import msg_dir; print(json.dumps({**r.describe(), "
+             "offline.bagio.msgdefs import msg_dir; print(json.dumps({**r.describe(), "
              "'msg': str(msg_dir()), 'sfrs': str(r.config_file('sfrs.yaml'))}))")
     out = subprocess.run([sys.executable, "-c", probe], env=env, cwd=cwd, capture_output=True,
                          text=True, timeout=60, check=True)
