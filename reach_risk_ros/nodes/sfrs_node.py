@@ -6,9 +6,10 @@ DEGRADED / INVALID_INPUT / OUT_OF_GRID and computes the SFRS; this node only con
 publishes). A frame waits for the /predictions and /brs_gate of its own stamp, at most
 ``input_wait_s`` of wall-clock time (or until the next /tracks frame), then runs with what came.
 
-Threads: the executor's callbacks convert each input and hand it to an
-:class:`~reach_risk_ros.core.sfrs.inbox.Inbox`; one worker thread takes everything that came
-since its last take and feeds it to the monitor, in arrival order. When behind
+Threads: the executor's callbacks hand each input to an
+:class:`~reach_risk_ros.core.sfrs.inbox.Inbox` (/tracks converted and checked first, so that
+only a usable frame dates it); one worker thread takes everything that came since its last
+take, converts the rest and feeds it to the monitor, in arrival order. When behind
 (``frame_policy`` latest, the default) the monitor then computes only the newest due frame; the
 older ones are skipped and counted in ``frames_skipped`` of the next /collision_risk. ``all``
 computes every frame in order (the inbox holds 50 inputs per topic; beyond, the oldest are
@@ -121,6 +122,8 @@ _TYPES = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
 _FROM_MSG = {"tracks": frame_from_msg, "predictions": prediction_frame_from_msg,
              "brs_gate": gate_frame_from_msg, "ego_plan": ego_plan_from_msg}
 HEARTBEAT_PERIOD_S = 0.2
+#: GIL switch interval of the node's process [s] (CPython's default is 0.005)
+SWITCH_INTERVAL_S = 0.0005
 _UNIT = (0.0, 1.0)
 _SECONDS = (0.0, 60.0)
 
@@ -172,6 +175,9 @@ class SfrsNode(Node):
         # need no intra-op threads (whose spinning workers would take the core the predictor
         # needs)
         torch.set_num_threads(1)
+        # the worker must get the GIL as soon as the executor thread has handed it an input;
+        # CPython lets a thread ask for it only every switch interval (5 ms by default)
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         self._warn = WarnThrottle(self)  # the one writable parameter
         limits = declare_input_limits(self)
         self._input_wait_s = float(p["input_wait_s"])
@@ -236,25 +242,29 @@ class SfrsNode(Node):
         return on_message
 
     def _on_message(self, name: str, msg: Any, info: dict[str, Any]) -> None:
-        """Convert one message and hand it to the worker; a bad one is counted and logged."""
+        """Hand one message to the worker. /tracks is converted and checked here, so that only
+        a usable frame dates the input (staleness); the others go as they came and the worker
+        converts them after the frame it is computing (converting them here would stretch that
+        computation: both threads need the GIL)."""
         received = int(info.get("received_timestamp", 0))
-        if name == "tracks":
-            lost = self._gaps.observe(info.get("publication_sequence_number"),
-                                      self._subs["tracks"].get_publisher_count())
-            if lost:
-                self._inbox.put(Item("lost", lost, received))
         if name in self._counts.wrong_frame:
             self._check_frame(name, str(msg.header.frame_id))
+        if name != "tracks":
+            self._inbox.put(Item(name, msg, received))
+            return
+        lost = self._gaps.observe(info.get("publication_sequence_number"),
+                                  self._subs["tracks"].get_publisher_count())
+        if lost:
+            self._inbox.put(Item("lost", lost, received))
         try:
-            payload: Any = _FROM_MSG[name](msg)
-            if name == "tracks":  # an empty, unanswerable frame is not a usable /tracks
-                check_answerable(payload, self._expected_frame)
+            frame = frame_from_msg(msg)
+            check_answerable(frame, self._expected_frame)  # empty and unanswerable: not usable
         except (ReachRiskError, ValueError, TypeError) as err:
             self._counts.unreadable += 1
-            self._warn.warn(f"bad {name}", f"bad /{name} message skipped: {err}")
+            self._warn.warn("bad tracks", f"bad /tracks message skipped: {err}")
             return
-        self._watch[name].note()  # a usable message: the input is alive
-        self._inbox.put(Item(name, payload, received))
+        self._watch["tracks"].note()  # a usable frame: the input is alive
+        self._inbox.put(Item("tracks", frame, received))
 
     def _on_wait(self) -> None:
         if self._pending_since is not None and (
@@ -295,25 +305,30 @@ class SfrsNode(Node):
         )
 
     def _feed(self, item: Item) -> list[MonitorOutput]:
-        """One item to the monitor; a frame the monitor refuses is counted and logged."""
+        """One item to the monitor (the non-/tracks messages converted first); a message that
+        cannot be converted or that the monitor refuses is counted and logged."""
         monitor = self.monitor
-        try:
-            if item.kind == "tracks":
-                return monitor.add_tracks(item.payload)
-            if item.kind == "predictions":
-                return monitor.add_predictions(item.payload)
-            if item.kind == "brs_gate":
-                return monitor.add_gate(item.payload)
-            if item.kind == "ego_plan":
-                return monitor.add_plan(item.payload)
-        except ReachRiskError as err:
-            self._counts.refused += 1
-            self._warn.warn(f"bad {item.kind}", f"bad /{item.kind} message skipped: {err}")
-            return []
         if item.kind == "lost":
             monitor.note_lost(int(item.payload))
             return []
-        return monitor.flush()  # "flush": the wait for inputs is over
+        if item.kind == "flush":  # the wait for inputs is over
+            return monitor.flush()
+        try:
+            if item.kind == "tracks":
+                return monitor.add_tracks(item.payload)
+            payload: Any = _FROM_MSG[item.kind](item.payload)
+            if item.kind == "predictions":
+                outputs = monitor.add_predictions(payload)
+            elif item.kind == "brs_gate":
+                outputs = monitor.add_gate(payload)
+            else:
+                outputs = monitor.add_plan(payload)
+        except (ReachRiskError, ValueError, TypeError) as err:
+            self._counts.refused += 1
+            self._warn.warn(f"bad {item.kind}", f"bad /{item.kind} message skipped: {err}")
+            return []
+        self._watch[item.kind].note()  # a usable message: the input is alive
+        return outputs
 
     # ------------------------------------------------------------------ output
     def _publish_heartbeat(self, no_input_yet: bool, age_s: float) -> None:

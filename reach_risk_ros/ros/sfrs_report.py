@@ -1,8 +1,9 @@
 """sfrs_node's own /diagnostics status: its counters and the report built from them.
 
 Counters are written by the thread that sees the event, each by one thread only: the
-executor's callbacks count messages that failed conversion, inputs in another frame and
-heartbeats; the worker counts published frames and frames the monitor refused. The report
+executor's callbacks count /tracks messages that failed conversion or were unanswerable,
+inputs in another frame and heartbeats; the worker counts published frames and the other
+inputs it could not convert or the monitor refused. The report
 (called once per /diagnostics period) reads them and the monitor's totals; counts "in the last
 period" come from :class:`~reach_risk_ros.ros.diagnostics.PeriodCounts`.
 
@@ -28,8 +29,8 @@ class SfrsCounters:
     """Running totals of sfrs_node (each field written by one thread, see the module)."""
 
     frames: int = 0  # computed frames published (worker)
-    refused: int = 0  # frames the monitor refused (worker)
-    unreadable: int = 0  # messages that failed conversion or are unanswerable (executor)
+    refused: int = 0  # other inputs not converted or refused by the monitor (worker)
+    unreadable: int = 0  # /tracks that failed conversion or are unanswerable (executor)
     heartbeats: int = 0  # /collision_risk heartbeats (executor)
     #: /tracks and /ego_plan messages in another frame than expected_frame_id (executor)
     wrong_frame: dict[str, int] = field(default_factory=lambda: {"tracks": 0, "ego_plan": 0})
