@@ -15,18 +15,19 @@ The rows every node shares are built by :func:`topic_params`, :data:`EXPECTED_FR
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
+from reach_risk_ros.core.config_fields import config_from
 from reach_risk_ros.core.errors import ConfigError
 
 Value = bool | int | float | str
-T = TypeVar("T")
+__all__ = ["DEVICE", "EXPECTED_FRAME_ID", "Param", "config_from", "declare_table",
+           "topic_params"]
 
 
 @dataclass(frozen=True)
@@ -72,17 +73,6 @@ def declare_table(node: Node, table: Sequence[Param]) -> dict[str, Any]:
                               f"{', '.join(param.choices)}")
         values[param.name] = value
     return values
-
-
-def config_from(cls: type[T], values: Mapping[str, Any], **overrides: Any) -> T:
-    """An instance of the dataclass ``cls`` from the ``values`` named like its fields (fields
-    missing from ``values`` keep their defaults); ``overrides`` win."""
-    if not dataclasses.is_dataclass(cls):
-        raise TypeError(f"{cls!r} is not a dataclass")
-    names = {f.name for f in dataclasses.fields(cls)}
-    picked = {k: v for k, v in values.items() if k in names}
-    picked.update(overrides)
-    return cls(**picked)
 
 
 def topic_params(*names: str, **described: str) -> list[Param]:

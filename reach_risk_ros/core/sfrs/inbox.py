@@ -91,7 +91,3 @@ class Inbox:
         with self._ready:
             self._closed = True
             self._ready.notify_all()
-
-    def __len__(self) -> int:
-        with self._ready:
-            return len(self._items)

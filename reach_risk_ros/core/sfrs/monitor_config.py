@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from reach_risk_ros.core.config_fields import config_from
 from reach_risk_ros.core.sfrs.config import METHODS, SfrsConfig
 from reach_risk_ros.core.sfrs.errors import SfrsConfigError
 
@@ -60,10 +61,7 @@ class MonitorConfig:
 
 def monitor_config_from(settings: SfrsConfig, **overrides: object) -> MonitorConfig:
     """MonitorConfig from the ``sfrs_node`` section of the settings, with overrides."""
-    node = dict(settings.node)
-    node.update(overrides)
-    names = MonitorConfig.__dataclass_fields__
-    values = {k: v for k, v in node.items() if k in names}
+    values = {**settings.node, **overrides}
     if values.get("prediction_wait") == "auto":  # the node's choice by clock; offline: own
         values["prediction_wait"] = "own"
-    return MonitorConfig(**values)  # type: ignore[arg-type]
+    return config_from(MonitorConfig, values)
