@@ -1,15 +1,15 @@
 """The README's performance table, from one fresh run of the benches it quotes (issue 14, item 5).
 
 Runs, in this process and in this order, ``bench brs``, ``bench predictor``, ``bench sfrs``,
-``bench stages``, ``bench pipeline --vehicles 10,30`` and ``bench pipeline --vehicles 10
---burner`` (``--areas`` picks a subset), then renders a Markdown table (figure, measured,
-target from issue 14, met or not, command) headed by the run's date, the load average and the
-same-run machine calibration (``calib_numpy_ms`` / ``calib_python_ms`` of ``bench/machine.py``,
-taken before the first and after the last bench: a machine that changed speed during the run
-shows). ``--write README.md`` replaces what lies between the two marker comments
-(``BEGIN`` / ``END`` below) and nothing else; without ``--write`` the block is printed.
-A few minutes with the default settings; ``--quick`` (tiny settings) is for tests, its figures
-mean nothing.
+``bench stages``, ``bench executor``, ``bench pipeline --vehicles 10,30`` and ``bench pipeline
+--vehicles 10 --burner`` (``--areas`` picks a subset), then renders a Markdown table (figure,
+measured, target from issue 14, met or not, command) headed by the run's date, the load average
+and the same-run machine calibration (``calib_numpy_ms`` / ``calib_python_ms`` of
+``bench/machine.py``, taken before the first and after the last bench: a machine that changed
+speed during the run shows). ``--write README.md`` replaces what lies between the two marker
+comments (``BEGIN`` / ``END`` below) and nothing else; without ``--write`` the block is
+printed. A few minutes with the default settings; ``--quick`` (tiny settings) is for tests, its
+figures mean nothing.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ AREAS: dict[str, tuple[list[str], list[str]]] = {
     "predictor": (["--frames", "200"], ["--frames", "3"]),
     "sfrs": (["--repeats", "30"], ["--repeats", "3", "--vehicles", "2"]),
     "stages": ([], ["--frames", "3", "--warmup", "52", "--vehicles", "3"]),
+    "executor": ([], ["--spins", "5", "--repeats", "1"]),
     "pipeline": (["--vehicles", "10,30"], ["--vehicles", "3", "--seconds", "1", "--warmup",
                                            "2.2"]),
     "pipeline_burner": (["--vehicles", "10", "--burner", "1"],
@@ -157,6 +158,13 @@ ROWS: list[Row] = [
                f"{_f(f.get('stages.sfrs_compute_median_ms'))}), brs_gate_node "
                f"{_f(f.get('stages.node_brs_gate_total_median_ms'))} ms",
      "", lambda f: None, "bench stages"),
+    ("executor", "one executor wake-up (CPU, nothing ready)",
+     lambda f: "; ".join(
+         f"{node} {_f(f.get(f'executor.{node}_spin_us'))} us "
+         f"({_f(f.get(f'executor.{node}_waitables'))} event handlers; rclpy's default handlers "
+         f"{_f(f.get(f'executor.{node}_spin_rclpy_defaults_us'))} us)"
+         for node in ("sfrs_node", "predictor_node", "brs_gate_node")),
+     "", lambda f: None, "bench executor"),
     ("pipeline", "pipeline, 10 vehicles at 25 Hz", lambda f: _pipeline_cell(f, "pipeline", 10),
      "p99 <= 25 ms, p50 <= 10x echo, 0 skipped / lost / dropped",
      lambda f: _all(_le(f, "pipeline.pipeline_10_p99_ms", 25.0),

@@ -36,7 +36,7 @@ from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_l
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.parameters import Param, declare_table
-from reach_risk_ros.ros.qos import qos_for, watched_input
+from reach_risk_ros.ros.qos import create_output_publisher, watched_input
 from reach_risk_ros.ros.writable import WarnThrottle
 
 #: The node's parameters (config/brs.yaml, brs_gate_node; all read-only but warn_throttle_s).
@@ -66,8 +66,8 @@ class BrsGateNode(Node):
             f"value table {path}: grid {self.table.grid.n}, horizon "
             f"{self.table.metadata.get('horizon_s')} s"
         )
-        self._publisher = self.create_publisher(BrsGateArray, str(p["gate_topic"]),
-                                                qos_for("/brs_gate"))
+        self._publisher = create_output_publisher(self, BrsGateArray, str(p["gate_topic"]),
+                                                  "/brs_gate")
         tracks_topic = str(p["tracks_topic"])
         self._tracks_watch = InputWatch(tracks_topic, declare_input_limits(self), Role.REQUIRED)
         self._tracks = watched_input(self, ObjectTrackArray, tracks_topic, self._on_tracks,

@@ -68,7 +68,7 @@ from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_l
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.parameters import DEVICE, EXPECTED_FRAME_ID, Param, declare_table
-from reach_risk_ros.ros.qos import qos_for, watched_input
+from reach_risk_ros.ros.qos import create_output_publisher, watched_input
 from reach_risk_ros.ros.writable import WarnThrottle
 
 DEFAULT_MODEL = resources.model_path("tlstma")
@@ -150,8 +150,8 @@ class PredictorNode(Node):
             + (f" (calibrated on {calibration.fitted_on})" if calibration is not None else "")
             + f"; forward pass: {self._backend_text()}"
         )
-        self._publisher = self.create_publisher(
-            AccelPredictionArray, str(out_topic), qos_for("/predictions")
+        self._publisher = create_output_publisher(
+            self, AccelPredictionArray, str(out_topic), "/predictions"
         )
         limits = declare_input_limits(self)
         self._watch = {"tracks": InputWatch(str(tracks_topic), limits, Role.REQUIRED),

@@ -107,7 +107,7 @@ from reach_risk_ros.ros.parameters import (
     declare_table,
     topic_params,
 )
-from reach_risk_ros.ros.qos import STREAM_DEPTH, qos_for, watched_input
+from reach_risk_ros.ros.qos import STREAM_DEPTH, create_output_publisher, watched_input
 from reach_risk_ros.ros.sfrs_parameters import declare_settings
 from reach_risk_ros.ros.sfrs_report import DEGRADED, SfrsCounters, SfrsReport
 from reach_risk_ros.ros.worker import InboxWorker
@@ -198,12 +198,12 @@ class SfrsNode(Node):
             f"{grid.steps} steps of {grid.dt_s} s")
         topics = {name: str(p[f"{name}_topic"]) for name in
                   (*_INPUTS, "collision_risk", "collision_alert", "risk_markers")}
-        self._risk_pub = self.create_publisher(CollisionRiskArray, topics["collision_risk"],
-                                               qos_for("/collision_risk"))
-        self._alert_pub = self.create_publisher(Bool, topics["collision_alert"],
-                                                qos_for("/collision_alert"))
-        self._marker_pub = self.create_publisher(MarkerArray, topics["risk_markers"],
-                                                 qos_for("/risk_markers"))
+        self._risk_pub = create_output_publisher(self, CollisionRiskArray,
+                                                 topics["collision_risk"], "/collision_risk")
+        self._alert_pub = create_output_publisher(self, Bool, topics["collision_alert"],
+                                                  "/collision_alert")
+        self._marker_pub = create_output_publisher(self, MarkerArray, topics["risk_markers"],
+                                                   "/risk_markers", watch_subscribers=False)
         self._pending_since: float | None = None
         self._counts = SfrsCounters()
         self._gaps = SequenceGaps()

@@ -39,7 +39,7 @@ from reach_risk_ros.ros.input_watch import (
     Role,
     describe,
 )
-from reach_risk_ros.ros.qos import qos_for
+from reach_risk_ros.ros.qos import create_output_publisher
 
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
           "error": DiagnosticStatus.ERROR, "stale": DiagnosticStatus.STALE}
@@ -150,8 +150,8 @@ class DiagnosticsPublisher:
         self.inputs = tuple(inputs)
         self._last_report: Report | None = None
         self._published_states: tuple[InputState, ...] | None = None
-        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics",
-                                          qos_for("/diagnostics"))
+        self._pub = create_output_publisher(node, DiagnosticArray, "/diagnostics",
+                                            "/diagnostics", watch_subscribers=False)
         # steady clock: under use_sim_time a node timer runs on /clock and stops with it,
         # exactly when the inputs stop
         self._timer = node.create_timer(period_s, self.publish, clock=steady_clock())

@@ -32,7 +32,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from reach_risk_ros.ros.launcher import NodeState
-from reach_risk_ros.ros.qos import qos_for
+from reach_risk_ros.ros.qos import create_output_publisher
 
 NAME_PREFIX = "reach-risk run: "
 
@@ -84,8 +84,8 @@ class LauncherDiagnostics:
         rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
         self._node = Node("reach_risk_launcher", context=self._context,
                           start_parameter_services=False)
-        self._pub = self._node.create_publisher(DiagnosticArray, "/diagnostics",
-                                                qos_for("/diagnostics"))
+        self._pub = create_output_publisher(self._node, DiagnosticArray, "/diagnostics",
+                                            "/diagnostics", watch_subscribers=False)
         self._last_key: tuple[object, ...] | None = None
         self._last_time = 0.0
 

@@ -14,6 +14,17 @@ writer offers); ``-p qos_overrides./tracks.subscription.reliability:=best_effort
 reader best effort, which matches reliable and best-effort writers alike. An incompatible
 publisher is counted (``incompatible_publishers`` on the input's ``/diagnostics`` status) and
 logged with the parameter to set.
+
+QoS event handlers (issue 14, item 3): rclpy gives every publisher and subscription two
+handlers by default (incompatible QoS, incompatible type, each logging a warning), and each is
+a waitable that its executor adds to the wait set it rebuilds on every wake-up. sfrs_node had
+18 of them. Measured with ``reach-risk bench executor``: one wake-up of sfrs_node's executor
+costs about twice the CPU with the defaults. So the package's publishers and subscriptions
+keep one handler each where it tells a user something (an input's incompatible publishers,
+counted and logged; an output's incompatible subscribers, logged by
+:class:`IncompatibleSubscribers`) and none on /risk_markers and /diagnostics. A publisher or
+subscriber of the wrong *type* is not logged by our side (DDS does not match it; the stale
+input's /diagnostics status and the other side's own warning show it).
 """
 
 from __future__ import annotations
@@ -23,8 +34,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
+from rclpy.event_handler import (
+    PublisherEventCallbacks,
+    QoSOfferedIncompatibleQoSInfo,
+    QoSRequestedIncompatibleQoSInfo,
+    SubscriptionEventCallbacks,
+)
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -77,6 +94,11 @@ def qos_for(topic: str) -> QoSProfile:
     return STREAM_QOS
 
 
+#: True: publishers and input subscriptions get rclpy's default event handlers (two each) as
+#: before issue 14; only ``reach-risk bench executor`` sets it, for its same-run baseline.
+RCLPY_DEFAULT_EVENT_HANDLERS = False
+
+
 def override_parameter(topic: str, policy: str = "reliability") -> str:
     """Name of the QoS override parameter of an input subscription (resolved topic name)."""
     return f"qos_overrides.{topic}.subscription.{policy}"
@@ -115,7 +137,9 @@ def create_input_subscription(node: Node, msg_type: Any, topic: str,
     The profile is copied: rclpy writes the overrides into the profile it is given, which
     would otherwise change the shared module-level profiles for every later publisher.
     """
-    events = SubscriptionEventCallbacks(incompatible_qos=incompatible) if incompatible else None
+    events = (SubscriptionEventCallbacks(incompatible_qos=incompatible,
+                                         use_default_callbacks=RCLPY_DEFAULT_EVENT_HANDLERS)
+              if incompatible else None)
     profile = copy.copy(qos_for(qos_topic))
     if depth is not None:
         profile.depth = depth
@@ -123,6 +147,39 @@ def create_input_subscription(node: Node, msg_type: Any, topic: str,
         msg_type, topic, callback, profile,
         event_callbacks=events,
         qos_overriding_options=QoSOverridingOptions.with_default_policies())
+
+
+class IncompatibleSubscribers:
+    """Logs a subscriber of an output whose requested QoS this publisher cannot offer (it gets
+    nothing), with the policy; ``count`` is the total so far (DDS's count)."""
+
+    def __init__(self, node: Node, topic: str) -> None:
+        self.count = 0
+        self._node = node
+        self._topic = topic
+
+    def __call__(self, event: QoSOfferedIncompatibleQoSInfo) -> None:
+        self.count = int(event.total_count)
+        policy = qos_policy_name_from_kind(event.last_policy_kind)
+        self._node.get_logger().warning(
+            f"{self.count} subscriber(s) of {self._node.resolve_topic_name(self._topic)} request "
+            f"a QoS this publisher does not offer ({policy}): they receive nothing (profiles: "
+            f"reach_risk_ros/ros/qos.py)")
+
+
+def create_output_publisher(node: Node, msg_type: Any, topic: str, qos_topic: str, *,
+                            watch_subscribers: bool = True,
+                            on_incompatible: Callable[[QoSOfferedIncompatibleQoSInfo], None]
+                            | None = None) -> Publisher:
+    """A publisher with the package's QoS for ``qos_topic`` and one QoS event handler: an
+    incompatible subscriber is logged (:class:`IncompatibleSubscribers`, or ``on_incompatible``)
+    when ``watch_subscribers``, else none (rclpy's two default handlers are never added)."""
+    if RCLPY_DEFAULT_EVENT_HANDLERS:
+        return node.create_publisher(msg_type, topic, qos_for(qos_topic))
+    handler = (on_incompatible or IncompatibleSubscribers(node, topic)) if watch_subscribers \
+        else None
+    events = PublisherEventCallbacks(incompatible_qos=handler, use_default_callbacks=False)
+    return node.create_publisher(msg_type, topic, qos_for(qos_topic), event_callbacks=events)
 
 
 @dataclass
