@@ -32,6 +32,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--schemes", type=str, default="",
                    help="comma-separated position_rounding schemes to recompute on the grid "
                         "(mean_offset, split, nearest); default none")
+    p.add_argument("--step-correlation", type=float, default=None, metavar="R",
+                   help="study a different model in the reference: each sample keeps its beta "
+                        "and maneuver quantile and its acceleration errors follow an AR(1) "
+                        "with coefficient R over the steps (offline/sfrs/reference.py); "
+                        "default: independent steps, the model the grid propagates")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_sfrs_reference)
 
@@ -152,13 +157,15 @@ def _sfrs_reference(args: argparse.Namespace) -> int:
             inputs["/tracks"], inputs["/ego_plan"], recorded["/predictions"],
             recorded["/collision_risk"], settings, schemes=schemes, samples=args.samples,
             seed=args.seed, plan_max_age_s=config.plan_max_age_s,
-            expected_frame_id=config.expected_frame_id, on_progress=progress)
+            expected_frame_id=config.expected_frame_id, on_progress=progress,
+            step_correlation=args.step_correlation)
     payload = summary_payload(check.summary)
     png = args.out / "reference.png"
     plot_reference(check.rows, schemes, png,
                    f"{args.bag.name}: published P_col against the Monte Carlo reference "
                    f"({args.samples} samples)")
     report = {**payload, "bag": str(args.bag), "samples": args.samples, "seed": args.seed,
+              "step_correlation": args.step_correlation,
               "dropped": result.dropped, "plan_max_age_s": config.plan_max_age_s,
               "skipped": [{"stamp_ns": s.stamp_ns, "object_id": s.object_id,
                            "reason": s.reason} for s in check.skipped],

@@ -171,6 +171,27 @@ def _categorical(rng: np.random.Generator, probabilities: FloatArray, size: int)
     return np.minimum(index, len(probabilities) - 1).astype(np.int64)
 
 
+def _inverse_cdf(probabilities: FloatArray, u: FloatArray) -> NDArray[np.int64]:
+    """Index with the given probabilities for uniforms ``u`` (the inverse CDF of
+    :func:`_categorical`, for draws that persist across steps)."""
+    cdf = np.cumsum(probabilities)
+    cdf /= cdf[-1]
+    index = np.searchsorted(cdf, u, side="right")
+    return np.minimum(index, len(probabilities) - 1).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class Latent:
+    """Per-sample draws of one step that persist across steps (``step_correlation``): uniforms
+    for the maneuver and the beta (inverse CDF of that step's lambda and of the belief, so a
+    sample keeps its beta and, while the lambdas allow, its maneuver) and the standard normals
+    z [2, n] of the acceleration, an AR(1) over the steps."""
+
+    u_maneuver: FloatArray
+    u_beta: FloatArray
+    z: FloatArray
+
+
 def draw_accelerations(
     rng: np.random.Generator,
     step_params: FloatArray,
@@ -182,6 +203,7 @@ def draw_accelerations(
     grid_config: GridConfig,
     constraints: ConstraintConfig,
     max_redraws: int = 200,
+    latent: Latent | None = None,
 ) -> tuple[FloatArray, FloatArray, BoolArray]:
     """Admissible accelerations for samples at velocities (vx, vy) [m/s], each [n].
 
@@ -192,6 +214,8 @@ def draw_accelerations(
     take the admissible input-cell centre nearest the mixture mean sum_m lambda_m mu_m
     (distance in input steps). Returns (ax, ay) [m/s^2] and the fallback mask, each [n].
     Raises ValueError when a fallback sample has no admissible input-cell centre either.
+    ``latent``: the first round uses these per-sample draws (:class:`Latent`) instead of fresh
+    ones; redraws of inadmissible samples are fresh.
     """
     n = vx.shape[0]
     out_ax = np.empty(n, dtype=np.float64)
@@ -199,13 +223,18 @@ def draw_accelerations(
     lam, mu_x, mu_y, s_x, s_y, rho = step_params
     root = np.sqrt(np.clip(1.0 - rho * rho, 0.0, None))
     pending = np.arange(n)
-    for _ in range(max_redraws):
+    for round_ in range(max_redraws):
         if pending.size == 0:
             break
         size = int(pending.size)
-        m = _categorical(rng, lam, size)
-        b = betas[_categorical(rng, belief, size)]
-        z = rng.standard_normal((2, size))
+        if latent is not None and round_ == 0:
+            m = _inverse_cdf(lam, latent.u_maneuver)
+            b = betas[_inverse_cdf(belief, latent.u_beta)]
+            z = latent.z
+        else:
+            m = _categorical(rng, lam, size)
+            b = betas[_categorical(rng, belief, size)]
+            z = rng.standard_normal((2, size))
         ax = mu_x[m] + s_x[m] * b * z[0]
         ay = mu_y[m] + s_y[m] * b * (rho[m] * z[0] + root[m] * z[1])
         ok = admissible(
@@ -281,6 +310,7 @@ def reference_collision(  # noqa: PLR0917 (the agreed API takes the model positi
     samples: int = 20000,
     seed: int = 0,
     max_redraws: int = 200,
+    step_correlation: float | None = None,
 ) -> ReferenceResult:
     """Monte Carlo P_col of a surrounding vehicle against the ego plan (module docstring).
 
@@ -293,7 +323,17 @@ def reference_collision(  # noqa: PLR0917 (the agreed API takes the model positi
     ``ego_positions``: the ego's planned (x, y) [m, SFRS frame] at steps 1..steps;
     ``half_x_m`` = (L_ego + L_sur)/2, ``half_y_m`` = (W_ego + W_sur)/2 [m]. Deterministic for
     a ``seed`` (``np.random.default_rng``).
+
+    ``step_correlation`` r (None: the model above, every step drawn independently, as the grid
+    SFRS propagates it): a *different* model for studying that assumption. Each sample keeps
+    its beta and its maneuver quantile over the steps, and its standard normals follow an AR(1),
+    z_k = r z_(k-1) + sqrt(1 - r^2) e_k, so every step keeps the same marginal distribution
+    while the acceleration errors of neighbouring steps correlate with r (measured on held-out
+    traffic: 0.5-0.95, docs/predict/README.md). A sample whose persistent draw is inadmissible
+    is redrawn independently for that step.
     """
+    if step_correlation is not None and not -1.0 < step_correlation < 1.0:
+        raise ValueError("step_correlation must lie in (-1, 1)")
     g = grid_config
     steps = g.steps
     if samples < 1:
@@ -316,14 +356,23 @@ def reference_collision(  # noqa: PLR0917 (the agreed API takes the model positi
     std_xy = np.full((steps, 2), math.nan)
     left: list[float] = []
     fallbacks = 0
+    persistent = None
+    if step_correlation is not None:
+        persistent = (rng.random(n), rng.random(n), rng.standard_normal((2, n)))
     for k in range(steps):
+        if persistent is not None and k > 0:
+            r = float(step_correlation)  # type: ignore[arg-type]
+            persistent = (persistent[0], persistent[1],
+                          r * persistent[2] + math.sqrt(1.0 - r * r) * rng.standard_normal((2, n)))
         idx = np.flatnonzero(alive)
         if idx.size == 0:
             left.append(0.0)
             continue
+        latent = (None if persistent is None else
+                  Latent(persistent[0][idx], persistent[1][idx], persistent[2][:, idx]))
         ax, ay, fb = draw_accelerations(
             rng, p[:, :, k], b, w, vx=vx[idx], vy=vy[idx], grid_config=g,
-            constraints=constraints, max_redraws=max_redraws,
+            constraints=constraints, max_redraws=max_redraws, latent=latent,
         )
         fallbacks += int(fb.sum())
         vxn = vx[idx] + ax * dt  # eq. propagate

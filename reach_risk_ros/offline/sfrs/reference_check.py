@@ -377,6 +377,7 @@ def check_reference(
     plan_max_age_s: float | None = None,
     expected_frame_id: str | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    step_correlation: float | None = None,
 ) -> ReferenceCheck:
     """Rows of ``build_inputs`` with the Monte Carlo reference (``samples`` per row, seed
     ``seed + row index``) and the grid P_col of each scheme in ``schemes``; their summary.
@@ -392,7 +393,7 @@ def check_reference(
         reference = reference_collision(
             inputs.params, inputs.betas, inputs.belief, settings.grid, settings.constraints,
             inputs.vx_mps, inputs.vy_mps, inputs.ego_rel, inputs.half[0], inputs.half[1],
-            samples=samples, seed=seed + n,
+            samples=samples, seed=seed + n, step_correlation=step_correlation,
         )
         results: dict[str, SchemeResult] = {}
         try:

@@ -8,6 +8,7 @@ use fixed seeds and a tolerance of 4 standard errors.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 
@@ -432,3 +433,63 @@ def test_invalid_inputs_are_rejected() -> None:
         run(p, betas=(1.0, 2.0), belief=(1.0,))
     with pytest.raises(ValueError, match="ego position"):
         run(p, ego=[(0.0, 0.0)] * 4)
+
+
+# ------------------------------------------------------------------ 9. correlated steps
+@pytest.mark.parametrize("r", [0.0, 0.5, 0.9])
+def test_step_correlation_gives_the_ar1_position_variance(r: float) -> None:
+    """``step_correlation`` r: each step keeps its normal marginal, neighbouring steps'
+    errors correlate with r^|i - j|, so Var(x_k) = sigma^2 sum_ij c_i c_j r^|i - j| (c_j the
+    weights of eq. propagate), larger than the independent model's for r > 0."""
+    steps, dt, sx, sy = GRID.steps, GRID.dt_s, 0.4, 0.1
+    p = params_of([(1.0, 0.0, 0.0, sx, sy, 0.0)], steps)
+    result = reference_collision(p, *ONE, GRID, CONSTRAINTS, 28.0, 0.0, [(1e3, 0.0)] * steps,
+                                 2.5, 1.0, samples=20000, seed=5, step_correlation=r)
+    independent = run(p, seed=5)
+    assert result.fallbacks == 0
+    for k in range(1, steps + 1):
+        c = np.array([k - j - 0.5 for j in range(k)]) * dt * dt
+        corr = r ** np.abs(np.subtract.outer(np.arange(k), np.arange(k)))
+        want = np.sqrt(c @ corr @ c) * np.array([sx, sy])
+        np.testing.assert_allclose(result.std_xy[k - 1], want, rtol=0.03)
+        np.testing.assert_allclose(result.mean_xy[k - 1], [28.0 * k * dt, 0.0],
+                                   atol=4 * want.max() / math.sqrt(result.samples))
+    if r > 0:
+        assert (result.std_xy[1:] > 1.1 * independent.std_xy[1:]).all()
+
+
+def test_step_correlation_keeps_a_sample_s_beta() -> None:
+    """Two betas (0.5, 2) with r = 0: the steps' z stay independent, but a sample keeps its
+    beta, so the 2 s position is the scale mixture 0.5 N(m, (0.5 s |c|)^2) + 0.5 N(m, (2 s
+    |c|)^2), whose far tail is much heavier than that of independent per-step betas (a sum of
+    five scale mixtures, nearly normal). Step 5's collision box covers x in m + [1.5, 2.5] m."""
+    steps, dt, s = GRID.steps, GRID.dt_s, 0.3
+    p = params_of([(1.0, 0.0, 0.0, s, s, 0.0)], steps)
+    c = np.array([steps - j - 0.5 for j in range(steps)]) * dt * dt
+    m = 28.0 * steps * dt
+    ego = [(1e3, 0.0)] * (steps - 1) + [(m + 2.0, 0.0)]
+    kwargs = {"samples": 100000, "seed": 3}
+    kept = reference_collision(p, (0.5, 2.0), (0.5, 0.5), GRID, CONSTRAINTS, 28.0, 0.0, ego,
+                               0.5, 50.0, step_correlation=0.0, **kwargs)
+    fresh = reference_collision(p, (0.5, 2.0), (0.5, 0.5), GRID, CONSTRAINTS, 28.0, 0.0, ego,
+                                0.5, 50.0, **kwargs)
+    want = sum(0.5 * (stats.norm.cdf(2.5 / (b * s * math.sqrt(c @ c)))
+                      - stats.norm.cdf(1.5 / (b * s * math.sqrt(c @ c)))) for b in (0.5, 2.0))
+    # independent betas: a mixture over the 2^5 beta sequences, sd s sqrt(sum c_j^2 b_j^2)
+    sds = [s * math.sqrt(sum((cj * bj) ** 2 for cj, bj in zip(c, seq, strict=True)))
+           for seq in itertools.product((0.5, 2.0), repeat=steps)]
+    want_fresh = float(np.mean([stats.norm.cdf(2.5 / sd) - stats.norm.cdf(1.5 / sd)
+                                for sd in sds]))
+    assert want > 2.0 * want_fresh  # the model difference the option exists to study
+    for result, expected in ((kept, want), (fresh, want_fresh)):
+        se = math.sqrt(expected * (1 - expected) / 100000)
+        assert result.step_probabilities[-1] == pytest.approx(expected, abs=4 * se)
+    # the same variance either way (E beta^2), only the shape differs
+    np.testing.assert_allclose(kept.std_xy[-1, 0], fresh.std_xy[-1, 0], rtol=0.03)
+
+
+def test_step_correlation_must_lie_inside_minus_one_one() -> None:
+    p = params_of([(1.0, 0.0, 0.0, 0.3, 0.1, 0.0)], GRID.steps)
+    with pytest.raises(ValueError, match="step_correlation"):
+        reference_collision(p, *ONE, GRID, CONSTRAINTS, 28.0, 0.0, [(1e3, 0.0)] * GRID.steps,
+                            2.5, 1.0, step_correlation=1.0)
