@@ -5,8 +5,9 @@ acceleration errors follow an AR(1); the predictor's errors correlate at 0.5-0.9
 neighbouring steps on held-out traffic). Synthetic near miss: a car beside the ego on a
 parallel path at the same speed, lateral gap between the two boxes ``gap`` m, zero-mean
 acceleration with sigma_ax = sigma_ay = ``sigma``, the shipped grid, constraints and
-psrs-5beta betas under a uniform belief. Run: ``.venv/bin/python docs/sfrs/step_correlation_study.py``
-(about 10 s; docs/sfrs/step_correlation.md has the output).
+psrs-5beta betas under a uniform belief. Run:
+``.venv/bin/python docs/sfrs/step_correlation_study.py`` (about 10 s; docs/sfrs/step_correlation.md
+has the output).
 """
 
 from __future__ import annotations
