@@ -41,6 +41,7 @@ def test_overlap_is_unsafe_and_far_ahead_is_safe(table: ValueTable) -> None:
     assert list(result.verified_safe) == [False, True]
 
 
+@pytest.mark.slow
 def test_brs_unsafe_area_lies_inside_the_frs_unsafe_area(table: ValueTable) -> None:
     xs = np.arange(0.0, 40.0 + 1e-9, 0.5)
     ys = np.arange(-3.6, 3.6 + 1e-9, 0.4)

@@ -130,6 +130,7 @@ def test_fast_forward_rejects_bad_step_counts_and_trajectory_tables() -> None:
         FastForward(_shipped("tlstm")).acceleration_table(batch)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["tlstma", "slstma"])
 def test_online_fast_path_equals_reference_path(kind: str) -> None:
     """Every published number of every frame of the simulated sequence, fast vs reference."""

@@ -196,6 +196,7 @@ def test_factored_tables_give_the_same_propagation(
 SPLIT = dataclasses.replace(COARSE, position_rounding="split")
 
 
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(pred=predictions(), vx=st.floats(20.0, 30.0), vy=st.floats(-1.1, 1.1))
 def test_split_rounding_sparse_equals_dense(

@@ -108,6 +108,7 @@ def test_padding_is_cropped_and_changes_values_near_the_speed_faces(tmp_path: Pa
     assert not np.allclose(a.values, b.values)
 
 
+@pytest.mark.slow
 def test_cli_compute_query_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     text = DEFAULT_CONFIG.read_text()
     for old, new in (("[-10.0, 40.0, 0.5]", "[-10.0, 40.0, 2.5]"),

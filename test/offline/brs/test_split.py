@@ -53,6 +53,7 @@ def _crossing_problem() -> tuple[RelativeProblem, np.ndarray]:
     return problem, target_values(grid, base.vehicle_length_m, base.vehicle_width_m)
 
 
+@pytest.mark.slow
 def test_sl_speed_is_accurate_on_the_crossing_case_and_beats_lax_friedrichs() -> None:
     base = load_config(DEFAULT_CONFIG)
     problem, target = _crossing_problem()
@@ -113,6 +114,7 @@ def test_sl_speed_refuses_a_problem_without_speed_axes() -> None:
               SolverConfig(scheme="sl_speed"), progress=False)
 
 
+@pytest.mark.slow
 def test_split_with_godunov_psi_is_less_optimistic_on_the_aligned_slice() -> None:
     # a coarse level of the refinement study (x 2 m): the shipped scheme against the new one
     # on the exact aligned slice; docs/brs/refinement.md has the finer levels

@@ -60,6 +60,7 @@ def test_independent_composition_is_nominal_only_for_independent_steps() -> None
     assert correlated[4][1][1] < 0.85
 
 
+@pytest.mark.slow
 def test_calibrate_then_report_from_the_command_line(tmp_path: Path) -> None:
     models = tmp_path / "models"
     models.mkdir()

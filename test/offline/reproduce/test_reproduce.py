@@ -49,6 +49,7 @@ def _tables(text: str) -> list[list[str]]:
     return headers
 
 
+@pytest.mark.slow
 def test_quick_run_writes_a_complete_report(tmp_path: Path) -> None:
     """The real --quick run (all experiments, small sets): report, figures, claims, and the
     comparison with the committed report's claims (--previous)."""
