@@ -52,29 +52,31 @@ def prediction_tensor(
         raise PredictionError(
             f"prediction dt {prediction.dt_s} s differs from the SFRS step {dt_s} s"
         )
-    rows = []
-    for mode in prediction.modes:
-        values = [getattr(mode, f) for f in _FIELDS]
-        if any(len(v) < steps for v in values):
-            raise PredictionError(
-                f"prediction for object {prediction.object_id} has fewer than {steps} steps"
-            )
-        rows.append([list(v) for v in values])
-    keep = min(len(v) for row in rows for v in row) if keep_extra else steps
-    rows = [[v[:keep] for v in row] for row in rows]
-    # numpy for the checks (a few hundred values; torch's per-operation cost dominated)
-    t = np.ascontiguousarray(np.array(rows, dtype=np.float64).transpose(1, 0, 2))
+    values = [[getattr(mode, f) for f in _FIELDS] for mode in prediction.modes]
+    lengths = [len(v) for row in values for v in row]
+    shortest = min(lengths)
+    if shortest < steps:
+        raise PredictionError(
+            f"prediction for object {prediction.object_id} has fewer than {steps} steps"
+        )
+    keep = shortest if keep_extra else steps
+    if max(lengths) != keep:  # (only then) cut every field to the kept steps
+        values = [[v[:keep] for v in row] for row in values]
+    # numpy for the checks (a few hundred values; torch's per-operation cost dominated);
+    # [modes, 6, keep] -> [6, modes, keep]
+    t = np.ascontiguousarray(np.array(values, dtype=np.float64).transpose(1, 0, 2))
     if not bool(np.isfinite(t).all()):
         raise PredictionError(f"prediction for object {prediction.object_id} is not finite")
-    if bool((t[0] < 0).any()) or bool((t[3:5] < 0).any()):
+    if float(t[0].min()) < 0 or float(t[3:5].min()) < 0:
         raise PredictionError("negative maneuver probability or sigma in prediction")
-    if bool((np.abs(t[5]) > 1.0).any()):
+    if float(np.abs(t[5]).max()) > 1.0:
         raise PredictionError("correlation |rho| > 1 in prediction")
     total = t[0].sum(axis=0)
-    if bool((total <= 0).any()):
+    if float(total.min()) <= 0:
         raise PredictionError("maneuver probabilities of a step sum to 0")
     t[0] = t[0] / total
-    return torch.from_numpy(t).to(device)
+    tensor = torch.from_numpy(t)
+    return tensor if device.type == "cpu" else tensor.to(device)
 
 
 def mode_cell_probabilities(

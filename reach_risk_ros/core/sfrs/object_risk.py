@@ -192,7 +192,7 @@ class ObjectRiskEstimator:
             def tables() -> InputTables:
                 return self.estimator.psrs_tables(prediction, self.betas, belief_t)
 
-            status, used, belief = RiskStatus.ESTIMATED, method, tuple(float(b) for b in belief_t)
+            status, used, belief = RiskStatus.ESTIMATED, method, tuple(belief_t.tolist())
             detail = ego_note
             if stored[0] != frame.stamp_ns:
                 detail = (f"prediction of {(frame.stamp_ns - stored[0]) / _NS:.3f} s ago "
@@ -337,9 +337,9 @@ def aligned_prediction(
     """
     shift = max(0, round(age_ns / (dt_s * _NS)))
     n = int(params.shape[2])
-    index = torch.clamp(torch.arange(steps, device=params.device) + shift, max=n - 1)
     if shift == 0 and n == steps:
         return params, 0
+    index = torch.clamp(torch.arange(steps, device=params.device) + shift, max=n - 1)
     return params[:, :, index].contiguous(), shift
 
 

@@ -71,6 +71,10 @@ class SupportBounds:
                               grid.steps).tolist()
         self.y = _axis_ranges(grid.disp_y.numpy(), reach_y, grid.shift_vy.numpy(),
                               grid.steps).tolist()
+        c = grid.config
+        #: (lowest, highest) bounded input [m/s^2] of ax and ay (``misses_continuous``)
+        self._input_bounds = tuple((float(e[0]), float(e[-1])) for e in (
+            input_cell_edges(c.ax_mps2, True), input_cell_edges(c.ay_mps2, True)))
 
     def boxes(self, state: SnappedState) -> list[tuple[int, int, int, int]]:
         """Per step, (ix_lo, ix_hi, iy_lo, iy_hi) containing the support of p(k). Plain Python:
@@ -126,8 +130,7 @@ class SupportBounds:
         c = g.config
         g.initial_state(vx_mps, vy_mps)  # OutOfGridError outside the velocity axes or not finite
         dt = c.dt_s
-        bounds = tuple((float(e[0]), float(e[-1])) for e in (
-            input_cell_edges(c.ax_mps2, True), input_cell_edges(c.ay_mps2, True)))
+        bounds = self._input_bounds
         hx, hy = half
         for k, (ex, ey) in enumerate(ego_positions, start=1):
             # position after k steps of constant a: v0 k dt + a (k dt)^2 / 2 (eq. propagate is

@@ -269,7 +269,7 @@ class FrameSynchronizer:
     def belief_of(self, object_id: int) -> tuple[float, ...]:
         """Current belief of a vehicle (empty when none is kept)."""
         tracker = self._beliefs.get(object_id)
-        return tuple(float(b) for b in tracker.belief) if tracker else ()
+        return tuple(tracker.belief.tolist()) if tracker else ()
 
     # ------------------------------------------------------------------ policy
     def _ready(self, pending: PendingFrame) -> bool:
