@@ -107,6 +107,17 @@ class PipelineClient:
             self.executor.spin_once(timeout_sec=0.01)
         return self.risks[stamp_ns]
 
+    def wait_prediction(self, stamp_ns: int, timeout_s: float = 10.0) -> None:
+        """Until predictor_node has published /predictions for this /tracks stamp (it answers
+        every frame it takes), so that a test's next frame meets a predictor that kept up: a
+        loaded machine (cold caches right after start) can otherwise leave a frame without a
+        prediction, which the SFRS answers with its documented HSRS fallback."""
+        deadline = time.monotonic() + timeout_s
+        while stamp_ns not in self.prediction_stamps:
+            if time.monotonic() > deadline:
+                raise AssertionError(f"no /predictions for stamp {stamp_ns} in {timeout_s} s")
+            self.executor.spin_once(timeout_sec=0.01)
+
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()

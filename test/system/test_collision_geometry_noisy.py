@@ -45,6 +45,7 @@ def test_noisy_geometry_against_the_analytic_overlap(smoothed_slstma_client: Pip
         x = ego.x + dx + (v_other - EGO_SPEED) * (t - t_eval) + noise_x
         other = Track(oid, x=x, y=dy + noise_y, vx=v_other, vy=0.0, lane_id=_lane(dy))
         client.send(Frame(stamp, "road", ego, (other,)), cv_plan(stamp, ego))
+        client.wait_prediction(stamp)  # the predictor keeps up (client.wait_prediction)
         risk = client.wait_risk(stamp).risks[0]
     assert risk is not None
     margins = _analytic_steps(dx, dy, v_other)
