@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import ast
 import subprocess
 import sys
 from pathlib import Path
+
+from .test_layers import _imports
 
 CORE = Path(__file__).resolve().parents[2] / "reach_risk_ros" / "core"
 
@@ -42,18 +43,9 @@ def test_every_core_module_imports_without_ros() -> None:
 
 
 def test_no_ros_import_statement_in_core() -> None:
-    """Static check too: no `import rclpy` / `from x_msgs ...` anywhere below core/."""
-    offenders = []
-    for path in CORE.rglob("*.py"):
-        tree = ast.parse(path.read_text(encoding="utf-8"))
-        for node in ast.walk(tree):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.module:
-                names = [node.module]
-            for name in names:
-                top = name.split(".")[0]
-                if top == "rclpy" or top.endswith("_msgs"):
-                    offenders.append(f"{path}:{node.lineno}: {name}")
+    """Static check too: no `import rclpy` / `from x_msgs ...` anywhere below core/ (the
+    import walker of test_layers.py)."""
+    offenders = [f"{path}:{line}: {name}" for path in sorted(CORE.rglob("*.py"))
+                 for line, name in _imports(path)
+                 if name.split(".")[0] == "rclpy" or name.split(".")[0].endswith("_msgs")]
     assert not offenders
