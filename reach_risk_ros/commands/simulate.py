@@ -57,6 +57,9 @@ def register(subparsers: Any) -> None:
         "--road-length", type=float, default=420.0, help="recorded section length [m]"
     )
     traffic.add_argument("--flow", type=float, default=1100.0, help="inflow per lane [vehicles/h]")
+    traffic.add_argument("--offcentre-share", type=float, default=0.0,
+                         help="share of vehicles that keep their lane with a persistent lateral "
+                              "offset from its centre, up to 1.75 m (default 0: none)")
     _bag_arguments(traffic, default_ego="auto")
     traffic.add_argument("--json", action="store_true", help="print one JSON object")
     traffic.set_defaults(func=_run_traffic)
@@ -220,6 +223,7 @@ def _run_traffic(args: argparse.Namespace) -> int:
         position_noise_m=args.noise_sigma,
         section_length_m=args.road_length,
         flow_per_lane_vph=args.flow,
+        offcentre_share=args.offcentre_share,
     )
     result = simulate_traffic(config, progress=not args.json)
     write_recording(args.out, result.recording)

@@ -8,6 +8,17 @@ direction, both directions) with cars and trucks. Every vehicle follows the IDM
 the quintic polynomial of :mod:`.lateral` over a random duration; between lane changes vehicles
 wander slowly inside their lane (a sinusoid of a few cm). Trucks never use the leftmost lane.
 
+Off-centre lane keepers (``offcentre_share`` > 0, default 0: off, and then nothing below is
+drawn, so a seed's recording is byte for byte the one without the option): that share of the
+vehicles drives with a persistent lateral offset o from its lane centre, |o| drawn uniformly
+from ``offcentre_m``, side at random, plus an optional slow drift d sin(2 pi t / P + phi)
+(``offcentre_drift_m``, ``offcentre_drift_period_s``) and the usual wander around it; the sum
+never exceeds ``offcentre_m[1]``, which must stay inside the half lane width, so the box
+centre never crosses a marking. Such a vehicle never changes lanes (MOBIL skips it): it is
+the "hugs a marking but keeps its lane" case a noisy-track predictor must not read as a lane
+change. The offsets come from a second generator seeded with (seed, 1), drawn per vehicle at
+its spawn; MOBIL skipping the keepers changes the rest of the traffic, deterministically.
+
 From the start of a lane change a vehicle occupies its target lane for car following, and also
 its origin lane until its centre crosses the lane marking (half-way); while in both, followers
 in both lanes see it and it follows the closer of its two leaders. This keeps the simulation
@@ -75,6 +86,10 @@ class TrafficConfig:
     decision_interval_s: float = 0.4
     lateral_wander_m: tuple[float, float] = (0.0, 0.12)
     lateral_wander_period_s: tuple[float, float] = (8.0, 25.0)
+    offcentre_share: float = 0.0
+    offcentre_m: tuple[float, float] = (0.3, 1.75)
+    offcentre_drift_m: tuple[float, float] = (0.0, 0.3)
+    offcentre_drift_period_s: tuple[float, float] = (30.0, 90.0)
     measurement_noise: bool = False
     position_noise_m: float = HIGHD_POSITION_SIGMA_M
     layout: RoadLayout | None = None
@@ -95,6 +110,17 @@ class TrafficConfig:
             raise SimulationError("duration, frame rate must be > 0 and the section > 50 m")
         if not 0 <= self.truck_share <= 1 or self.flow_per_lane_vph <= 0:
             raise SimulationError("truck_share must be in [0, 1] and the flow > 0")
+        if not 0 <= self.offcentre_share <= 1:
+            raise SimulationError("offcentre_share must be in [0, 1]")
+        lo, hi = self.offcentre_m
+        half = min(w for d in (1, 2) for w in _lane_widths(self.road(), d)) / 2
+        if self.offcentre_share > 0 and not 0 <= lo <= hi < half:
+            raise SimulationError(f"offcentre_m must satisfy 0 <= lo <= hi < {half:.3f} m "
+                                  "(half the narrowest lane width)")
+
+
+def _lane_widths(layout: RoadLayout, direction: int) -> list[float]:
+    return [layout.lane_width_m(direction, k) for k in range(layout.lanes_per_direction)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,6 +132,8 @@ class TrafficResult:
     lane_changes: int
     collisions: int
     lane_change_decisions: int
+    #: off-centre lane keepers: track id -> mean lateral offset from the lane centre [m]
+    offcentre_tracks: dict[int, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -138,6 +166,11 @@ class _Fleet:
         self.wander_amp = np.zeros(c)
         self.wander_period = np.ones(c)
         self.wander_phase = np.zeros(c)
+        self.keeper = np.zeros(c, bool)  # off-centre lane keeper: never changes lanes
+        self.offset = np.zeros(c)  # its mean lateral offset from the lane centre [m]
+        self.drift_amp = np.zeros(c)
+        self.drift_period = np.ones(c)
+        self.drift_phase = np.zeros(c)
         self.active = np.zeros(c, bool)
         self.first_frame = np.full(c, -1, np.int64)
 
@@ -147,6 +180,8 @@ class _TrafficSim:
         self.c = config
         self.layout = config.road()
         self.rng = np.random.Generator(np.random.PCG64(config.seed))
+        # off-centre keepers: own stream, so the option draws nothing from self.rng
+        self.offset_rng = np.random.Generator(np.random.PCG64([config.seed, 1]))
         self.dt = 1.0 / config.frame_rate_hz
         self.n_lanes = self.layout.lanes_per_direction
         self.fleet = _Fleet(4096)
@@ -154,6 +189,7 @@ class _TrafficSim:
         self.queue = {(d, k): 0 for d in (1, 2) for k in range(self.n_lanes)}
         self.lane_change_decisions = 0
         self.collisions = 0
+        self.offcentre_tracks: dict[int, float] = {}  # track id -> offset [m], by _tracks
 
     # ------------------------------------------------------------------ vehicle creation
     def _grow(self) -> None:
@@ -198,7 +234,29 @@ class _TrafficSim:
         f.lc_end[i] = t - c.lane_change_cooldown_s * rng.uniform()
         f.active[i] = True
         f.first_frame[i] = -1
+        f.keeper[i] = False
+        f.offset[i] = f.drift_amp[i] = 0.0
+        if c.offcentre_share > 0:
+            self._draw_offset(i)
         self.count += 1
+
+    def _draw_offset(self, i: int) -> None:
+        """Off-centre keeper or not; offset o, drift d [m]: |o| + d + wander <= offcentre_m[1]."""
+        f, c, rng = self.fleet, self.c, self.offset_rng
+        draws = rng.uniform(size=6)  # always six, so vehicle i's draws do not depend on others
+        if draws[0] >= c.offcentre_share:
+            return
+        lo, hi = c.offcentre_m
+        room = max(hi - f.wander_amp[i], 0.0)
+        drift = min(c.offcentre_drift_m[0] + draws[3] * (c.offcentre_drift_m[1]
+                                                        - c.offcentre_drift_m[0]), room)
+        size = min(lo + draws[1] * (hi - lo), room - drift)
+        f.keeper[i] = True
+        f.offset[i] = size if draws[2] < 0.5 else -size
+        f.drift_amp[i] = drift
+        p_lo, p_hi = c.offcentre_drift_period_s
+        f.drift_period[i] = p_lo + draws[4] * (p_hi - p_lo)
+        f.drift_phase[i] = 2 * math.pi * draws[5]
 
     # ------------------------------------------------------------------ neighbours
     def _changing(self, t: float) -> NDArray[np.bool_]:
@@ -291,6 +349,7 @@ class _TrafficSim:
         candidates = np.flatnonzero(
             f.active[:n]
             & ~changing
+            & ~f.keeper[:n]
             & (t >= f.lc_end[:n] + c.lane_change_cooldown_s)
             & ((np.arange(n) + step) % interval == 0)
         )
@@ -355,6 +414,13 @@ class _TrafficSim:
         y = y + amp * np.sin(phase)
         vy = vy + amp * omega * np.cos(phase)
         ay = ay - amp * omega**2 * np.sin(phase)
+        if self.c.offcentre_share > 0:  # keepers: offset + slow drift (0 for the others)
+            omega = 2 * math.pi / f.drift_period[idx]
+            phase = omega * t + f.drift_phase[idx]
+            amp = f.drift_amp[idx]
+            y = y + f.offset[idx] + amp * np.sin(phase)
+            vy = vy + amp * omega * np.cos(phase)
+            ay = ay - amp * omega**2 * np.sin(phase)
         return y, vy, ay
 
     # ------------------------------------------------------------------ main loop
@@ -461,6 +527,8 @@ class _TrafficSim:
             if np.any(np.diff(fr) != 1):  # left and re-entered: impossible on a straight road
                 raise SimulationError(f"vehicle {i} has a gap in its frames")
             block = data[s:e]
+            if f.keeper[i]:
+                self.offcentre_tracks[new_id] = float(f.offset[i])
             x, y = block[:, 0].copy(), block[:, 1].copy()
             tracks.append(
                 SimTrack(
@@ -499,6 +567,7 @@ def simulate_traffic(config: TrafficConfig, progress: bool = False) -> TrafficRe
         lane_changes=lane_changes,
         collisions=collisions,
         lane_change_decisions=sim.lane_change_decisions,
+        offcentre_tracks=dict(sim.offcentre_tracks),
     )
 
 
