@@ -19,11 +19,13 @@ predictor_node:
     max_gap_s: 0.5
     # Causal least-squares smoothing of every vehicle's 5 Hz position history (line or
     # quadratic over the last history_smoothing_window samples, 0.2 s apart) before the
-    # features, for noisy tracks (core/predict/smoothing.py). 0 = off: the raw positions, as
-    # the shipped models were trained. Measured on 0.05 m noise (docs/predict/README.md,
-    # "Noisy tracks"). Read-only.
-    history_smoothing_window: 0
-    history_smoothing_degree: 1
+    # features, for noisy tracks (core/predict/smoothing.py). -1 / 0 (the defaults) = what the
+    # checkpoint records it was trained with (checkpoints from before issue 18 record nothing:
+    # then off, the raw positions); 0 = off. A window or degree that contradicts the
+    # checkpoint's record stops the node at startup, naming the file and the parameter.
+    # Measured on 0.05 m noise: docs/predict/README.md, "Noisy tracks". Read-only.
+    history_smoothing_window: -1
+    history_smoothing_degree: 0
     # fitted: the checkpoint's sigma calibration (`reach-risk predict calibrate`; per step a
     # core/tail scale mixture, two modes per maneuver; per-step accelerations calibrated
     # within 5 pp on held-out traffic, docs/predict/README.md); paper: the model's raw sigmas

@@ -46,6 +46,10 @@ def register(subparsers: Any) -> None:
     train.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     train.add_argument("--device", default="cpu")
     train.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    train.add_argument("--truth-data", type=Path, default=None,
+                       help="train and validate on the future of these recordings (same ids and "
+                            "traffic, e.g. the noise-free twins of noisy --data): noisy inputs, "
+                            "true displacements as targets")
     _add_smoothing(train)
     train.add_argument("--json", action="store_true", help="print one JSON object")
     train.set_defaults(func=_train)
@@ -242,6 +246,12 @@ def _train(args: argparse.Namespace) -> int:
         if test_ids
         else None
     )
+    if args.truth_data is not None:
+        from reach_risk_ros.offline.predict.dataset import with_future_from
+
+        train = with_future_from(train, args.truth_data, config)
+        val = with_future_from(val, args.truth_data, config)
+        test = None if test is None else with_future_from(test, args.truth_data, config)
     if not args.json:
         print(f"train recordings {train_ids}: {train.counts()}")
         print(f"val recordings {val_ids}: {val.counts()}")
@@ -261,8 +271,11 @@ def _train(args: argparse.Namespace) -> int:
         time_budget_s=60.0 * args.time_budget_min,
         data_description=f"highD-format recordings {ids} in {args.data}"
         + ("" if _smoothing(args) is None
-           else f"; position histories smoothed: {_describe_smoothing(args)}"),
+           else f"; position histories smoothed: {_describe_smoothing(args)}")
+        + ("" if args.truth_data is None
+           else f"; targets: the future of {args.truth_data}"),
         epoch_caps=_epoch_caps(args.epochs),
+        smoothing=_smoothing(args),
     )
     summaries = train_all(job, config, train, val, test)
     split = "test" if test is not None else "val"

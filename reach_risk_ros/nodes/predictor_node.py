@@ -60,7 +60,11 @@ from reach_risk_ros.core.predict.checkpoint import load_checkpoint
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import OnlinePredictor, OnlinePredictorConfig
-from reach_risk_ros.core.predict.smoothing import DEFAULT_SMOOTHING, parse_smoothing
+from reach_risk_ros.core.predict.smoothing import (
+    FROM_CHECKPOINT_DEGREE,
+    FROM_CHECKPOINT_WINDOW,
+    resolve_smoothing,
+)
 from reach_risk_ros.core.sfrs.monitor import SequenceGaps
 from reach_risk_ros.core.types import PredictionFrame
 from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
@@ -88,12 +92,14 @@ PARAMETERS = (
           range=(1, 8)),
     Param("forget_after_s", 1.0, "keep a vanished vehicle's history [s]", range=_SECONDS),
     Param("max_gap_s", 0.5, "longest input gap bridged by interpolation [s]", range=_SECONDS),
-    Param("history_smoothing_window", DEFAULT_SMOOTHING.window if DEFAULT_SMOOTHING else 0,
+    Param("history_smoothing_window", FROM_CHECKPOINT_WINDOW,
           "causal least-squares smoothing of every vehicle's 5 Hz position history over this "
-          "many samples before the features (0: off; core/predict/smoothing.py, for noisy "
-          "tracks: docs/predict/README.md)", range=(0, 11)),
-    Param("history_smoothing_degree", DEFAULT_SMOOTHING.degree if DEFAULT_SMOOTHING else 1,
-          "polynomial degree of the history smoothing (1 line, 2 quadratic)", range=(1, 2)),
+          "many samples before the features (-1: what the checkpoint was trained with, off "
+          "for checkpoints that record none; 0: off; a value that contradicts the checkpoint's "
+          "record stops the node; core/predict/smoothing.py)", range=(-1, 11)),
+    Param("history_smoothing_degree", FROM_CHECKPOINT_DEGREE,
+          "polynomial degree of the history smoothing (1 line, 2 quadratic, 0: the "
+          "checkpoint's)", range=(0, 2)),
     Param("sigma_calibration", "fitted", "fitted: the checkpoint's sigma calibration; paper: "
           "the model's raw sigmas", choices=SCHEMES),
     DEVICE,
@@ -117,16 +123,16 @@ class PredictorNode(Node):
         forget_s, gap_s = float(p["forget_after_s"]), float(p["max_gap_s"])
         self._expected_frame = str(p["expected_frame_id"])
         window, degree = int(p["history_smoothing_window"]), int(p["history_smoothing_degree"])
-        try:
-            smoothing = parse_smoothing(window, degree)
-        except PredictError as err:
-            raise PredictError(
-                f"parameters history_smoothing_window {window} / history_smoothing_degree "
-                f"{degree}: {err} (config/predictor.yaml)") from err
         self._warn = WarnThrottle(self)  # the one writable parameter
         torch.set_num_threads(threads)
         path = Path(str(model_path) or str(DEFAULT_MODEL))
         loaded = load_checkpoint(path, device=device)
+        try:
+            smoothing = resolve_smoothing(window, degree, loaded.trained_smoothing, str(path))
+        except PredictError as err:
+            raise PredictError(
+                f"parameters history_smoothing_window {window} / history_smoothing_degree "
+                f"{degree}: {err} (config/predictor.yaml)") from err
         if not isinstance(loaded.model, Predictor):
             raise CheckpointError(
                 f"{path} holds a {loaded.kind!r} kinematic model; the node needs tlstma or slstma"

@@ -129,3 +129,37 @@ def test_evaluate_with_smoothing_and_true_displacement(
                  "--smoothing-window", "2"])
     assert code == 1
     assert ">= degree + 2 = 3" in capsys.readouterr().err
+
+
+def test_train_records_smoothing_and_takes_true_targets(
+    tmp_path: Path, toy_factory: Callable[..., Recording], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 18: a trained checkpoint records its history smoothing (window 0 = raw), and
+    ``--truth-data`` trains on the clean twin's displacements (other targets, other loss)."""
+    import numpy as np
+
+    from reach_risk_ros.core.predict.checkpoint import load_checkpoint
+    from reach_risk_ros.offline.highd.noise import add_position_noise
+
+    clean, noisy = tmp_path / "clean", tmp_path / "noisy"
+    for rid in (1, 2, 3):
+        recording = toy_factory(rid, seed=30 + rid, vehicles=10)
+        write_recording(clean, recording)
+        write_recording(noisy, add_position_noise(recording, 0.05, np.random.default_rng(rid)))
+    base = ["predict", "train", "--data", str(noisy), "--models", "tlstma", "--val-fraction",
+            "0.34", "--time-budget-min", "0", "--epochs", "stage1=1,tlstma=1", "--no-progress",
+            "--json"]
+    assert main([*base, "--out", str(tmp_path / "raw")]) == 0
+    assert main([*base, "--out", str(tmp_path / "true"), "--truth-data", str(clean)]) == 0
+    assert main([*base, "--out", str(tmp_path / "smooth"), "--smoothing-window", "5",
+                 "--smoothing-degree", "2"]) == 0
+    capsys.readouterr()
+    raw = load_checkpoint(tmp_path / "raw" / "tlstma.pt")
+    true = load_checkpoint(tmp_path / "true" / "tlstma.pt")
+    assert raw.trained_smoothing == (0, 1)
+    assert true.trained_smoothing == (0, 1)
+    assert load_checkpoint(tmp_path / "smooth" / "tlstma.pt").trained_smoothing == (5, 2)
+    assert "targets: the future of" in true.info["data"]
+    assert "targets" not in raw.info["data"]
+    # same inputs and weights at the start, other targets: another loss from the first epoch
+    assert raw.info["training"]["train_loss"][0] != true.info["training"]["train_loss"][0]

@@ -351,3 +351,40 @@ def test_too_short_history_smoothing_window_stops_the_node_at_start(
     assert "history_smoothing_window 2" in err
     assert "config/predictor.yaml" in err
     assert ">= degree + 2 = 3" in err
+
+
+def test_smoothing_follows_the_checkpoint_and_a_contradiction_stops_the_node(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    # issue 18: a checkpoint trained on smoothed histories runs with its own smoothing by
+    # default; a parameter that says otherwise is refused at start, naming file and parameter
+    path = tmp_path / "smoothed_tlstma.pt"
+    torch.manual_seed(0)
+    save_checkpoint(path, "tlstma", Predictor("tlstma", PredictorConfig()), PredictorConfig(),
+                    calibration=CALIBRATION, trained_smoothing=(7, 1))
+    process = _start(str(path), ros_env, "history_smoothing_window:=0")
+    try:
+        _, err = process.communicate(timeout=WAIT_S)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        pytest.fail("the node kept running with a contradicting history_smoothing_window")
+    assert process.returncode == 1
+    assert f"contradicts {path}" in err
+    assert "history_smoothing_window 0" in err
+    assert "config/predictor.yaml" in err
+    log = tmp_path / "node.log"
+    with log.open("w") as sink:
+        follow = subprocess.Popen(
+            [sys.executable, "-m", "reach_risk_ros.nodes.predictor_node", "--ros-args",
+             "-p", f"model_path:={path}"],
+            env=ros_env, stdout=sink, stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
+        try:
+            deadline = time.monotonic() + WAIT_S
+            while "history smoothing:" not in log.read_text() and time.monotonic() < deadline:
+                assert follow.poll() is None, log.read_text()
+                time.sleep(0.2)
+        finally:
+            follow.terminate()
+            follow.wait(timeout=WAIT_S)
+    assert "history smoothing: line over 7 samples" in log.read_text()

@@ -3,7 +3,10 @@
 Layout: ``{"format": FORMAT, "version": VERSION, "kind": str, "config": dict,
 "state_dict": dict, "metrics": dict, "info": dict}`` and optionally ``"calibration": dict``
 (a :class:`~reach_risk_ros.core.predict.calibration.SigmaCalibration`, added after training by
-``reach-risk predict calibrate``), loaded with ``weights_only=True``.
+``reach-risk predict calibrate``) and ``"history_smoothing": {"window": int, "degree": int}``
+(the causal history smoothing the model was trained with, window 0 = raw positions; written by
+``predict train`` since issue 18, absent in older checkpoints), loaded with
+``weights_only=True``.
 Every load problem raises :class:`CheckpointError` naming the file and the fix.
 """
 
@@ -38,6 +41,9 @@ class LoadedModel:
     info: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
     calibration: SigmaCalibration | None = None
+    #: (window, degree) of the history smoothing it was trained with, window 0 = none;
+    #: None = not recorded (checkpoints older than issue 18)
+    trained_smoothing: tuple[int, int] | None = None
 
 
 def build_model(kind: str, config: PredictorConfig) -> nn.Module:
@@ -59,8 +65,10 @@ def save_checkpoint(
     metrics: dict[str, Any] | None = None,
     info: dict[str, Any] | None = None,
     calibration: SigmaCalibration | None = None,
+    trained_smoothing: tuple[int, int] | None = None,
 ) -> None:
-    """Write ``model`` to ``path`` atomically (temporary file, then rename)."""
+    """Write ``model`` to ``path`` atomically (temporary file, then rename);
+    ``trained_smoothing`` (window, degree), window 0 = raw histories, None = not recorded."""
     payload: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,
@@ -72,6 +80,9 @@ def save_checkpoint(
     }
     if calibration is not None:
         payload["calibration"] = calibration.to_dict()
+    if trained_smoothing is not None:
+        window, degree = trained_smoothing
+        payload["history_smoothing"] = {"window": int(window), "degree": int(degree)}
     _write(path, payload)
 
 
@@ -122,7 +133,10 @@ def load_checkpoint(path: Path, device: str = "cpu", kind: str | None = None) ->
         model.load_state_dict(payload["state_dict"], strict=True)
         calibration = (SigmaCalibration.from_dict(dict(payload["calibration"]))
                        if payload.get("calibration") is not None else None)
-    except (KeyError, RuntimeError, PredictError, TypeError) as err:
+        recorded = payload.get("history_smoothing")
+        trained_smoothing = (None if recorded is None
+                             else (int(recorded["window"]), int(recorded["degree"])))
+    except (KeyError, RuntimeError, PredictError, TypeError, ValueError) as err:
         raise CheckpointError(
             f"model checkpoint {path} is incompatible with this code ({err}); {RETRAIN_HINT}"
         ) from err
@@ -136,4 +150,5 @@ def load_checkpoint(path: Path, device: str = "cpu", kind: str | None = None) ->
         info=dict(payload.get("info", {})),
         path=path,
         calibration=calibration,
+        trained_smoothing=trained_smoothing,
     )

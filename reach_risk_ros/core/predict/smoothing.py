@@ -141,3 +141,43 @@ def parse_smoothing(window: int, degree: int = 1) -> HistorySmoothing | None:
     if window < 0:
         raise PredictError(f"history smoothing window must be >= 0 (got {window}; 0 = off)")
     return HistorySmoothing(window, degree)
+
+
+#: Parameter value "use the smoothing the checkpoint records" (window -1, degree 0).
+FROM_CHECKPOINT_WINDOW = -1
+FROM_CHECKPOINT_DEGREE = 0
+
+
+def resolve_smoothing(window: int, degree: int, trained: tuple[int, int] | None,
+                      source: str) -> HistorySmoothing | None:
+    """The history smoothing to run a checkpoint with (issue 18).
+
+    ``window`` / ``degree``: the parameters (``history_smoothing_window`` /
+    ``history_smoothing_degree``); -1 / 0 follow the checkpoint. ``trained``: the checkpoint's
+    record (window, degree), window 0 = trained on raw histories; None = not recorded (older
+    checkpoints: then -1 means off, and explicit values are taken as given, as measured in
+    docs/predict/README.md). A recorded setting and an explicit parameter that differs from it
+    raise :class:`PredictError` naming ``source`` (the checkpoint file) and the parameter.
+    """
+    if window < FROM_CHECKPOINT_WINDOW or degree < FROM_CHECKPOINT_DEGREE:
+        raise PredictError(
+            f"history_smoothing_window {window} / history_smoothing_degree {degree}: the window "
+            "must be >= 0 (0 = off) or -1 (the checkpoint's), the degree 1, 2 or 0 (the "
+            "checkpoint's)")
+    if trained is None:
+        w = 0 if window == FROM_CHECKPOINT_WINDOW else window
+        return parse_smoothing(w, 1 if degree == FROM_CHECKPOINT_DEGREE else degree)
+    t_window, t_degree = trained
+    recorded = "none" if t_window == 0 else f"window {t_window}, degree {t_degree}"
+    fix = ("set it to -1 (follow the checkpoint) or to the trained value, or use a checkpoint "
+           "trained with the smoothing you want (`reach-risk predict train --smoothing-window`)")
+    if window not in (FROM_CHECKPOINT_WINDOW, t_window):
+        raise PredictError(
+            f"parameter history_smoothing_window {window} contradicts {source}, which was "
+            f"trained with history smoothing {recorded}: {fix}")
+    effective = t_window
+    if effective > 0 and degree not in (FROM_CHECKPOINT_DEGREE, t_degree):
+        raise PredictError(
+            f"parameter history_smoothing_degree {degree} contradicts {source}, which was "
+            f"trained with history smoothing {recorded}: {fix}")
+    return parse_smoothing(effective, t_degree if effective > 0 else 1)

@@ -28,6 +28,7 @@ from reach_risk_ros.core.predict.models import (
     Predictor,
     PredictorOutput,
 )
+from reach_risk_ros.core.predict.smoothing import HistorySmoothing
 from reach_risk_ros.offline.predict.dataset import SampleSet
 from reach_risk_ros.offline.predict.metrics import HORIZONS_S, evaluate_output, metric_key
 from reach_risk_ros.offline.predict.train import (
@@ -67,6 +68,8 @@ class TrainJob:
     #: ``settings.max_epochs``): with the epochs a checkpoint records, it retrains that
     #: checkpoint exactly
     epoch_caps: Mapping[str, int] = field(default_factory=dict)
+    #: history smoothing of the samples (None: raw); recorded in every checkpoint
+    smoothing: HistorySmoothing | None = None
 
 
 def _predict(model: torch.nn.Module, samples: TensorSamples, chunk: int = 2048) -> PredictorOutput:
@@ -166,7 +169,10 @@ def train_all(
             metrics["test"] = model_metrics(kind, model, test_t)
         info["settings"] = dict(job.settings.__dict__)
         path = job.out_dir / f"{kind}.pt"
-        save_checkpoint(path, kind, model, config, metrics=metrics, info=info)
+        recorded = (0, 1) if job.smoothing is None else (job.smoothing.window,
+                                                         job.smoothing.degree)
+        save_checkpoint(path, kind, model, config, metrics=metrics, info=info,
+                        trained_smoothing=recorded)
         summaries[kind] = {"path": str(path), "metrics": metrics, "info": info}
     return summaries
 

@@ -54,7 +54,8 @@ def test_keepers_hold_their_offset_and_never_change_lanes(result: TrafficResult)
     offsets = np.array(list(keepers.values()))
     assert np.abs(offsets).min() >= lo - 1e-9
     assert np.abs(offsets).max() > 1.4  # the geometry test's 1.5-1.7 m are in the range
-    assert (offsets > 0).any() and (offsets < 0).any()
+    assert (offsets > 0).any()
+    assert (offsets < 0).any()
     slack = CONFIG.offcentre_drift_m[1] + CONFIG.lateral_wander_m[1]
     for tid, offset in keepers.items():
         track = tracks[tid]
