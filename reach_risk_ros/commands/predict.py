@@ -101,7 +101,7 @@ def register(subparsers: Any) -> None:
     cal.add_argument("--remove", action="store_true", help="remove the calibration instead")
     cal.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     cal.add_argument("--no-progress", action="store_true", help="hide the progress bars")
-    _add_smoothing(cal)
+    _add_smoothing(cal, follow_checkpoint=True)
     cal.add_argument("--json", action="store_true", help="print one JSON object")
     cal.set_defaults(func=_calibrate)
 
@@ -121,25 +121,41 @@ def register(subparsers: Any) -> None:
                      help="rosbag2 bag(s) to replay (default bags/highway_60s when present)")
     rep.add_argument("--out", type=Path, required=True, help="directory for PNG, JSON, table")
     rep.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    _add_smoothing(rep)
+    _add_smoothing(rep, follow_checkpoint=True)
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.set_defaults(func=_calibration_report)
 
 
-def _add_smoothing(parser: Any) -> None:
-    """``--smoothing-window K`` / ``--smoothing-degree D`` (core/predict/smoothing.py)."""
-    parser.add_argument("--smoothing-window", type=int, default=0,
+def _add_smoothing(parser: Any, follow_checkpoint: bool = False) -> None:
+    """``--smoothing-window K`` / ``--smoothing-degree D`` (core/predict/smoothing.py); with
+    ``follow_checkpoint`` the defaults -1 / 0 take each checkpoint's recorded smoothing, as the
+    node does (:func:`_model_smoothing`)."""
+    parser.add_argument("--smoothing-window", type=int, default=-1 if follow_checkpoint else 0,
                         help="causal least-squares smoothing of the 5 Hz position histories "
                              "over the last K samples before the features (0: off, the raw "
-                             "positions; docs/predict/README.md, 'Noisy tracks')")
-    parser.add_argument("--smoothing-degree", type=int, default=1, choices=(1, 2),
-                        help="polynomial degree of --smoothing-window (1 line, 2 quadratic)")
+                             "positions; docs/predict/README.md, 'Noisy tracks')"
+                             + ("; default -1: what each checkpoint records it was trained "
+                                "with (off if it records nothing); a contradiction is an error"
+                                if follow_checkpoint else ""))
+    parser.add_argument("--smoothing-degree", type=int, default=0 if follow_checkpoint else 1,
+                        choices=(0, 1, 2) if follow_checkpoint else (1, 2),
+                        help="polynomial degree of --smoothing-window (1 line, 2 quadratic"
+                             + (", 0 the checkpoint's)" if follow_checkpoint else ")"))
+
+
+def _model_smoothing(args: argparse.Namespace, loaded: Any) -> Any:
+    """The smoothing to run ``loaded`` (a LoadedModel) with: the arguments resolved against its
+    recorded training smoothing (core/predict/smoothing.resolve_smoothing)."""
+    from reach_risk_ros.core.predict.smoothing import resolve_smoothing
+
+    return resolve_smoothing(args.smoothing_window, args.smoothing_degree,
+                             loaded.trained_smoothing, str(loaded.path))
 
 
 def _smoothing(args: argparse.Namespace) -> Any:
     from reach_risk_ros.core.predict.smoothing import parse_smoothing
 
-    return parse_smoothing(args.smoothing_window, args.smoothing_degree)
+    return parse_smoothing(args.smoothing_window, args.smoothing_degree or 1)
 
 
 def _describe_smoothing(args: argparse.Namespace) -> str:
@@ -433,7 +449,7 @@ def _calibrate(args: argparse.Namespace) -> int:
                   disable=quiet) as bar:
             data = fit_data(loaded.model, args.recordings, args.duration,
                             progress=lambda _i: bar.update(1), noise_sigma_m=args.noise_sigma,
-                            smoothing=_smoothing(args))
+                            smoothing=_model_smoothing(args, loaded))
         params, observed = data.arrays()
         with tqdm(total=params.shape[-1], desc=f"{kind}: fit per step", disable=quiet) as bar:
             calibration = fit_calibration(
@@ -504,12 +520,13 @@ def _calibration_report(args: argparse.Namespace) -> int:
             if not isinstance(model, Predictor):
                 raise PredictError(f"{loaded.path} holds a {type(model).__name__}, not an "
                                    "acceleration model (tlstma, slstma)")
+            smoothing = _model_smoothing(args, loaded)
             sets = [recordings_data(model, recordings, held_out, calibration,
-                                    smoothing=_smoothing(args))]
+                                    smoothing=smoothing)]
             bar.update(1)
             for name, frames, road in bag_inputs:
                 sets.append(bag_data(model, frames, road, f"bag {name}",
-                                     calibration=calibration, smoothing=_smoothing(args)))
+                                     calibration=calibration, smoothing=smoothing))
                 bar.update(1)
             for data in sets:
                 steps, pooled = coverage_by_step(data)
@@ -521,7 +538,8 @@ def _calibration_report(args: argparse.Namespace) -> int:
     payload = {"rows": [r.to_dict() for r in rows],
                "held_out_recordings": [r.recording_id for r in recordings],
                "duration_s": args.duration, "noise_sigma_m": args.noise_sigma,
-               "smoothing": _describe_smoothing(args),
+               "smoothing": ("as each checkpoint records" if args.smoothing_window < 0
+                             else _describe_smoothing(args)),
                "bags": [str(b) for b in bags],
                "plot": str(args.out / "calibration_pit.png")}
     (args.out / "calibration.json").write_text(json.dumps(_clean(payload), indent=1),

@@ -104,3 +104,29 @@ def test_calibrate_then_report_from_the_command_line(tmp_path: Path) -> None:
     assert payload["noise_sigma_m"] == 0.05
     assert {r["data"] for r in payload["rows"]} == {"held-out traffic, noise 0.05 m",
                                                     "bag cutin_30_25"}
+
+
+def test_calibration_runs_a_checkpoint_with_its_recorded_smoothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # issue 18: the default follows the checkpoint's record; an explicit contradiction fails
+    from reach_risk_ros.core.predict.checkpoint import save_checkpoint
+
+    loaded = load_checkpoint(SHIPPED / "tlstma.pt")
+    models = tmp_path / "models"
+    save_checkpoint(models / "tlstma.pt", "tlstma", loaded.model, loaded.config,
+                    metrics=loaded.metrics, info=loaded.info, calibration=loaded.calibration,
+                    trained_smoothing=(7, 1))
+    base = ["predict", "calibration", "--models-dir", str(models), "--models", "tlstma",
+            "--schemes", "fitted", "--recordings", "1", "--duration", "12", "--bag",
+            str(BAGS / "cutin_30_25"), "--json"]
+    assert main([*base, "--out", str(tmp_path / "raw"), "--smoothing-window", "0"]) == 1
+    err = capsys.readouterr().err
+    assert "history_smoothing_window 0" in err
+    assert str(models / "tlstma.pt") in err
+    assert main([*base, "--out", str(tmp_path / "default")]) == 0
+    assert main([*base, "--out", str(tmp_path / "k7"), "--smoothing-window", "7"]) == 0
+    default = json.loads((tmp_path / "default" / "calibration.json").read_text())
+    k7 = json.loads((tmp_path / "k7" / "calibration.json").read_text())
+    assert default["smoothing"] == "as each checkpoint records"
+    assert default["rows"] == k7["rows"]
