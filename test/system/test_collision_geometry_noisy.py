@@ -2,8 +2,10 @@
 
 Same cases, thresholds and analytic answer, but the other car's reported positions carry
 N(0, 0.05^2) m per axis and frame (its velocity stays exact, as in ``simulate traffic
---noise``), and the predictor runs the configuration docs/predict/README.md measures best on
-noisy tracks: the shipped S-LSTMa with ``history_smoothing_window`` 7 (issue 18, item 4).
+--noise``), and the predictor runs the default configuration (the shipped T-LSTMa, trained on
+noisy tracks with off-centre lane keepers since issue 18; a car steadily 1.5-1.7 m beside
+its lane centre must not be read as changing lanes) and the configuration measured before it
+for noisy tracks: the shipped S-LSTMa with ``history_smoothing_window`` 7.
 """
 
 from __future__ import annotations
@@ -30,11 +32,21 @@ NOISE_M = 0.05
 @pytest.mark.parametrize(("case", "index"), [(c[0], i) for i, c in enumerate(CASES)])
 def test_noisy_geometry_against_the_analytic_overlap(smoothed_slstma_client: PipelineClient,
                                                      case: str, index: int) -> None:
-    client = smoothed_slstma_client
+    _check_case(smoothed_slstma_client, case, index, oid=40 + index, start_s=3000)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("case", "index"), [(c[0], i) for i, c in enumerate(CASES)])
+def test_noisy_geometry_with_the_default_predictor(client: PipelineClient, case: str,
+                                                   index: int) -> None:
+    # the default pipeline (shared with test_collision_geometry: other ids, later stamps)
+    _check_case(client, case, index, oid=60 + index, start_s=5000)
+
+
+def _check_case(client: PipelineClient, case: str, index: int, oid: int, start_s: int) -> None:
     _, dx, dy, v_other = CASES[index]
     rng = np.random.default_rng(100 + index)
-    oid = 40 + index
-    start_ns = (3000 + 10 * index) * 1_000_000_000
+    start_ns = (start_s + 10 * index) * 1_000_000_000
     t_eval = (HISTORY_FRAMES - 1) * STEP_NS / 1e9
     risk = None
     for i in range(HISTORY_FRAMES):

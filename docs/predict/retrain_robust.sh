@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Retrain the shipped T-LSTMa of issue 18 (noisy / clean tracks with off-centre lane keepers,
+# trained against the true displacements), calibrate it and compare it with the shipped one.
+#
+#   bash docs/predict/retrain_robust.sh [WORK_DIR]
+#
+# WORK_DIR (default ./out/robust) receives truth/ (seeds 1..36, 120 s, recording ids 1..36,
+# 15 % off-centre lane keepers, noise-free), train/ (the same traffic; odd seeds with 0.05 m
+# position noise, even seeds the noise-free copies) and models/. No time budget and the
+# recorded epoch caps, so a rerun gives the same weights (one torch thread, same machine);
+# `predict compare` then prints the largest weight difference to the shipped checkpoint. The
+# calibration is fitted on 3 clean calibration recordings (seeds 2001..2003). Measured
+# (docs/predict/README.md, "Fourth try"): 7.4 min of simulation, 11.7 min of training.
+set -euo pipefail
+WORK=${1:-out/robust}
+RR=${REACH_RISK:-.venv/bin/reach-risk}
+mkdir -p "$WORK/truth" "$WORK/train" "$WORK/models"
+for i in $(seq 1 36); do
+  "$RR" simulate traffic --duration 120 --seed "$i" --recording "$i" --offcentre-share 0.15 \
+    --out "$WORK/truth" --json > /dev/null
+  if (( i % 2 == 1 )); then
+    "$RR" simulate traffic --duration 120 --seed "$i" --recording "$i" --offcentre-share 0.15 \
+      --noise --noise-sigma 0.05 --out "$WORK/train" --json > /dev/null
+  else
+    cp "$WORK/truth/$(printf %02d "$i")_"* "$WORK/train/"
+  fi
+done
+"$RR" predict train --data "$WORK/train" --truth-data "$WORK/truth" --out "$WORK/models" \
+  --models tlstma --val-fraction 0.25 --max-samples-per-recording 1500 --time-budget-min 0 \
+  --epochs stage1=15,tlstma=16 --seed 0 --threads 1 --no-progress
+"$RR" predict calibrate --models-dir "$WORK/models" --models tlstma --recordings 3 --threads 1 \
+  --no-progress
+"$RR" predict compare "$WORK/models" --models tlstma
