@@ -7,11 +7,12 @@
 #
 #   bash docs/predict/reproduce_shipped.sh [WORK_DIR] [MODELS]
 #
-# MODELS (default tlstma,slstma,tlstm,slstm,ca,cv): e.g. "tlstma" alone (about 7 min of
-# training on one core after 2.5 min of simulation).
+# MODELS (default slstma,tlstm,slstm,ca,cv). The shipped T-LSTMa is since issue 18 another
+# procedure: docs/predict/retrain_robust.sh; "tlstma" here retrains the previous, clean-trained
+# T-LSTMa (commit fba8295), so its comparison with the shipped one now fails.
 set -euo pipefail
 WORK=${1:-out/reproduce}
-MODELS=${2:-tlstma,slstma,tlstm,slstm,ca,cv}
+MODELS=${2:-slstma,tlstm,slstm,ca,cv}
 RR=${REACH_RISK:-.venv/bin/reach-risk}
 mkdir -p "$WORK/train" "$WORK/models"
 for i in $(seq 1 36); do
