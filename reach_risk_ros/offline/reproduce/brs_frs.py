@@ -8,6 +8,8 @@ BRS unsafe: V <= 0 of the shipped value table; FRS unsafe:
 :func:`reach_risk_ros.offline.brs.frs_overlay.frs_unsafe_mask`
 (uniform inputs over the SFRS grid, constant-velocity ego). As in the paper both are limited
 to 0 <= x_rel and |y_rel| <= 3.75 m. Areas are mesh-cell counts times the cell area.
+Headings beyond the table's psi_rel range (the shipped table stores +-27 deg, issue 16) have no
+BRS value (OUT_OF_DOMAIN): they are left out of the union and the table's note says which.
 """
 
 from __future__ import annotations
@@ -52,7 +54,16 @@ def brs_frs_section(res: ExperimentInputs, out: Path, options: ReproduceConfig) 
     rows = []
     inside_ab = True
     numbers: dict[str, float | int | str | None] = {}
-    for ax, (name, (vy, psis)) in zip(axes, settings.items(), strict=True):
+    psi_max_deg = math.degrees(max(-res.table.grid.lo[2], res.table.grid.hi[2])) + 1e-6
+    left_out: dict[str, list[float]] = {}
+    for ax, (name, (vy, paper_psis)) in zip(axes, settings.items(), strict=True):
+        # a heading beyond the table's psi_rel range is OUT_OF_DOMAIN for the gate (never
+        # verified safe, the SFRS decides): it has no BRS value, so it is left out, and said
+        psis = [p for p in paper_psis if abs(p) <= psi_max_deg]
+        if len(psis) < len(paper_psis):
+            left_out[name] = [p for p in paper_psis if abs(p) > psi_max_deg]
+            numbers[f"headings_outside_table_deg_{name}"] = ", ".join(
+                f"{p:g}" for p in left_out[name])
         brs = np.zeros(X.shape, dtype=bool)
         brs_margin = np.zeros(X.shape, dtype=bool)
         for psi in psis:
@@ -85,17 +96,21 @@ def brs_frs_section(res: ExperimentInputs, out: Path, options: ReproduceConfig) 
         ax.contourf(X, Y, brs.astype(float), levels=[0.5, 1.5], colors=["#fc9272"], alpha=0.8)
         ax.contour(X, Y, brs.astype(float), levels=[0.5], colors=["#d62728"])
         ax.plot(0, 0, "ks")
-        label = {"a": "v_y = 0, psi = 0", "b": "v_y = -1 m/s, psi 9..45 deg",
-                 "c": "v_y = -1 m/s, psi -9..-45 deg"}[name]
+        label = {"a": "v_y = 0, psi = 0", "b": f"v_y = -1 m/s, psi 9..{max(psis):g} deg",
+                 "c": f"v_y = -1 m/s, psi -9..{min(psis):g} deg"}[name]
         ax.set(xlabel="x_rel [m]", ylabel="y_rel [m]",
                title=f"({name}) {label}: BRS red {a_brs:.0f} m², FRS blue {a_frs:.0f} m²")
         ax.title.set_fontsize(8)
     save(fig, out / "brs_vs_frs.png")
     section.figures.append(("brs_vs_frs.png", "Fig. BRSvsFRS: BRS (red) and FRS (blue) unsafe "
                             "areas, ego at the origin, 30/28 m/s"))
+    outside = "".join(
+        f" ({k}) leaves out psi_rel {', '.join(f'{p:g}' for p in v)} deg: beyond the table's "
+        f"+-{psi_max_deg:.0f} deg (OUT_OF_DOMAIN, never verified safe)." for k, v in
+        left_out.items())
     section.tables.append(Table("Unsafe areas, paper vs ours", ("quantity", "paper", "ours"),
                                 tuple(rows), note=f"Mesh {dx} m x {dy} m; the paper gives the "
-                                "areas only as a figure."))
+                                "areas only as a figure." + outside))
     section.claims.append(Claim(
         "brs_inside_frs", "the BRS unsafe area lies inside the FRS unsafe area (the paper's "
         "settings (a) and (b))", inside_ab, numbers))

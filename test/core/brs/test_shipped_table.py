@@ -3,10 +3,14 @@ an exact slice, and the paper's BRS-inside-FRS check (Fig. BRSvsFRS)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
+from reach_risk_ros.core.brs.relative import gate_frame
 from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
+from reach_risk_ros.core.types import Frame, GateStatus, Track
 from reach_risk_ros.offline.brs.frs_overlay import frs_unsafe_mask
 from reach_risk_ros.offline.brs.longitudinal import slice_accuracy
 
@@ -52,6 +56,30 @@ def test_brs_unsafe_area_lies_inside_the_frs_unsafe_area(table: ValueTable) -> N
     assert brs.sum() > 20
     assert not (brs & ~frs).any()
     assert frs.sum() > brs.sum()  # the BRS is the less conservative set
+
+
+def test_headings_beyond_the_stored_psi_range_are_out_of_domain_never_safe(
+        table: ValueTable) -> None:
+    """A vehicle 25 m ahead at the ego's speed is verified safe at small relative headings;
+    turned beyond the table's psi_rel range (either side, and oncoming) the gate has no value
+    for it: OUT_OF_DOMAIN, value NaN, never verified safe (so the SFRS decides)."""
+    psi_max_deg = math.degrees(table.grid.hi[2])
+    ego = Track(id=0, x=100.0, y=0.0, vx=30.0, vy=0.0)
+
+    def turned(oid: int, heading_deg: float) -> Track:
+        h = math.radians(heading_deg)
+        return Track(id=oid, x=125.0, y=0.0, vx=30.0 * math.cos(h), vy=30.0 * math.sin(h))
+
+    headings = [0.0, psi_max_deg - 1.0, -(psi_max_deg - 1.0), psi_max_deg + 0.5,
+                -(psi_max_deg + 0.5), 60.0, 180.0]
+    frame = Frame(stamp_ns=1, frame_id="road", ego=ego,
+                  objects=tuple(turned(i + 1, h) for i, h in enumerate(headings)))
+    results = gate_frame(table, frame, 0.5).results
+    assert [r.status for r in results] == [GateStatus.IN_DOMAIN] * 3 + [
+        GateStatus.OUT_OF_DOMAIN] * 4
+    assert all(r.verified_safe for r in results[:1])
+    assert not any(r.verified_safe for r in results[3:])
+    assert all(math.isnan(r.value) for r in results[3:])
 
 
 def test_accuracy_on_the_exact_aligned_following_slice(table: ValueTable) -> None:
