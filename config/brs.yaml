@@ -11,15 +11,16 @@ brs_gate_node:
     gate_topic: /brs_gate
     # Minimum seconds between two warnings about bad tracks
     warn_throttle_s: 5.0
-    # Verified safe needs V > margin_m [m]. The paper's rule is V > 0. 2.25 m is the table's
-    # measured error (docs/brs/shipped_table.md): `reach-risk brs closed-loop` from 14000
-    # sampled off-node starts with 0 < V <= 3 m against the table's worst case and 5 fixed
-    # strategies reaches the target from starts up to V = 2.24 m (197 starts above 0.5 m, all
-    # between psi_rel nodes, cutting in); from 10500 starts with V > 2.25 m none does (seed 1).
-    # The node values alone would need 0.37 m (`brs accuracy`, aligned slice); the lookup
-    # between the 9 deg psi_rel nodes is what needs the rest. Was 2.5 m for the lf table, which
-    # the same closed loop shows needing 2.53 m. 0.0 = the paper's rule (not safe). Read-only.
-    margin_m: 2.25
+    # Verified safe needs V > margin_m [m]. The paper's rule is V > 0. 1.3 m is the table's
+    # measured error (docs/brs/shipped_table.md): `reach-risk brs closed-loop` against the
+    # table's worst case and 5 fixed strategies from sampled off-node starts reaches the target
+    # from starts up to V = 1.00 m (14000 starts with 0 < V <= 3 m, seed 0) and 1.30 m (10500
+    # with 1 < V <= 3 m, seed 1: one start, 8 m behind the ego near the x = -10 m face,
+    # overtaking and cutting in); from 10500 starts with 1.3 < V <= 3 m none does (seed 2).
+    # Was 2.25 m for the table with 9 deg psi_rel nodes, which the same closed loop showed
+    # needing 2.24 m (the lookup between its psi nodes). The aligned slice alone (`brs
+    # accuracy`) would need 0.23 m. 0.0 = the paper's rule (not safe). Read-only.
+    margin_m: 1.3
     # Input staleness ("no data" is never "no risk"): /tracks older than input_warn_after_s is
     # late (/diagnostics WARN), older than input_stale_after_s stale (/diagnostics ERROR, the
     # input's status STALE). Ages by the wall clock at arrival, also under use_sim_time
@@ -36,11 +37,17 @@ brs_gate_node:
 
 brs_compute:
   ros__parameters:
-    # Stored grid (paper section 5.1): [lo, hi, step]; psi in degrees, speeds in m/s
+    # Stored grid (paper section 5.1, except psi_rel): [lo, hi, step]; psi in degrees, speeds
+    # in m/s. psi_rel: 3 deg steps on +-27 deg (19 nodes; the paper: 9 deg on +-45, 11 nodes).
+    # V has minima inside 9 deg cells (a cut-in at 4-5 deg) that a lookup of 9 deg nodes
+    # overestimates: the closed loop needed a 2.24 m margin with them, 1.3 m with 3 deg
+    # (docs/brs/shipped_table.md). +-27 deg keeps the table under 25 MB (16 MB); a vehicle
+    # beyond it is OUT_OF_DOMAIN (never verified safe: the SFRS decides); none of the bench
+    # traffic or the bags exceeds 2.2 deg.
     grid:
       x_rel_m: [-10.0, 40.0, 0.5]
       y_rel_m: [-4.0, 4.0, 0.4]
-      psi_rel_deg: [-45.0, 45.0, 9.0]
+      psi_rel_deg: [-27.0, 27.0, 3.0]
       v_ego_mps: [20.0, 40.0, 1.0]
       v_sur_mps: [20.0, 40.0, 1.0]
       # Extra nodes solved below / above each axis and cut off before storing

@@ -21,7 +21,11 @@ def table() -> ValueTable:
 
 
 def test_shipped_table_is_the_paper_grid(table: ValueTable) -> None:
-    assert table.grid.n == (101, 21, 11, 21, 21)
+    # the paper's grid except psi_rel: 3 deg steps on +-27 deg (19 nodes; paper 9 deg on
+    # +-45 deg, the table before issue 16's psi step), config/brs.yaml
+    assert table.grid.n == (101, 21, 19, 21, 21)
+    assert math.degrees(table.grid.lo[2]) == pytest.approx(-27.0)
+    assert math.degrees(table.grid.hi[2]) == pytest.approx(27.0)
     meta = table.metadata
     assert meta["horizon_s"] == 2.0
     assert meta["bounds"]["a_lat_max"] == 1.5
@@ -32,7 +36,7 @@ def test_shipped_table_is_the_paper_grid(table: ValueTable) -> None:
 
 
 def test_unsafe_area_is_symmetric_at_zero_heading(table: ValueTable) -> None:
-    v = table.values[:, :, 5]  # psi = 0
+    v = table.values[:, :, 9]  # psi = 0
     # float16 storage: the spacing of float16 is 0.031 for 32 <= |V| < 64 (largest |V| here)
     assert float(np.abs(v - v[:, ::-1]).max()) <= 0.07
     # float32 rounding differs by up to ~2e-3 between mirrored nodes; beyond that the sign agrees
@@ -90,8 +94,8 @@ def test_accuracy_on_the_exact_aligned_following_slice(table: ValueTable) -> Non
     # docs/brs/shipped_table.md) rounds the value's kinks upwards (optimistic) near the tube:
     # a few per mille of the slice nodes are called safe at V > 0 although they are not, and
     # none once V exceeds SAFE_MARGIN_M. These bounds document the shipped table's accuracy
-    # (measured: mean 0.384 m, 0.54 % false safe at 0, margin needed 0.374 m; the lf table
-    # before issue 16: 1.05 m, 5.5 %, 2.02 m).
+    # (measured: mean 0.324 m, 0.40 % false safe at 0, margin needed 0.234 m; with 9 deg psi
+    # nodes 0.384 m, 0.54 %, 0.374 m; the lf table before issue 16: 1.05 m, 5.5 %, 2.02 m).
     assert figures["false_safe_fraction"] < FALSE_SAFE_FRACTION_BOUND
     assert figures[f"false_safe_fraction_margin_{SAFE_MARGIN_M:g}m"] == 0.0
     assert figures["margin_needed_m"] < SAFE_MARGIN_M

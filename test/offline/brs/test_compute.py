@@ -51,8 +51,8 @@ def _tiny_config() -> BrsConfig:
 
 def test_shipped_config_is_the_paper_grid() -> None:
     config = load_config(DEFAULT_CONFIG)
-    assert config.grid.n == (101, 21, 11, 21, 21)
-    assert config.grid.size == 10_288_971
+    assert config.grid.n == (101, 21, 19, 21, 21)  # psi_rel 3 deg on +-27 deg (paper: 9, +-45)
+    assert config.grid.size == 17_771_859
     assert config.horizon_s == 2.0
     meta = config.metadata()
     assert meta["bounds"]["beta_max_at_v_min_rad"] == pytest.approx(math.asin(1.5 * 1.738 / 400))
@@ -112,7 +112,7 @@ def test_cli_compute_query_plot(tmp_path: Path, capsys: pytest.CaptureFixture[st
     text = DEFAULT_CONFIG.read_text()
     for old, new in (("[-10.0, 40.0, 0.5]", "[-10.0, 40.0, 2.5]"),
                      ("[-4.0, 4.0, 0.4]", "[-4.0, 4.0, 1.0]"),
-                     ("[-45.0, 45.0, 9.0]", "[-45.0, 45.0, 45.0]"),
+                     ("[-27.0, 27.0, 3.0]", "[-27.0, 27.0, 27.0]"),
                      ("v_ego_mps: [20.0, 40.0, 1.0]", "v_ego_mps: [20.0, 40.0, 5.0]"),
                      ("v_sur_mps: [20.0, 40.0, 1.0]", "v_sur_mps: [20.0, 40.0, 5.0]"),
                      ("compile: true", "compile: false"),

@@ -34,7 +34,7 @@ needs_hj = pytest.mark.skipif(
     NO_HJ is not None,
     reason="hj_reachability not installed (optional extra, not installed in CI: "
     "`pip install -e .[crosscheck] -c constraints.txt` or `make crosscheck`)")
-TINY_STEPS = (5.0, 2.0, 22.5, 10.0, 12.0)
+TINY_STEPS = (5.0, 2.0, 27.0, 10.0, 12.0)  # psi -27, 0, 27 deg (the shipped +-27 deg)
 
 
 def _linear_table() -> ValueTable:
@@ -115,7 +115,7 @@ def test_coarse_grid_spans_the_computational_domain_of_the_config() -> None:
     domain = CONFIG.compute_grid  # stored grid plus the v_sur padding (solved 10..46 m/s)
     assert grid.lo == pytest.approx(domain.lo)
     assert grid.hi == pytest.approx(domain.hi)
-    assert grid.shape == (51, 11, 11, 11, 19)
+    assert grid.shape == (51, 11, 7, 11, 19)  # psi_rel -27..27 deg in 9 deg steps
     with pytest.raises(BrsConfigError, match="do not divide"):
         coarse_grid(CONFIG, (3.0, 0.8, 9.0, 2.0, 2.0))  # 50 m is no multiple of 3 m
 
@@ -167,7 +167,7 @@ def test_command_compares_a_saved_reference_without_hj(tmp_path: Path,
     steps = [f"{v:g}" for v in TINY_STEPS]
     assert main(["brs", "crosscheck", "--reference", str(ref), "--steps", *steps, "--json"]) == 0
     c = json.loads(capsys.readouterr().out)["comparison"]
-    assert c["nodes"] == 11 * 5 * 5 * 3 * 2
+    assert c["nodes"] == 11 * 5 * 3 * 3 * 2  # x, y, psi (-27, 0, 27 deg), v_ego, v_sur stored
     assert c["max_optimistic_difference_m"] < 1e-3
     assert c["max_pessimistic_difference_m"] == pytest.approx(2.0, abs=1e-3)
     assert c["mean_abs_difference_m"] == pytest.approx(2.0 / 11, abs=1e-3)
@@ -217,8 +217,8 @@ def test_crosscheck_command_on_a_tiny_grid() -> None:
     assert out["reference"]["finite"]
     assert out["reference"]["horizon_s"] == CONFIG.horizon_s
     assert out["grid"]["nodes"] == 11 * 5 * 5 * 3 * 4
-    assert c["nodes"] == 11 * 5 * 5 * 3 * 2  # v_sur 22 and 34 m/s of 10, 22, 34, 46 stored
-    # even this coarse (5 m, 22.5 deg, 10-12 m/s) solve agrees in sign away from the boundary;
+    assert c["nodes"] == 11 * 5 * 3 * 3 * 2  # x, y, psi (-27, 0, 27 deg), v_ego, v_sur stored  # v_sur 22 and 34 m/s of 10, 22, 34, 46 stored
+    # even this coarse (5 m, 27 deg, 10-12 m/s) solve agrees in sign away from the boundary;
     # a swapped max/min, a wrong sign of the Hamiltonian or a missing target would not
     assert c["sign_agreement_far"] > 0.95
     assert 0.03 < c["unsafe_share_reference"] < 0.3
