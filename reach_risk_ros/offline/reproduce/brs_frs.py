@@ -104,13 +104,13 @@ def brs_frs_section(res: ExperimentInputs, out: Path, options: ReproduceConfig) 
     save(fig, out / "brs_vs_frs.png")
     section.figures.append(("brs_vs_frs.png", "Fig. BRSvsFRS: BRS (red) and FRS (blue) unsafe "
                             "areas, ego at the origin, 30/28 m/s"))
-    outside = "".join(
+    left_out_note = "".join(
         f" ({k}) leaves out psi_rel {', '.join(f'{p:g}' for p in v)} deg: beyond the table's "
         f"+-{psi_max_deg:.0f} deg (OUT_OF_DOMAIN, never verified safe)." for k, v in
         left_out.items())
     section.tables.append(Table("Unsafe areas, paper vs ours", ("quantity", "paper", "ours"),
                                 tuple(rows), note=f"Mesh {dx} m x {dy} m; the paper gives the "
-                                "areas only as a figure." + outside))
+                                "areas only as a figure." + left_out_note))
     section.claims.append(Claim(
         "brs_inside_frs", "the BRS unsafe area lies inside the FRS unsafe area (the paper's "
         "settings (a) and (b))", inside_ab, numbers))

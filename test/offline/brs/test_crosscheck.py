@@ -216,8 +216,8 @@ def test_crosscheck_command_on_a_tiny_grid() -> None:
     c = out["comparison"]
     assert out["reference"]["finite"]
     assert out["reference"]["horizon_s"] == CONFIG.horizon_s
-    assert out["grid"]["nodes"] == 11 * 5 * 5 * 3 * 4
-    assert c["nodes"] == 11 * 5 * 3 * 3 * 2  # x, y, psi (-27, 0, 27 deg), v_ego, v_sur stored  # v_sur 22 and 34 m/s of 10, 22, 34, 46 stored
+    assert out["grid"]["nodes"] == 11 * 5 * 3 * 3 * 4  # psi -27, 0, 27 deg
+    assert c["nodes"] == 11 * 5 * 3 * 3 * 2  # v_sur 22 and 34 m/s of 10, 22, 34, 46 stored
     # even this coarse (5 m, 27 deg, 10-12 m/s) solve agrees in sign away from the boundary;
     # a swapped max/min, a wrong sign of the Hamiltonian or a missing target would not
     assert c["sign_agreement_far"] > 0.95
