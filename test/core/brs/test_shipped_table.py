@@ -3,10 +3,14 @@ an exact slice, and the paper's BRS-inside-FRS check (Fig. BRSvsFRS)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
+from reach_risk_ros.core.brs.relative import gate_frame
 from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
+from reach_risk_ros.core.types import Frame, GateStatus, Track
 from reach_risk_ros.offline.brs.frs_overlay import frs_unsafe_mask
 from reach_risk_ros.offline.brs.longitudinal import slice_accuracy
 
@@ -17,7 +21,11 @@ def table() -> ValueTable:
 
 
 def test_shipped_table_is_the_paper_grid(table: ValueTable) -> None:
-    assert table.grid.n == (101, 21, 11, 21, 21)
+    # the paper's grid except psi_rel: 3 deg steps on +-27 deg (19 nodes; paper 9 deg on
+    # +-45 deg, the table before issue 16's psi step), config/brs.yaml
+    assert table.grid.n == (101, 21, 19, 21, 21)
+    assert math.degrees(table.grid.lo[2]) == pytest.approx(-27.0)
+    assert math.degrees(table.grid.hi[2]) == pytest.approx(27.0)
     meta = table.metadata
     assert meta["horizon_s"] == 2.0
     assert meta["bounds"]["a_lat_max"] == 1.5
@@ -28,7 +36,7 @@ def test_shipped_table_is_the_paper_grid(table: ValueTable) -> None:
 
 
 def test_unsafe_area_is_symmetric_at_zero_heading(table: ValueTable) -> None:
-    v = table.values[:, :, 5]  # psi = 0
+    v = table.values[:, :, 9]  # psi = 0
     # float16 storage: the spacing of float16 is 0.031 for 32 <= |V| < 64 (largest |V| here)
     assert float(np.abs(v - v[:, ::-1]).max()) <= 0.07
     # float32 rounding differs by up to ~2e-3 between mirrored nodes; beyond that the sign agrees
@@ -55,6 +63,30 @@ def test_brs_unsafe_area_lies_inside_the_frs_unsafe_area(table: ValueTable) -> N
     assert frs.sum() > brs.sum()  # the BRS is the less conservative set
 
 
+def test_headings_beyond_the_stored_psi_range_are_out_of_domain_never_safe(
+        table: ValueTable) -> None:
+    """A vehicle 25 m ahead at the ego's speed is verified safe at small relative headings;
+    turned beyond the table's psi_rel range (either side, and oncoming) the gate has no value
+    for it: OUT_OF_DOMAIN, value NaN, never verified safe (so the SFRS decides)."""
+    psi_max_deg = math.degrees(table.grid.hi[2])
+    ego = Track(id=0, x=100.0, y=0.0, vx=30.0, vy=0.0)
+
+    def turned(oid: int, heading_deg: float) -> Track:
+        h = math.radians(heading_deg)
+        return Track(id=oid, x=125.0, y=0.0, vx=30.0 * math.cos(h), vy=30.0 * math.sin(h))
+
+    headings = [0.0, psi_max_deg - 1.0, -(psi_max_deg - 1.0), psi_max_deg + 0.5,
+                -(psi_max_deg + 0.5), 60.0, 180.0]
+    frame = Frame(stamp_ns=1, frame_id="road", ego=ego,
+                  objects=tuple(turned(i + 1, h) for i, h in enumerate(headings)))
+    results = gate_frame(table, frame, 0.5).results
+    assert [r.status for r in results] == [GateStatus.IN_DOMAIN] * 3 + [
+        GateStatus.OUT_OF_DOMAIN] * 4
+    assert all(r.verified_safe for r in results[:1])
+    assert not any(r.verified_safe for r in results[3:])
+    assert all(math.isnan(r.value) for r in results[3:])
+
+
 def test_accuracy_on_the_exact_aligned_following_slice(table: ValueTable) -> None:
     figures = slice_accuracy(table)
     assert figures["slice_nodes"] > 30_000
@@ -63,8 +95,8 @@ def test_accuracy_on_the_exact_aligned_following_slice(table: ValueTable) -> Non
     # docs/brs/shipped_table.md) rounds the value's kinks upwards (optimistic) near the tube:
     # a few per mille of the slice nodes are called safe at V > 0 although they are not, and
     # none once V exceeds SAFE_MARGIN_M. These bounds document the shipped table's accuracy
-    # (measured: mean 0.384 m, 0.54 % false safe at 0, margin needed 0.374 m; the lf table
-    # before issue 16: 1.05 m, 5.5 %, 2.02 m).
+    # (measured: mean 0.324 m, 0.40 % false safe at 0, margin needed 0.234 m; with 9 deg psi
+    # nodes 0.384 m, 0.54 %, 0.374 m; the lf table before issue 16: 1.05 m, 5.5 %, 2.02 m).
     assert figures["false_safe_fraction"] < FALSE_SAFE_FRACTION_BOUND
     assert figures[f"false_safe_fraction_margin_{SAFE_MARGIN_M:g}m"] == 0.0
     assert figures["margin_needed_m"] < SAFE_MARGIN_M
