@@ -9,7 +9,8 @@
 # position noise, even seeds the noise-free copies) and models/. No time budget and the
 # recorded epoch caps, so a rerun gives the same weights (one torch thread, same machine);
 # `predict compare` then prints the largest weight difference to the shipped checkpoint. The
-# calibration is fitted on 3 clean calibration recordings (seeds 2001..2003). Measured
+# calibration is fitted on the 6 clean calibration recordings (seeds 2001..2006; the helper's
+# first fit used 3: worst miss 5.5 pp held-out, refitted on 6: 4.7 pp). Measured
 # (docs/predict/README.md, "Fourth try"): 7.4 min of simulation, 11.7 min of training.
 set -euo pipefail
 WORK=${1:-out/robust}
@@ -28,6 +29,6 @@ done
 "$RR" predict train --data "$WORK/train" --truth-data "$WORK/truth" --out "$WORK/models" \
   --models tlstma --val-fraction 0.25 --max-samples-per-recording 1500 --time-budget-min 0 \
   --epochs stage1=15,tlstma=16 --seed 0 --threads 1 --no-progress
-"$RR" predict calibrate --models-dir "$WORK/models" --models tlstma --recordings 3 --threads 1 \
+"$RR" predict calibrate --models-dir "$WORK/models" --models tlstma --recordings 6 --threads 1 \
   --no-progress
 "$RR" predict compare "$WORK/models" --models tlstma
