@@ -169,7 +169,7 @@ def solve_reference(
     def min_with_target(_t: Any, v: Any) -> Any:
         return jnp.minimum(v, target)
 
-    settings = hj.SolverConfig(
+    settings = hj.SolverSettings(  # hj_reachability's own name (not ours, SolverConfig)
         upwind_scheme=hj.finite_differences.upwind_first.ENO2,
         artificial_dissipation_scheme=fixed_alpha,
         time_integrator=hj.time_integration.second_order_total_variation_diminishing_runge_kutta,
