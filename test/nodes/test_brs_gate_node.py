@@ -22,6 +22,8 @@ from reach_risk_ros.core.brs.grid import Grid  # noqa: E402
 from reach_risk_ros.core.brs.table import save_table  # noqa: E402
 from reach_risk_ros.ros.qos import qos_for  # noqa: E402
 
+from .conftest import refused_at_start  # noqa: E402
+
 WAIT_S = 30.0  # guards against a hang only; discovery takes well under a second here
 GRID = Grid.from_steps((-10.0, -4.0, -0.4, 20.0, 20.0), (40.0, 4.0, 0.4, 40.0, 40.0),
                        (5.0, 2.0, 0.2, 5.0, 5.0))
@@ -115,12 +117,7 @@ def test_bad_table_stops_the_node_at_start(
         data = _table(path).read_bytes()
         path.write_bytes(data[: len(data) // 3])
     process = _start(str(path), ros_env)
-    try:
-        _, err = process.communicate(timeout=WAIT_S)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        pytest.fail("the node kept running with a bad table")
-    assert process.returncode == 1
+    err = refused_at_start(process, "a bad table")
     assert str(path) in err
     expected = "not found; compute one" if kind == "missing" else "corrupt or truncated"
     assert expected in err

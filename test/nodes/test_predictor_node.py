@@ -30,6 +30,8 @@ from reach_risk_ros.core.predict.config import PredictorConfig  # noqa: E402
 from reach_risk_ros.core.predict.models import Predictor  # noqa: E402
 from reach_risk_ros.ros.qos import qos_for  # noqa: E402
 
+from .conftest import refused_at_start  # noqa: E402
+
 WAIT_S = 30.0  # guards against a hang only
 
 
@@ -323,12 +325,7 @@ def test_bad_checkpoint_stops_the_node_at_start(
     elif kind == "uncalibrated":  # sigma_calibration fitted (default) needs a calibration
         _checkpoint(path, calibrated=False)
     process = _start(str(path), ros_env)
-    try:
-        _, err = process.communicate(timeout=WAIT_S)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        pytest.fail("the node kept running with a bad checkpoint")
-    assert process.returncode == 1
+    err = refused_at_start(process, "a bad checkpoint")
     assert str(path) in err
     if kind == "uncalibrated":
         assert "reach-risk predict calibrate" in err
@@ -342,12 +339,7 @@ def test_too_short_history_smoothing_window_stops_the_node_at_start(
     path = _checkpoint(tmp_path / "tlstma.pt")
     process = _start(str(path), ros_env, "history_smoothing_window:=2",
                      "history_smoothing_degree:=1")
-    try:
-        _, err = process.communicate(timeout=WAIT_S)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        pytest.fail("the node kept running with a 2-sample smoothing window")
-    assert process.returncode == 1
+    err = refused_at_start(process, "a 2-sample smoothing window")
     assert "history_smoothing_window 2" in err
     assert "config/predictor.yaml" in err
     assert ">= degree + 2 = 3" in err
@@ -363,12 +355,7 @@ def test_smoothing_follows_the_checkpoint_and_a_contradiction_stops_the_node(
     save_checkpoint(path, "tlstma", Predictor("tlstma", PredictorConfig()), PredictorConfig(),
                     calibration=CALIBRATION, trained_smoothing=(7, 1))
     process = _start(str(path), ros_env, "history_smoothing_window:=0")
-    try:
-        _, err = process.communicate(timeout=WAIT_S)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        pytest.fail("the node kept running with a contradicting history_smoothing_window")
-    assert process.returncode == 1
+    err = refused_at_start(process, "a contradicting history_smoothing_window")
     assert f"contradicts {path}" in err
     assert "history_smoothing_window 0" in err
     assert "config/predictor.yaml" in err
