@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -190,6 +190,10 @@ class Latent:
     u_maneuver: FloatArray
     u_beta: FloatArray
     z: FloatArray
+
+    def subset(self, index: NDArray[np.int64]) -> Latent:
+        """The draws of the samples ``index``."""
+        return Latent(self.u_maneuver[index], self.u_beta[index], self.z[:, index])
 
 
 def draw_accelerations(
@@ -356,20 +360,19 @@ def reference_collision(  # noqa: PLR0917 (the agreed API takes the model positi
     std_xy = np.full((steps, 2), math.nan)
     left: list[float] = []
     fallbacks = 0
-    persistent = None
-    if step_correlation is not None:
-        persistent = (rng.random(n), rng.random(n), rng.standard_normal((2, n)))
+    # all samples' persistent draws (step_correlation), advanced by the AR(1) at each step
+    persistent = (None if step_correlation is None else
+                  Latent(rng.random(n), rng.random(n), rng.standard_normal((2, n))))
     for k in range(steps):
-        if persistent is not None and k > 0:
-            r = float(step_correlation)  # type: ignore[arg-type]
-            persistent = (persistent[0], persistent[1],
-                          r * persistent[2] + math.sqrt(1.0 - r * r) * rng.standard_normal((2, n)))
+        if persistent is not None and step_correlation is not None and k > 0:
+            r = step_correlation
+            persistent = replace(persistent, z=r * persistent.z + math.sqrt(
+                1.0 - r * r) * rng.standard_normal((2, n)))
         idx = np.flatnonzero(alive)
         if idx.size == 0:
             left.append(0.0)
             continue
-        latent = (None if persistent is None else
-                  Latent(persistent[0][idx], persistent[1][idx], persistent[2][:, idx]))
+        latent = None if persistent is None else persistent.subset(idx)
         ax, ay, fb = draw_accelerations(
             rng, p[:, :, k], b, w, vx=vx[idx], vy=vy[idx], grid_config=g,
             constraints=constraints, max_redraws=max_redraws, latent=latent,
