@@ -12,6 +12,7 @@ repeated. Each test prints its measured times ("fault: ..."); the README table q
 
 from __future__ import annotations
 
+import bisect
 import copy
 import itertools
 import json
@@ -230,6 +231,14 @@ def _kill_and_watch(obs: Observer, launcher: Launcher, node: str, topic: str | N
     assert recovered is not None, f"{node}: the planner never saw it back"
     arrivals = [t for t, _ in obs.risks if killed - 1.0 <= t <= recovered]
     silence = max(b - a for a, b in itertools.pairwise(arrivals))
+    # The planner's silence is the input's gaps plus the pipeline's answer delay. The replay (a
+    # process of this test, on the same 2 shared cores) stalls too at times (0.3 s seen), and
+    # no node can answer a frame that has not been sent: the pipeline's part is the longest
+    # wait from a /tracks arrival to the next /collision_risk (computed or heartbeat).
+    inputs = [t for t, _ in tracks if killed - 1.0 <= t <= recovered]
+    answer_delay = max(arrivals[bisect.bisect_right(arrivals, t)] - t
+                       for t in inputs if t < arrivals[-1])
+    input_gap = max(b - a for a, b in itertools.pairwise(inputs))
     # where the planner waited longest (s after the kill, gap): the failure message names it
     long_gaps = [(round(a - killed, 2), round(b - a, 2))
                  for a, b in itertools.pairwise(arrivals) if b - a > 0.2]
@@ -269,6 +278,7 @@ def _kill_and_watch(obs: Observer, launcher: Launcher, node: str, topic: str | N
     return {
         "restart_s": restarted - killed, "back_s": back - killed,
         "recovered_s": recovered - killed, "longest_silence_s": silence,
+        "longest_answer_delay_s": answer_delay, "longest_tracks_gap_s": input_gap,
         "frames_during": len(during),
         "degraded_frames_during": sum(RiskStatus.DEGRADED in statuses(m) for m in during),
         "safe_by_brs_frames_during": sum(_safe_by_brs(m) for m in during),
@@ -308,10 +318,11 @@ def test_kill_each_node_during_a_replay_then_replay_twice(
     print(f"fault: replay of highway_60s during the kills: {result}")
 
     # What the planner saw while each node was gone (see also _kill_and_watch): frames kept
-    # coming while brs_gate_node or predictor_node was down; silence, longer than its timeout
-    # (so it says "risk unknown"), while sfrs_node was down
-    assert measured["brs_gate_node"]["longest_silence_s"] < PLANNER_TIMEOUT_S, measured
-    assert measured["predictor_node"]["longest_silence_s"] < PLANNER_TIMEOUT_S, measured
+    # coming while brs_gate_node or predictor_node was down (every /tracks frame sent was
+    # answered, or followed by an answer, within the planner's timeout); silence, longer than
+    # its timeout (so it says "risk unknown"), while sfrs_node was down
+    assert measured["brs_gate_node"]["longest_answer_delay_s"] < PLANNER_TIMEOUT_S, measured
+    assert measured["predictor_node"]["longest_answer_delay_s"] < PLANNER_TIMEOUT_S, measured
     assert measured["sfrs_node"]["longest_silence_s"] > PLANNER_TIMEOUT_S
     assert measured["sfrs_node"]["frames_during"] == 0
 
