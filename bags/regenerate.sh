@@ -3,7 +3,7 @@
 # Run from the repository root; REACH_RISK defaults to .venv/bin/reach-risk.
 set -euo pipefail
 RR=${REACH_RISK:-.venv/bin/reach-risk}
-for vs in 25 27 28; do
+for vs in 25 25.2 27 28; do
   "$RR" simulate cutin --ve 30 --vs "$vs" --out "/tmp/rr_cutin_30_$vs" \
     --bag "bags/cutin_30_$vs" --force
 done

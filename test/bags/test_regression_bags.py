@@ -96,6 +96,22 @@ def test_crash_bag_ends_at_the_crash(read_rosbags: Any) -> None:
     assert last_27 - RECORDING_START_NS == 10_000_000_000
 
 
+def test_near_miss_bag_comes_within_a_metre_without_touching(read_rosbags: Any) -> None:
+    """cutin_30_25.2: the cut-in vehicle's box (4 m x 2 m, as the ego's) never overlaps the
+    ego's, and the bumper gap at the closest frame is under 1 m (the near miss the SFRS's
+    independent steps under-estimate, docs/sfrs/step_correlation.md)."""
+    _, messages = read_rosbags(BAGS / "cutin_30_25.2")
+    tracks = [m for topic, _, m in messages if topic == "/tracks"]
+    assert len(tracks) == 251  # 10 s, no crash: the simulation ran to its end
+    gaps = []
+    for m in tracks:
+        (cut,) = m.objects
+        dx, dy = abs(cut.x - m.ego.x), abs(cut.y - m.ego.y)
+        assert not (dx < 4.0 and dy < 2.0)  # never a crash
+        gaps.append(max(dx - 4.0, dy - 2.0))  # gap between the boxes along the wider axis
+    assert 0.5 < min(gaps) < 1.0, min(gaps)
+
+
 @pytest.mark.parametrize("name", sorted(REGRESSION_BAGS))
 def test_bag_metadata_is_what_rosbag2_jazzy_writes(name: str) -> None:
     """ros_distro jazzy, a non-zero start, and each channel's topic_type_hash (rosbag2 Jazzy's

@@ -97,6 +97,27 @@ def test_critical_cut_in_30_27_never_alerts(pipeline: NodeProcesses) -> None:
 
 
 @pytest.mark.slow
+def test_near_miss_cut_in_30_25_2(pipeline: NodeProcesses) -> None:
+    """The near miss (bumper gap 0.64 m at 4.92 s, no crash): estimated, P_col rises to
+    0.02-0.05 and falls again, no alert. This pins the independent-steps SFRS, which the
+    correlated-errors Monte Carlo says under-estimates it (0.04 against 0.06 at r = 0.8;
+    test_sfrs_reference.py, docs/sfrs/step_correlation.md): a change here is a change of the
+    risk number in the regime where alerts are decided."""
+    result = replay_bag(BAGS / "cutin_30_25.2", OPTIONS)
+    pipeline.check_alive()
+    assert result.answered == result.frames == 251
+    rows = _statuses(result)
+    assert rows[0][1] == RiskStatus.SAFE_BY_BRS
+    estimated = [(t, p) for t, s, p, _ in rows if s == RiskStatus.ESTIMATED]
+    assert estimated, "the gate verified the near miss safe all along"
+    t_peak, peak = max(estimated, key=lambda row: row[1])
+    assert 0.02 <= peak < 0.05, estimated
+    assert 2.5 < t_peak < 4.92, (t_peak, peak)  # before the closest approach
+    assert result.alerts == 0
+    assert estimated[-1][1] < peak / 2  # and falls again
+
+
+@pytest.mark.slow
 def test_two_replays_give_bit_identical_collision_risk(pipeline: NodeProcesses,
                                                        tmp_path: Path) -> None:
     recordings = []

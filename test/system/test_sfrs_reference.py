@@ -9,6 +9,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from rosbags.rosbag2 import Reader
@@ -64,3 +65,46 @@ def test_sfrs_reference_on_the_risky_cut_in(tmp_path: Path, ros_env: dict[str, s
         mean_offset["last_step"]["std_x"]["mean_abs_diff_m"], rel=1e-9)
     # the previous scheme fails it: the check can tell
     assert payload["schemes"]["split"]["mean_abs_diff"] > 0.1, payload
+
+
+def _reference(bag: Path, out: Path, env: dict[str, str], *extra: str) -> dict[str, Any]:
+    """``reach-risk sfrs-reference`` on ``bag`` (8000 samples); its reference.json."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "reach_risk_ros.cli", "sfrs-reference", str(bag), "--out",
+         str(out), "--samples", "8000", "--json", *extra],
+        capture_output=True, text=True, timeout=600, cwd=REPO, env=env, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report: dict[str, Any] = json.loads((out / "reference.json").read_text())
+    return report
+
+
+@pytest.mark.slow
+def test_near_miss_against_independent_and_correlated_errors(
+        tmp_path: Path, ros_env: dict[str, str]) -> None:
+    """bags/cutin_30_25.2 (bumper gap 0.64 m, no crash): the published P_col against the
+    Monte Carlo of the same model (independent steps) and of correlated acceleration errors
+    (AR(1), r = 0.8, each sample's beta and maneuver kept; docs/sfrs/step_correlation.md).
+    Measured 2026-12-21: independent mean / max |diff| 0.0012 / 0.011, peaks 0.0375 published,
+    0.045 reference; correlated reference peak 0.065, 9 of 67 rows >= the 0.05 alert threshold.
+    """
+    bag = BAGS / "cutin_30_25.2"
+    independent = _reference(bag, tmp_path / "independent", ros_env)
+    assert independent["rows"] >= 40
+    assert independent["mean_abs_diff"] <= 0.005, independent["mean_abs_diff"]
+    assert independent["max_abs_diff"] <= 0.03, independent["max_abs_diff"]
+    published = max(r["published"] for r in independent["row_details"])
+    assert 0.02 <= published < 0.05  # the near miss does not alert (test_regression_bags.py)
+    correlated = _reference(bag, tmp_path / "r08", ros_env, "--step-correlation", "0.8")
+    assert correlated["step_correlation"] == 0.8
+    assert [r["published"] for r in correlated["row_details"]] == [
+        r["published"] for r in independent["row_details"]]  # same nodes, same answers
+    peak = max(r["reference"] for r in correlated["row_details"])
+    # the correlated model alerts (5 standard errors above 0.05 at 8000 samples)
+    assert peak >= 0.06, peak
+    alerts = [r for r in correlated["row_details"] if r["published"] >= 0.05]
+    if not alerts:  # what the package publishes: no alert
+        pytest.xfail(f"known: independent steps give a peak P_col of {published:.4f} where "
+                     f"correlated errors give {peak:.4f} (no alert at 0.05); "
+                     "docs/sfrs/step_correlation.md")
+    raise AssertionError("the near miss alerts now: update docs/sfrs/step_correlation.md, "
+                         "the README and test_regression_bags.py, and make this a plain test")

@@ -37,7 +37,9 @@ class RegressionBag:
     max_distance_m: float | None = None
 
 
-def _cutin(vs: int) -> RegressionBag:
+def _cutin(vs: float) -> RegressionBag:
+    """The paper's cut-in at ego speed 30 m/s and cut-in speed ``vs`` [m/s] (25: the crash,
+    25.2: a near miss, 27 and 28: critical and safe)."""
     return RegressionBag(
         name=f"cutin_30_{vs}",
         kind="cutin",
@@ -53,6 +55,7 @@ REGRESSION_BAGS: dict[str, RegressionBag] = {
     b.name: b
     for b in (
         _cutin(25),
+        _cutin(25.2),
         _cutin(27),
         _cutin(28),
         RegressionBag(
