@@ -26,7 +26,7 @@ import tempfile
 import time
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -36,7 +36,8 @@ from reach_risk_ros.core import resources
 DEFAULT_MODEL = resources.model_path("tlstma")
 
 if TYPE_CHECKING:
-    from reach_risk_ros.core.types import Frame
+    from reach_risk_ros.core.predict.online import OnlinePredictor
+    from reach_risk_ros.core.types import Frame, RoadGeometry
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,6 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="checkpoint")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 = one core)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--compare-sizes", default="", metavar="FIELD=N,...",
+        help="also time, interleaved in the same frames, an untrained T-LSTMa with these "
+        "network sizes (PredictorConfig fields, e.g. decoder_size=64,encoder_size=32; the "
+        "cost of a smaller network does not depend on its weights)")
 
 
 def _frames(vehicles: int, count: int, seed: int) -> list[Frame]:
@@ -116,6 +122,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     online.set_road(road)
     torch_path.set_road(road)
     reference.set_road(road)
+    sized = _sized_predictor(args.compare_sizes, road)
     warm = 60  # 2.4 s of history at 25 Hz
     frames = _frames(args.vehicles, warm + args.frames, args.seed)
     probe = OnlinePredictor(model)  # the timed frames' feature batches, for the candidates
@@ -125,6 +132,9 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         torch_path.update(f)  # type: ignore[arg-type]
         reference.update(f)  # type: ignore[arg-type]
         probe.features(f)  # type: ignore[arg-type]
+        if sized is not None:
+            sized.update(f)  # type: ignore[arg-type]
+    sized_cpu_times: list[float] = []
     frame_batches: list[object] = []
     times: list[float] = []
     cpu_times: list[float] = []
@@ -138,8 +148,11 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     for k, f in enumerate(frames[warm:]):
         trio = [(online, times, cpu_times), (torch_path, torch_times, torch_cpu_times),
                 (reference, ref_times, ref_cpu_times)]
+        if sized is not None:
+            trio.append((sized, [], sized_cpu_times))
         results = {}
-        for predictor, wall, cpu in trio[k % 3:] + trio[: k % 3]:  # rotate the order
+        turn = k % len(trio)
+        for predictor, wall, cpu in trio[turn:] + trio[:turn]:  # rotate the order
             start, cpu_start = time.perf_counter(), time.thread_time()
             results[id(predictor)] = predictor.update(f)  # type: ignore[arg-type]
             wall.append(time.perf_counter() - start)
@@ -210,6 +223,40 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "frame_over_ca_ratio": float(ms.mean() / ca_ms),
         "budget_ms": 5.0,
         **candidates,
+        **_sized_figures(args.compare_sizes, sized_cpu_times, cpu_ms),
+    }
+
+
+def _sized_predictor(sizes: str, road: RoadGeometry) -> OnlinePredictor | None:
+    """An untrained T-LSTMa with the ``--compare-sizes`` network sizes (None without)."""
+    if not sizes:
+        return None
+    from reach_risk_ros.core.predict.config import PredictorConfig
+    from reach_risk_ros.core.predict.models import Predictor
+    from reach_risk_ros.core.predict.online import OnlinePredictor
+
+    fields: dict[str, Any] = {}
+    for item in sizes.split(","):
+        name, _, value = item.partition("=")
+        fields[name.strip()] = int(value)
+    try:
+        config = PredictorConfig(**fields)
+    except TypeError as err:
+        raise SystemExit(f"--compare-sizes {sizes!r}: {err}") from err
+    torch.manual_seed(0)
+    sized = OnlinePredictor(Predictor("tlstma", config))
+    sized.set_road(road)
+    return sized
+
+
+def _sized_figures(sizes: str, cpu_times: list[float], model_cpu_ms: object) -> dict[str, Any]:
+    if not sizes:
+        return {}
+    sized_ms = 1e3 * np.asarray(cpu_times)
+    return {
+        "compare_sizes": sizes,
+        "sizes_frame_cpu_mean_ms": float(sized_ms.mean()),
+        "sizes_over_model_cpu_ratio": float(sized_ms.mean() / np.mean(model_cpu_ms)),  # type: ignore[call-overload]
     }
 
 

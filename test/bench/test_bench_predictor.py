@@ -25,3 +25,21 @@ def test_bench_runs_and_predicts_all_vehicles(tmp_path: Path) -> None:
     ):
         assert figures[key] > 0.0
     assert figures["reference_max_abs_diff"] < 1e-4  # fast and reference paths agree
+
+
+def test_compare_sizes_times_a_smaller_network_in_the_same_frames(tmp_path: Path) -> None:
+    parser = argparse.ArgumentParser()
+    predictor.add_arguments(parser)
+    args = parser.parse_args(["--vehicles", "6", "--frames", "6", "--model", str(tmp_path / "x"),
+                              "--compare-sizes", "decoder_size=16,encoder_size=16"])
+    figures = predictor.run(args)
+    assert figures["compare_sizes"] == "decoder_size=16,encoder_size=16"
+    assert figures["sizes_frame_cpu_mean_ms"] > 0.0  # timed (no timing asserted: a bench)
+    assert figures["sizes_over_model_cpu_ratio"] > 0.0
+    bad = parser.parse_args(["--frames", "1", "--compare-sizes", "no_such_field=3"])
+    try:
+        predictor.run(bad)
+    except SystemExit as err:
+        assert "no_such_field" in str(err)
+    else:
+        raise AssertionError("an unknown field was accepted")
