@@ -49,11 +49,10 @@ from reach_risk_ros.ros.launcher import NODES, isolated_env
 from reach_risk_ros.ros.qos import qos_for
 
 from .conftest import BAGS
-from .test_supervision import Launcher, alive
+from .supervised import Launcher, alive
 
 REACH_RISK = Path(sys.executable).parent / "reach-risk"
 PLANNER_TIMEOUT_S = 0.5  # README "Subscribing from a planner": silence this long = risk unknown
-_domains = iter(range(170, 180))
 
 
 def _deep(qos: QoSProfile) -> QoSProfile:
@@ -128,31 +127,6 @@ def bag_track_stamps(bag: Path) -> list[int]:
     with Reader(bag) as reader:
         conns = [c for c in reader.connections if c.topic == "/tracks"]
         return sorted(t for _, t, _ in reader.messages(connections=conns))
-
-
-@pytest.fixture
-def domain_env() -> Iterator[dict[str, str]]:
-    """A ROS domain of its own, also in this process (for the observer)."""
-    env = isolated_env(next(_domains))
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ.update({k: env[k] for k in saved})
-    yield env
-    for key, value in saved.items():
-        if value is None:
-            os.environ.pop(key, None)
-        else:
-            os.environ[key] = value
-
-
-@pytest.fixture
-def launchers() -> Iterator[list[Launcher]]:
-    started: list[Launcher] = []
-    yield started
-    for launcher in started:
-        launcher.close()
-        for pid in launcher.pids().values():
-            if alive(pid):
-                os.kill(pid, signal.SIGKILL)
 
 
 @pytest.fixture
