@@ -231,18 +231,15 @@ def _sized_predictor(sizes: str, road: RoadGeometry) -> OnlinePredictor | None:
     """An untrained T-LSTMa with the ``--compare-sizes`` network sizes (None without)."""
     if not sizes:
         return None
-    from reach_risk_ros.core.predict.config import PredictorConfig
+    from reach_risk_ros.core.predict.config import with_network_sizes
+    from reach_risk_ros.core.predict.errors import PredictError
     from reach_risk_ros.core.predict.models import Predictor
     from reach_risk_ros.core.predict.online import OnlinePredictor
 
-    fields: dict[str, Any] = {}
-    for item in sizes.split(","):
-        name, _, value = item.partition("=")
-        fields[name.strip()] = int(value)
     try:
-        config = PredictorConfig(**fields)
-    except TypeError as err:
-        raise SystemExit(f"--compare-sizes {sizes!r}: {err}") from err
+        config = with_network_sizes(sizes)
+    except PredictError as err:
+        raise SystemExit(f"--compare-sizes: {err}") from err
     torch.manual_seed(0)
     sized = OnlinePredictor(Predictor("tlstma", config))
     sized.set_road(road)

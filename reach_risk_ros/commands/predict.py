@@ -41,6 +41,9 @@ def register(subparsers: Any) -> None:
                             "checkpoint's info records retrain it exactly, with "
                             "--time-budget-min 0)")
     train.add_argument("--patience", type=int, default=5)
+    train.add_argument("--network", default="", metavar="FIELD=N,...",
+                       help="network sizes other than the paper's (DESIGN), e.g. "
+                            "decoder_size=64,encoder_size=32; recorded in the checkpoint")
     train.add_argument("--batch-size", type=int, default=128)
     train.add_argument("--max-samples-per-recording", type=int, default=None)
     train.add_argument("--threads", type=int, default=1, help="torch CPU threads")
@@ -237,7 +240,7 @@ def _train(args: argparse.Namespace) -> int:
     import torch
 
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.core.predict.config import PredictorConfig
+    from reach_risk_ros.core.predict.config import with_network_sizes
     from reach_risk_ros.offline.predict.dataset import (
         build_samples,
         find_recording_ids,
@@ -248,7 +251,7 @@ def _train(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(max(args.threads, 1))
     kinds = _kinds(args.models)
-    config = PredictorConfig()
+    config = with_network_sizes(args.network)
     ids = find_recording_ids(args.data)
     train_ids, val_ids, test_ids = split_recordings(
         ids, args.val_fraction, args.test_fraction, args.seed

@@ -96,3 +96,31 @@ class PredictorConfig:
             if key in fixed:
                 fixed[key] = tuple(float(v) for v in fixed[key])
         return cls(**fixed)
+
+
+#: Fields of :class:`PredictorConfig` that size the network (``with_network_sizes``).
+NETWORK_SIZE_FIELDS = ("embedding_size", "encoder_size", "decoder_size", "fc_size",
+                       "conv1_filters", "conv2_filters")
+
+
+def with_network_sizes(text: str, base: PredictorConfig | None = None) -> PredictorConfig:
+    """``base`` (default: the paper's sizes) with the sizes of ``text``, e.g.
+    ``"decoder_size=64,encoder_size=32"`` (empty: unchanged); other fields, unknown names and
+    values below 1 raise :class:`PredictError`."""
+    config = base or PredictorConfig()
+    if not text.strip():
+        return config
+    sizes: dict[str, Any] = {}
+    for item in text.split(","):
+        name, sep, value = (part.strip() for part in item.partition("="))
+        if name not in NETWORK_SIZE_FIELDS or not sep:
+            raise PredictError(f"network size {item!r}: expected FIELD=N with FIELD one of "
+                               f"{', '.join(NETWORK_SIZE_FIELDS)}")
+        try:
+            sizes[name] = int(value)
+        except ValueError:
+            raise PredictError(f"network size {item!r}: {value!r} is not an integer") from None
+        if sizes[name] < 1:
+            raise PredictError(f"network size {item!r}: must be >= 1")
+    return dataclasses.replace(config, **sizes)
+
