@@ -54,6 +54,7 @@ from reach_risk_ros.core.predict.calibration import SigmaCalibration
 from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.fast import FastForward
+from reach_risk_ros.core.predict.fast_features import encode_scene_compiled, resample_padded
 from reach_risk_ros.core.predict.features import FeatureBatch, LaneGeometry, Scene, encode_scene
 from reach_risk_ros.core.predict.models import MANEUVERS, Predictor, PredictorOutput, TensorBatch
 from reach_risk_ros.core.predict.smoothing import HistorySmoothing
@@ -143,21 +144,34 @@ class _History:
         return values, valid
 
 
+def _padded(histories: list[_History]) -> tuple[NDArray[np.float64], list[int]]:
+    """The samples of every history in one (V, S >= 2, 5) array, each row padded with its last
+    sample (time repeated), and the lengths."""
+    lengths = [h.end - h.start for h in histories]
+    s_max = max(*lengths, 2)  # >= 2 so that lo and hi exist
+    data = np.empty((len(histories), s_max, 5))
+    for k, h in enumerate(histories):
+        n = lengths[k]
+        data[k, :n] = h.data[h.start : h.end]
+        data[k, n:] = h.data[h.end - 1]
+    return data, lengths
+
+
 def resample_histories(
     histories: list[_History],
     times: NDArray[np.float64],
     max_gap_s: float,
     tolerance_s: float,
+    compiled: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """:meth:`_History.resample` of every history at once: (V, T, 4) values, (V, T) validity."""
-    lengths = [h.end - h.start for h in histories]
-    s_max = max(*lengths, 2)  # >= 2 so that lo and hi exist
+    """:meth:`_History.resample` of every history at once: (V, T, 4) values, (V, T) validity.
+    ``compiled``: the same arithmetic in one numba loop (``fast_features.resample_padded``,
+    bit for bit) instead of numpy's broadcasting (the reference)."""
+    data, lengths = _padded(histories)
+    if compiled:
+        return resample_padded(data, np.asarray(lengths, np.int64), times, max_gap_s,
+                               tolerance_s)
     v_count = len(histories)
-    data = np.empty((v_count, s_max, 5))
-    for k, h in enumerate(histories):
-        n = lengths[k]
-        data[k, :n] = h.data[h.start : h.end]
-        data[k, n:] = h.data[h.end - 1]  # pad with the last sample (time repeated)
     t = data[:, :, 0]  # (V, S), non-decreasing
     n_arr = np.asarray(lengths)
     first = t[:, 0:1]
@@ -358,6 +372,7 @@ class OnlinePredictor:
                 times,
                 self.settings.max_gap_s,
                 self.settings.start_tolerance_s,
+                compiled=not self.reference,
             )
             current = np.array(
                 [(present[t].x, present[t].y, present[t].ax, present[t].ay) for t in scene_ids]
@@ -376,10 +391,15 @@ class OnlinePredictor:
         if not candidates:
             return [], None
         target_idx = np.array([slot[t] for t in candidates], np.int64)
-        batch, on_road = encode_scene(
-            Scene(pos, acc, valid, vel), target_idx, self.lanes, self.config,
-            self.settings.smoothing,
-        )
+        scene = Scene(pos, acc, valid, vel)
+        if self.settings.smoothing is None and not self.reference:
+            # the same features bit for bit, compiled (fast_features); the reference path and
+            # smoothing keep the numpy code the dataset uses
+            batch, on_road = encode_scene_compiled(scene, target_idx, self.lanes, self.config)
+        else:
+            batch, on_road = encode_scene(
+                scene, target_idx, self.lanes, self.config, self.settings.smoothing
+            )
         for i in np.flatnonzero(~on_road):
             skipped[candidates[int(i)]] = "off_road"
         rows = np.flatnonzero(on_road)

@@ -215,3 +215,26 @@ def test_vectorised_resampling_matches_per_vehicle_resampling() -> None:
         ref_values, ref_valid = h.resample(times, 0.3, 0.02)
         assert valid[k].tolist() == ref_valid.tolist()
         np.testing.assert_allclose(values[k][ref_valid], ref_values[ref_valid], atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_resampling_is_the_vectorised_one_bit_for_bit(seed: int) -> None:
+    """fast_features.resample_padded (what the node runs) against resample_histories' numpy
+    arithmetic: histories of 1..70 samples with gaps, queries before, inside and after them."""
+    from reach_risk_ros.core.predict.online import _History, resample_histories
+
+    rng = np.random.default_rng(100 + seed)
+    histories = []
+    for _ in range(30):
+        h = _History(capacity=8)
+        n = int(rng.integers(1, 70))
+        t = np.sort(rng.choice(np.arange(0, 3.0, 0.04), size=n, replace=False))
+        for ts in t:
+            h.append(float(ts), Track(1, *rng.normal(size=2), 30.0, 0.0, *rng.normal(size=2)), 9.0)
+        histories.append(h)
+    for end in (0.5, 2.9, 3.3):
+        times = end + 0.2 * (np.arange(11) - 10.0)
+        want = resample_histories(histories, times, 0.3, 0.02)
+        got = resample_histories(histories, times, 0.3, 0.02, compiled=True)
+        assert np.array_equal(got[1], want[1])
+        assert np.array_equal(got[0], want[0])
