@@ -220,3 +220,18 @@ def encode_scene_compiled(
         velocity=scene.velocity[targets].astype(np.float32),
     )
     return batch, on_road
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's disk cache) both kernels now, on a two-vehicle scene,
+    so that a node pays it at start and not at its first predicted frame."""
+    config = PredictorConfig()
+    t_count = config.history_points
+    pos = np.zeros((2, t_count, 2))
+    pos[1, :, 0] = 10.0
+    scene = Scene(pos, np.zeros_like(pos), np.ones((2, t_count), np.bool_), np.zeros((2, 2)))
+    encode_scene_compiled(scene, np.array([0], np.int64), LaneGeometry((-2.0, 2.0)), config)
+    samples = np.zeros((1, 2, 5))
+    samples[0, 1, 0] = 0.2
+    resample_padded(samples, np.array([2], np.int64), np.array([0.1]), 0.5, 0.0)
+

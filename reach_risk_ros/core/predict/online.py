@@ -55,6 +55,7 @@ from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import CheckpointError, PredictError
 from reach_risk_ros.core.predict.fast import FastForward
 from reach_risk_ros.core.predict.fast_features import encode_scene_compiled, resample_padded
+from reach_risk_ros.core.predict.fast_features import warm_up as warm_up_features
 from reach_risk_ros.core.predict.features import FeatureBatch, LaneGeometry, Scene, encode_scene
 from reach_risk_ros.core.predict.models import MANEUVERS, Predictor, PredictorOutput, TensorBatch
 from reach_risk_ros.core.predict.smoothing import HistorySmoothing
@@ -229,6 +230,8 @@ class OnlinePredictor:
         self.backend: BackendChoice  # the forward pass in use and its startup check
         self._fast, self.backend = choose_forward(
             self.model, self.settings.published_steps, device, "torch" if reference else backend)
+        if not reference:
+            warm_up_features()  # the compiled features: at start, not at the first frame
         self.lanes: LaneGeometry | None = None
         self._histories: dict[int, _History] = {}
         self._last_seen_s: dict[int, float] = {}
