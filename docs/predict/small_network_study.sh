@@ -44,3 +44,7 @@ for which in shipped small; do
     > "$WORK/eval_${which}_noisy.json"
 done
 "$RR" bench predictor --frames 200 --compare-sizes "$SIZES" --json > "$WORK/bench.json"
+# Then (2026-12-21, not in the run above; the checkpoint in docs/predict/small_network/ carries it):
+#   reach-risk predict calibrate --models-dir out/small/models --models tlstma --recordings 6 --threads 1
+#   reach-risk predict calibration --models-dir out/small/models --models tlstma --schemes fitted \
+#     [--noise-sigma 0.05] --out DIR --json
