@@ -15,17 +15,8 @@
 set -euo pipefail
 WORK=${1:-out/robust}
 RR=${REACH_RISK:-.venv/bin/reach-risk}
-mkdir -p "$WORK/truth" "$WORK/train" "$WORK/models"
-for i in $(seq 1 36); do
-  "$RR" simulate traffic --duration 120 --seed "$i" --recording "$i" --offcentre-share 0.15 \
-    --out "$WORK/truth" --json > /dev/null
-  if (( i % 2 == 1 )); then
-    "$RR" simulate traffic --duration 120 --seed "$i" --recording "$i" --offcentre-share 0.15 \
-      --noise --noise-sigma 0.05 --out "$WORK/train" --json > /dev/null
-  else
-    cp "$WORK/truth/$(printf %02d "$i")_"* "$WORK/train/"
-  fi
-done
+mkdir -p "$WORK/models"
+bash "$(dirname "$0")/robust_training_data.sh" "$WORK"
 "$RR" predict train --data "$WORK/train" --truth-data "$WORK/truth" --out "$WORK/models" \
   --models tlstma --val-fraction 0.25 --max-samples-per-recording 1500 --time-budget-min 0 \
   --epochs stage1=15,tlstma=16 --seed 0 --threads 1 --no-progress

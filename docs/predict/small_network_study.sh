@@ -14,17 +14,8 @@ set -euo pipefail
 WORK=${1:-out/small}
 SIZES=${2:-decoder_size=64,encoder_size=32}
 RR=${REACH_RISK:-.venv/bin/reach-risk}
-mkdir -p "$WORK/truth" "$WORK/train" "$WORK/models" "$WORK/test_clean" "$WORK/test_noisy"
-for i in $(seq 1 36); do
-  "$RR" simulate traffic --duration 120 --seed "$i" --recording "$i" --offcentre-share 0.15 \
-    --out "$WORK/truth" --json > /dev/null
-  if (( i % 2 == 1 )); then
-    "$RR" simulate traffic --duration 120 --seed "$i" --recording "$i" --offcentre-share 0.15 \
-      --noise --noise-sigma 0.05 --out "$WORK/train" --json > /dev/null
-  else
-    cp "$WORK/truth/$(printf %02d "$i")_"* "$WORK/train/"
-  fi
-done
+mkdir -p "$WORK/models" "$WORK/test_clean" "$WORK/test_noisy"
+bash "$(dirname "$0")/robust_training_data.sh" "$WORK"
 for i in 1 2 3 4; do
   "$RR" simulate traffic --duration 120 --seed $((1000 + i)) --recording $((50 + i)) \
     --out "$WORK/test_clean" --json > /dev/null
