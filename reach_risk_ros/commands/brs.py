@@ -98,6 +98,16 @@ def register(subparsers: Any) -> None:
     loop.add_argument("--psi-on-nodes", action="store_true",
                       help="start with psi_rel on a grid node (the other coordinates off-node): "
                       "separates the lookup error between psi nodes")
+    loop.add_argument("--list-hits-above", type=float, default=None, metavar="M",
+                      help="also list every distinct hit start with V > M [m], its strategies "
+                      "and its distance to the x/y faces of the stored domain")
+    loop.add_argument("--ego-accel", default="value", choices=("value", "brake", "accelerate"),
+                      help="the ego's acceleration: V's optimal one (default) or fixed full "
+                      "braking / acceleration (steering stays V's): tells a controller's miss "
+                      "from a value error")
+    loop.add_argument("--face-m", type=float, default=2.0,
+                      help="a listed hit within this distance [m] of an x/y face counts for "
+                      "that face (default 2)")
     loop.add_argument("--out", type=Path, default=None, help="JSON file of the results")
     loop.add_argument("--json", action="store_true", help="print one JSON object")
     loop.set_defaults(func=_closed_loop)
@@ -336,6 +346,7 @@ def _closed_loop(args: argparse.Namespace) -> int:
         starts=args.starts, seed=args.seed, band_m=(args.band[0], args.band[1]), dt_s=args.dt,
         strategies=strategies, length_m=float(dyn["vehicle_length_m"]),
         width_m=float(dyn["vehicle_width_m"]), psi_on_nodes=args.psi_on_nodes,
+        list_hits_above_m=args.list_hits_above, face_m=args.face_m, ego_accel=args.ego_accel,
     )
     result["table"] = str(table.path)
     result["controller"] = controller
@@ -346,13 +357,23 @@ def _closed_loop(args: argparse.Namespace) -> int:
         print_json(result)
     else:
         print(f"{args.starts} starts with V in ({args.band[0]:g}, {args.band[1]:g}] m, "
-              f"seed {args.seed}, control from {controller}")
+              f"seed {args.seed}, control from {controller}, ego acceleration {args.ego_accel}")
         for name, row in [*result["strategies"].items(), ("all", result["all_strategies"])]:
             hits = ", ".join(
                 f"{r['hits']}/{r['starts']} @{m}" for m, r in row["by_margin"].items()
             )
             print(f"{name:17s} hits (of starts with V > margin): {hits}; "
                   f"margin with no hit {row['margin_with_no_hit_m']:.3f} m")
+        listed = result.get("hits_above")
+        if listed is not None:
+            print(f"{listed['starts']} distinct hit starts with V > {listed['above_m']:g} m; "
+                  f"nearest face within {listed['face_m']:g} m: {listed['by_face']}")
+            for row in listed["hits"]:
+                x, y, _, ve, vs = row["state"]
+                faces = " ".join(f"{k} {v:.2f}" for k, v in row["faces_m"].items())
+                print(f"  V {row['start_value_m']:.3f} x {x:.2f} y {y:.2f} "
+                      f"psi {row['psi_deg']:.1f} deg v {ve:.1f}/{vs:.1f}: {row['nearest_face']} "
+                      f"({faces}); {','.join(row['strategies'])}")
     return 0
 
 

@@ -156,6 +156,7 @@ def fixed_disturbance(bounds: InputBounds, name: str) -> Disturbance:
 FIXED_STRATEGIES: tuple[str, ...] = (
     "brake_straight", "brake_cut_in", "close_gap_cut_in", "cut_in_hold"
 )
+EGO_ACCELS: tuple[str, ...] = ("value", "brake", "accelerate")
 
 
 def simulate(
@@ -171,12 +172,17 @@ def simulate(
     speed_lo: float,
     speed_hi: float,
     sur_speed: tuple[float, float] | None = None,
+    ego_accel: str = "value",
 ) -> FloatArray:
     """Smallest target function l along each trajectory from ``initial`` (N, 5); (N,) [m].
 
     The ego's speed is saturated at ``speed_lo``..``speed_hi`` [m/s], the surrounding's at
     ``sur_speed`` (default the same; the table's compute grid, e.g. 10..46 m/s).
+    ``ego_accel``: the ego's acceleration from V ("value", the optimal control) or fixed
+    ("brake": a_ego_min, "accelerate": a_ego_max); its steering is always V's optimal one.
     """
+    if ego_accel not in EGO_ACCELS:
+        raise ValueError(f"unknown ego_accel {ego_accel!r} (known: {EGO_ACCELS})")
     sur_lo, sur_hi = sur_speed if sur_speed is not None else (speed_lo, speed_hi)
     state = np.array(initial, dtype=np.float64)
     steps = round(horizon_s / dt_s)
@@ -187,6 +193,11 @@ def simulate(
         beta, a_ego, _, _ = optimal_inputs(
             state, grad, bounds, speed_lo, speed_hi, sur_speed=(sur_lo, sur_hi)
         )
+        if ego_accel != "value":
+            fixed = bounds.a_ego_min if ego_accel == "brake" else bounds.a_ego_max
+            a_ego = np.full(state.shape[0], fixed)
+            a_ego = np.where((state[:, 3] >= speed_hi) & (a_ego > 0), 0.0, a_ego)
+            a_ego = np.where((state[:, 3] <= speed_lo) & (a_ego < 0), 0.0, a_ego)
         omega, a_sur = disturbance(state, grad, np.full(state.shape[0], t))
         a_sur = np.where((state[:, 4] >= sur_hi) & (a_sur > 0), 0.0, a_sur)
         a_sur = np.where((state[:, 4] <= sur_lo) & (a_sur < 0), 0.0, a_sur)
@@ -241,6 +252,38 @@ def hits_by_margin(
     return rows
 
 
+def face_distances(grid: Grid, state: Sequence[float]) -> dict[str, float]:
+    """Distance [m] of ``state`` to the stored domain's x and y faces (x_lo, x_hi, y_lo, y_hi)."""
+    return {
+        "x_lo": float(state[0] - grid.lo[0]), "x_hi": float(grid.hi[0] - state[0]),
+        "y_lo": float(state[1] - grid.lo[1]), "y_hi": float(grid.hi[1] - state[1]),
+    }
+
+
+def classify_hits(
+    grid: Grid, hits: Sequence[tuple[float, str, list[float]]], above_m: float, face_m: float
+) -> dict[str, Any]:
+    """The distinct hit starts with V > ``above_m`` [m], each with its strategies and face
+    distances, and their count per nearest x/y face within ``face_m`` [m] ("interior": none)."""
+    starts: dict[tuple[float, ...], dict[str, Any]] = {}
+    for value, name, state in hits:
+        if value <= above_m:
+            continue
+        row = starts.setdefault(tuple(state), {
+            "start_value_m": value, "state": state, "psi_deg": float(np.degrees(state[2])),
+            "faces_m": face_distances(grid, state), "strategies": [],
+        })
+        row["strategies"].append(name)
+    rows = sorted(starts.values(), key=lambda r: -r["start_value_m"])
+    by_face: dict[str, int] = {"x_lo": 0, "x_hi": 0, "y_lo": 0, "y_hi": 0, "interior": 0}
+    for row in rows:
+        face, distance = min(row["faces_m"].items(), key=lambda kv: kv[1])
+        row["nearest_face"] = face if distance <= face_m else "interior"
+        by_face[row["nearest_face"]] += 1
+    return {"above_m": above_m, "face_m": face_m, "starts": len(rows), "by_face": by_face,
+            "hits": rows}
+
+
 def closed_loop_study(
     table: ValueTable,
     snapshots: GradientSource,
@@ -257,12 +300,17 @@ def closed_loop_study(
     length_m: float = 4.0,
     width_m: float = 2.0,
     psi_on_nodes: bool = False,
+    list_hits_above_m: float | None = None,
+    face_m: float = 2.0,
+    ego_accel: str = "value",
 ) -> dict[str, Any]:
     """Closed loop from ``starts`` sampled states with V in ``band_m`` (fixed ``seed``) against
     each strategy (the same starts for every one). Returns per strategy and in total the hits
     (min l <= 0 within ``horizon_s``) by margin, the smallest margin with no hit (the largest
     start V of a hit; 0 if none), and the worst hits' start states. ``psi_on_nodes``: starts
-    with psi_rel on a grid node (``sample_starts``)."""
+    with psi_rel on a grid node (``sample_starts``). ``list_hits_above_m``: also every distinct
+    hit start with V above it [m] and where it lies (``classify_hits``, faces within
+    ``face_m`` [m]). ``ego_accel``: the ego's acceleration (``simulate``)."""
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
     initial, start_values = sample_starts(table, starts, rng, *band_m, psi_on_nodes=psi_on_nodes)
@@ -271,7 +319,7 @@ def closed_loop_study(
     result: dict[str, Any] = {
         "starts": int(starts), "seed": int(seed), "band_m": list(band_m), "dt_s": dt_s,
         "horizon_s": horizon_s, "sur_speed_mps": list(sur_speed), "psi_on_nodes": psi_on_nodes,
-        "ego_speed_mps": [ego_lo, ego_hi], "strategies": {},
+        "ego_speed_mps": [ego_lo, ego_hi], "ego_accel": ego_accel, "strategies": {},
     }
     all_hits: list[tuple[float, str, list[float]]] = []
     min_l_all = np.full(starts, np.inf)
@@ -287,7 +335,7 @@ def closed_loop_study(
         smallest = simulate(
             snapshots, bounds, initial, horizon_s=horizon_s, dt_s=dt_s, disturbance=policy,
             length_m=length_m, width_m=width_m, speed_lo=ego_lo, speed_hi=ego_hi,
-            sur_speed=sur_speed,
+            sur_speed=sur_speed, ego_accel=ego_accel,
         )
         min_l_all = np.minimum(min_l_all, smallest)
         hit = smallest <= 0.0
@@ -305,6 +353,8 @@ def closed_loop_study(
         "margin_with_no_hit_m": float(start_values[any_hit].max()) if any_hit.any() else 0.0,
     }
     all_hits.sort(reverse=True)
+    if list_hits_above_m is not None:
+        result["hits_above"] = classify_hits(grid, all_hits, list_hits_above_m, face_m)
     result["worst_hits"] = [
         {"start_value_m": v, "strategy": s, "state": st} for v, s, st in all_hits[:10]
     ]

@@ -238,3 +238,42 @@ def test_fixed_strategies_are_within_the_bounds() -> None:
     assert np.all(np.sign(omega) == -np.sign(states[:, 1]))  # towards the ego's lane
     with pytest.raises(ValueError, match="unknown fixed strategy"):
         fixed_disturbance(BOUNDS, "nope")(states, states, np.zeros(50))
+
+
+def test_classify_hits_lists_distinct_starts_above_the_threshold_by_nearest_face() -> None:
+    from reach_risk_ros.offline.brs.closed_loop import classify_hits
+
+    near_x_lo = [-7.5, 0.0, 0.0, 30.0, 30.0]  # 0.5 m from x = -8
+    near_y_hi = [10.0, 3.8, 0.0, 30.0, 30.0]  # 0.2 m from y = 4
+    inside = [10.0, 0.0, 0.0, 30.0, 30.0]
+    hits = [(1.2, "worst_case", near_x_lo), (1.2, "brake_cut_in", near_x_lo),
+            (0.9, "worst_case", near_y_hi), (0.7, "worst_case", inside),
+            (0.3, "worst_case", [23.9, 0.0, 0.0, 30.0, 30.0])]  # below the threshold
+    out = classify_hits(COARSE, hits, above_m=0.5, face_m=1.0)
+    assert out["starts"] == 3
+    assert out["by_face"] == {"x_lo": 1, "x_hi": 0, "y_lo": 0, "y_hi": 1, "interior": 1}
+    assert out["hits"][0]["strategies"] == ["worst_case", "brake_cut_in"]
+    assert out["hits"][0]["faces_m"]["x_lo"] == pytest.approx(0.5)
+    assert [r["nearest_face"] for r in out["hits"]] == ["x_lo", "y_hi", "interior"]
+
+
+def test_fixed_ego_acceleration_changes_the_outcome_against_the_same_pursuer(
+    coarse_solution: SolveResult,
+) -> None:
+    """A car ahead, closing at 4 m/s: braking keeps it off the target against a braking
+    pursuer, accelerating runs into it, and V's own control (braking) does as well as braking."""
+    from reach_risk_ros.core.brs.table import ValueTable
+
+    tables = tuple(ValueTable(v, COARSE, {}, "<snapshot>") for v in coarse_solution.snapshots)
+    source = InterpolantSnapshots(tuple(coarse_solution.snapshot_taus), tables)
+    start = np.array([[14.0, 0.0, 0.0, 32.0, 28.0]])
+    common = {"horizon_s": HORIZON, "dt_s": 0.01, "length_m": 4.0, "width_m": 2.0,
+              "speed_lo": V_LO, "speed_hi": V_HI,
+              "disturbance": fixed_disturbance(BOUNDS, "brake_straight")}
+    by_ego = {e: float(simulate(source, BOUNDS, start, ego_accel=e, **common)[0])
+              for e in ("value", "brake", "accelerate")}
+    assert by_ego["brake"] > 0.0
+    assert by_ego["accelerate"] < 0.0
+    assert by_ego["value"] == pytest.approx(by_ego["brake"], abs=0.05)
+    with pytest.raises(ValueError, match="unknown ego_accel"):
+        simulate(source, BOUNDS, start, ego_accel="coast", **common)
