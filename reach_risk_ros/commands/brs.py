@@ -569,6 +569,7 @@ def _compute(args: argparse.Namespace) -> int:
         "steps": report.steps,
         "dt_s": report.dt_s,
         "resumed_from_step": report.resumed_from_step,
+        "timings": report.timings,
         "table": str(args.out),
     }
     if args.json:

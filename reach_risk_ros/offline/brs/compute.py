@@ -17,7 +17,8 @@ from reach_risk_ros.offline.brs.solver import settings_fingerprint, solve
 
 @dataclass(frozen=True)
 class ComputeReport:
-    """What ``compute_table`` did: wall time [s], stored and solved node counts, steps."""
+    """What ``compute_table`` did: wall time [s], stored and solved node counts, steps, and
+    where the wall time went (``timings``: seconds per part, counts; split scheme only)."""
 
     seconds: float
     states: int
@@ -26,6 +27,7 @@ class ComputeReport:
     dt_s: float
     resumed_from_step: int
     cpu_seconds: float
+    timings: dict[str, float]
 
 
 def crop_padding(values: NDArray[Any], pad_cells: tuple[tuple[int, int], ...]) -> NDArray[Any]:
@@ -104,6 +106,7 @@ def compute_table(
         "cpu_seconds": result.cpu_seconds,
         "resumed_from_step": result.resumed_from_step,
         "computed_grid": grid.as_dict(),
+        "timings": result.timings,
     }
     save_table(out_path, stored, meta)
     if snapshots_path is not None:
@@ -123,4 +126,5 @@ def compute_table(
         dt_s=result.dt_s,
         resumed_from_step=result.resumed_from_step,
         cpu_seconds=result.cpu_seconds,
+        timings=result.timings,
     )

@@ -112,7 +112,8 @@ class SolverConfig:
 class SolveResult:
     """Solution: ``values`` (grid.shape) at the horizon, optional snapshots at ``snapshot_taus``
     [s] (each grid.shape), the step count and size [s], the wall time and the CPU time of this
-    process (all threads) [s]."""
+    process (all threads) [s], and where the wall time went (``timings``, [s] per part; only the
+    split scheme fills it)."""
 
     values: NDArray[np.float32] | NDArray[np.float64]
     steps: int
@@ -122,6 +123,7 @@ class SolveResult:
     snapshots: list[NDArray[np.float64]] = field(default_factory=list)
     resumed_from_step: int = 0
     cpu_seconds: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)
 
 
 def eno2_derivatives(phi: Tensor, axis: int, h: float) -> tuple[Tensor, Tensor]:

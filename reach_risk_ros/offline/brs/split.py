@@ -97,14 +97,17 @@ def shift_candidates(
     a_lo: FloatArray, a_hi: FloatArray, dt_s: float, h: float
 ) -> list[FloatArray]:
     """Candidate shifts [nodes] per node for one player: both ends of [a_lo, a_hi] dt / h and
-    every whole node in between (clipped per node to its interval); near-integers are snapped."""
+    every whole node in between (clipped per node to its interval), each distinct array once;
+    near-integers are snapped."""
     lo = np.asarray(a_lo, dtype=np.float64) * dt_s / h
     hi = np.asarray(a_hi, dtype=np.float64) * dt_s / h
     lo = np.where(np.abs(lo - np.round(lo)) < 1e-9, np.round(lo), lo)
     hi = np.where(np.abs(hi - np.round(hi)) < 1e-9, np.round(hi), hi)
     out = [lo, hi]
     for k in range(math.ceil(float(lo.min())), math.floor(float(hi.max())) + 1):
-        out.append(np.clip(float(k), lo, hi))
+        shift = np.clip(float(k), lo, hi)
+        if not any(np.array_equal(shift, kept) for kept in out):  # a repeat changes no extremum
+            out.append(shift)
     return out
 
 
@@ -237,13 +240,19 @@ def solve_split(
         total = n_macro * 2 * n_sub
         bar = tqdm(total=total, initial=start * 2 * n_sub, desc="HJI solve (sl_speed)",
                    unit="step", disable=not progress)
+        timings = {"position_s": 0.0, "speed_s": 0.0, "snapshots_and_checkpoints_s": 0.0}
         for macro in range(start, n_macro):
             for half in range(2):
+                t0 = time.perf_counter()
                 for _ in range(n_sub):
                     phi = step_fn(phi)
                     bar.update(1)
+                t1 = time.perf_counter()
+                timings["position_s"] += t1 - t0
                 if half == 0:
                     phi = speed_step(phi)
+                    timings["speed_s"] += time.perf_counter() - t1
+            t2 = time.perf_counter()
             done = macro + 1
             if done in snapshot_steps:
                 snapshots[done] = phi.cpu().double().numpy()
@@ -253,6 +262,7 @@ def solve_split(
                 and done < n_macro
             ):
                 _save_checkpoint(checkpoint_path, phi, done, fingerprint)
+            timings["snapshots_and_checkpoints_s"] += time.perf_counter() - t2
             if on_step is not None:
                 on_step(done, n_macro)
         bar.close()
@@ -267,4 +277,7 @@ def solve_split(
         snapshots=[snapshots[k] for k in ordered],
         resumed_from_step=start,
         cpu_seconds=time.process_time() - started_cpu,
+        timings={**timings, "position_substeps": (n_macro - start) * 2 * n_sub,
+                 "speed_steps": n_macro - start,
+                 "speed_candidates": len(ego) * len(sur)},
     )

@@ -38,6 +38,11 @@ def test_braking_moves_exactly_one_speed_node() -> None:
     shifts = shift_candidates(a_lo, a_hi, 0.2, 1.0)
     assert np.array_equal(shifts[0], [0.0, -1.0, -1.0, -1.0])
     assert np.allclose(shifts[1], [0.6, 0.6, 0.6, 0.0])
+    # whole nodes in between: -1 (a repeat of the braking shift except at the saturated node,
+    # where it clips to 0) and 0; each distinct array is kept once
+    assert len(shifts) == 3
+    assert np.array_equal(shifts[2], [0.0, 0.0, 0.0, 0.0])
+    assert all(not np.array_equal(a, b) for i, a in enumerate(shifts) for b in shifts[:i])
     brake = _Shift(shifts[0], 0, 1, torch.float64, torch.device("cpu"))
     assert brake.exact
     values = torch.tensor([1.0, 2.0, 4.0, 8.0], dtype=torch.float64)
