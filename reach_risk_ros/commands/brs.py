@@ -101,10 +101,14 @@ def register(subparsers: Any) -> None:
     loop.add_argument("--list-hits-above", type=float, default=None, metavar="M",
                       help="also list every distinct hit start with V > M [m], its strategies "
                       "and its distance to the x/y faces of the stored domain")
-    loop.add_argument("--ego-accel", default="value", choices=("value", "brake", "accelerate"),
-                      help="the ego's acceleration: V's optimal one (default) or fixed full "
-                      "braking / acceleration (steering stays V's): tells a controller's miss "
-                      "from a value error")
+    loop.add_argument("--ego-accel", default="value",
+                      choices=("value", "brake", "accelerate", "lookahead"),
+                      help="the ego's acceleration: V's optimal one from grad V (default), fixed "
+                      "full braking / acceleration, or lookahead (brake / 0 / accelerate, "
+                      "whichever keeps the worst V after --lookahead-s highest, decided every "
+                      "0.05 s); steering stays V's. Tells a controller's miss from a value error")
+    loop.add_argument("--lookahead-s", type=float, default=0.2,
+                      help="look-ahead of --ego-accel lookahead [s] (default 0.2)")
     loop.add_argument("--face-m", type=float, default=2.0,
                       help="a listed hit within this distance [m] of an x/y face counts for "
                       "that face (default 2)")
@@ -347,6 +351,7 @@ def _closed_loop(args: argparse.Namespace) -> int:
         strategies=strategies, length_m=float(dyn["vehicle_length_m"]),
         width_m=float(dyn["vehicle_width_m"]), psi_on_nodes=args.psi_on_nodes,
         list_hits_above_m=args.list_hits_above, face_m=args.face_m, ego_accel=args.ego_accel,
+        lookahead_s=args.lookahead_s,
     )
     result["table"] = str(table.path)
     result["controller"] = controller

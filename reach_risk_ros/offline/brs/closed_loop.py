@@ -80,6 +80,56 @@ class InterpolantSnapshots:
         index = int(np.searchsorted(np.asarray(self.taus), tau - 1e-9))
         return self.tables[min(index, len(self.taus) - 1)].gradient(states)
 
+    def value(self, states: FloatArray, tau: float) -> FloatArray:
+        """V (N,) [m] at ``states`` (N, 5), from the same snapshot as ``gradient``."""
+        index = int(np.searchsorted(np.asarray(self.taus), tau - 1e-9))
+        return self.tables[min(index, len(self.taus) - 1)].interpolate(states)[0]
+
+
+def lookahead_accel(
+    source: InterpolantSnapshots, bounds: InputBounds, state: FloatArray, beta: FloatArray,
+    tau: float, *, lookahead_s: float, ego_speed: tuple[float, float],
+    sur_speed: tuple[float, float],
+) -> FloatArray:
+    """The ego's acceleration (N,) [m/s^2] from {braking, 0, full acceleration} that maximises
+    the worst V after ``lookahead_s`` [s] over the surrounding's extreme inputs (yaw rate
+    -max / 0 / +max, full braking / acceleration), all held, with the ego's steering ``beta``
+    (one-step max-min on V at time-to-go tau - lookahead_s: no gradient, so no chattering on
+    an interpolated gradient's sign)."""
+    n = state.shape[0]
+    ego_lo, ego_hi = ego_speed
+    sur_lo, sur_hi = sur_speed
+    candidates = (bounds.a_ego_min, 0.0, bounds.a_ego_max)
+    omega_max = bounds.a_lat_max / state[:, 4]
+    pursuer = [(k * omega_max, a) for k in (-1.0, 0.0, 1.0)
+               for a in (bounds.a_sur_min, bounds.a_sur_max)]
+    sub = 2
+    h = lookahead_s / sub
+    best = np.full(n, -np.inf)
+    choice = np.zeros(n)
+    for a_ego in candidates:
+        worst = np.full(n, np.inf)
+        for omega, a_sur in pursuer:
+            x = state.copy()
+            for _ in range(sub):
+                a_e = np.where((x[:, 3] >= ego_hi) & (a_ego > 0), 0.0,
+                               np.where((x[:, 3] <= ego_lo) & (a_ego < 0), 0.0, a_ego))
+                a_s = np.where((x[:, 4] >= sur_hi) & (a_sur > 0), 0.0,
+                               np.where((x[:, 4] <= sur_lo) & (a_sur < 0), 0.0, a_sur))
+                inputs = (beta, a_e, omega, a_s)
+                k1 = relative_dynamics(x, *inputs, l_r=bounds.l_r)
+                k2 = relative_dynamics(x + 0.5 * h * k1, *inputs, l_r=bounds.l_r)
+                k3 = relative_dynamics(x + 0.5 * h * k2, *inputs, l_r=bounds.l_r)
+                k4 = relative_dynamics(x + h * k3, *inputs, l_r=bounds.l_r)
+                x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+                x[:, 3] = np.clip(x[:, 3], ego_lo, ego_hi)
+                x[:, 4] = np.clip(x[:, 4], sur_lo, sur_hi)
+            worst = np.minimum(worst, source.value(x, max(tau - lookahead_s, 0.0)))
+        better = worst > best
+        best = np.where(better, worst, best)
+        choice = np.where(better, a_ego, choice)
+    return choice
+
 
 def worst_case_disturbance(
     bounds: InputBounds, speed_lo: float, speed_hi: float,
@@ -156,7 +206,7 @@ def fixed_disturbance(bounds: InputBounds, name: str) -> Disturbance:
 FIXED_STRATEGIES: tuple[str, ...] = (
     "brake_straight", "brake_cut_in", "close_gap_cut_in", "cut_in_hold"
 )
-EGO_ACCELS: tuple[str, ...] = ("value", "brake", "accelerate")
+EGO_ACCELS: tuple[str, ...] = ("value", "brake", "accelerate", "lookahead")
 
 
 def simulate(
@@ -173,16 +223,24 @@ def simulate(
     speed_hi: float,
     sur_speed: tuple[float, float] | None = None,
     ego_accel: str = "value",
+    lookahead_s: float = 0.2,
+    decision_hold_s: float = 0.05,
 ) -> FloatArray:
     """Smallest target function l along each trajectory from ``initial`` (N, 5); (N,) [m].
 
     The ego's speed is saturated at ``speed_lo``..``speed_hi`` [m/s], the surrounding's at
     ``sur_speed`` (default the same; the table's compute grid, e.g. 10..46 m/s).
-    ``ego_accel``: the ego's acceleration from V ("value", the optimal control) or fixed
-    ("brake": a_ego_min, "accelerate": a_ego_max); its steering is always V's optimal one.
+    ``ego_accel``: the ego's acceleration from V ("value", the optimal control), fixed
+    ("brake": a_ego_min, "accelerate": a_ego_max) or "lookahead" (``lookahead_accel`` over
+    ``lookahead_s`` [s], decided every ``decision_hold_s`` [s] and held; needs
+    ``InterpolantSnapshots``); its steering is always V's optimal one.
     """
     if ego_accel not in EGO_ACCELS:
         raise ValueError(f"unknown ego_accel {ego_accel!r} (known: {EGO_ACCELS})")
+    if ego_accel == "lookahead" and not isinstance(snapshots, InterpolantSnapshots):
+        raise ValueError("ego_accel 'lookahead' needs InterpolantSnapshots (values, not grads)")
+    hold_steps = max(1, round(decision_hold_s / dt_s))
+    held = np.zeros(initial.shape[0])
     sur_lo, sur_hi = sur_speed if sur_speed is not None else (speed_lo, speed_hi)
     state = np.array(initial, dtype=np.float64)
     steps = round(horizon_s / dt_s)
@@ -193,7 +251,16 @@ def simulate(
         beta, a_ego, _, _ = optimal_inputs(
             state, grad, bounds, speed_lo, speed_hi, sur_speed=(sur_lo, sur_hi)
         )
-        if ego_accel != "value":
+        if ego_accel == "lookahead":
+            if k % hold_steps == 0:
+                assert isinstance(snapshots, InterpolantSnapshots)
+                held = lookahead_accel(
+                    snapshots, bounds, state, beta, horizon_s - t, lookahead_s=lookahead_s,
+                    ego_speed=(speed_lo, speed_hi), sur_speed=(sur_lo, sur_hi),
+                )
+            a_ego = np.where((state[:, 3] >= speed_hi) & (held > 0), 0.0, held)
+            a_ego = np.where((state[:, 3] <= speed_lo) & (a_ego < 0), 0.0, a_ego)
+        elif ego_accel != "value":
             fixed = bounds.a_ego_min if ego_accel == "brake" else bounds.a_ego_max
             a_ego = np.full(state.shape[0], fixed)
             a_ego = np.where((state[:, 3] >= speed_hi) & (a_ego > 0), 0.0, a_ego)
@@ -303,6 +370,7 @@ def closed_loop_study(
     list_hits_above_m: float | None = None,
     face_m: float = 2.0,
     ego_accel: str = "value",
+    lookahead_s: float = 0.2,
 ) -> dict[str, Any]:
     """Closed loop from ``starts`` sampled states with V in ``band_m`` (fixed ``seed``) against
     each strategy (the same starts for every one). Returns per strategy and in total the hits
@@ -310,7 +378,8 @@ def closed_loop_study(
     start V of a hit; 0 if none), and the worst hits' start states. ``psi_on_nodes``: starts
     with psi_rel on a grid node (``sample_starts``). ``list_hits_above_m``: also every distinct
     hit start with V above it [m] and where it lies (``classify_hits``, faces within
-    ``face_m`` [m]). ``ego_accel``: the ego's acceleration (``simulate``)."""
+    ``face_m`` [m]). ``ego_accel``, ``lookahead_s``: the ego's acceleration
+    (``simulate``)."""
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
     initial, start_values = sample_starts(table, starts, rng, *band_m, psi_on_nodes=psi_on_nodes)
@@ -320,6 +389,7 @@ def closed_loop_study(
         "starts": int(starts), "seed": int(seed), "band_m": list(band_m), "dt_s": dt_s,
         "horizon_s": horizon_s, "sur_speed_mps": list(sur_speed), "psi_on_nodes": psi_on_nodes,
         "ego_speed_mps": [ego_lo, ego_hi], "ego_accel": ego_accel, "strategies": {},
+        "lookahead_s": lookahead_s if ego_accel == "lookahead" else None,
     }
     all_hits: list[tuple[float, str, list[float]]] = []
     min_l_all = np.full(starts, np.inf)
@@ -335,7 +405,7 @@ def closed_loop_study(
         smallest = simulate(
             snapshots, bounds, initial, horizon_s=horizon_s, dt_s=dt_s, disturbance=policy,
             length_m=length_m, width_m=width_m, speed_lo=ego_lo, speed_hi=ego_hi,
-            sur_speed=sur_speed, ego_accel=ego_accel,
+            sur_speed=sur_speed, ego_accel=ego_accel, lookahead_s=lookahead_s,
         )
         min_l_all = np.minimum(min_l_all, smallest)
         hit = smallest <= 0.0

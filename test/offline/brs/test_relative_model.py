@@ -261,7 +261,8 @@ def test_fixed_ego_acceleration_changes_the_outcome_against_the_same_pursuer(
     coarse_solution: SolveResult,
 ) -> None:
     """A car ahead, closing at 4 m/s: braking keeps it off the target against a braking
-    pursuer, accelerating runs into it, and V's own control (braking) does as well as braking."""
+    pursuer, accelerating runs into it, and V's own control and the look-ahead one (both
+    braking) do as well as braking."""
     from reach_risk_ros.core.brs.table import ValueTable
 
     tables = tuple(ValueTable(v, COARSE, {}, "<snapshot>") for v in coarse_solution.snapshots)
@@ -271,9 +272,14 @@ def test_fixed_ego_acceleration_changes_the_outcome_against_the_same_pursuer(
               "speed_lo": V_LO, "speed_hi": V_HI,
               "disturbance": fixed_disturbance(BOUNDS, "brake_straight")}
     by_ego = {e: float(simulate(source, BOUNDS, start, ego_accel=e, **common)[0])
-              for e in ("value", "brake", "accelerate")}
+              for e in ("value", "brake", "accelerate", "lookahead")}
     assert by_ego["brake"] > 0.0
+    assert by_ego["lookahead"] == pytest.approx(by_ego["brake"], abs=0.05)
     assert by_ego["accelerate"] < 0.0
     assert by_ego["value"] == pytest.approx(by_ego["brake"], abs=0.05)
     with pytest.raises(ValueError, match="unknown ego_accel"):
         simulate(source, BOUNDS, start, ego_accel="coast", **common)
+    gradients_only = ValueSnapshots.build(COARSE, coarse_solution.snapshot_taus,
+                                          coarse_solution.snapshots)
+    with pytest.raises(ValueError, match="needs InterpolantSnapshots"):
+        simulate(gradients_only, BOUNDS, start, ego_accel="lookahead", **common)
