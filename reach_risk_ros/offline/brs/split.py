@@ -134,6 +134,43 @@ class _Shift:
         return lower + self.w * (upper - lower)
 
 
+CHUNK_AXIS = 3  # v_ego: the position step does not couple it
+DTYPE_BYTES = {torch.float32: 4, torch.float64: 8}
+
+
+def _blocks(shape: Sequence[int], axis: int, max_nodes: int) -> list[slice]:
+    """Slices along ``axis`` whose blocks hold at most ``max_nodes`` nodes (at least 1 slice)."""
+    per_node = math.prod(shape) // shape[axis]
+    width = max(1, max_nodes // max(per_node, 1))
+    return [slice(k, min(k + width, shape[axis])) for k in range(0, shape[axis], width)]
+
+
+def _index(axis: int, block: slice) -> tuple[slice, ...]:
+    return (slice(None),) * axis + (block,)
+
+
+def _along(t: Tensor, axis: int, block: slice) -> Tensor:
+    """``t`` restricted to ``block`` along ``axis`` if it varies there (else broadcast as is)."""
+    if t.dim() > axis and t.shape[axis] > 1:
+        return t[_index(axis, block)].contiguous()
+    return t
+
+
+def _keep_freed_memory() -> None:
+    """glibc only: keep freed blocks of up to 32 MB in the heap instead of unmapping them.
+    The solve frees and re-allocates the same temporaries every sub-step; with glibc's default
+    trimming a third of its CPU time went to page faults (measured on the reduced study
+    domain: 28 s system time of 80 s). No-op where there is no glibc."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-3, 32 * 2**20)  # M_MMAP_THRESHOLD [bytes]
+        libc.mallopt(-1, 2**31 - 1)  # M_TRIM_THRESHOLD [bytes]
+    except (OSError, AttributeError):
+        return
+
+
 def solve_split(
     problem: SplitProblem,
     target: NDArray[np.float64] | NDArray[np.float32],
@@ -145,12 +182,16 @@ def solve_split(
     fingerprint: str = "",
     progress: bool = True,
     on_step: Callable[[int, int], None] | None = None,
+    position_block_bytes: int = 16 * 2**20,
 ) -> SolveResult:
     """Backward reachable tube with the split scheme (module doc); same contract as
     ``solver.solve``. Steps count the position sub-steps; checkpoints (every macro step when
-    ``checkpoint_every_steps`` > 0) and snapshots lie on macro-step boundaries."""
+    ``checkpoint_every_steps`` > 0) and snapshots lie on macro-step boundaries. Both sub-steps
+    run in blocks of at most about ``position_block_bytes`` (v_ego nodes for the position
+    step, x nodes for the speed step; the same values as one block)."""
     from tqdm import tqdm
 
+    _keep_freed_memory()
     grid = problem.grid
     if grid.ndim != 5:
         raise BrsConfigError("sl_speed needs the 5D relative grid (speeds on axes 3 and 4)")
@@ -192,7 +233,7 @@ def solve_split(
 
         g_axis = settings.godunov_axis
 
-        def rate(values: Tensor) -> Tensor:
+        def rate(values: Tensor, c: dict[str, Tensor], a: Sequence[Tensor]) -> Tensor:
             centred = []
             dissipation = torch.zeros_like(values)
             one_sided: tuple[Tensor, Tensor] | None = None
@@ -202,26 +243,51 @@ def solve_split(
                 if axis == g_axis:
                     one_sided = (d_minus, d_plus)
                 else:
-                    dissipation = dissipation + alphas[axis] * (0.5 * (d_plus - d_minus))
+                    dissipation = dissipation + a[axis] * (0.5 * (d_plus - d_minus))
             if g_axis is None or one_sided is None:
-                return problem.position_hamiltonian(coefficients, centred) + dissipation
-            kinks = cast(Any, problem).flux_kinks(coefficients, centred, g_axis)
+                return problem.position_hamiltonian(c, centred) + dissipation
+            kinks = cast(Any, problem).flux_kinks(c, centred, g_axis)
             return dissipation + godunov_along_axis(
-                lambda p: problem.position_hamiltonian(coefficients, p), kinks, centred,
+                lambda p: problem.position_hamiltonian(c, p), kinks, centred,
                 axis=g_axis, d_minus=one_sided[0], d_plus=one_sided[1],
             )
 
-        def position_step(values: Tensor) -> Tensor:
+        def position_block(values: Tensor, c: dict[str, Tensor], a: Sequence[Tensor],
+                           target_block: Tensor) -> Tensor:
             if settings.integrator == "rk2":
-                stage = values + dt * rate(values)
-                nxt = 0.5 * values + 0.5 * (stage + dt * rate(stage))
+                stage = values + dt * rate(values, c, a)
+                nxt = 0.5 * values + 0.5 * (stage + dt * rate(stage, c, a))
             else:
-                stage = values + dt * rate(values)
-                stage = 0.75 * values + 0.25 * (stage + dt * rate(stage))
-                nxt = values / 3.0 + (2.0 / 3.0) * (stage + dt * rate(stage))
-            return torch.minimum(nxt, target_t)
+                stage = values + dt * rate(values, c, a)
+                stage = 0.75 * values + 0.25 * (stage + dt * rate(stage, c, a))
+                nxt = values / 3.0 + (2.0 / 3.0) * (stage + dt * rate(stage, c, a))
+            return torch.minimum(nxt, target_block)
 
-        def speed_step(values: Tensor) -> Tensor:
+        block_fn: Callable[..., Tensor] = position_block
+        if settings.compile:
+            block_fn = torch.compile(position_block, dynamic=False)
+        # The position step couples x, y, psi only: it is solved in blocks of v_ego nodes, each
+        # small enough for the allocator to reuse its temporaries (``_keep_freed_memory``).
+        blocks = _blocks(grid.shape, CHUNK_AXIS, position_block_bytes // DTYPE_BYTES[dtype])
+        block_args = [
+            ({k: _along(v, CHUNK_AXIS, b) for k, v in coefficients.items()},
+             [_along(v, CHUNK_AXIS, b) for v in alphas], _along(target_t, CHUNK_AXIS, b))
+            for b in blocks
+        ]
+
+        def step_fn(values: Tensor) -> Tensor:
+            if len(blocks) == 1:
+                return block_fn(values, *block_args[0])
+            out = torch.empty_like(values)
+            for b, args in zip(blocks, block_args, strict=True):
+                out[_index(CHUNK_AXIS, b)] = block_fn(
+                    values[_index(CHUNK_AXIS, b)].contiguous(), *args
+                )
+            return out
+
+        speed_blocks = _blocks(grid.shape, 0, position_block_bytes // DTYPE_BYTES[dtype])
+
+        def speed_block(values: Tensor, target_block: Tensor) -> Tensor:
             best: Tensor | None = None
             for shift_e in ego:
                 moved = shift_e(values)
@@ -232,11 +298,14 @@ def solve_split(
                 assert worst is not None
                 best = worst if best is None else torch.maximum(best, worst)
             assert best is not None
-            return torch.minimum(best, target_t)
+            return torch.minimum(best, target_block)
 
-        step_fn: Callable[[Tensor], Tensor] = position_step
-        if settings.compile:
-            step_fn = torch.compile(position_step, dynamic=False)
+        def speed_step(values: Tensor) -> Tensor:
+            """The speed sub-step in blocks of x nodes (it couples the speed axes only)."""
+            out = torch.empty_like(values)
+            for b in speed_blocks:
+                out[b] = speed_block(values[b], target_t[b])
+            return out
         total = n_macro * 2 * n_sub
         bar = tqdm(total=total, initial=start * 2 * n_sub, desc="HJI solve (sl_speed)",
                    unit="step", disable=not progress)

@@ -158,3 +158,25 @@ def test_error_figures_count_what_decides_the_gate() -> None:
     assert figures["false_safe_nodes_margin_0.5m"] == 0.0
     assert figures["max_optimistic_error_m"] == 1.0  # at the deep node exact -2
     assert figures["max_optimistic_error_exact_above_-1m_m"] == 0.5
+
+
+@pytest.mark.parametrize("compile_step", [False, True])
+def test_sl_speed_in_blocks_gives_the_same_values_bit_for_bit(compile_step: bool) -> None:
+    """The position step in blocks of v_ego nodes and the speed step in blocks of x nodes
+    (``position_block_bytes``) change no value: neither sub-step couples the blocked axis."""
+    from reach_risk_ros.offline.brs.split import _blocks, solve_split
+
+    grid = Grid.from_steps((-10.0, -4.0, -math.radians(9), 26.0, 24.0),
+                           (20.0, 4.0, math.radians(9), 32.0, 30.0),
+                           (1.0, 0.8, math.radians(3), 1.0, 1.0))
+    base = load_config(DEFAULT_CONFIG)
+    problem = RelativeProblem(base.bounds, grid, "saturate")
+    target = target_values(grid, 4.0, 2.0)
+    settings = SolverConfig(scheme="sl_speed", godunov_axis=2, compile=compile_step)
+    whole = solve_split(problem, target, 0.6, settings, progress=False)
+    per_node = grid.size // grid.shape[3]
+    assert len(_blocks(grid.shape, 3, 2 * per_node)) == 4  # 7 v_ego nodes: 2 + 2 + 2 + 1
+    blocked = solve_split(problem, target, 0.6, settings, progress=False,
+                          position_block_bytes=2 * per_node * 4)
+    assert np.array_equal(whole.values, blocked.values)
+    assert whole.steps == blocked.steps
