@@ -160,7 +160,7 @@ def test_error_figures_count_what_decides_the_gate() -> None:
     assert figures["max_optimistic_error_exact_above_-1m_m"] == 0.5
 
 
-@pytest.mark.parametrize("compile_step", [False, True])
+@pytest.mark.parametrize("compile_step", [False, pytest.param(True, marks=pytest.mark.slow)])
 def test_sl_speed_in_blocks_gives_the_same_values_bit_for_bit(compile_step: bool) -> None:
     """The position step in blocks of v_ego nodes and the speed step in blocks of x nodes
     (``position_block_bytes``) change no value: neither sub-step couples the blocked axis."""
