@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import pytest
+
 from reach_risk_ros.bench import predictor
 
 
@@ -37,9 +39,5 @@ def test_compare_sizes_times_a_smaller_network_in_the_same_frames(tmp_path: Path
     assert figures["sizes_frame_cpu_mean_ms"] > 0.0  # timed (no timing asserted: a bench)
     assert figures["sizes_over_model_cpu_ratio"] > 0.0
     bad = parser.parse_args(["--frames", "1", "--compare-sizes", "no_such_field=3"])
-    try:
+    with pytest.raises(SystemExit, match="no_such_field"):
         predictor.run(bad)
-    except SystemExit as err:
-        assert "no_such_field" in str(err)
-    else:
-        raise AssertionError("an unknown field was accepted")

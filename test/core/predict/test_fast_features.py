@@ -21,7 +21,8 @@ def _scene(rng: np.random.Generator, v_count: int) -> Scene:
     lanes_y = np.array([-3.75, 0.0, 3.75])
     x0 = rng.choice(np.arange(-120.0, 121.0, 2.3), v_count)  # repeated values: ties
     y0 = lanes_y[rng.integers(0, 3, v_count)] + rng.normal(0.0, 0.6, v_count)
-    y0[rng.random(v_count) < 0.1] = rng.choice([-7.0, 6.5, -5.625, 1.875], 1)  # off road / on a line
+    # off the road, or on a lane marking
+    y0[rng.random(v_count) < 0.1] = rng.choice([-7.0, 6.5, -5.625, 1.875], 1)
     steps = CFG.history_dt_s * (np.arange(T) - (T - 1))
     pos = np.empty((v_count, T, 2))
     pos[:, :, 0] = x0[:, None] + 28.0 * steps[None, :] + rng.normal(0.0, 0.2, (v_count, T))
@@ -51,7 +52,8 @@ def test_compiled_equals_numpy_bit_for_bit(seed: int) -> None:
     for name in ("target_pos", "target_acc", "maneuver_features", "grid_pos", "grid_mask",
                  "velocity"):
         a, b = getattr(got, name), getattr(want, name)
-        assert a.dtype == b.dtype and a.shape == b.shape, name
+        assert a.dtype == b.dtype, name
+        assert a.shape == b.shape, name
         assert np.array_equal(a, b), (name, np.abs(a.astype(float) - b.astype(float)).max())
 
 
@@ -68,7 +70,9 @@ def test_the_scenes_reach_every_rule() -> None:
         slots += batch.maneuver_features[:, -1, 4:20:3].sum(axis=0)
         off_road += int((~on_road).sum())
         occupied += int(batch.grid_mask.sum())
-    assert np.all(slots > 0) and off_road > 0 and occupied > 100
+    assert np.all(slots > 0)
+    assert off_road > 0
+    assert occupied > 100
 
 
 def test_compiled_refuses_what_encode_scene_refuses() -> None:
