@@ -117,7 +117,8 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         model = Predictor("tlstma", PredictorConfig())
     road = RoadGeometry(0, "road", (-5.625, -1.875, 1.875, 5.625))
     online = OnlinePredictor(model)  # the shipped default (backend auto: numba where checked)
-    torch_path = OnlinePredictor(model, backend="torch")  # the default before issue 14
+    # the default before issue 14: the torch forward and the numpy features
+    torch_path = OnlinePredictor(model, backend="torch", compiled_features=False)
     reference = OnlinePredictor(model, reference=True)
     online.set_road(road)
     torch_path.set_road(road)

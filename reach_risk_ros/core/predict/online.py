@@ -208,6 +208,7 @@ class OnlinePredictor:
         calibration: SigmaCalibration | None = None,
         *,
         backend: str = "auto",
+        compiled_features: bool = True,
     ) -> None:
         if not model.spec.outputs_acceleration:
             raise CheckpointError(
@@ -225,12 +226,15 @@ class OnlinePredictor:
             )
         self.device = device
         self.reference = reference
+        # the compiled features (fast_features), bit for bit the numpy ones; False: numpy, as
+        # the reference path and as before issue 14 (the bench's baseline)
+        self.compiled_features = compiled_features and not reference
         self.calibration = calibration
         self._fast: FastForward
         self.backend: BackendChoice  # the forward pass in use and its startup check
         self._fast, self.backend = choose_forward(
             self.model, self.settings.published_steps, device, "torch" if reference else backend)
-        if not reference:
+        if self.compiled_features:
             warm_up_features()  # the compiled features: at start, not at the first frame
         self.lanes: LaneGeometry | None = None
         self._histories: dict[int, _History] = {}
@@ -375,7 +379,7 @@ class OnlinePredictor:
                 times,
                 self.settings.max_gap_s,
                 self.settings.start_tolerance_s,
-                compiled=not self.reference,
+                compiled=self.compiled_features,
             )
             current = np.array(
                 [(present[t].x, present[t].y, present[t].ax, present[t].ay) for t in scene_ids]
@@ -395,7 +399,7 @@ class OnlinePredictor:
             return [], None
         target_idx = np.array([slot[t] for t in candidates], np.int64)
         scene = Scene(pos, acc, valid, vel)
-        if self.settings.smoothing is None and not self.reference:
+        if self.settings.smoothing is None and self.compiled_features:
             # the same features bit for bit, compiled (fast_features); the reference path and
             # smoothing keep the numpy code the dataset uses
             batch, on_road = encode_scene_compiled(scene, target_idx, self.lanes, self.config)

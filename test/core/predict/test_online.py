@@ -238,3 +238,25 @@ def test_compiled_resampling_is_the_vectorised_one_bit_for_bit(seed: int) -> Non
         got = resample_histories(histories, times, 0.3, 0.02, compiled=True)
         assert np.array_equal(got[1], want[1])
         assert np.array_equal(got[0], want[0])
+
+
+def test_compiled_features_publish_what_the_numpy_features_publish() -> None:
+    """The node's path (compiled features) and the numpy features give the same predictions,
+    frame by frame, on dense simulated traffic (the bench's scene, 16 vehicles)."""
+    from reach_risk_ros.bench.predictor import _frames
+
+    torch.manual_seed(3)
+    model = Predictor("tlstma", CFG)
+    fast = OnlinePredictor(model)
+    numpy_features = OnlinePredictor(model, compiled_features=False)
+    assert fast.compiled_features
+    assert not numpy_features.compiled_features
+    fast.set_road(ROAD)
+    numpy_features.set_road(ROAD)
+    predicted = 0
+    for frame in _frames(16, 90, 1):
+        a, b = fast.update(frame), numpy_features.update(frame)  # type: ignore[arg-type]
+        assert a.predictions == b.predictions
+        assert a.skipped == b.skipped
+        predicted += len(a.predictions.predictions)
+    assert predicted > 16 * 30  # most frames after the 2 s of history predict every vehicle
