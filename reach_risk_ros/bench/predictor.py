@@ -224,7 +224,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "frame_over_ca_ratio": float(ms.mean() / ca_ms),
         "budget_ms": 5.0,
         **candidates,
-        **_sized_figures(args.compare_sizes, sized_cpu_times, cpu_ms),
+        **_sized_figures(args.compare_sizes, sized_cpu_times, float(cpu_ms.mean())),
     }
 
 
@@ -247,14 +247,15 @@ def _sized_predictor(sizes: str, road: RoadGeometry) -> OnlinePredictor | None:
     return sized
 
 
-def _sized_figures(sizes: str, cpu_times: list[float], model_cpu_ms: object) -> dict[str, Any]:
+def _sized_figures(sizes: str, cpu_times: list[float], model_cpu_mean_ms: float) -> dict[str, Any]:
+    """``--compare-sizes`` figures: its frame CPU mean [ms] and the ratio to the model's."""
     if not sizes:
         return {}
-    sized_ms = 1e3 * np.asarray(cpu_times)
+    sized_mean_ms = 1e3 * float(np.mean(cpu_times))
     return {
         "compare_sizes": sizes,
-        "sizes_frame_cpu_mean_ms": float(sized_ms.mean()),
-        "sizes_over_model_cpu_ratio": float(sized_ms.mean() / np.mean(model_cpu_ms)),  # type: ignore[call-overload]
+        "sizes_frame_cpu_mean_ms": sized_mean_ms,
+        "sizes_over_model_cpu_ratio": sized_mean_ms / model_cpu_mean_ms,
     }
 
 

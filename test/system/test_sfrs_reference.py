@@ -32,16 +32,23 @@ def _estimated_psrs(recording: Path) -> int:
     return count
 
 
+def _sfrs_reference(bag: Path, out: Path, env: dict[str, str], *extra: str) -> dict[str, Any]:
+    """``reach-risk sfrs-reference BAG --out OUT --samples 8000 --json EXTRA...`` through the
+    real nodes; exit status 0 and its printed JSON object."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "reach_risk_ros.cli", "sfrs-reference", str(bag), "--out",
+         str(out), "--samples", "8000", "--json", *extra],
+        capture_output=True, text=True, timeout=600, cwd=REPO, env=env, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    payload: dict[str, Any] = json.loads(proc.stdout)
+    return payload
+
+
 @pytest.mark.slow
 def test_sfrs_reference_on_the_risky_cut_in(tmp_path: Path, ros_env: dict[str, str]) -> None:
     out = tmp_path / "ref"
-    proc = subprocess.run(
-        [sys.executable, "-m", "reach_risk_ros.cli", "sfrs-reference",
-         str(BAGS / "cutin_30_25"), "--out", str(out), "--samples", "8000",
-         "--schemes", "mean_offset,split", "--json"],
-        capture_output=True, text=True, timeout=600, cwd=REPO, env=ros_env, check=False)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    payload = json.loads(proc.stdout)
+    payload = _sfrs_reference(BAGS / "cutin_30_25", out, ros_env,
+                              "--schemes", "mean_offset,split")
     assert {"frames", "rows", "mean_abs_diff", "max_abs_diff", "schemes"} <= set(payload)
     assert set(payload["schemes"]) == {"mean_offset", "split"}
     for scheme in payload["schemes"].values():
@@ -69,11 +76,7 @@ def test_sfrs_reference_on_the_risky_cut_in(tmp_path: Path, ros_env: dict[str, s
 
 def _reference(bag: Path, out: Path, env: dict[str, str], *extra: str) -> dict[str, Any]:
     """``reach-risk sfrs-reference`` on ``bag`` (8000 samples); its reference.json."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "reach_risk_ros.cli", "sfrs-reference", str(bag), "--out",
-         str(out), "--samples", "8000", "--json", *extra],
-        capture_output=True, text=True, timeout=600, cwd=REPO, env=env, check=False)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    _sfrs_reference(bag, out, env, *extra)
     report: dict[str, Any] = json.loads((out / "reference.json").read_text())
     return report
 

@@ -103,11 +103,11 @@ NETWORK_SIZE_FIELDS = ("embedding_size", "encoder_size", "decoder_size", "fc_siz
                        "conv1_filters", "conv2_filters")
 
 
-def with_network_sizes(text: str, base: PredictorConfig | None = None) -> PredictorConfig:
-    """``base`` (default: the paper's sizes) with the sizes of ``text``, e.g.
+def with_network_sizes(text: str) -> PredictorConfig:
+    """The paper's :class:`PredictorConfig` with the network sizes of ``text``, e.g.
     ``"decoder_size=64,encoder_size=32"`` (empty: unchanged); other fields, unknown names and
     values below 1 raise :class:`PredictError`."""
-    config = base or PredictorConfig()
+    config = PredictorConfig()
     if not text.strip():
         return config
     sizes: dict[str, Any] = {}
@@ -123,4 +123,3 @@ def with_network_sizes(text: str, base: PredictorConfig | None = None) -> Predic
         if sizes[name] < 1:
             raise PredictError(f"network size {item!r}: must be >= 1")
     return dataclasses.replace(config, **sizes)
-

@@ -1,15 +1,13 @@
 """Compiled features of the online predictor: history resampling and the scene encoder.
 
-:func:`encode_scene_compiled` is :func:`~reach_risk_ros.core.predict.features.encode_scene`,
-:func:`resample_padded` the arithmetic of
-:func:`~reach_risk_ros.core.predict.online.resample_histories`.
-The same features, element by element and bit for bit (the same float64 operations in the same
-order, then the same float32 casts; ``test/core/predict/test_fast_features.py`` compares them on
-random scenes with ties, gaps and vehicles off the road), as one numba loop instead of about a
-hundred small numpy operations: 0.4 ms -> well under 0.1 ms for 16 vehicles (issue 14,
-``reach-risk bench predictor``: ``features_cpu_mean_ms``). Without smoothing only: with
-``history_smoothing`` the node keeps :func:`encode_scene`, which the dataset and training use
-in every case.
+:func:`encode_scene_compiled` computes :func:`~reach_risk_ros.core.predict.features.encode_scene`
+(without smoothing) and :func:`resample_padded` the arithmetic of
+:func:`~reach_risk_ros.core.predict.online.resample_histories`, each as one numba loop instead
+of many small numpy operations, element by element and bit for bit (the same float64
+operations in the same order, then the same float32 casts; ``test_fast_features.py`` and
+``test_online.py`` compare them). ``OnlinePredictor.features`` per 16-vehicle frame: 0.84 ->
+0.28 ms (issue 14, interleaved, load 2.8). With ``history_smoothing`` the node keeps
+:func:`encode_scene`, which the dataset and training use in every case.
 """
 
 from __future__ import annotations
