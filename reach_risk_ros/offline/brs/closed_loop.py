@@ -86,6 +86,28 @@ class InterpolantSnapshots:
         return self.tables[min(index, len(self.taus) - 1)].interpolate(states)[0]
 
 
+def _saturated(accel: FloatArray, speed: FloatArray, lo: float, hi: float) -> FloatArray:
+    """``accel`` [m/s^2] with 0 where it would push ``speed`` [m/s] past ``hi`` or ``lo``."""
+    held = np.where((speed >= hi) & (accel > 0), 0.0, accel)
+    return np.where((speed <= lo) & (held < 0), 0.0, held)
+
+
+def _rk4_step(
+    state: FloatArray, inputs: tuple[Any, ...], h: float, l_r: float, *,
+    ego_speed: tuple[float, float], sur_speed: tuple[float, float],
+) -> FloatArray:
+    """One RK4 step of ``relative_dynamics`` over ``h`` [s] with ``inputs`` (beta, a_ego,
+    omega, a_sur) held, then both speeds clipped to their ranges [m/s]."""
+    k1 = relative_dynamics(state, *inputs, l_r=l_r)
+    k2 = relative_dynamics(state + 0.5 * h * k1, *inputs, l_r=l_r)
+    k3 = relative_dynamics(state + 0.5 * h * k2, *inputs, l_r=l_r)
+    k4 = relative_dynamics(state + h * k3, *inputs, l_r=l_r)
+    state = state + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    state[:, 3] = np.clip(state[:, 3], *ego_speed)
+    state[:, 4] = np.clip(state[:, 4], *sur_speed)
+    return state
+
+
 def lookahead_accel(
     source: InterpolantSnapshots, bounds: InputBounds, state: FloatArray, beta: FloatArray,
     tau: float, *, lookahead_s: float, ego_speed: tuple[float, float],
@@ -112,18 +134,10 @@ def lookahead_accel(
         for omega, a_sur in pursuer:
             x = state.copy()
             for _ in range(sub):
-                a_e = np.where((x[:, 3] >= ego_hi) & (a_ego > 0), 0.0,
-                               np.where((x[:, 3] <= ego_lo) & (a_ego < 0), 0.0, a_ego))
-                a_s = np.where((x[:, 4] >= sur_hi) & (a_sur > 0), 0.0,
-                               np.where((x[:, 4] <= sur_lo) & (a_sur < 0), 0.0, a_sur))
-                inputs = (beta, a_e, omega, a_s)
-                k1 = relative_dynamics(x, *inputs, l_r=bounds.l_r)
-                k2 = relative_dynamics(x + 0.5 * h * k1, *inputs, l_r=bounds.l_r)
-                k3 = relative_dynamics(x + 0.5 * h * k2, *inputs, l_r=bounds.l_r)
-                k4 = relative_dynamics(x + h * k3, *inputs, l_r=bounds.l_r)
-                x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-                x[:, 3] = np.clip(x[:, 3], ego_lo, ego_hi)
-                x[:, 4] = np.clip(x[:, 4], sur_lo, sur_hi)
+                a_e = _saturated(np.asarray(a_ego), x[:, 3], ego_lo, ego_hi)
+                a_s = _saturated(np.asarray(a_sur), x[:, 4], sur_lo, sur_hi)
+                x = _rk4_step(x, (beta, a_e, omega, a_s), h, bounds.l_r,
+                              ego_speed=ego_speed, sur_speed=sur_speed)
             worst = np.minimum(worst, source.value(x, max(tau - lookahead_s, 0.0)))
         better = worst > best
         best = np.where(better, worst, best)
@@ -258,24 +272,15 @@ def simulate(
                     snapshots, bounds, state, beta, horizon_s - t, lookahead_s=lookahead_s,
                     ego_speed=(speed_lo, speed_hi), sur_speed=(sur_lo, sur_hi),
                 )
-            a_ego = np.where((state[:, 3] >= speed_hi) & (held > 0), 0.0, held)
-            a_ego = np.where((state[:, 3] <= speed_lo) & (a_ego < 0), 0.0, a_ego)
+            a_ego = _saturated(held, state[:, 3], speed_lo, speed_hi)
         elif ego_accel != "value":
             fixed = bounds.a_ego_min if ego_accel == "brake" else bounds.a_ego_max
             a_ego = np.full(state.shape[0], fixed)
-            a_ego = np.where((state[:, 3] >= speed_hi) & (a_ego > 0), 0.0, a_ego)
-            a_ego = np.where((state[:, 3] <= speed_lo) & (a_ego < 0), 0.0, a_ego)
+            a_ego = _saturated(a_ego, state[:, 3], speed_lo, speed_hi)
         omega, a_sur = disturbance(state, grad, np.full(state.shape[0], t))
-        a_sur = np.where((state[:, 4] >= sur_hi) & (a_sur > 0), 0.0, a_sur)
-        a_sur = np.where((state[:, 4] <= sur_lo) & (a_sur < 0), 0.0, a_sur)
-        inputs = (beta, a_ego, omega, a_sur)
-        k1 = relative_dynamics(state, *inputs, l_r=bounds.l_r)
-        k2 = relative_dynamics(state + 0.5 * dt_s * k1, *inputs, l_r=bounds.l_r)
-        k3 = relative_dynamics(state + 0.5 * dt_s * k2, *inputs, l_r=bounds.l_r)
-        k4 = relative_dynamics(state + dt_s * k3, *inputs, l_r=bounds.l_r)
-        state = state + dt_s / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        state[:, 3] = np.clip(state[:, 3], speed_lo, speed_hi)
-        state[:, 4] = np.clip(state[:, 4], sur_lo, sur_hi)
+        a_sur = _saturated(a_sur, state[:, 4], sur_lo, sur_hi)
+        state = _rk4_step(state, (beta, a_ego, omega, a_sur), dt_s, bounds.l_r,
+                          ego_speed=(speed_lo, speed_hi), sur_speed=(sur_lo, sur_hi))
         distance = box_overlap_distance(state[:, 0], state[:, 1], state[:, 2], length_m, width_m)
         smallest = np.minimum(smallest, distance)
     return smallest
