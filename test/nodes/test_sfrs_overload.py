@@ -124,8 +124,9 @@ class _Driver:
 
 
 def _run(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch,
-         policy: str) -> tuple[_Driver, list[int], float]:
-    """Start the node, one frame in step, then a 1 s burst at 100 Hz; the driver and stamps."""
+         policy: str, burst: int = BURST) -> tuple[_Driver, list[int], float]:
+    """Start the node, one frame in step, then ``burst`` frames at 100 Hz; the driver and
+    stamps."""
     process = subprocess.Popen(
         [sys.executable, "-m", "reach_risk_ros.nodes.sfrs_node", "--ros-args",
          "--params-file", str(REPO / "config" / "sfrs.yaml"), "-p", f"frame_policy:={policy}",
@@ -144,9 +145,9 @@ def _run(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch,
                       "discovery")
     driver.send(0)  # in step: the first frame is computed, nothing skipped
     driver.spin_until(lambda: driver.outputs, 60.0, "the first /collision_risk")
-    stamps = [_inputs(i)[0].stamp_ns for i in range(BURST + 1)]
+    stamps = [_inputs(i)[0].stamp_ns for i in range(burst + 1)]
     start = time.monotonic()
-    for i in range(1, BURST + 1):
+    for i in range(1, burst + 1):
         driver.send(i)
         while time.monotonic() < start + i * PERIOD_S:
             driver.executor.spin_once(timeout_sec=0.002)
@@ -213,12 +214,15 @@ def test_latest_skips_older_frames_and_reports_them(
 @pytest.mark.slow
 def test_all_computes_in_order_and_counts_what_dds_dropped(
         ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
-    driver, stamps, _ = _run(ros_env, monkeypatch, "all")
+    # 2 s at 100 Hz: the queue of 50 overflows unless the node computes 75 frames/s (1 s was
+    # too short once on a fast moment: a clean-clone CI run lost nothing)
+    driver, stamps, _ = _run(ros_env, monkeypatch, "all", burst=2 * BURST)
     try:
         driver.spin_until(lambda: driver.outputs[-1][0] == stamps[-1], 300.0, "the last frame")
         _check_accounting(driver, stamps)
         assert {s for _, s, _ in driver.outputs} == {0}  # nothing skipped by this policy
         lost = sum(lo for _, _, lo in driver.outputs)
+        print(f"\noverload, frame_policy all: {lost} of {2 * BURST} frames lost before the node")
         assert lost > 0, "the burst did not overflow the queue of 50: test too weak"
         driver.spin_until(lambda: _diagnosed(driver, "frames_lost", lost), 10.0,
                           "/diagnostics with the lost total")
