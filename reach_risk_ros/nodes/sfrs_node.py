@@ -73,7 +73,7 @@ from visualization_msgs.msg import MarkerArray
 
 from reach_risk_ros.core.errors import ReachRiskError
 from reach_risk_ros.core.sfrs.config import METHODS, load_sfrs_config
-from reach_risk_ros.core.sfrs.inbox import Batch, Inbox, Item
+from reach_risk_ros.core.sfrs.inbox import Batch, Inbox, Item, PendingSince
 from reach_risk_ros.core.sfrs.monitor import (
     FRAME_POLICIES,
     PREDICTION_WAITS,
@@ -204,7 +204,7 @@ class SfrsNode(Node):
                                                   "/collision_alert")
         self._marker_pub = create_output_publisher(self, MarkerArray, topics["risk_markers"],
                                                    "/risk_markers", watch_subscribers=False)
-        self._pending_since: float | None = None
+        self._pending = PendingSince()  # the worker's held frames, the timer's flush
         self._counts = SfrsCounters()
         self._gaps = SequenceGaps()
         self._watch = {name: InputWatch(topics[name], limits, _ROLES[name]) for name in _INPUTS}
@@ -267,10 +267,7 @@ class SfrsNode(Node):
         self._inbox.put(Item("tracks", frame, received))
 
     def _on_wait(self) -> None:
-        if self._pending_since is not None and (
-            time.monotonic() - self._pending_since >= self._input_wait_s
-        ):
-            self._pending_since = None
+        if self._pending.due(time.monotonic(), self._input_wait_s):
             self._inbox.put(Item("flush", None, time.monotonic_ns()))
 
     def _on_input_check(self) -> None:
@@ -300,9 +297,7 @@ class SfrsNode(Node):
                 outputs += monitor.release()
         for output in outputs:
             self._publish(output)
-        self._pending_since = (
-            (self._pending_since or time.monotonic()) if monitor.has_pending else None
-        )
+        self._pending.update(monitor.has_pending, time.monotonic())
 
     def _feed(self, item: Item) -> list[MonitorOutput]:
         """One item to the monitor (the non-/tracks messages converted first); a message that

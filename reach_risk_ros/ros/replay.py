@@ -6,8 +6,10 @@ that frame's tracks arrive. Timing:
 
 - ``rate`` R > 0: bag time runs R times faster than the wall clock (1.0 = as recorded);
 - ``lockstep``: each ``/tracks`` frame waits until ``/collision_risk`` with that frame's stamp
-  arrives (or ``frame_timeout_s`` passes, then the next frame goes), so results do not depend
-  on the machine's speed and the replay runs as fast as the pipeline allows.
+  arrives (or ``frame_timeout_s`` passes, or no ``/collision_risk`` publisher is left: then the
+  next frame goes), so results do not depend on the machine's speed and the replay runs as fast
+  as the pipeline allows. A pipeline that died mid-replay thus costs each remaining frame a
+  graph query, not ``frame_timeout_s`` (its frames end up ``dropped``).
 
 Where every frame went (``ReplayResult``, ``reach_risk_ros.offline.accounting``): ``answered``
 (its own /collision_risk came), ``skipped`` (not computed by policy, counted in
@@ -86,6 +88,9 @@ class ReplayResult:
     risk_frames: list[RiskFrame] = field(default_factory=list)
     recorded_messages: int = 0
     heartbeats: int = 0
+
+
+PUBLISHER_CHECK_S = 0.25  # lockstep: how often a waiting frame asks whether sfrs_node is there
 
 
 @dataclass(frozen=True)
@@ -216,7 +221,7 @@ def replay_bag(bag: Path, options: ReplayConfig = ReplayConfig(),
                     result.input_frames.append(frame)
                     result.frames += 1
                     if options.lockstep:
-                        _wait_for_stamp(executor, risk_stamps, frame.stamp_ns, options)
+                        _wait_for_stamp(node, executor, risk_stamps, frame.stamp_ns, options)
                     if on_frame is not None:
                         on_frame(result.frames, total_frames)
             executor.spin_once(timeout_sec=0)
@@ -263,12 +268,21 @@ def _wait_for_nodes(node: Node, executor: SingleThreadedExecutor, tracks_pub: An
     )
 
 
-def _wait_for_stamp(executor: SingleThreadedExecutor, risk_stamps: set[int], stamp_ns: int,
-                    options: ReplayConfig) -> None:
-    deadline = time.monotonic() + options.frame_timeout_s
+def _wait_for_stamp(node: Node, executor: SingleThreadedExecutor, risk_stamps: set[int],
+                    stamp_ns: int, options: ReplayConfig) -> None:
+    """Spin until ``stamp_ns`` is answered, ``frame_timeout_s`` passed or no node publishes
+    /collision_risk any more (checked every PUBLISHER_CHECK_S); the final account says what
+    became of an unanswered frame."""
+    now = time.monotonic()
+    deadline, next_check = now + options.frame_timeout_s, now + PUBLISHER_CHECK_S
     while stamp_ns not in risk_stamps:
-        if time.monotonic() > deadline:
-            return  # not answered in time: the final account says what became of it
+        now = time.monotonic()
+        if now > deadline:
+            return
+        if now > next_check:
+            if node.count_publishers("/collision_risk") == 0:
+                return  # sfrs_node is gone: nobody will answer this frame
+            next_check = now + PUBLISHER_CHECK_S
         executor.spin_once(timeout_sec=0.01)
 
 

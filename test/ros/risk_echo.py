@@ -9,6 +9,10 @@ counts the /clock messages it saw and reports them in the ``detail`` field.
 act as a busy or restarted sfrs_node: ``a`` answer, ``s`` skip (counted in ``frames_skipped``
 of the next answer), ``l`` lose (counted in ``frames_lost`` of the next answer), ``d`` drop
 (no answer, counted nowhere). Frames past the plan are answered.
+
+``RISK_ECHO_EXIT_AFTER`` (environment, optional): after answering that many frames the peer
+leaves as a crashed sfrs_node does under ``run_node`` (node destroyed, context shut down, exit
+1), so that a lockstep replay must notice that nobody answers any more.
 """
 
 from __future__ import annotations
@@ -34,6 +38,8 @@ def main() -> int:
     plan = os.environ.get("RISK_ECHO_PLAN", "")
     seen = [0]
     pending = {"s": 0, "l": 0}
+    exit_after = int(os.environ.get("RISK_ECHO_EXIT_AFTER", "0")) or None
+    answered = [0]
 
     def on_clock(msg: Clock) -> None:
         clocks.append(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
@@ -59,17 +65,23 @@ def main() -> int:
         out.max_collision_probability = max((r.collision_probability for r in out.risks),
                                             default=0.0)
         publisher.publish(out)
+        answered[0] += 1
+        if answered[0] == exit_after:
+            raise SystemExit(1)
 
     node.create_subscription(Clock, "/clock", on_clock, qos_for("/clock"))
     node.create_subscription(ObjectTrackArray, "/tracks", on_tracks, qos_for("/tracks"))
+    code = 0
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except SystemExit as stop:  # RISK_ECHO_EXIT_AFTER
+        code = int(stop.code or 0)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == "__main__":

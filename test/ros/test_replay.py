@@ -119,6 +119,29 @@ def test_every_frame_is_answered_skipped_lost_or_dropped(
         f.stamp_ns for f, a in zip(result.input_frames, plan, strict=True) if a == "a"]
 
 
+def test_lockstep_stops_waiting_once_no_node_answers(
+        tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """The peer leaves after 5 answers, as sfrs_node did in CI stop 24: the remaining 20
+    frames are dropped within a few seconds, not after 20 x frame_timeout_s (that replay
+    waited 1593 s)."""
+    env = dict(ros_env, RISK_ECHO_EXIT_AFTER="5")
+    proc = subprocess.Popen([sys.executable, str(ECHO)], env=env)
+    try:
+        _in_env(ros_env, monkeypatch)
+        bag = tmp_path / "in"
+        _write_bag(bag)
+        start = time.monotonic()
+        result = replay_bag(bag, ReplayConfig(lockstep=True, frame_timeout_s=20.0))
+        elapsed = time.monotonic() - start
+        assert proc.wait(timeout=10) == 1
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert (result.frames, result.answered, result.dropped) == (FRAMES, 5, FRAMES - 5)
+    assert elapsed < 20.0, f"the replay waited {elapsed:.1f} s for a peer that had left"
+
+
 def test_missing_nodes_and_bad_bag_are_reported(tmp_path: Path, ros_env: dict[str, str],
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     _in_env(ros_env, monkeypatch)

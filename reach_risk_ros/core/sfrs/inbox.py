@@ -91,3 +91,36 @@ class Inbox:
         with self._ready:
             self._closed = True
             self._ready.notify_all()
+
+
+class PendingSince:
+    """Since when the monitor has held a frame back for inputs still missing, shared by the
+    worker (which knows after each batch whether frames are held) and the executor's timer
+    (which asks for a flush once they were held ``wait_s``).
+
+    Both threads read and write it, so every read-and-write is one locked step: the timer once
+    read the time, the worker cleared it, and the timer's next read of it was None (the
+    sfrs_node crash of CI stop 24).
+    """
+
+    def __init__(self) -> None:
+        self._since: float | None = None
+        self._lock = threading.Lock()
+
+    def update(self, pending: bool, now: float) -> None:
+        """After a batch: start the wait at ``now`` [s, monotonic] if frames are held and none
+        was running; end it if none are held."""
+        with self._lock:
+            if not pending:
+                self._since = None
+            elif self._since is None:
+                self._since = now
+
+    def due(self, now: float, wait_s: float) -> bool:
+        """True once per wait, when frames have been held at least ``wait_s`` [s] at ``now``;
+        the wait then ends (the caller queues the flush)."""
+        with self._lock:
+            if self._since is None or now - self._since < wait_s:
+                return False
+            self._since = None
+            return True

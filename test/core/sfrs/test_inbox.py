@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from reach_risk_ros.core.sfrs.inbox import Inbox, Item
+from reach_risk_ros.core.sfrs.inbox import Inbox, Item, PendingSince
 
 
 def test_take_returns_everything_in_arrival_order_then_waits() -> None:
@@ -101,3 +101,49 @@ def test_two_producers_and_one_consumer_lose_nothing_below_the_depth() -> None:
 def test_depth_must_be_positive() -> None:
     with pytest.raises(ValueError, match="depth must be >= 1"):
         Inbox(depth=0)
+
+
+def test_pending_since_is_due_once_per_wait_and_a_new_wait_starts_after_it() -> None:
+    pending = PendingSince()
+    assert not pending.due(now=100.0, wait_s=0.1)  # nothing held
+    pending.update(True, now=1.0)
+    pending.update(True, now=1.05)  # still held: the wait began at 1.0
+    assert not pending.due(now=1.09, wait_s=0.1)
+    assert pending.due(now=1.10, wait_s=0.1)
+    assert not pending.due(now=5.0, wait_s=0.1)  # once: the flush was queued
+    pending.update(True, now=6.0)  # held again after the flush: a new wait
+    assert not pending.due(now=6.05, wait_s=0.1)
+    pending.update(False, now=6.06)  # the inputs came
+    assert not pending.due(now=9.0, wait_s=0.1)
+
+
+def test_pending_since_between_a_busy_worker_and_a_timer_never_fails() -> None:
+    """The interleaving that crashed sfrs_node (CI stop 24: the timer read a time, the worker
+    cleared it, the timer subtracted None): a worker toggling the wait as fast as it can and a
+    timer asking as fast as it can, 0.5 s, no error and at least one flush asked for."""
+    pending = PendingSince()
+    stop = time.monotonic() + 0.5
+    errors: list[BaseException] = []
+    flushes = 0
+
+    def worker() -> None:
+        i = 0
+        while time.monotonic() < stop:
+            pending.update(i % 3 != 0, time.monotonic())
+            i += 1
+
+    def timer() -> None:
+        nonlocal flushes
+        try:
+            while time.monotonic() < stop:
+                flushes += pending.due(time.monotonic(), wait_s=0.0)
+        except BaseException as err:  # any error is the failure
+            errors.append(err)
+
+    threads = [threading.Thread(target=worker), threading.Thread(target=timer)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert flushes > 0
