@@ -164,7 +164,7 @@ def _replay(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from reach_risk_ros.cli import print_json
-    from reach_risk_ros.ros.replay import replay_bag
+    from reach_risk_ros.ros.replay import SLOW_WAIT_S, replay_bag
 
     with tqdm(desc=f"replay {args.bag.name}", unit="frame", disable=args.json) as bar:
         def progress(done: int, total: int) -> None:
@@ -181,6 +181,10 @@ def _replay(args: argparse.Namespace) -> int:
               f"skipped {result.skipped}  lost {result.lost}  dropped {result.dropped}"
               + (f"  recorded {result.recorded_messages} messages to {args.record}"
                  if args.record else ""))
+        if result.slow_waits:
+            print(f"lockstep: {result.slow_waits} frame(s) waited over {SLOW_WAIT_S:.0f} s for "
+                  f"their answer (longest {result.longest_wait_s:.2f} s): a DDS sample lost on "
+                  "the way is resent at its writer's next heartbeat (Fast DDS: every 3 s)")
     return 0
 
 

@@ -88,9 +88,15 @@ class ReplayResult:
     risk_frames: list[RiskFrame] = field(default_factory=list)
     recorded_messages: int = 0
     heartbeats: int = 0
+    #: lockstep: the longest wait for one frame's answer [s] and the frames that waited over
+    #: SLOW_WAIT_S; a DDS sample lost on the way is resent only at its writer's next heartbeat
+    #: (Fast DDS: every 3 s), and in lockstep no later sample reveals the gap sooner
+    longest_wait_s: float = 0.0
+    slow_waits: int = 0
 
 
 PUBLISHER_CHECK_S = 0.25  # lockstep: how often a waiting frame asks whether sfrs_node is there
+SLOW_WAIT_S = 1.0  # lockstep: a frame whose answer took longer is counted in slow_waits
 
 
 @dataclass(frozen=True)
@@ -221,7 +227,11 @@ def replay_bag(bag: Path, options: ReplayConfig = ReplayConfig(),
                     result.input_frames.append(frame)
                     result.frames += 1
                     if options.lockstep:
+                        sent = time.monotonic()
                         _wait_for_stamp(node, executor, risk_stamps, frame.stamp_ns, options)
+                        waited = time.monotonic() - sent
+                        result.longest_wait_s = max(result.longest_wait_s, waited)
+                        result.slow_waits += waited > SLOW_WAIT_S
                     if on_frame is not None:
                         on_frame(result.frames, total_frames)
             executor.spin_once(timeout_sec=0)

@@ -66,6 +66,7 @@ def test_lockstep_answers_every_frame_and_records_deterministically(
         out = tmp_path / f"rec{run}"
         result = replay_bag(bag, ReplayConfig(lockstep=True, record=out))
         assert (result.frames, result.answered, result.dropped) == (FRAMES, FRAMES, 0)
+        assert 0.0 < result.longest_wait_s < 5.0  # measured per frame, below frame_timeout_s
         stamps = [f.stamp_ns for f in result.risk_frames]
         assert stamps == [f.stamp_ns for f in result.input_frames]
         # /clock reached the peer before each frame's /tracks (it checks and says so).

@@ -16,7 +16,8 @@ from rosbags.rosbag2 import Reader
 
 from reach_risk_ros.core.types import RiskStatus
 from reach_risk_ros.ros.launcher import NodeProcesses
-from reach_risk_ros.ros.replay import ReplayConfig, ReplayResult, replay_bag
+from reach_risk_ros.ros.replay import ReplayConfig, ReplayResult
+from reach_risk_ros.ros.replay import replay_bag as _replay_bag
 
 from .conftest import BAGS
 
@@ -25,6 +26,15 @@ CUT_IN_ID = 2  # the cut-in vehicle of the simulated scenario (offline/sim/cutin
 # default 5 s was once exceeded by a frame under heavy load (a clean-clone CI beside 3 jobs)
 OPTIONS = ReplayConfig(lockstep=True, wait_for_subscribers=3, connect_timeout_s=120.0,
                         frame_timeout_s=30.0)
+
+
+def replay_bag(bag: Path, options: ReplayConfig) -> ReplayResult:
+    """The replay, saying how long its slowest frame waited (shown when a test fails: a lost
+    DDS sample stalls a lockstep replay until its writer's next heartbeat)."""
+    result = _replay_bag(bag, options)
+    print(f"replay {bag.name}: longest wait for an answer {result.longest_wait_s:.3f} s, "
+          f"{result.slow_waits} over 1 s")
+    return result
 
 
 def _statuses(result: ReplayResult) -> list[tuple[float, RiskStatus, float, bool]]:
