@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import enum
 import math
+import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -64,7 +65,13 @@ class InputLimits:
 
 
 class InputWatch:
-    """Arrivals of one input topic: last age, rate over the last second, state."""
+    """Arrivals of one input topic: last age, rate over the last second, state.
+
+    Thread-safe: sfrs_node notes /predictions, /brs_gate and /ego_plan on its worker thread
+    while the executor's 1 Hz check reads the rate; both trim the same deque, so append, trim
+    and count are one locked step (unlocked, the two trims could pop the new sample or raise
+    IndexError on the worker, which stops the node).
+    """
 
     def __init__(self, topic: str, limits: InputLimits, role: Role = Role.REQUIRED,
                  clock: Callable[[], float] = time.monotonic) -> None:
@@ -77,14 +84,16 @@ class InputWatch:
         self._clock = clock
         self._last: float | None = None
         self._recent: deque[float] = deque()
+        self._lock = threading.Lock()
 
     def note(self, now: float | None = None) -> None:
         """One (usable) message arrived now."""
         now = self._clock() if now is None else now
-        self.messages += 1
-        self._last = now
-        self._recent.append(now)
-        self._trim(now)
+        with self._lock:
+            self.messages += 1
+            self._last = now
+            self._recent.append(now)
+            self._trim(now)
 
     def age_s(self, now: float | None = None) -> float:
         """Seconds since the last message; ``inf`` before the first."""
@@ -96,8 +105,9 @@ class InputWatch:
     def rate_hz(self, now: float | None = None) -> float:
         """Messages per second over the last ``RATE_WINDOW_S``."""
         now = self._clock() if now is None else now
-        self._trim(now)
-        return len(self._recent) / RATE_WINDOW_S
+        with self._lock:
+            self._trim(now)
+            return len(self._recent) / RATE_WINDOW_S
 
     def state(self, now: float | None = None) -> InputState:
         """OK / LATE / STALE by the thresholds; NO_INPUT_YET before the first message
@@ -113,7 +123,7 @@ class InputWatch:
             return InputState.LATE
         return InputState.OK
 
-    def _trim(self, now: float) -> None:
+    def _trim(self, now: float) -> None:  # under self._lock
         while self._recent and self._recent[0] <= now - RATE_WINDOW_S:
             self._recent.popleft()
 

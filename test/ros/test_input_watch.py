@@ -4,6 +4,9 @@
 from __future__ import annotations
 
 import math
+import threading
+from collections import deque
+from typing import Any, ClassVar
 
 import pytest
 
@@ -102,3 +105,73 @@ def test_required_input_stale_is_an_error_secondary_a_warning() -> None:
     assert level == "error"
     assert message.startswith("input /tracks stale: no message for 0.60 s")
     assert message.endswith("degraded: x")
+
+
+class _SwitchingDeque(deque[float]):
+    """A deque whose front reads call ``hooks[thread name](phase, read number)``: the test's
+    way to pin where the GIL switches between two threads."""
+
+    hooks: ClassVar[dict[str, Any]] = {}
+    reads: ClassVar[dict[str, int]] = {}
+
+    def __getitem__(self, i: Any) -> Any:
+        name = threading.current_thread().name
+        n = self.reads[name] = self.reads.get(name, 0) + 1
+        hook = self.hooks.get(name)
+        if hook:
+            hook("before", n)
+        value = super().__getitem__(i)
+        if hook:
+            hook("after", n)
+        return value
+
+
+@pytest.mark.parametrize("worker_switch", ["before", "after"])
+def test_rate_check_and_a_note_on_two_threads_do_not_interleave(worker_switch: str) -> None:
+    """sfrs_node's executor asks the rate (1 Hz check) while its worker notes a /predictions
+    message; both trim the expired 9.0 s sample. The interleaving forced here (executor reads
+    the expired front, the worker then trims it and reads the front again) gave, unlocked,
+    IndexError on the worker (node exit 1) or the fresh sample popped (rate 0 Hz on
+    /diagnostics). Locked, the worker waits; the hooks' waits then time out (0.3 s)."""
+    watch = InputWatch("/predictions", InputLimits())
+    watch.note(now=9.0)
+    watch._recent = _SwitchingDeque(watch._recent)
+    _SwitchingDeque.reads = {}
+    executor_read, worker_reading, executor_done = (threading.Event() for _ in range(3))
+
+    def on_executor(phase: str, n: int) -> None:
+        if n == 1 and phase == "after":  # the expired front was read: switch to the worker
+            executor_read.set()
+            worker_reading.wait(0.3)
+
+    def on_worker(phase: str, n: int) -> None:
+        if n == 2 and phase == worker_switch:  # its second front read: switch back
+            worker_reading.set()
+            executor_done.wait(0.3)
+
+    _SwitchingDeque.hooks = {"executor": on_executor, "worker": on_worker}
+    out: dict[str, object] = {}
+
+    def executor() -> None:
+        out["rate"] = watch.rate_hz(now=10.5)
+        executor_done.set()
+
+    def worker() -> None:
+        executor_read.wait(0.3)
+        try:
+            watch.note(now=10.6)
+            out["worker"] = "ok"
+        except Exception as err:  # the failure this test is about
+            out["worker"] = repr(err)
+
+    threads = [threading.Thread(target=executor, name="executor"),
+               threading.Thread(target=worker, name="worker")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    _SwitchingDeque.hooks = {}
+    assert out["worker"] == "ok"
+    assert out["rate"] == 0.0  # at 10.5 s, before the 10.6 s note
+    assert watch.rate_hz(now=10.6) == 1.0  # the fresh sample was kept
+    assert watch.messages == 2
