@@ -5,6 +5,10 @@ header stamp (``reach_risk_ros.core.sfrs.monitor.RiskMonitor`` decides SAFE_BY_B
 DEGRADED / INVALID_INPUT / OUT_OF_GRID and computes the SFRS; this node only converts and
 publishes). A frame waits for the /predictions and /brs_gate of its own stamp, at most
 ``input_wait_s`` of wall-clock time (or until the next /tracks frame), then runs with what came.
+The wait is checked by a timer on the node's clock: with ``use_sim_time`` it ticks only as
+/clock advances, so in a lockstep replay (whose /clock stands still while a frame waits) a
+frame waits for its own inputs, however slow they are, and results do not depend on the
+machine's speed; at a replay rate, as live, the wait ends after ``input_wait_s``.
 
 Threads: the executor's callbacks hand each input to an
 :class:`~reach_risk_ros.core.sfrs.inbox.Inbox` (/tracks converted and checked first, so that
@@ -73,7 +77,7 @@ from visualization_msgs.msg import MarkerArray
 
 from reach_risk_ros.core.errors import ReachRiskError
 from reach_risk_ros.core.sfrs.config import METHODS, load_sfrs_config
-from reach_risk_ros.core.sfrs.inbox import Batch, Inbox, Item, PendingSince
+from reach_risk_ros.core.sfrs.inbox import Batch, Inbox, Item, PendingSince, own_item
 from reach_risk_ros.core.sfrs.monitor import (
     FRAME_POLICIES,
     PREDICTION_WAITS,
@@ -215,7 +219,11 @@ class SfrsNode(Node):
                                           warn=self._warn.warn).subscription
                       for name in _INPUTS}
         self._last_output_at = time.monotonic()
-        self._worker = InboxWorker(self, self._inbox, self._process, "sfrs_worker")
+        # the worker computes with propagators of its own (per thread): built before the
+        # first frame, not in it (that frame took 110 ms instead of 2-3 ms)
+        self._worker = InboxWorker(self, self._inbox, self._process, "sfrs_worker",
+                                   prepare=self.monitor.estimator.prepare_thread)
+        # on the node's clock, not the steady one: see the module docstring (lockstep replays)
         self._wait_timer = self.create_timer(max(self._input_wait_s / 4.0, 0.01), self._on_wait)
         self._diagnostics = DiagnosticsPublisher(
             self, f"{self.get_name()}: collision risk",
@@ -268,7 +276,7 @@ class SfrsNode(Node):
 
     def _on_wait(self) -> None:
         if self._pending.due(time.monotonic(), self._input_wait_s):
-            self._inbox.put(Item("flush", None, time.monotonic_ns()))
+            self._inbox.put(own_item("flush"))
 
     def _on_input_check(self) -> None:
         """Every CHECK_PERIOD_S: is /tracks stale? (heartbeat, /diagnostics at once)."""

@@ -17,6 +17,7 @@ topic (policy ``all``) drops any.
 from __future__ import annotations
 
 import threading
+import time
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,11 +26,20 @@ from typing import Any
 @dataclass(frozen=True)
 class Item:
     """One input: ``kind`` (e.g. ``tracks``), its converted ``payload``, its arrival time
-    [ns, any monotonic clock] for ordering."""
+    [ns] for ordering. Every item of one inbox must use the same clock: sfrs_node's messages
+    carry the DDS ``received_timestamp`` (system clock), so its own items (the flush) are
+    stamped with ``time.time_ns()`` too; a flush stamped on another clock sorted before every
+    message of its batch and computed a frame without the inputs it already had."""
 
     kind: str
     payload: Any
     received_ns: int = 0
+
+
+def own_item(kind: str, payload: Any = None) -> Item:
+    """An item the node makes itself (e.g. the ``flush``), stamped now on the clock of the
+    DDS ``received_timestamp`` its messages carry: the system clock (``time.time_ns``)."""
+    return Item(kind, payload, time.time_ns())
 
 
 @dataclass
