@@ -391,7 +391,9 @@ class OnlinePredictor:
         slot = {tid: k for k, tid in enumerate(scene_ids)}
         candidates = []
         for tid in object_ids:
-            if not bool(valid[slot[tid]].all()):
+            # no history at all: first seen in a frame that repeats the last stamp (a
+            # republished frame, a tracker stuck at stamp 0), which adds no history
+            if tid not in slot or not bool(valid[slot[tid]].all()):
                 skipped[tid] = "history"
             else:
                 candidates.append(tid)

@@ -173,6 +173,25 @@ def test_time_going_backwards_resets() -> None:
     assert not again.reset
 
 
+def test_a_new_vehicle_in_a_frame_that_repeats_the_stamp_is_skipped_not_a_crash() -> None:
+    """A republished frame, or a tracker stuck at one stamp, brings a vehicle never seen
+    before: a repeated stamp adds no history, so it has none (this raised KeyError in the
+    node's callback: predictor_node exit 1). It is skipped for history; the known one is
+    predicted as before, and the new one gets its history from the next fresh frame."""
+    online = OnlinePredictor(_model())
+    online.set_road(ROAD)
+    for k in range(60):
+        online.update(_frame(k, [1]))
+    repeated = _frame(59, [1, 2])
+    for _ in range(2):
+        result = online.update(repeated)
+        assert result.skipped == {2: "history"}
+        assert [p.object_id for p in result.predictions.predictions] == [1]
+    assert 2 not in online.tracked_ids
+    online.update(_frame(60, [1, 2]))
+    assert 2 in online.tracked_ids
+
+
 def test_no_road_invalid_and_duplicate_tracks() -> None:
     online = OnlinePredictor(_model())
     frame = _frame(0, [1])
