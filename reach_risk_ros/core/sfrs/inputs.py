@@ -71,9 +71,12 @@ def prediction_tensor(
         raise PredictionError("negative maneuver probability or sigma in prediction")
     if float(np.abs(t[5]).max()) > 1.0:
         raise PredictionError("correlation |rho| > 1 in prediction")
-    total = t[0].sum(axis=0)
+    with np.errstate(over="ignore"):  # an overflow is refused just below, not warned of
+        total = t[0].sum(axis=0)
     if float(total.min()) <= 0:
         raise PredictionError("maneuver probabilities of a step sum to 0")
+    if not bool(np.isfinite(total).all()):  # finite values whose sum overflows (1e308 + 1e308)
+        raise PredictionError("maneuver probabilities of a step sum to infinity")
     t[0] = t[0] / total
     tensor = torch.from_numpy(t)
     return tensor if device.type == "cpu" else tensor.to(device)

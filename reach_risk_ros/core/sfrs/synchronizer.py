@@ -362,6 +362,11 @@ class FrameSynchronizer:
         return self._beliefs.get(object_id)
 
 
+#: what an RMW without sequence numbers reports (RMW_MESSAGE_INFO_SEQUENCE_NUMBER_UNSUPPORTED,
+#: UINT64_MAX in rmw/types.h); rclpy passes it on as an int, never None
+SEQUENCE_NUMBER_UNSUPPORTED = 2**64 - 1
+
+
 class SequenceGaps:
     """Frames lost before the node, from the publisher's sequence numbers (1, 2, ... per writer).
 
@@ -369,8 +374,8 @@ class SequenceGaps:
     missing before it: ``seq - last - 1`` when one publisher is matched. A number not above the
     last one is a new publisher (restarted replay) and only resets the baseline. With several
     publishers the numbers of different writers interleave (Jazzy's MessageInfo has no
-    publisher id), so nothing is counted and ``paused`` says why; ``seq is None`` (the RMW
-    does not report sequence numbers) sets ``unsupported``.
+    publisher id), so nothing is counted and ``paused`` says why; the RMW's "unsupported"
+    number (:data:`SEQUENCE_NUMBER_UNSUPPORTED`) or None sets ``unsupported``.
     """
 
     def __init__(self) -> None:
@@ -390,7 +395,7 @@ class SequenceGaps:
 
     def observe(self, seq: int | None, publishers: int = 1) -> int:
         """Frames missing before this message (0 when none or not countable)."""
-        if seq is None:
+        if seq is None or seq == SEQUENCE_NUMBER_UNSUPPORTED:
             self.unsupported = True
             self._last = None
             return 0

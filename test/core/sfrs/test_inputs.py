@@ -114,6 +114,15 @@ def test_malformed_predictions_are_rejected(
         prediction_tensor(bad, 5, 0.4, paper_grid.device)
 
 
+def test_probabilities_whose_sum_overflows_are_rejected(paper_grid: SfrsGrid) -> None:
+    """Two finite weights of 1e308 sum to inf: normalised they were all 0, and the vehicle
+    came out ESTIMATED with P_col 0."""
+    pred = make_prediction(modes=((Maneuver.KEEP, 1e308, 0.0, 0.0, 1.0, 0.5, 0.0),
+                                  (Maneuver.LEFT, 1e308, 0.0, 0.5, 1.0, 0.5, 0.0)))
+    with pytest.raises(PredictionError, match="sum to infinity"):
+        prediction_tensor(pred, 5, 0.4, paper_grid.device)
+
+
 def test_prediction_dt_and_modes_are_checked(paper_grid: SfrsGrid) -> None:
     with pytest.raises(PredictionError, match="differs from the SFRS step"):
         prediction_tensor(make_prediction(dt_s=0.2), 5, 0.4, paper_grid.device)

@@ -186,6 +186,13 @@ def test_sequence_gaps() -> None:
     assert gaps.unsupported
     assert gaps.detection == "unsupported by the RMW (no sequence numbers)"
     assert gaps.lost == 9
+    # what rclpy really passes from an RMW without sequence numbers: UINT64_MAX each time
+    # (before, every message after the first counted as a restarted publisher)
+    fresh = SequenceGaps()
+    assert [fresh.observe(2**64 - 1) for _ in range(3)] == [0, 0, 0]
+    assert fresh.unsupported
+    assert (fresh.restarts, fresh.lost) == (0, 0)
+    assert fresh.detection == "unsupported by the RMW (no sequence numbers)"
 
 
 def test_unknown_policy_is_refused(settings: SfrsConfig) -> None:
