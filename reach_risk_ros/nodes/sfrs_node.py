@@ -305,7 +305,7 @@ class SfrsNode(Node):
                 outputs += monitor.release()
         for output in outputs:
             self._publish(output)
-        self._pending.update(monitor.has_pending, time.monotonic())
+        self._pending.update(monitor.oldest_pending_stamp, time.monotonic())
 
     def _feed(self, item: Item) -> list[MonitorOutput]:
         """One item to the monitor (the non-/tracks messages converted first); a message that

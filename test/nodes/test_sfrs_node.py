@@ -346,6 +346,10 @@ def test_an_unexpected_error_in_the_worker_stops_the_node_with_its_traceback(
                 executor.spin_once(timeout_sec=0.05)
             except rclpy.executors.ExternalShutdownException:
                 break  # what ends rclpy.spin in run_node
+            except RuntimeError:  # RCLError: shut down between the check and the wait
+                if context.ok():
+                    raise
+                break
         assert isinstance(node.fatal_error, RuntimeError)
         assert "injected fault in add_tracks" in str(node.fatal_error)
         deadline = time.monotonic() + WAIT_S

@@ -104,9 +104,14 @@ class Inbox:
 
 
 class PendingSince:
-    """Since when the monitor has held a frame back for inputs still missing, shared by the
-    worker (which knows after each batch whether frames are held) and the executor's timer
-    (which asks for a flush once they were held ``wait_s``).
+    """Since when the oldest frame the monitor holds back for missing inputs has waited,
+    shared by the worker (which knows after each batch which frame that is) and the executor's
+    timer (which asks for a flush once it waited ``wait_s``).
+
+    The wait is that frame's own: when it is computed (its inputs came, or a newer frame
+    superseded it) and another frame waits, that one's wait starts afresh. (It once ran on
+    from the first frame of a run of waiting frames, so a newer frame was flushed without
+    its inputs after less than ``wait_s``.)
 
     Both threads read and write it, so every read-and-write is one locked step: the timer once
     read the time, the worker cleared it, and the timer's next read of it was None (the
@@ -115,16 +120,17 @@ class PendingSince:
 
     def __init__(self) -> None:
         self._since: float | None = None
+        self._stamp: int | None = None
         self._lock = threading.Lock()
 
-    def update(self, pending: bool, now: float) -> None:
-        """After a batch: start the wait at ``now`` [s, monotonic] if frames are held and none
-        was running; end it if none are held."""
+    def update(self, oldest_stamp: int | None, now: float) -> None:
+        """After a batch: ``oldest_stamp`` [ns] is the oldest waiting frame (None: none waits);
+        a frame other than the one waited for starts a new wait at ``now`` [s, monotonic]."""
         with self._lock:
-            if not pending:
-                self._since = None
-            elif self._since is None:
-                self._since = now
+            if oldest_stamp is None:
+                self._since = self._stamp = None
+            elif oldest_stamp != self._stamp or self._since is None:
+                self._since, self._stamp = now, oldest_stamp
 
     def due(self, now: float, wait_s: float) -> bool:
         """True once per wait, when frames have been held at least ``wait_s`` [s] at ``now``;

@@ -161,6 +161,11 @@ class RiskMonitor:
         return self.inputs.pending_frames
 
     @property
+    def oldest_pending_stamp(self) -> int | None:
+        """Stamp [ns] of the oldest frame waiting for its inputs (None: none waits)."""
+        return self.inputs.oldest_pending_stamp
+
+    @property
     def frames_skipped(self) -> int:
         """Frames skipped by policy ``latest`` (total)."""
         return self.inputs.frames_skipped

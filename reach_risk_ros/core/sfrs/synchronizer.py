@@ -266,6 +266,11 @@ class FrameSynchronizer:
         """Number of frames waiting (more than one only while held or behind)."""
         return len(self._pending)
 
+    @property
+    def oldest_pending_stamp(self) -> int | None:
+        """Stamp [ns] of the oldest frame waiting for its inputs (None: none waits)."""
+        return self._pending[0].frame.stamp_ns if self._pending else None
+
     def belief_of(self, object_id: int) -> tuple[float, ...]:
         """Current belief of a vehicle (empty when none is kept)."""
         tracker = self._beliefs.get(object_id)

@@ -106,15 +106,25 @@ def test_depth_must_be_positive() -> None:
 def test_pending_since_is_due_once_per_wait_and_a_new_wait_starts_after_it() -> None:
     pending = PendingSince()
     assert not pending.due(now=100.0, wait_s=0.1)  # nothing held
-    pending.update(True, now=1.0)
-    pending.update(True, now=1.05)  # still held: the wait began at 1.0
+    pending.update(10, now=1.0)  # frame 10 waits
+    pending.update(10, now=1.05)  # still frame 10: its wait began at 1.0
     assert not pending.due(now=1.09, wait_s=0.1)
     assert pending.due(now=1.10, wait_s=0.1)
     assert not pending.due(now=5.0, wait_s=0.1)  # once: the flush was queued
-    pending.update(True, now=6.0)  # held again after the flush: a new wait
+    pending.update(20, now=6.0)  # another frame waits: a new wait
     assert not pending.due(now=6.05, wait_s=0.1)
-    pending.update(False, now=6.06)  # the inputs came
+    pending.update(None, now=6.06)  # its inputs came
     assert not pending.due(now=9.0, wait_s=0.1)
+
+
+def test_a_newer_frame_waits_its_own_time_once_the_older_one_is_computed() -> None:
+    """Frame 10 waits from 1.00 s; frame 11 comes at 1.04 s and supersedes it (computed), so
+    frame 11 waits from 1.04 s: no flush at 1.10 s (it was flushed then, after 0.06 s)."""
+    pending = PendingSince()
+    pending.update(10, now=1.00)
+    pending.update(11, now=1.04)
+    assert not pending.due(now=1.10, wait_s=0.1)
+    assert pending.due(now=1.15, wait_s=0.1)
 
 
 def test_pending_since_between_a_busy_worker_and_a_timer_never_fails() -> None:
@@ -129,7 +139,7 @@ def test_pending_since_between_a_busy_worker_and_a_timer_never_fails() -> None:
     def worker() -> None:
         i = 0
         while time.monotonic() < stop:
-            pending.update(i % 3 != 0, time.monotonic())
+            pending.update(i if i % 3 else None, time.monotonic())
             i += 1
 
     def timer() -> None:
