@@ -24,6 +24,12 @@ reported in ``frames_lost``. An unexpected error in
 the worker is logged with its traceback and stops the node with exit code 1 (the launcher
 restarts it), never a silent stop.
 
+What both threads touch: the ``Inbox``, the ``PendingSince`` of the input wait and the
+``InputWatch`` of each input are locked (each read-and-write one step; unlocked, two of them
+crashed or miscounted); every ``SfrsCounters`` field has one writer thread; the rest are
+single attribute stores (atomic under the GIL) or thread-safe rclpy calls (publish, logging).
+The worker builds its own propagators (per thread) before its first frame.
+
 Publishes:
   /collision_risk (CollisionRiskArray), /collision_alert (std_msgs/Bool, any alert),
   /risk_markers (visualization_msgs/MarkerArray: the SFRS position cells above
