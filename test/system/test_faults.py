@@ -73,12 +73,14 @@ class Observer:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.risks: list[tuple[float, CollisionRiskArray]] = []
+        #: the /collision_risk writer's sequence number of each message in ``risks`` (a
+        #: jump means the observer itself lost messages; a restarted writer starts at 1)
+        self.risk_seqs: list[int] = []
         self.outputs: dict[str, list[tuple[float, int]]] = {
             "/brs_gate": [], "/predictions": [], "/tracks": []}
         self.diagnostics: list[tuple[float, Any]] = []
         n = self.node
-        n.create_subscription(CollisionRiskArray, "/collision_risk",
-                              lambda m: self.risks.append((time.monotonic(), m)),
+        n.create_subscription(CollisionRiskArray, "/collision_risk", self._on_risk,
                               _deep(qos_for("/collision_risk")))
         for topic, msg_type in (("/brs_gate", BrsGateArray),
                                 ("/predictions", AccelPredictionArray),
@@ -86,6 +88,17 @@ class Observer:
             n.create_subscription(msg_type, topic, self._output(topic), _deep(qos_for(topic)))
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
                               qos_for("/diagnostics"))
+
+    def _on_risk(self, msg: CollisionRiskArray, info: dict[str, Any]) -> None:
+        self.risks.append((time.monotonic(), msg))
+        self.risk_seqs.append(int(info.get("publication_sequence_number") or 0))
+
+    def lost_here(self, after: float, until: float) -> int:
+        """/collision_risk messages that arrived in (after, until] seemed to miss: the
+        writer's sequence numbers skipped them (this observer lost them, not the pipeline)."""
+        seqs = [q for (t, _), q in zip(self.risks, self.risk_seqs, strict=True)
+                if after <= t <= until]
+        return sum(b - a - 1 for a, b in itertools.pairwise(seqs) if b > a + 1)
 
     def _output(self, topic: str) -> Callable[[Any], None]:
         def note(msg: Any) -> None:
@@ -310,17 +323,25 @@ def test_kill_each_node_during_a_replay_then_replay_twice(
     killed, back = windows["sfrs_node"]
     sent_while_down = sum(killed - 0.5 <= t <= back + 0.5 for t, _ in obs.outputs["/tracks"])
     arrival = {conv.stamp_to_ns(m.header.stamp): t for t, m in obs.computed()}
-    mismatches = []
+    mismatches: list[tuple[float, float, int, int, int, float]] = []
+    lost_by_observer: list[tuple[float, float, int, int, int, float]] = []
     for (s0, _), (s1, m1) in itertools.pairwise(answered):
         gap = index[s1] - index[s0] - 1
         counted = int(m1.frames_skipped) + int(m1.frames_lost)
         if gap != counted:
-            mismatches.append(((s0 - stamps[0]) / 1e9, (s1 - stamps[0]) / 1e9, gap,
-                               int(m1.frames_skipped), int(m1.frames_lost),
-                               round(arrival[s1] - killed, 2)))
+            row = ((s0 - stamps[0]) / 1e9, (s1 - stamps[0]) / 1e9, gap,
+                   int(m1.frames_skipped), int(m1.frames_lost),
+                   round(arrival[s1] - killed, 2))
+            # answers published but lost on the way to this observer (its reader fell behind
+            # the writer's history): a planner's loss, told apart by the writer's sequence
+            # numbers, not a frame the pipeline failed to account for
+            if obs.lost_here(arrival[s0], arrival[s1]):
+                lost_by_observer.append(row)
+            else:
+                mismatches.append(row)
     print(f"fault: unaccounted gaps (from s, to s, gap, skipped, lost, arrival after the "
           f"sfrs_node kill): {mismatches}; /tracks sent while sfrs_node was down "
-          f"{sent_while_down}")
+          f"{sent_while_down}; gaps from answers this observer lost: {lost_by_observer}")
     # only across the sfrs_node restart (the new node counts afresh), and at most what was
     # sent while it was down (the replay publishes in bursts when it fell behind)
     assert len(mismatches) <= 1, mismatches
