@@ -44,21 +44,27 @@ Doubtful behaviour seen while writing this (kept as it is, reported, not asserte
 - brs_gate_node ignores the objects' sizes: a vehicle 3e38 m long in the ego's lane, 25 m
   ahead at the ego's speed, overlaps the ego now, yet the gate says IN_DOMAIN verified_safe and
   sfrs_node answers SAFE_BY_BRS with P_col 0 (the SFRS alone gives P_col 1). README: SAFE_BY_BRS
-  means "the ego can avoid a collision for 2 s whatever the other does". That single case is
-  ``test_a_huge_box_overlapping_the_ego_is_never_verified_safe``, an explicit strict xfail.
+  means "the ego can avoid a collision for 2 s whatever the other does". The table was solved
+  for two 4 m x 2 m boxes (docs/design.md) and core/brs/relative.py ``gate_frame`` looks up the
+  box centres only; the same holds for a real truck (``gate_frame`` in-process: an 18 m truck
+  whose centre is 9 m ahead in the ego's lane overlaps the ego and is verified safe, V 4.96).
+  That single case is ``test_a_huge_box_overlapping_the_ego_is_never_verified_safe``, an
+  explicit strict xfail.
 - an object with the ego's id is predicted from the ego's own history by predictor_node (its
   "duplicate object ids [1]: first occurrence used" is the ego); sfrs_node then uses that
   prediction for the object.
 - predictor_node logs "time went backwards (replay restarted?): histories reset" on every
-  backward stamp, not throttled (12 lines in 6 s here; the README's ``warn_throttle_s`` says
-  bad-input lines are throttled); not asserted, since the README's "time going backwards" row
-  promises the line, not its rate.
+  backward stamp, not throttled (12 lines in 6 s in a trial run with 11 backward or zero
+  stamps), where the README's ``warn_throttle_s`` says bad-input lines are throttled; not
+  asserted, since the README's "time going backwards" row promises the line, not its rate.
 - brs_gate_node prints numpy's "RuntimeWarning: invalid value encountered in cast"
   (core/brs/table.py, ``interpolate``) for a 1e300 coordinate, once, outside its logger; the
   status (OUT_OF_DOMAIN) is right.
 - finite but huge accelerations or sizes make predictor_node publish non-finite predictions
-  (no log line there); sfrs_node refuses them per vehicle (DEGRADED "invalid prediction"), also
-  for good vehicles of the same frame whose features include the hostile neighbour.
+  (no log line there); sfrs_node refuses them per vehicle (DEGRADED "invalid prediction"); with
+  a huge ego acceleration (the ego is in every vehicle's features) that hits the good vehicles
+  of the frame too (core in-process: the cut-in DEGRADED "prediction for object 2 is not
+  finite").
 """
 
 from __future__ import annotations
@@ -429,9 +435,10 @@ def test_a_hostile_track_stream_neither_crashes_nor_vanishes(
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "defect: brs_gate_node ignores the object's length/width (core/brs/relative.py gate_frame "
-    "looks up the box centres only), so a 3e38 m long vehicle overlapping the ego is "
-    "IN_DOMAIN verified_safe and sfrs_node answers SAFE_BY_BRS with P_col 0"))
+    "defect: brs_gate_node ignores the object's length/width (the table assumes 4 m x 2 m "
+    "boxes; core/brs/relative.py gate_frame looks up the box centres only), so a 3e38 m long "
+    "vehicle overlapping the ego (as an 18 m truck 9 m ahead) is IN_DOMAIN verified_safe and "
+    "sfrs_node answers SAFE_BY_BRS with P_col 0"))
 def test_a_huge_box_overlapping_the_ego_is_never_verified_safe(
         fuzz_client: FuzzClient, live_pipeline: NodeProcesses) -> None:
     sender = Sender(fuzz_client)
