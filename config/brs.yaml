@@ -20,6 +20,9 @@ brs_gate_node:
     # Was 2.25 m for the table with 9 deg psi_rel nodes, which the same closed loop showed
     # needing 2.24 m (the lookup between its psi nodes). The aligned slice alone (`brs
     # accuracy`) would need 0.23 m. 0.0 = the paper's rule (not safe). Read-only.
+    # Vehicles larger than the table's 4 m x 2 m boxes need more: the gate requires
+    # V > margin_m + their size excess (core/brs/relative.py size_excess_m; 0.27 m for a
+    # 4.5 m x 2 m car beside a 4 m ego, 7.9 m for an 18 m truck).
     margin_m: 1.3
     # Input staleness ("no data" is never "no risk"): /tracks older than input_warn_after_s is
     # late (/diagnostics WARN), older than input_stale_after_s stale (/diagnostics ERROR, the

@@ -267,7 +267,10 @@ class PredictorNode(Node):
         for why in result.skipped.values():
             self._skipped_in_period[why] = self._skipped_in_period.get(why, 0) + 1
         if result.reset:
-            self.get_logger().warning("time went backwards (replay restarted?): histories reset")
+            # throttled like bad input (a tracker stuck at stamp 0 resets every other frame);
+            # /diagnostics counts every reset (time_resets)
+            self._warn.warn("time reset",
+                            "time went backwards (replay restarted?): histories reset")
         reasons = sorted(set(result.skipped.values()) - {"history"})
         if reasons:
             detail = {r: [i for i, why in result.skipped.items() if why == r] for r in reasons}

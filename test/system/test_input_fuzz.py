@@ -41,22 +41,20 @@ no risks when the ego is valid and in ``road``, refused otherwise); an empty or 
 
 Doubtful behaviour seen while writing this (kept as it is, reported, not asserted away):
 
-- brs_gate_node ignores the objects' sizes: a vehicle 3e38 m long in the ego's lane, 25 m
-  ahead at the ego's speed, overlaps the ego now, yet the gate says IN_DOMAIN verified_safe and
-  sfrs_node answers SAFE_BY_BRS with P_col 0 (the SFRS alone gives P_col 1). README: SAFE_BY_BRS
-  means "the ego can avoid a collision for 2 s whatever the other does". The table was solved
-  for two 4 m x 2 m boxes (docs/design.md) and core/brs/relative.py ``gate_frame`` looks up the
-  box centres only; the same holds for a real truck (``gate_frame`` in-process: an 18 m truck
-  whose centre is 9 m ahead in the ego's lane overlaps the ego and is verified safe, V 4.96).
-  That single case is ``test_a_huge_box_overlapping_the_ego_is_never_verified_safe``, an
-  explicit strict xfail.
+- brs_gate_node ignored the objects' sizes (fixed the same day): a vehicle 3e38 m long in the
+  ego's lane, 25 m ahead at the ego's speed, overlaps the ego now, yet the gate said IN_DOMAIN
+  verified_safe and sfrs_node answered SAFE_BY_BRS with P_col 0 (the SFRS alone gives P_col 1);
+  the same for a real truck (an 18 m truck whose centre is 9 m ahead, V 4.96). The table was
+  solved for two 4 m x 2 m boxes; the gate now adds the size excess to its margin
+  (core/brs/relative.size_excess_m). ``test_a_huge_box_overlapping_the_ego_is_never_verified_safe``
+  keeps the case.
 - an object with the ego's id is predicted from the ego's own history by predictor_node (its
   "duplicate object ids [1]: first occurrence used" is the ego); sfrs_node then uses that
   prediction for the object.
-- predictor_node logs "time went backwards (replay restarted?): histories reset" on every
+- predictor_node logged "time went backwards (replay restarted?): histories reset" on every
   backward stamp, not throttled (12 lines in 6 s in a trial run with 11 backward or zero
-  stamps), where the README's ``warn_throttle_s`` says bad-input lines are throttled; not
-  asserted, since the README's "time going backwards" row promises the line, not its rate.
+  stamps); since 2026-12-22 it is throttled by ``warn_throttle_s`` like bad input (every reset
+  is still counted in ``time_resets``).
 - brs_gate_node prints numpy's "RuntimeWarning: invalid value encountered in cast"
   (core/brs/table.py, ``interpolate``) for a 1e300 coordinate, once, outside its logger; the
   status (OUT_OF_DOMAIN) is right.
@@ -434,11 +432,6 @@ def test_a_hostile_track_stream_neither_crashes_nor_vanishes(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "defect: brs_gate_node ignores the object's length/width (the table assumes 4 m x 2 m "
-    "boxes; core/brs/relative.py gate_frame looks up the box centres only), so a 3e38 m long "
-    "vehicle overlapping the ego (as an 18 m truck 9 m ahead) is IN_DOMAIN verified_safe and "
-    "sfrs_node answers SAFE_BY_BRS with P_col 0"))
 def test_a_huge_box_overlapping_the_ego_is_never_verified_safe(
         fuzz_client: FuzzClient, live_pipeline: NodeProcesses) -> None:
     sender = Sender(fuzz_client)

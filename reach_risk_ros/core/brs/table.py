@@ -112,8 +112,25 @@ class LookupResult:
     verified_safe: NDArray[np.bool_]
 
 
+#: the boxes of a table whose metadata does not say (the paper's 4 m x 2 m vehicles)
+DEFAULT_BOX_M = (4.0, 2.0)
+
+
 class ValueTable:
     """A loaded value table with vectorised multilinear interpolation."""
+
+    @property
+    def box_size_m(self) -> tuple[float, float]:
+        """(length, width) [m] of the two boxes whose overlap the table's target encodes
+        (metadata ``dynamics.vehicle_length_m`` / ``vehicle_width_m``; else DEFAULT_BOX_M)."""
+        dynamics = self.metadata.get("dynamics", {})
+        return (float(dynamics.get("vehicle_length_m", DEFAULT_BOX_M[0])),
+                float(dynamics.get("vehicle_width_m", DEFAULT_BOX_M[1])))
+
+    @property
+    def psi_max_rad(self) -> float:
+        """Largest |psi_rel| [rad] in the table's domain (at most pi / 2)."""
+        return min(max(abs(self.grid.lo[2]), abs(self.grid.hi[2])), math.pi / 2)
 
     def __init__(self, values: NDArray[Any], grid: Grid, metadata: dict[str, Any], path: str):
         if values.ndim != 5 or tuple(values.shape) != grid.shape:
@@ -153,8 +170,8 @@ class ValueTable:
         states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
         u = (states - self._lo) * self._inv_step
         inside = ((u >= -DOMAIN_TOLERANCE) & (u <= self._upper + DOMAIN_TOLERANCE)).all(axis=1)
-        if not inside.all():
-            u = np.where(np.isfinite(u), u, 0.0)
+        if not inside.all():  # (masked out; kept finite and small so the cast cannot overflow)
+            u = np.clip(np.where(np.isfinite(u), u, 0.0), -1.0, self._upper + 1.0)
         cell = u.astype(np.int64)  # truncation; equals floor wherever the state is inside
         np.clip(cell, 0, self._last_cell, out=cell)
         frac = u - cell
@@ -227,8 +244,9 @@ class ValueTable:
         value = math.fsum(c * w for c, w in zip(corners, weights, strict=True))
         return value, int(GateStatus.IN_DOMAIN), value > margin_m
 
-    def lookup(self, states: FloatArray, margin_m: float = 0.0) -> LookupResult:
-        """Gate lookup of ``states`` (N, 5): value, status and verified_safe (V > margin)."""
+    def lookup(self, states: FloatArray, margin_m: float | FloatArray = 0.0) -> LookupResult:
+        """Gate lookup of ``states`` (N, 5): value, status and verified_safe (V > margin;
+        ``margin_m`` one value or one per state)."""
         states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
         value, inside = self.interpolate(states)
         if inside.all():

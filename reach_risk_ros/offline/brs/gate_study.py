@@ -16,7 +16,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from reach_risk_ros.core.brs.relative import gate_frame
+from reach_risk_ros.core.brs.relative import gate_frame, size_excess_m
 from reach_risk_ros.core.brs.table import ValueTable
 from reach_risk_ros.core.types import Frame, GateStatus
 
@@ -80,7 +80,8 @@ def safe_shares(
     table: ValueTable, frames: Iterable[Frame], margins_m: Sequence[float], *,
     relative_frame: str = "ego_body",
 ) -> dict[str, Any]:
-    """Share of object-frames verified safe (in domain and V > margin), per margin.
+    """Share of object-frames verified safe (in domain and V > margin + the vehicles' size
+    excess, as the gate decides: ``core/brs/relative.size_excess_m``), per margin.
 
     Returns ``{"object_frames": n, "frames": k, "out_of_domain_share": s,
     "verified_safe_share": {margin: share}}`` (shares in [0, 1]).
@@ -90,13 +91,14 @@ def safe_shares(
     for frame in frames:
         frames_seen += 1
         gate = gate_frame(table, frame, 0.0, relative_frame)
-        for result in gate.results:
+        for other, result in zip(frame.objects, gate.results, strict=True):
             total += 1
             if result.status != GateStatus.IN_DOMAIN:
                 outside += 1
                 continue
+            excess = size_excess_m(table, frame.ego, other)
             for m in margins_m:
-                if result.value > m:
+                if result.value > m + excess:
                     safe[margin_key(m)] += 1
     return {
         "object_frames": total,

@@ -49,6 +49,23 @@ def test_overlap_is_unsafe_and_far_ahead_is_safe(table: ValueTable) -> None:
     assert list(result.verified_safe) == [False, True]
 
 
+def test_a_truck_overlapping_the_ego_is_never_verified_safe(table: ValueTable) -> None:
+    """The table's target is the overlap of two 4 m x 2 m boxes. An 18 m x 2.5 m truck whose
+    centre is 9 m ahead in the ego's lane overlaps the ego (its rear is 0 m ahead of the ego's
+    centre) but the table's V there is about 5 m: it was "verified safe". The gate adds the size
+    excess (core/brs/relative.size_excess_m) to the margin; the same truck far ahead stays
+    verified, a 4 m car at 9 m is as before."""
+    ego = Track(id=0, x=0.0, y=0.0, vx=30.0, vy=0.0)
+    truck = Track(id=1, x=9.0, y=0.0, vx=30.0, vy=0.0, length=18.0, width=2.5)
+    far_truck = Track(id=2, x=30.0, y=0.0, vx=30.0, vy=0.0, length=18.0, width=2.5)
+    car = Track(id=3, x=9.0, y=0.0, vx=30.0, vy=0.0)
+    gate = gate_frame(table, Frame(0, "road", ego, (truck, far_truck, car)), margin_m=1.3)
+    values = [r.value for r in gate.results]
+    assert values[0] > 1.3 + 2.0  # the table alone would verify it
+    assert [r.verified_safe for r in gate.results] == [False, True, values[2] > 1.3]
+    assert all(r.status == GateStatus.IN_DOMAIN for r in gate.results)
+
+
 @pytest.mark.slow
 def test_brs_unsafe_area_lies_inside_the_frs_unsafe_area(table: ValueTable) -> None:
     xs = np.arange(0.0, 40.0 + 1e-9, 0.5)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -144,6 +145,18 @@ def test_outside_domain_and_non_finite_states() -> None:
     assert np.isnan(result.values[1:]).all()
     # a margin makes the gate stricter
     assert not table.lookup(states[:1], margin_m=1.5).verified_safe[0]
+
+
+def test_huge_finite_coordinates_are_out_of_domain_without_a_numpy_warning() -> None:
+    """1e300 m once overflowed the int64 cell index: numpy's RuntimeWarning in the node's
+    stderr, outside its logger (the status was right)."""
+    table = ValueTable(np.ones(GRID.shape, dtype=np.float32), GRID, {}, "<memory>")
+    states = np.array([[1e300, 0.0, 0.0, 30.0, 30.0], [0.0, -1e300, 0.0, 1e300, 30.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = table.lookup(states)
+    assert list(result.status) == [GateStatus.OUT_OF_DOMAIN] * 2
+    assert not result.verified_safe.any()
 
 
 def test_single_query_fast_path_agrees_with_batch() -> None:
