@@ -97,6 +97,7 @@ def compute_table(
         checkpoint_path=checkpoint_path,
         fingerprint=fingerprint,
         progress=progress,
+        cropped=config.pad_cells,
     )
     stored = crop_padding(result.values, config.pad_cells).astype(config.storage_dtype)
     meta["solve"] = {

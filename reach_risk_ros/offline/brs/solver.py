@@ -262,12 +262,17 @@ def solve(
     fingerprint: str = "",
     progress: bool = True,
     on_step: Callable[[int, int], None] | None = None,
+    cropped: tuple[tuple[int, int], ...] | None = None,
 ) -> SolveResult:
     """Backward reachable tube V(x, horizon_s) from target values ``target`` (grid.shape).
 
     ``snapshot_taus``: times-to-go [s] at which copies of V are kept (rounded to the step grid).
     With ``checkpoint_path`` the state is saved every ``settings.checkpoint_every_steps`` steps
-    and an existing checkpoint with the same ``fingerprint`` is resumed.
+    and an existing checkpoint with the same ``fingerprint`` is resumed. ``cropped``: (below,
+    above) nodes per axis that the caller cuts off (``compute.crop_padding``); the split scheme
+    then solves v_sur nodes only while the kept ones depend on them (``split.speed_windows``:
+    the kept values and snapshots are the same bit for bit, the cut-off ones NaN); ``lf``
+    solves every node.
     """
     from tqdm import tqdm
 
@@ -282,6 +287,8 @@ def solve(
             cast(Any, problem), target, horizon_s, settings, snapshot_taus=snapshot_taus,
             checkpoint_path=checkpoint_path, fingerprint=fingerprint, progress=progress,
             on_step=on_step,
+            keep_v_sur=None if cropped is None else (
+                cropped[4][0], problem.grid.shape[4] - cropped[4][1]),
         )
     grid = problem.grid
     if tuple(target.shape) != grid.shape:

@@ -111,17 +111,35 @@ def shift_candidates(
     return out
 
 
+def interpolation_nodes(shift: FloatArray) -> tuple[NDArray[np.int64], FloatArray]:
+    """(i0, w) of the linear interpolation at node index + shift, clamped to the axis: the
+    value at node j is V[i0[j]] + w[j] (V[i0[j] + 1] - V[i0[j]]), so node j reads nodes
+    i0[j] and i0[j] + 1 (both, also where w is 0 or 1)."""
+    n = shift.shape[0]
+    q = np.clip(np.arange(n) + shift, 0.0, n - 1.0)
+    i0 = np.clip(np.floor(q).astype(np.int64), 0, n - 2)
+    return i0, q - i0
+
+
 class _Shift:
-    """Linear interpolation of V at node index + shift (clamped to the axis) along ``axis``."""
+    """Linear interpolation of V at node index + shift (clamped to the axis) along ``axis``.
+
+    ``window``: only the output nodes ``window[1]`` (a [lo, hi) range of the axis) are
+    computed, from an input that holds the nodes from ``window[0]`` on (the solve that shrinks
+    the v_sur range, ``speed_windows``); each output node reads the same two nodes with the same
+    weight as without the window."""
 
     def __init__(self, shift: FloatArray, axis: int, ndim: int, dtype: torch.dtype,
-                 device: torch.device) -> None:
-        n = shift.shape[0]
-        q = np.clip(np.arange(n) + shift, 0.0, n - 1.0)
-        i0 = np.clip(np.floor(q).astype(np.int64), 0, n - 2)
-        w = q - i0
+                 device: torch.device, *,
+                 window: tuple[int, tuple[int, int]] | None = None) -> None:
+        i0, w = interpolation_nodes(shift)
+        if window is not None:
+            first, (lo, hi) = window
+            i0, w = i0[lo:hi] - first, w[lo:hi]
+            if i0.size and i0.min() < 0:
+                raise ValueError(f"window {window} reads below its input's first node")
         shape = [1] * ndim
-        shape[axis] = n
+        shape[axis] = w.shape[0]
         self.axis = axis
         self.i0 = torch.as_tensor(i0, device=device)
         self.i1 = self.i0 + 1
@@ -145,8 +163,68 @@ def _blocks(shape: Sequence[int], axis: int, max_nodes: int) -> list[slice]:
     return [slice(k, min(k + width, shape[axis])) for k in range(0, shape[axis], width)]
 
 
+def speed_windows(shifts: Sequence[FloatArray], keep: tuple[int, int],
+                  n_macro: int) -> list[tuple[int, int]]:
+    """The v_sur nodes [lo, hi) whose values after macro step m = 0 (the target) .. n_macro
+    the solve needs so that the nodes ``keep`` ([lo, hi), the stored ones) are exact after
+    n_macro steps: entry n_macro is ``keep``, entry m - 1 the nodes that the speed sub-step of
+    macro step m reads for the nodes of entry m (``interpolation_nodes`` of every v_sur shift
+    candidate ``shifts``), entry m included.
+
+    Why computing only these nodes gives the stored values bit for bit: the padded v_sur nodes
+    are not stored; they only serve as the domain of dependence of the stored ones. Within one
+    macro step P(dt_v/2) S(dt_v) P(dt_v/2) the position sub-step P couples x, y, psi only (the
+    speeds are frozen at each node: its coefficients, dissipation bounds, Godunov flux kinks and
+    the min with the target are per node, its ENO2 stencils run along axes 0-2), so P maps the
+    values at one (v_ego, v_sur) node to new values at the same node; the speed sub-step S gives
+    node j the max-min over candidates of V[i0] + w (V[i0 + 1] - V[i0]), which reads v_sur
+    nodes i0[j], i0[j] + 1 of each candidate only (the face clamps are part of i0 and w, so a
+    face node inside a window keeps its saturated treatment). Every needed node is therefore
+    computed from the same operands by the same element-wise operations (the same order of
+    min / max over candidates, the same dt and dissipation, which are fixed before the first
+    step from the whole grid), whether its neighbours along v_sur are computed or not. The
+    windows only shrink: braking moves one node per step (dt_v = h / |a_min|) and accelerating
+    0.6 node, so S reads one node below and one above; with the shipped 10 + 6 pad cells the
+    window loses one node per step below and, once its top has come down from the 46 m/s face
+    (after 4 steps), one above, and the solve does about 604 of the 740 node-layers of
+    position sub-steps (the two halves of 10 macro steps on 37 v_sur nodes)."""
+    index = [interpolation_nodes(np.asarray(s, dtype=np.float64))[0] for s in shifts]
+    lo, hi = keep
+    out = [(lo, hi)]
+    for _ in range(n_macro):
+        below = min([lo, *(int(i0[lo:hi].min()) for i0 in index)])
+        above = max([hi, *(int(i0[lo:hi].max()) + 2 for i0 in index)])
+        lo, hi = below, above
+        out.append((lo, hi))
+    return out[::-1]
+
+
 def _index(axis: int, block: slice) -> tuple[slice, ...]:
     return (slice(None),) * axis + (block,)
+
+
+def _window(t: Tensor, window: tuple[int, int]) -> Tensor:
+    """``t`` restricted to the v_sur nodes ``window`` ([lo, hi))."""
+    return t[_index(SPEED_AXES[1], slice(*window))]
+
+
+def _major(t: Tensor) -> Tensor:
+    """V with v_sur as its first axis (contiguous): one v_sur node is a contiguous block."""
+    return t.permute(SPEED_AXES[1], 0, 1, 2, 3).contiguous()
+
+
+def _minor(t: Tensor) -> Tensor:
+    """The inverse of ``_major`` (a view in the grid's axis order)."""
+    return t.permute(1, 2, 3, 4, 0)
+
+
+def _embed(values: Tensor, window: tuple[int, int], n: int) -> NDArray[np.float64]:
+    """The window's values on the whole v_sur axis (float64), NaN outside it."""
+    shape = list(values.shape)
+    shape[SPEED_AXES[1]] = n
+    out = np.full(shape, np.nan)
+    out[_index(SPEED_AXES[1], slice(*window))] = values.cpu().double().numpy()
+    return out
 
 
 def _along(t: Tensor, axis: int, block: slice) -> Tensor:
@@ -183,12 +261,19 @@ def solve_split(
     progress: bool = True,
     on_step: Callable[[int, int], None] | None = None,
     position_block_bytes: int = 16 * 2**20,
+    keep_v_sur: tuple[int, int] | None = None,
 ) -> SolveResult:
     """Backward reachable tube with the split scheme (module doc); same contract as
     ``solver.solve``. Steps count the position sub-steps; checkpoints (every macro step when
     ``checkpoint_every_steps`` > 0) and snapshots lie on macro-step boundaries. Both sub-steps
     run in blocks of at most about ``position_block_bytes`` (v_ego nodes for the position
-    step, x nodes for the speed step; the same values as one block)."""
+    step, x nodes for the speed step; the same values as one block).
+
+    ``keep_v_sur`` = (lo, hi): only the v_sur nodes lo..hi-1 are needed (the stored ones; the
+    others are padding). Each macro step then solves only the nodes that those depend on
+    (``speed_windows``: the v_sur range shrinks as the solve advances; the same values there bit
+    for bit), the position step per v_sur node (one compiled shape for every window), and
+    ``values`` and each snapshot are NaN outside the nodes that were exact at that time."""
     from tqdm import tqdm
 
     _keep_freed_memory()
@@ -216,20 +301,27 @@ def solve_split(
             _Shift(s, SPEED_AXES[0], 5, dtype, device)
             for s in shift_candidates(*accelerations[0], dt_v, grid.step(SPEED_AXES[0]))
         ]
-        sur = [
-            _Shift(s, SPEED_AXES[1], 5, dtype, device)
-            for s in shift_candidates(*accelerations[1], dt_v, grid.step(SPEED_AXES[1]))
-        ]
+        sur_shifts = shift_candidates(*accelerations[1], dt_v, grid.step(SPEED_AXES[1]))
+        sur = [_Shift(s, SPEED_AXES[1], 5, dtype, device) for s in sur_shifts]
         target_t = torch.as_tensor(np.asarray(target), dtype=dtype, device=device)
+        n_vs = grid.shape[SPEED_AXES[1]]
+        windows = [(0, n_vs)] * (n_macro + 1)
+        if keep_v_sur is not None:
+            if not 0 <= keep_v_sur[0] < keep_v_sur[1] <= n_vs:
+                raise BrsConfigError(f"keep_v_sur {keep_v_sur} is not inside 0..{n_vs}")
+            windows = speed_windows(sur_shifts, keep_v_sur, n_macro)
+            windows = [(max(lo, 0), min(hi, n_vs)) for lo, hi in windows]
+        shrinking = any(w != (0, n_vs) for w in windows)
         phi = target_t.clone()
         start = 0
         if checkpoint_path is not None and checkpoint_path.exists():
             loaded, start = _load_checkpoint(checkpoint_path, fingerprint)
             phi = loaded.to(device=device, dtype=dtype)
+        phi = _window(phi, windows[start]).contiguous()
         snapshot_steps = {round(t / dt_v): t for t in snapshot_taus}
         snapshots: dict[int, NDArray[np.float64]] = {}
         if 0 in snapshot_steps:
-            snapshots[0] = target_t.cpu().double().numpy()
+            snapshots[0] = _embed(_window(target_t, windows[0]), windows[0], n_vs)
 
         g_axis = settings.godunov_axis
 
@@ -269,13 +361,34 @@ def solve_split(
         # The position step couples x, y, psi only: it is solved in blocks of v_ego nodes, each
         # small enough for the allocator to reuse its temporaries (``_keep_freed_memory``).
         blocks = _blocks(grid.shape, CHUNK_AXIS, position_block_bytes // DTYPE_BYTES[dtype])
-        block_args = [
+        block_args = [] if shrinking else [
             ({k: _along(v, CHUNK_AXIS, b) for k, v in coefficients.items()},
              [_along(v, CHUNK_AXIS, b) for v in alphas], _along(target_t, CHUNK_AXIS, b))
             for b in blocks
         ]
 
-        def step_fn(values: Tensor) -> Tensor:
+        # The shrinking solve keeps V with v_sur as the first axis during the position step
+        # (``_major``) and solves it per v_sur node: each block is a contiguous view of the
+        # same shape for every window (one compiled shape); its arguments are cut once.
+        node_args: dict[int, tuple[dict[str, Tensor], list[Tensor], Tensor]] = {}
+
+        def node_arguments(node: int) -> tuple[dict[str, Tensor], list[Tensor], Tensor]:
+            if node not in node_args:
+                b = slice(node, node + 1)
+                axis = SPEED_AXES[1]
+                node_args[node] = (
+                    {k: _along(v, axis, b) for k, v in coefficients.items()},
+                    [_along(v, axis, b) for v in alphas], _along(target_t, axis, b),
+                )
+            return node_args[node]
+
+        def step_fn(values: Tensor, window: tuple[int, int]) -> Tensor:
+            if shrinking:  # values: v_sur major, the nodes of ``window``
+                out = torch.empty_like(values)
+                for k in range(window[1] - window[0]):
+                    out[k] = block_fn(values[k].unsqueeze(-1), *node_arguments(window[0] + k))[
+                        ..., 0]
+                return out
             if len(blocks) == 1:
                 return block_fn(values, *block_args[0])
             out = torch.empty_like(values)
@@ -287,12 +400,13 @@ def solve_split(
 
         speed_blocks = _blocks(grid.shape, 0, position_block_bytes // DTYPE_BYTES[dtype])
 
-        def speed_block(values: Tensor, target_block: Tensor) -> Tensor:
+        def speed_block(values: Tensor, target_block: Tensor,
+                        shifts: Sequence[_Shift]) -> Tensor:
             best: Tensor | None = None
             for shift_e in ego:
                 moved = shift_e(values)
                 worst: Tensor | None = None
-                for shift_s in sur:
+                for shift_s in shifts:
                     candidate = shift_s(moved)
                     worst = candidate if worst is None else torch.minimum(worst, candidate)
                 assert worst is not None
@@ -300,42 +414,69 @@ def solve_split(
             assert best is not None
             return torch.minimum(best, target_block)
 
-        def speed_step(values: Tensor) -> Tensor:
-            """The speed sub-step in blocks of x nodes (it couples the speed axes only)."""
-            out = torch.empty_like(values)
+        def speed_step(values: Tensor, window_in: tuple[int, int],
+                       window_out: tuple[int, int]) -> Tensor:
+            """The speed sub-step in blocks of x nodes (it couples the speed axes only), from
+            the v_sur nodes ``window_in`` to those of ``window_out``."""
+            shifts = sur
+            if shrinking:
+                shifts = [
+                    _Shift(s, SPEED_AXES[1], 5, dtype, device, window=(window_in[0], window_out))
+                    for s in sur_shifts
+                ]
+                if any(int(s.i1.max()) >= window_in[1] - window_in[0] for s in shifts):
+                    raise ValueError(f"{window_out} reads above the v_sur nodes {window_in}")
+            target_out = _window(target_t, window_out)
+            shape = list(values.shape)
+            shape[SPEED_AXES[1]] = window_out[1] - window_out[0]
+            out = values.new_empty(shape)
             for b in speed_blocks:
-                out[b] = speed_block(values[b], target_t[b])
+                out[b] = speed_block(values[b], target_out[b], shifts)
             return out
         total = n_macro * 2 * n_sub
         bar = tqdm(total=total, initial=start * 2 * n_sub, desc="HJI solve (sl_speed)",
                    unit="step", disable=not progress)
         timings = {"position_s": 0.0, "speed_s": 0.0, "snapshots_and_checkpoints_s": 0.0}
+        layers = 0
+        if shrinking:
+            phi = _major(phi)
         for macro in range(start, n_macro):
             for half in range(2):
+                window = windows[macro + half]
                 t0 = time.perf_counter()
                 for _ in range(n_sub):
-                    phi = step_fn(phi)
+                    phi = step_fn(phi, window)
                     bar.update(1)
+                layers += n_sub * (window[1] - window[0])
                 t1 = time.perf_counter()
                 timings["position_s"] += t1 - t0
-                if half == 0:
-                    phi = speed_step(phi)
+                if half == 0 and shrinking:
+                    phi = _major(speed_step(_minor(phi), windows[macro], windows[macro + 1]))
+                    timings["speed_s"] += time.perf_counter() - t1
+                elif half == 0:
+                    phi = speed_step(phi, windows[macro], windows[macro + 1])
                     timings["speed_s"] += time.perf_counter() - t1
             t2 = time.perf_counter()
             done = macro + 1
             if done in snapshot_steps:
-                snapshots[done] = phi.cpu().double().numpy()
+                snapshots[done] = _embed(_minor(phi) if shrinking else phi, windows[done], n_vs)
             if (
                 checkpoint_path is not None
                 and settings.checkpoint_every_steps > 0
                 and done < n_macro
             ):
-                _save_checkpoint(checkpoint_path, phi, done, fingerprint)
+                saved = phi
+                if shrinking:  # the whole grid, NaN outside the window (a resume cuts it again)
+                    saved = torch.from_numpy(_embed(_minor(phi), windows[done], n_vs)).to(dtype)
+                _save_checkpoint(checkpoint_path, saved, done, fingerprint)
             timings["snapshots_and_checkpoints_s"] += time.perf_counter() - t2
             if on_step is not None:
                 on_step(done, n_macro)
         bar.close()
-        values = phi.cpu().numpy()
+        values: NDArray[np.float32] | NDArray[np.float64] = phi.cpu().numpy()
+        if shrinking:  # NaN outside the stored nodes; float64 -> float32 is exact
+            embedded = _embed(_minor(phi), windows[-1], n_vs)
+            values = embedded.astype(np.float32) if dtype == torch.float32 else embedded
     ordered = sorted(snapshots)
     return SolveResult(
         values=values,
@@ -348,5 +489,7 @@ def solve_split(
         cpu_seconds=time.process_time() - started_cpu,
         timings={**timings, "position_substeps": (n_macro - start) * 2 * n_sub,
                  "speed_steps": n_macro - start,
-                 "speed_candidates": len(ego) * len(sur)},
+                 "speed_candidates": len(ego) * len(sur),
+                 "v_sur_node_layers": layers,
+                 "v_sur_node_layers_unshrunk": (n_macro - start) * 2 * n_sub * n_vs},
     )

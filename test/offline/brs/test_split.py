@@ -180,3 +180,100 @@ def test_sl_speed_in_blocks_gives_the_same_values_bit_for_bit(compile_step: bool
                           position_block_bytes=2 * per_node * 4)
     assert np.array_equal(whole.values, blocked.values)
     assert whole.steps == blocked.steps
+
+
+def _padded_v_sur_problem() -> tuple[RelativeProblem, np.ndarray, tuple[tuple[int, int], ...]]:
+    """A small grid whose v_sur axis is padded like the shipped one (3 below, 2 above here)."""
+    pads = ((0, 0), (0, 0), (0, 0), (0, 0), (3, 2))
+    stored = Grid.from_steps((-10.0, -4.0, -math.radians(9), 26.0, 24.0),
+                             (20.0, 4.0, math.radians(9), 32.0, 30.0),
+                             (1.0, 0.8, math.radians(3), 1.0, 1.0))
+    grid = stored.pad_axes(pads)
+    base = load_config(DEFAULT_CONFIG)
+    return RelativeProblem(base.bounds, grid, "saturate"), target_values(grid, 4.0, 2.0), pads
+
+
+def test_speed_windows_shrink_by_the_speed_step_stencil() -> None:
+    from reach_risk_ros.offline.brs.split import speed_windows
+
+    problem, _, _ = _padded_v_sur_problem()
+    accelerations = problem.speed_accelerations()
+    shifts = shift_candidates(*accelerations[1], 0.2, 1.0)  # brake -1 node, accelerate +0.6
+    # 12 v_sur nodes, the stored ones 3..9: one node more on each side per step back, cut at
+    # the faces (the top face, 2 nodes above the stored ones, is needed for 3 of 5 steps)
+    assert speed_windows(shifts, (3, 10), 5) == [
+        (0, 12), (0, 12), (0, 12), (1, 12), (2, 11), (3, 10)]
+    # the shipped grid: 37 v_sur nodes, 10 + 6 padded; 604 of 740 node-layers of position steps
+    config = load_config(DEFAULT_CONFIG)
+    shipped_problem = config.problem()
+    assert shipped_problem.grid.shape[4] == 37
+    assert config.pad_cells[4] == (10, 6)
+    shipped = speed_windows(
+        shift_candidates(*shipped_problem.speed_accelerations()[1], 0.2, 1.0), (10, 31), 10)
+    assert shipped[:6] == [(0, 37), (1, 37), (2, 37), (3, 37), (4, 37), (5, 36)]
+    assert shipped[-1] == (10, 31)
+    assert sum(hi - lo for lo, hi in shipped[:-1]) + sum(hi - lo for lo, hi in shipped[1:]) == 604
+
+
+@pytest.mark.parametrize("compile_step", [False, pytest.param(True, marks=pytest.mark.slow)])
+def test_shrinking_v_sur_gives_the_stored_values_bit_for_bit(
+    compile_step: bool, tmp_path: Path
+) -> None:
+    """Solving only the v_sur nodes the stored ones depend on (``keep_v_sur``, what ``brs
+    compute`` does with the padding) changes no stored value or snapshot; a resume from its
+    checkpoint neither; a window one node short is refused (it would read unsolved nodes)."""
+    from reach_risk_ros.offline.brs import split
+
+    problem, target, pads = _padded_v_sur_problem()
+    settings = SolverConfig(scheme="sl_speed", godunov_axis=2, compile=compile_step,
+                            checkpoint_every_steps=1)
+    taus = [0.0, 0.4, 1.0]
+    full = split.solve_split(problem, target, 1.0, settings, progress=False, snapshot_taus=taus)
+    shrunk = split.solve_split(problem, target, 1.0, settings, progress=False,
+                               snapshot_taus=taus, keep_v_sur=(3, 10))
+    assert np.array_equal(crop_padding(full.values, pads), crop_padding(shrunk.values, pads))
+    assert full.values.dtype == shrunk.values.dtype
+    assert np.isnan(shrunk.values[..., :3]).all()
+    assert np.isnan(shrunk.values[..., 10:]).all()
+    assert not np.isnan(crop_padding(shrunk.values, pads)).any()
+    assert shrunk.snapshot_taus == full.snapshot_taus
+    for a, b in zip(full.snapshots, shrunk.snapshots, strict=True):
+        assert np.array_equal(crop_padding(a, pads), crop_padding(b, pads))
+    assert (full.values < 0).sum() > (target < 0).sum()  # the tube grew: not a trivial solve
+    # windows 12, 12, 12, 11, 9, 7 nodes: (56 + 51) of 2 x 5 x 12 node-layers per sub-step
+    layers = shrunk.timings["v_sur_node_layers"]
+    assert layers * 120 == 107 * shrunk.timings["v_sur_node_layers_unshrunk"]
+    assert full.timings["v_sur_node_layers"] == full.timings["v_sur_node_layers_unshrunk"]
+    # through the solver's interface (what compute_table calls) the same
+    via_solve = solve(problem, target, 1.0, settings, progress=False, cropped=pads)
+    assert np.array_equal(via_solve.values, shrunk.values, equal_nan=True)
+
+    ckpt = tmp_path / "t.ckpt"
+
+    def stop(done: int, total: int) -> None:
+        if done == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        split.solve_split(problem, target, 1.0, settings, checkpoint_path=ckpt,
+                          fingerprint="f", progress=False, on_step=stop, keep_v_sur=(3, 10))
+    resumed = split.solve_split(problem, target, 1.0, settings, checkpoint_path=ckpt,
+                                fingerprint="f", progress=False, keep_v_sur=(3, 10))
+    assert resumed.resumed_from_step == 3
+    assert np.array_equal(resumed.values, shrunk.values, equal_nan=True)
+
+
+def test_a_v_sur_window_too_narrow_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    from reach_risk_ros.offline.brs import split
+
+    problem, target, _ = _padded_v_sur_problem()
+    exact = split.speed_windows
+
+    def one_short(*args: object) -> list[tuple[int, int]]:
+        windows = exact(*args)  # type: ignore[arg-type]
+        return [(lo + 1, hi) if k == 3 else (lo, hi) for k, (lo, hi) in enumerate(windows)]
+
+    monkeypatch.setattr(split, "speed_windows", one_short)
+    with pytest.raises(ValueError, match="reads below"):
+        split.solve_split(problem, target, 1.0, SolverConfig(scheme="sl_speed", compile=False),
+                          progress=False, keep_v_sur=(3, 10))
