@@ -25,6 +25,11 @@ there smooths the value's kinks by ~(alpha h tau)^(1/2), several m/s at 1 m/s no
 accelerating player is interpolated (a shift of 0.6 node). The positional kinematics of the
 splitting are exact for piecewise-constant accelerations (trapezoidal rule of the speed).
 After every sub-step V <- min(V, l) (tube); l does not depend on the speeds, so S commutes with it.
+
+The padded v_sur nodes (``pad_cells``, cut off before storing) only serve as the domain of
+dependence of the stored ones: with ``keep_v_sur`` each macro step solves only the v_sur nodes
+the stored ones still depend on, a range that shrinks by the speed sub-step's stencil per step
+(``speed_windows``, which gives the argument why the stored values are the same bit for bit).
 """
 
 from __future__ import annotations
@@ -182,12 +187,17 @@ def speed_windows(shifts: Sequence[FloatArray], keep: tuple[int, int],
     face node inside a window keeps its saturated treatment). Every needed node is therefore
     computed from the same operands by the same element-wise operations (the same order of
     min / max over candidates, the same dt and dissipation, which are fixed before the first
-    step from the whole grid), whether its neighbours along v_sur are computed or not. The
-    windows only shrink: braking moves one node per step (dt_v = h / |a_min|) and accelerating
-    0.6 node, so S reads one node below and one above; with the shipped 10 + 6 pad cells the
-    window loses one node per step below and, once its top has come down from the 46 m/s face
-    (after 4 steps), one above, and the solve does about 604 of the 740 node-layers of
-    position sub-steps (the two halves of 10 macro steps on 37 v_sur nodes)."""
+    step from the whole grid), whether its neighbours along v_sur are computed or not. (That
+    also assumes that torch computes an element-wise operation the same for any block shape or
+    memory layout, as the blocked solve already does; test_split.py and the re-solved shipped
+    table check it bit for bit, docs/brs/shipped_table.md.) A window one node too narrow
+    would read a node that was not solved: the speed step refuses it. The windows only
+    shrink: braking moves one node per step (dt_v = h / |a_min|) and accelerating 0.6 node, so
+    S reads one node below and one above. With the shipped 10 + 6 pad cells (37 v_sur nodes,
+    10 macro steps) the window loses one node per step at the bottom; its top stays at the
+    46 m/s face for the first 4 steps (the face clamp is still part of the stored values'
+    domain of dependence) and then loses one node per step: the position sub-steps run on 604
+    instead of 740 node-layers (both halves of each macro step), 18 % fewer."""
     index = [interpolation_nodes(np.asarray(s, dtype=np.float64))[0] for s in shifts]
     lo, hi = keep
     out = [(lo, hi)]
