@@ -159,6 +159,8 @@ class _Shift:
 
 CHUNK_AXIS = 3  # v_ego: the position step does not couple it
 DTYPE_BYTES = {torch.float32: 4, torch.float64: 8}
+NUMPY_DTYPES: dict[torch.dtype, type[np.floating[Any]]] = {
+    torch.float32: np.float32, torch.float64: np.float64}
 
 
 def _blocks(shape: Sequence[int], axis: int, max_nodes: int) -> list[slice]:
@@ -228,12 +230,13 @@ def _minor(t: Tensor) -> Tensor:
     return t.permute(1, 2, 3, 4, 0)
 
 
-def _embed(values: Tensor, window: tuple[int, int], n: int) -> NDArray[np.float64]:
-    """The window's values on the whole v_sur axis (float64), NaN outside it."""
+def _embed(values: Tensor, window: tuple[int, int], n: int,
+           dtype: type[np.floating[Any]] = np.float64) -> NDArray[Any]:
+    """The window's values on the whole v_sur axis (``dtype``), NaN outside it."""
     shape = list(values.shape)
     shape[SPEED_AXES[1]] = n
-    out = np.full(shape, np.nan)
-    out[_index(SPEED_AXES[1], slice(*window))] = values.cpu().double().numpy()
+    out = np.full(shape, np.nan, dtype=dtype)
+    out[_index(SPEED_AXES[1], slice(*window))] = values.cpu().numpy()
     return out
 
 
@@ -477,16 +480,16 @@ def solve_split(
             ):
                 saved = phi
                 if shrinking:  # the whole grid, NaN outside the window (a resume cuts it again)
-                    saved = torch.from_numpy(_embed(_minor(phi), windows[done], n_vs)).to(dtype)
+                    saved = torch.from_numpy(
+                        _embed(_minor(phi), windows[done], n_vs, NUMPY_DTYPES[dtype]))
                 _save_checkpoint(checkpoint_path, saved, done, fingerprint)
             timings["snapshots_and_checkpoints_s"] += time.perf_counter() - t2
             if on_step is not None:
                 on_step(done, n_macro)
         bar.close()
         values: NDArray[np.float32] | NDArray[np.float64] = phi.cpu().numpy()
-        if shrinking:  # NaN outside the stored nodes; float64 -> float32 is exact
-            embedded = _embed(_minor(phi), windows[-1], n_vs)
-            values = embedded.astype(np.float32) if dtype == torch.float32 else embedded
+        if shrinking:  # NaN outside the stored nodes
+            values = _embed(_minor(phi), windows[-1], n_vs, NUMPY_DTYPES[dtype])
     ordered = sorted(snapshots)
     return SolveResult(
         values=values,
