@@ -55,6 +55,8 @@ brs_compute:
       # the speed faces: within 2 s it can brake 10 m/s and speed up 6 m/s, so v_sur is solved
       # on 10..46 m/s and stored on 20..40. The ego's speed stays saturated at 20..40 (that only
       # restricts the avoider: conservative). See offline/brs/dynamics.py and docs/brs/.
+      # sl_speed solves a padded v_sur node only while a stored one still depends on it (one
+      # node less a side per 0.2 s step, offline/brs/split.py speed_windows; same values).
       pad_cells_below: [0, 0, 0, 0, 10]
       pad_cells_above: [0, 0, 0, 0, 6]
     dynamics:
