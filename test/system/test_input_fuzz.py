@@ -423,6 +423,11 @@ def test_a_hostile_track_stream_neither_crashes_nor_vanishes(
             assert line in logs[node], f"{node} never logged {line!r}"
     throttled = len(re.findall("bad /tracks message skipped", logs["sfrs_node"]))
     assert throttled <= (time.monotonic() - began) / 5.0 + 1, throttled
+    # time resets: every one counted on /diagnostics, the log line throttled (warn_throttle_s)
+    resets = sum(s.kind in RESETS for s in sender.sent)
+    reset_lines = len(re.findall("time went backwards", logs["predictor_node"]))
+    print(f"\ninput fuzz: {resets} frames back in time, {reset_lines} 'time went backwards' lines")
+    assert reset_lines <= (time.monotonic() - began) / 5.0 + 1, (reset_lines, resets)
     kinds = {k: sum(s.kind == k for s in sender.sent) for k in ("good", *KINDS)}
     print(f"\ninput fuzz (seed {SEED}): {len(sender.sent)} frames sent ({kinds}); "
           f"{counts}, {refused} refused (bad_messages); {estimated} risks ESTIMATED among "
