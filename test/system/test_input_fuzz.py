@@ -48,9 +48,10 @@ Doubtful behaviour seen while writing this (kept as it is, reported, not asserte
   solved for two 4 m x 2 m boxes; the gate now adds the size excess to its margin
   (core/brs/relative.size_excess_m). ``test_a_huge_box_overlapping_the_ego_is_never_verified_safe``
   keeps the case.
-- an object with the ego's id is predicted from the ego's own history by predictor_node (its
-  "duplicate object ids [1]: first occurrence used" is the ego); sfrs_node then uses that
-  prediction for the object.
+- an object with the ego's id was predicted from the ego's own history by predictor_node (its
+  "duplicate object ids [1]: first occurrence used" was the ego) and sfrs_node used that
+  prediction for the object; since 2026-12-22 such an object is not predicted (reason
+  ``ego_id``), so sfrs_node falls back to the HSRS for it (DEGRADED).
 - predictor_node logged "time went backwards (replay restarted?): histories reset" on every
   backward stamp, not throttled (12 lines in 6 s in a trial run with 11 backward or zero
   stamps); since 2026-12-22 it is throttled by ``warn_throttle_s`` like bad input (every reset

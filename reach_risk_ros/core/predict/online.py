@@ -37,7 +37,9 @@
   paper's rule).
 * **No road yet or a vehicle off the lane markings:** no prediction for it (reasons ``no_road``,
   ``off_road``). Non-finite or non-physical tracks: reason ``invalid``. An id that occurs more
-  than once in a frame: the first occurrence is used, the id is listed in ``duplicate_ids``.
+  than once in a frame: the first occurrence is used, the id is listed in ``duplicate_ids``;
+  an object with the ego's id is not predicted (reason ``ego_id``: the first occurrence would
+  be the ego, and the object would get the ego's prediction).
 """
 
 from __future__ import annotations
@@ -294,6 +296,10 @@ class OnlinePredictor:
         present: dict[int, Track] = {}
         for index, track in enumerate((frame.ego, *frame.objects)):
             is_object = index > 0
+            if is_object and track.id == frame.ego.id:
+                skipped[track.id] = "ego_id"  # not the ego's history, not the ego's prediction
+                duplicates.add(track.id)
+                continue
             if track.id in present or track.id in skipped:
                 if is_object:
                     duplicates.add(track.id)

@@ -192,6 +192,23 @@ def test_a_new_vehicle_in_a_frame_that_repeats_the_stamp_is_skipped_not_a_crash(
     assert 2 in online.tracked_ids
 
 
+def test_an_object_with_the_egos_id_is_not_predicted_from_the_egos_history() -> None:
+    """A tracker that gives an object the ego's id: the first occurrence of that id is the
+    ego, so the object got the ego's prediction (the hostile-input test saw it). It is
+    skipped (``ego_id``) and listed as a duplicate; the other vehicles are predicted."""
+    online = OnlinePredictor(_model())
+    online.set_road(ROAD)
+    ego_id = FAR_EGO.id
+    for k in range(60):
+        frame = _frame(k, [1, 2])
+        impostor = Track(id=ego_id, x=frame.objects[0].x + 20.0, y=0.0, vx=30.0, vy=0.0)
+        result = online.update(Frame(frame.stamp_ns, "road", FAR_EGO,
+                                     (*frame.objects, impostor)))
+    assert result.skipped == {ego_id: "ego_id"}
+    assert result.duplicate_ids == (ego_id,)
+    assert [p.object_id for p in result.predictions.predictions] == [1, 2]
+
+
 def test_no_road_invalid_and_duplicate_tracks() -> None:
     online = OnlinePredictor(_model())
     frame = _frame(0, [1])
