@@ -86,6 +86,7 @@ from reach_risk_ros.ros.launcher import NodeProcesses
 from reach_risk_ros.ros.qos import qos_for
 
 from .client import PipelineClient, cv_plan
+from .test_reliability import _cut_in, _ego
 
 SEED = 20261222
 STEP_NS = 40_000_000  # 25 Hz
@@ -109,15 +110,6 @@ HOSTILE: dict[str, tuple[float, ...]] = {
 }
 RECOVERY_NS = 100 * 1_000_000_000  # the good frames after the hostile stream start here
 BIG_IDS = (2**32 - 1, 2**32 - 2, 2**31, 2**32 - 3)
-
-
-def _ego(t: float) -> Track:
-    return Track(1, x=100.0 + 30.0 * t, y=0.0, vx=30.0, vy=0.0, lane_id=3)
-
-
-def _cut_in(t: float, oid: int = 2) -> Track:
-    """Close, drifting left into the ego's lane (test_reliability): never verified safe."""
-    return Track(oid, x=108.0 + 27.0 * t, y=-2.6 + 0.3 * t, vx=27.0, vy=0.3, lane_id=4)
 
 
 def _far(t: float, oid: int) -> Track:

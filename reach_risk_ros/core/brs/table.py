@@ -119,25 +119,19 @@ DEFAULT_BOX_M = (4.0, 2.0)
 class ValueTable:
     """A loaded value table with vectorised multilinear interpolation."""
 
-    @property
-    def box_size_m(self) -> tuple[float, float]:
-        """(length, width) [m] of the two boxes whose overlap the table's target encodes
-        (metadata ``dynamics.vehicle_length_m`` / ``vehicle_width_m``; else DEFAULT_BOX_M)."""
-        dynamics = self.metadata.get("dynamics", {})
-        return (float(dynamics.get("vehicle_length_m", DEFAULT_BOX_M[0])),
-                float(dynamics.get("vehicle_width_m", DEFAULT_BOX_M[1])))
-
-    @property
-    def psi_max_rad(self) -> float:
-        """Largest |psi_rel| [rad] in the table's domain (at most pi / 2)."""
-        return min(max(abs(self.grid.lo[2]), abs(self.grid.hi[2])), math.pi / 2)
-
     def __init__(self, values: NDArray[Any], grid: Grid, metadata: dict[str, Any], path: str):
         if values.ndim != 5 or tuple(values.shape) != grid.shape:
             raise ValueTableError(f"value table {path}: shape {values.shape} != grid {grid.n}")
         self.grid = grid
         self.metadata = metadata
         self.path = path
+        dynamics = metadata.get("dynamics", {})
+        #: (length, width) [m] of the two boxes whose overlap the table's target encodes
+        #: (metadata ``dynamics.vehicle_length_m`` / ``vehicle_width_m``; else DEFAULT_BOX_M)
+        self.box_size_m = (float(dynamics.get("vehicle_length_m", DEFAULT_BOX_M[0])),
+                           float(dynamics.get("vehicle_width_m", DEFAULT_BOX_M[1])))
+        #: largest |psi_rel| [rad] in the table's domain (at most pi / 2)
+        self.psi_max_rad = min(max(abs(grid.lo[2]), abs(grid.hi[2])), math.pi / 2)
         self._flat = np.ascontiguousarray(values, dtype=np.float32).reshape(-1)
         self._lo = np.asarray(grid.lo, dtype=np.float64)
         self._inv_step = 1.0 / np.asarray(grid.steps, dtype=np.float64)
