@@ -40,7 +40,11 @@ one. ``expected_frame_id`` (default road; empty: any): /road in another frame is
 (logged; /diagnostics WARN "no usable /road"); /tracks in another frame is not predicted and
 does not enter the histories: an empty /predictions answers it, a throttled warning names both
 frames and ``frames_wrong_frame_id`` on /diagnostics counts it (WARN for that period).
-sfrs_node refuses such a frame as INVALID_INPUT with the same reason.
+sfrs_node refuses such a frame as INVALID_INPUT with the same reason. Tracks no road vehicle
+can have (core/predict/online.py, ``implausible``: speed > 150 m/s, acceleration > 50 m/s^2,
+a coordinate beyond 1e7 m) are not predicted (reason ``implausible``, in the throttled "no
+prediction for" line and ``skipped_implausible`` on /diagnostics); such an ego is left out of
+the neighbours (throttled "ego track ... not used as a neighbour", ``frames_ego_refused``).
 """
 
 from __future__ import annotations
@@ -180,6 +184,8 @@ class PredictorNode(Node):
         self._wrong_frame = 0
         self._wrong_frame_in_period = 0
         self._skipped_in_period: dict[str, int] = {}
+        self._ego_refused = 0
+        self._ego_refused_in_period = 0
         self._diagnostics = DiagnosticsPublisher(
             self, f"{self.get_name()}: acceleration predictor", self._report,
             inputs=list(self._watch.values()))
@@ -201,6 +207,10 @@ class PredictorNode(Node):
                            f"{self._expected_frame!r} not predicted in the last period")
         if bad:
             reasons.append(f"vehicles without prediction in the last period: {bad}")
+        ego_refused, self._ego_refused_in_period = self._ego_refused_in_period, 0
+        if ego_refused:
+            reasons.append(f"{ego_refused} frame(s) with an unusable ego track in the last period"
+                           " (not used as a neighbour)")
         if not_received > BEHIND_SHARE * (seen + not_received):
             reasons.append(f"behind: {not_received} /tracks frame(s) not received in the last "
                            "period (replaced in the queue while busy, newest first; or lost "
@@ -211,6 +221,7 @@ class PredictorNode(Node):
                                      "time_resets": self._resets,
                                      "expected_frame_id": self._expected_frame,
                                      "frames_wrong_frame_id": self._wrong_frame,
+                                     "frames_ego_refused": self._ego_refused,
                                      "frames_not_received": self._gaps.lost,
                                      "lost_frame_detection": self._gaps.detection,
                                      "forward_backend": self.predictor.backend.backend}
@@ -275,6 +286,11 @@ class PredictorNode(Node):
         if reasons:
             detail = {r: [i for i, why in result.skipped.items() if why == r] for r in reasons}
             self._warn.warn("no prediction", f"no prediction for {detail}")
+        if result.ego_refused is not None:
+            # no history of the ego this frame: nobody's neighbour; the objects are predicted
+            self._ego_refused += 1
+            self._ego_refused_in_period += 1
+            self._warn.warn("ego", f"ego track {result.ego_refused}: not used as a neighbour")
         if result.duplicate_ids:
             self._warn.warn(
                 "duplicates",

@@ -59,11 +59,13 @@ Doubtful behaviour seen while writing this (kept as it is, reported, not asserte
 - brs_gate_node prints numpy's "RuntimeWarning: invalid value encountered in cast"
   (core/brs/table.py, ``interpolate``) for a 1e300 coordinate, once, outside its logger; the
   status (OUT_OF_DOMAIN) is right.
-- finite but huge accelerations or sizes make predictor_node publish non-finite predictions
-  (no log line there); sfrs_node refuses them per vehicle (DEGRADED "invalid prediction"); with
-  a huge ego acceleration (the ego is in every vehicle's features) that hits the good vehicles
-  of the frame too (core in-process: the cut-in DEGRADED "prediction for object 2 is not
-  finite").
+- finite but huge accelerations made predictor_node publish non-finite predictions (no log
+  line there); sfrs_node refused them per vehicle (DEGRADED "invalid prediction"); with a huge
+  ego acceleration (the ego is in every vehicle's features) that hit the good vehicles of the
+  frame too (core in-process: the cut-in DEGRADED "prediction for object 2 is not finite").
+  Since 2026-12-22 (second session of the day) such tracks are ``implausible``
+  (core/predict/online.py): not predicted, nobody's neighbour, logged; this test checks that
+  every /predictions number is finite and that predictor_node logged both kinds.
 """
 
 from __future__ import annotations
@@ -78,8 +80,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from reach_risk_msgs.msg import CollisionRisk, CollisionRiskArray
+from reach_risk_msgs.msg import AccelPredictionArray, CollisionRisk, CollisionRiskArray
 
+from reach_risk_ros.core.predict.online import finite_prediction
 from reach_risk_ros.core.types import Frame, Track
 from reach_risk_ros.ros import conversions as conv
 from reach_risk_ros.ros.launcher import NodeProcesses
@@ -141,10 +144,20 @@ class FuzzClient(PipelineClient):  # type: ignore[misc]  # rclpy is untyped
         deep = copy.copy(qos_for("/collision_risk"))
         deep.depth = 5000
         self.node.create_subscription(CollisionRiskArray, "/collision_risk", self._keep, deep)
+        self.predictions = 0
+        self.non_finite_predictions: list[int] = []  # object ids
+        self.node.create_subscription(AccelPredictionArray, "/predictions", self._check,
+                                      qos_for("/predictions"))
 
     def _keep(self, msg: CollisionRiskArray) -> None:
         if not conv.is_heartbeat(msg):
             self.answers.append(msg)
+
+    def _check(self, msg: AccelPredictionArray) -> None:
+        for p in conv.prediction_frame_from_msg(msg).predictions:
+            self.predictions += 1
+            if not finite_prediction(p):
+                self.non_finite_predictions.append(p.object_id)
 
     def bad_messages(self) -> int:
         """sfrs_node's /diagnostics total ``bad_messages`` (the largest seen; 0 before any)."""
@@ -387,6 +400,8 @@ def test_a_hostile_track_stream_neither_crashes_nor_vanishes(
     _fuzz(sender, rng, 20 * 1_000_000_000, hostile=60)
     fuzz_s = time.monotonic() - fuzz_began
     live_pipeline.check_alive()
+    assert client.predictions > 0
+    assert client.non_finite_predictions == [], "predictor_node published non-finite numbers"
     # good frames again, far later (histories forgotten): answered, and ESTIMATED once the
     # predictor has 2 s of history
     last = sender.lockstep(RECOVERY_NS, 2.6)
@@ -411,7 +426,8 @@ def test_a_hostile_track_stream_neither_crashes_nor_vanishes(
     for node, text in {"sfrs_node": ("bad /tracks message skipped", "/tracks frame_id"),
                        "brs_gate_node": ("INVALID_INPUT for objects",),
                        "predictor_node": ("duplicate object ids", "time went backwards",
-                                          "/tracks frame_id")}.items():
+                                          "/tracks frame_id", "'implausible'",
+                                          "not used as a neighbour")}.items():
         for line in text:
             assert line in logs[node], f"{node} never logged {line!r}"
     throttled = len(re.findall("bad /tracks message skipped", logs["sfrs_node"]))

@@ -36,7 +36,14 @@
   :mod:`reach_risk_ros.core.predict.calibration`); None publishes the model's sigmas (the
   paper's rule).
 * **No road yet or a vehicle off the lane markings:** no prediction for it (reasons ``no_road``,
-  ``off_road``). Non-finite or non-physical tracks: reason ``invalid``. An id that occurs more
+  ``off_road``). Non-finite or non-physical tracks: reason ``invalid``. Finite tracks no road
+  vehicle can have (:func:`implausible`: a speed above ``MAX_SPEED_MPS``, an acceleration
+  above ``MAX_ACCEL_MPS2``, a coordinate beyond ``MAX_COORDINATE_M``): reason ``implausible``;
+  they enter no history, so they are nobody's neighbour either (a 1e300 m/s^2 acceleration
+  overflowed the float32 forward pass to non-finite predictions, and in the ego it spoiled
+  every vehicle of the frame, the ego being every vehicle's neighbour). Such an ego is reported
+  in ``OnlineResult.ego_refused``. A prediction with a non-finite number (a corrupt model) is
+  not published (reason ``non_finite_output``). An id that occurs more
   than once in a frame: the first occurrence is used, the id is listed in ``duplicate_ids``;
   an object with the ego's id is not predicted (reason ``ego_id``: the first occurrence would
   be the ego, and the object would get the ego's prediction).
@@ -73,6 +80,25 @@ from reach_risk_ros.core.types import (
 
 _MANEUVER_ORDER = tuple(Maneuver(m) for m in range(MANEUVERS))
 
+#: Bounds of a plausible track (:func:`implausible`). Far beyond highway traffic (highD's
+#: recordings stay below about 60 m/s and 10 m/s^2), well inside what the float32 forward pass
+#: carries: with them every feature is finite and so is every published number.
+MAX_SPEED_MPS = 150.0
+MAX_ACCEL_MPS2 = 50.0
+MAX_COORDINATE_M = 1.0e7  # a road frame 10,000 km across
+
+
+def implausible(track: Track) -> str | None:
+    """Why a finite ``track`` cannot be a road vehicle (None: plausible): speed [m/s] or
+    acceleration [m/s^2] magnitude, or a coordinate [m], beyond the bounds above."""
+    if math.hypot(track.vx, track.vy) > MAX_SPEED_MPS:
+        return f"speed {math.hypot(track.vx, track.vy):.3g} m/s > {MAX_SPEED_MPS:g}"
+    if math.hypot(track.ax, track.ay) > MAX_ACCEL_MPS2:
+        return f"acceleration {math.hypot(track.ax, track.ay):.3g} m/s^2 > {MAX_ACCEL_MPS2:g}"
+    if max(abs(track.x), abs(track.y)) > MAX_COORDINATE_M:
+        return f"coordinate beyond {MAX_COORDINATE_M:g} m"
+    return None
+
 
 @dataclass(frozen=True)
 class OnlinePredictorConfig:
@@ -96,12 +122,26 @@ class OnlinePredictorConfig:
 @dataclass
 class OnlineResult:
     """Predictions of one frame, why the other vehicles got none (id -> reason), whether the
-    histories were reset, and ids that occurred more than once (first occurrence used)."""
+    histories were reset, ids that occurred more than once (first occurrence used), and why
+    the ego was left out of the histories and the neighbours (None: it was used)."""
 
     predictions: PredictionFrame
     skipped: dict[int, str] = field(default_factory=dict)
     reset: bool = False
     duplicate_ids: tuple[int, ...] = ()
+    ego_refused: str | None = None
+
+
+@dataclass
+class _Observed:
+    """What :meth:`OnlinePredictor._observe` found in a frame (fields as in OnlineResult;
+    ``present``: the usable tracks by id, the ego included)."""
+
+    reset: bool
+    present: dict[int, Track]
+    skipped: dict[int, str]
+    duplicates: tuple[int, ...]
+    ego_refused: str | None
 
 
 class _History:
@@ -265,26 +305,32 @@ class OnlinePredictor:
 
     def update(self, frame: Frame) -> OnlineResult:
         """Append ``frame`` to the histories and predict its objects (module docstring)."""
-        result_reset, present, skipped, dups = self._observe(frame)
-        object_ids = [o.id for o in frame.objects if o.id in present and o.id not in skipped]
+        seen = self._observe(frame)
+        skipped = seen.skipped
+        object_ids = [o.id for o in frame.objects if o.id in seen.present and o.id not in skipped]
         object_ids = list(dict.fromkeys(object_ids))
+
+        def result(predictions: PredictionFrame) -> OnlineResult:
+            return OnlineResult(predictions, skipped, seen.reset, seen.duplicates,
+                                seen.ego_refused)
+
         if self.lanes is None:
             skipped.update(dict.fromkeys(object_ids, "no_road"))
-            return OnlineResult(self._empty(frame), skipped, result_reset, dups)
-        targets, batch = self._features(frame, present, object_ids, skipped)
+            return result(self._empty(frame))
+        targets, batch = self._features(frame, seen.present, object_ids, skipped)
         if batch is None:
-            return OnlineResult(self._empty(frame), skipped, result_reset, dups)
-        return OnlineResult(self._predict(frame, targets, batch), skipped, result_reset, dups)
+            return result(self._empty(frame))
+        return result(self._predict(frame, targets, batch, skipped))
 
     def features(self, frame: Frame) -> tuple[list[int], FeatureBatch | None]:
         """Append ``frame`` like :meth:`update` and return the model inputs instead."""
-        _, present, skipped, _ = self._observe(frame)
-        object_ids = [o.id for o in frame.objects if o.id in present and o.id not in skipped]
-        return self._features(frame, present, list(dict.fromkeys(object_ids)), skipped)
+        seen = self._observe(frame)
+        object_ids = [o.id for o in frame.objects
+                      if o.id in seen.present and o.id not in seen.skipped]
+        return self._features(frame, seen.present, list(dict.fromkeys(object_ids)), seen.skipped)
 
-    def _observe(
-        self, frame: Frame
-    ) -> tuple[bool, dict[int, Track], dict[int, str], tuple[int, ...]]:
+    def _observe(self, frame: Frame) -> _Observed:
+        """Append the frame's usable tracks to the histories (module docstring)."""
         result_reset = False
         if self._last_stamp_ns is not None and frame.stamp_ns < self._last_stamp_ns:
             self.reset()
@@ -294,6 +340,7 @@ class OnlinePredictor:
         skipped: dict[int, str] = {}
         duplicates: set[int] = set()
         present: dict[int, Track] = {}
+        ego_refused: str | None = None
         for index, track in enumerate((frame.ego, *frame.objects)):
             is_object = index > 0
             if is_object and track.id == frame.ego.id:
@@ -307,6 +354,15 @@ class OnlinePredictor:
             if not track.is_physical():
                 if is_object:
                     skipped[track.id] = "invalid"
+                else:
+                    ego_refused = "invalid (not finite, or a size <= 0)"
+                continue
+            why = implausible(track)
+            if why is not None:
+                if is_object:
+                    skipped[track.id] = "implausible"
+                else:
+                    ego_refused = f"implausible ({why})"
                 continue
             present[track.id] = track
         if fresh:
@@ -322,9 +378,13 @@ class OnlinePredictor:
         ]:
             del self._histories[tid]
             del self._last_seen_s[tid]
-        return result_reset, present, skipped, tuple(sorted(duplicates))
+        return _Observed(result_reset, present, skipped, tuple(sorted(duplicates)), ego_refused)
 
-    def _predict(self, frame: Frame, targets: list[int], batch: FeatureBatch) -> PredictionFrame:
+    def _predict(
+        self, frame: Frame, targets: list[int], batch: FeatureBatch, skipped: dict[int, str]
+    ) -> PredictionFrame:
+        """One batched forward pass -> the frame's predictions; a target whose row holds a
+        non-finite number is left out (reason ``non_finite_output``)."""
         tensors = TensorBatch.from_features(batch, self.device)
         steps = self.settings.published_steps
         with torch.inference_mode():
@@ -334,7 +394,14 @@ class OnlinePredictor:
                 table = self._fast.acceleration_table(tensors)
             if self.calibration is not None:
                 table = self.calibration.apply(table)
-            rows = table.double().tolist()  # (B, modes, 6, steps), one copy
+            table = table.double()
+            finite = torch.isfinite(table).flatten(1).all(dim=1).tolist()
+            rows = table.tolist()  # (B, modes, 6, steps), one copy
+        if not all(finite):
+            skipped.update((t, "non_finite_output") for t, ok in zip(targets, finite, strict=True)
+                           if not ok)
+            rows = [r for r, ok in zip(rows, finite, strict=True) if ok]
+            targets = [t for t, ok in zip(targets, finite, strict=True) if ok]
         dt = self.config.step_dt_s
         predictions = [
             AccelPrediction(

@@ -12,9 +12,12 @@ from reach_risk_ros.core.predict.config import PredictorConfig
 from reach_risk_ros.core.predict.errors import CheckpointError
 from reach_risk_ros.core.predict.models import Predictor
 from reach_risk_ros.core.predict.online import (
+    MAX_ACCEL_MPS2,
+    MAX_SPEED_MPS,
     OnlinePredictor,
     OnlinePredictorConfig,
     finite_prediction,
+    implausible,
 )
 from reach_risk_ros.core.predict.smoothing import HistorySmoothing
 from reach_risk_ros.core.types import Frame, Maneuver, RoadGeometry, Track
@@ -207,6 +210,90 @@ def test_an_object_with_the_egos_id_is_not_predicted_from_the_egos_history() -> 
     assert result.skipped == {ego_id: "ego_id"}
     assert result.duplicate_ids == (ego_id,)
     assert [p.object_id for p in result.predictions.predictions] == [1, 2]
+
+
+def _with(frame: Frame, ego: Track | None = None, **fields: float) -> Frame:
+    """``frame`` with object 2 changed by ``fields`` (and another ego)."""
+    objects = tuple(Track(**{**o.__dict__, **fields}) if o.id == 2 else o for o in frame.objects)
+    return Frame(frame.stamp_ns, frame.frame_id, ego or frame.ego, objects)
+
+
+def _predicted(online: OnlinePredictor, frame: Frame) -> dict[int, object]:
+    return {p.object_id: p for p in online.update(frame).predictions.predictions}
+
+
+def test_implausible_tracks_are_neither_predicted_nor_neighbours() -> None:
+    """A finite track no road vehicle can have (1e300 m/s^2 here) overflowed the float32
+    forward pass: non-finite predictions, published without a log line, and through the
+    neighbour grid it spoiled the vehicles beside it; in the ego, every vehicle of the frame.
+    Now it is skipped (``implausible``) and kept out of the histories: the others get exactly
+    the prediction they get without it, finite."""
+    twin = [OnlinePredictor(_model()) for _ in range(2)]
+    for online in twin:
+        online.set_road(ROAD)
+    ego = Track(id=0, x=5.0, y=0.0, vx=30.0, vy=0.0)  # beside object 1: its neighbour
+    for k in range(60):
+        for online in twin:
+            online.update(_with(_frame(k, [1, 2]), ego))
+    frame = _with(_frame(60, [1, 2]), ego)
+    hostile = _with(frame, ego, ax=1e300)
+    result = twin[0].update(hostile)
+    assert result.skipped == {2: "implausible"}
+    assert result.ego_refused is None
+    without = Frame(frame.stamp_ns, "road", ego, frame.objects[:1])
+    assert result.predictions.predictions == twin[1].update(without).predictions.predictions
+    assert all(finite_prediction(p) for p in result.predictions.predictions)
+    # the ego: left out of the neighbours, reported; the objects are predicted as with an
+    # unusable (non-finite) ego, which is left out the same way
+    bad_ego = Track(**{**ego.__dict__, "ay": -1e300})
+    nan_ego = Track(**{**ego.__dict__, "x": math.nan})
+    later = _frame(61, [1, 2])
+    result = twin[0].update(_with(later, bad_ego))
+    assert result.ego_refused is not None
+    assert result.ego_refused.startswith("implausible")
+    assert "acceleration" in result.ego_refused
+    reference = twin[1].update(_with(later, nan_ego))
+    assert reference.ego_refused is not None
+    assert reference.ego_refused.startswith("invalid")
+    assert result.predictions.predictions == reference.predictions.predictions
+    assert sorted(p.object_id for p in result.predictions.predictions) == [1, 2]
+    assert all(finite_prediction(p) for p in result.predictions.predictions)
+
+
+def test_tracks_at_the_plausibility_bounds_are_predicted_finite() -> None:
+    """The bounds lie inside what the forward pass carries: a vehicle at the speed and the
+    acceleration bound (its whole history) still gets a finite prediction; just beyond, it is
+    implausible."""
+    assert implausible(Track(id=1, x=0.0, y=0.0, vx=MAX_SPEED_MPS, vy=0.0,
+                             ax=0.0, ay=-MAX_ACCEL_MPS2)) is None
+    assert "speed" in str(implausible(Track(id=1, x=0.0, y=0.0, vx=MAX_SPEED_MPS + 0.1, vy=0.0)))
+    assert "acceleration" in str(implausible(Track(id=1, x=0.0, y=0.0, vx=0.0, vy=0.0,
+                                                   ax=MAX_ACCEL_MPS2, ay=1.0)))
+    assert "coordinate" in str(implausible(Track(id=1, x=0.0, y=-2e7, vx=0.0, vy=0.0)))
+    online = OnlinePredictor(_model())
+    online.set_road(ROAD)
+    for k in range(60):
+        frame = _frame(k, [1, 2])
+        edge = Track(id=2, x=20.0 + MAX_SPEED_MPS * k / 25.0, y=3.75, vx=MAX_SPEED_MPS, vy=0.0,
+                     ax=-MAX_ACCEL_MPS2, ay=0.0)
+        result = online.update(Frame(frame.stamp_ns, "road", FAR_EGO, (frame.objects[0], edge)))
+    assert result.skipped == {}
+    assert sorted(p.object_id for p in result.predictions.predictions) == [1, 2]
+    assert all(finite_prediction(p) for p in result.predictions.predictions)
+
+
+def test_a_prediction_with_a_non_finite_number_is_not_published() -> None:
+    """A corrupt model (a NaN in the output head) gives non-finite rows: those targets are
+    left out (``non_finite_output``), not published."""
+    model = _model()
+    with torch.no_grad():
+        model.motion_net.head.bias[0] = math.nan
+    online = OnlinePredictor(model, backend="torch")
+    online.set_road(ROAD)
+    for k in range(60):
+        result = online.update(_frame(k, [1, 2]))
+    assert result.predictions.predictions == ()
+    assert result.skipped == {1: "non_finite_output", 2: "non_finite_output"}
 
 
 def test_no_road_invalid_and_duplicate_tracks() -> None:
