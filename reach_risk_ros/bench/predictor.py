@@ -16,6 +16,14 @@ machine load (``fast_over_reference_cpu_ratio``; ``reference_max_abs_diff`` is t
 difference of any published number between the two); and the constant-acceleration kinematic
 predictor's forward pass on the same feature batch. Budget: <= 5 ms per frame for 16 vehicles
 (issue 8).
+
+Where the fused forward's time goes (``forward_part_*``, issue 14): each part of the numba
+forward timed alone on the last timed frame's batch (CPU ms and GFLOP/s, from
+:meth:`~reach_risk_ros.core.predict.fused.FusedForward.multiply_adds`), and the same run's
+single-thread sgemm rate of the same BLAS on the two largest product shapes
+(``sgemm_*_gflops``). ``forward_product_floor_ms`` is the forward's FLOPs at the better of those
+rates: no forward of this network on this machine and thread can take less, whatever the code
+around the products.
 """
 
 from __future__ import annotations
@@ -197,6 +205,8 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     reference_forward_ms = timed(model)
     ca_ms = timed(ca)
     candidates = _candidates(model, online.settings.published_steps, batch, frame_batches)
+    parts = _forward_parts(model, online.settings.published_steps,
+                           frame_batches[-1] if frame_batches else batch)
     return {
         "vehicles": float(args.vehicles),
         "predicted_vehicles": float(count),
@@ -224,6 +234,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "frame_over_ca_ratio": float(ms.mean() / ca_ms),
         "budget_ms": 5.0,
         **candidates,
+        **parts,
         **_sized_figures(args.compare_sizes, sized_cpu_times, float(cpu_ms.mean())),
     }
 
@@ -257,6 +268,97 @@ def _sized_figures(sizes: str, cpu_times: list[float], model_cpu_mean_ms: float)
         "sizes_frame_cpu_mean_ms": sized_mean_ms,
         "sizes_over_model_cpu_ratio": sized_mean_ms / model_cpu_mean_ms,
     }
+
+
+def _forward_parts(model: object, steps: int, batch: object) -> dict[str, float]:
+    """CPU ms and GFLOP/s of each part of the fused forward on ``batch`` (a frame's
+    TensorBatch), the same run's sgemm rates and the product floor (module docstring)."""
+    from numba import njit
+
+    from reach_risk_ros.core.predict import fused
+    from reach_risk_ros.core.predict.models import MANEUVERS
+
+    ff = fused.FusedForward(model, steps)  # type: ignore[arg-type]
+    b = batch  # type: ignore[assignment]
+    tp, ta = b.target_pos.numpy(), b.target_acc.numpy()  # type: ignore[attr-defined]
+    mf, gp = b.maneuver_features.numpy(), b.grid_pos.numpy()  # type: ignore[attr-defined]
+    tgt, cell = np.nonzero(b.grid_mask.numpy())  # type: ignore[attr-defined]
+    n = tp.shape[0]
+    target_in = np.ascontiguousarray(np.concatenate([tp, ta], -1) if ff.uses_acc else tp,
+                                     np.float32)
+    pairs_in = np.ascontiguousarray(gp[tgt, cell], np.float32)
+    row, col = cell // ff.cols, cell % ff.cols
+    enc_n = ff.neighbour(pairs_in)
+    dyn = fused._leaky_fc(ff.target(target_in), ff.dyn_w_t, ff.dyn_b)
+    pooled = fused._social(enc_n, tgt, row, col, n, ff.rows, ff.w1_cols, ff.b1, ff.w2, ff.b2)
+    enc = np.concatenate([dyn, pooled], axis=1)
+    zero = np.zeros(ff.dec_w_enc_t.shape[1], np.float32)
+
+    def decoder() -> object:
+        gates = fused._affine(enc, ff.dec_w_enc_t, zero)[:, None, :] + ff.dec_mode
+        return fused._decode(gates.reshape(n * MANEUVERS, -1), ff.dec_w_hh_t, ff.head_w_t,
+                             ff.head_b, steps)
+
+    calls = {
+        "target_encoder": lambda: fused._leaky_fc(ff.target(target_in), ff.dyn_w_t, ff.dyn_b),
+        "neighbour_encoder": lambda: ff.neighbour(pairs_in),
+        "social_pooling": lambda: fused._social(enc_n, tgt, row, col, n, ff.rows, ff.w1_cols,
+                                                ff.b1, ff.w2, ff.b2),
+        "decoder": decoder,
+    }
+    mf32 = np.ascontiguousarray(mf, np.float32)
+    if ff.stage1 is not None:
+        def maneuver_net() -> object:
+            fc = fused._leaky_fc(ff.stage1(mf32), ff.fc_w_t, ff.fc_b)  # type: ignore[misc]
+            gx = fused._affine(fc, ff.s1_w_ih_t, ff.s1_bias)
+            return fused._decode(gx, ff.s1_w_hh_t, ff.s1_head_w_t, ff.s1_head_b, steps)
+        calls["maneuver_net"] = maneuver_net
+    calls["whole_forward"] = lambda: ff._raw(tp, ta, mf, gp, b.grid_mask.numpy())  # type: ignore[attr-defined]
+    macs = ff.multiply_adds(n, int(tgt.size))
+    macs["whole_forward"] = sum(macs.values())
+
+    @njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
+    def repeated_dot(x, w, reps):  # type: ignore[no-untyped-def]
+        total = 0.0
+        for _ in range(reps):
+            total += np.dot(x, w)[0, 0]
+        return total
+
+    shapes = {"decoder": (n * MANEUVERS, ff.dec_w_hh_t), "neighbour": (max(int(tgt.size), 1),
+                                                                       ff.neighbour.lstm.w_hh_t)}
+    figures: dict[str, float] = {"forward_pairs": float(tgt.size), "forward_targets": float(n)}
+    setter = fused._BLAS_THREADS
+    previous = setter(1) if setter is not None else 0
+    try:
+        rates = []
+        for name, (rows, w) in shapes.items():
+            x = np.random.default_rng(0).random((rows, w.shape[0])).astype(np.float32)
+            repeated_dot(x, w, 20)
+            reps = 400
+            start = time.thread_time()
+            repeated_dot(x, w, reps)
+            seconds = (time.thread_time() - start) / reps
+            rate = 2.0 * rows * w.shape[0] * w.shape[1] / seconds / 1e9
+            figures[f"sgemm_{name}_{rows}x{w.shape[0]}x{w.shape[1]}_gflops"] = rate
+            rates.append(rate)
+        for name, fn in calls.items():
+            for _ in range(5):
+                fn()
+            samples = []
+            for _ in range(15):
+                start = time.thread_time()
+                for _ in range(10):
+                    fn()
+                samples.append((time.thread_time() - start) / 10)
+            ms = 1e3 * float(np.median(samples))
+            figures[f"forward_part_{name}_cpu_ms"] = ms
+            figures[f"forward_part_{name}_gflops"] = 2.0 * macs[name] / (ms * 1e-3) / 1e9
+        figures["forward_mflop"] = 2.0 * macs["whole_forward"] / 1e6
+        figures["forward_product_floor_ms"] = 2.0 * macs["whole_forward"] / max(rates) / 1e6
+    finally:
+        if setter is not None:
+            setter(previous)
+    return figures
 
 
 def _table_diff(a: torch.Tensor, b: torch.Tensor) -> float:

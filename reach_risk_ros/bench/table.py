@@ -140,6 +140,17 @@ ROWS: list[Row] = [
                f"{_f(f.get('predictor.reference_frame_cpu_mean_ms'))} ms)",
      "<= 2 ms", lambda f: _le(f, "predictor.frame_cpu_mean_ms", 2.0),
      "bench predictor --frames 200"),
+    ("predictor", "where the predictor's forward time goes (16 vehicles, CPU ms, same run)",
+     lambda f: "; ".join(
+         f"{part.replace('_', ' ')} {_f(f.get(f'predictor.forward_part_{part}_cpu_ms'))}"
+         f" ({_f(f.get(f'predictor.forward_part_{part}_gflops'))} GFLOP/s)"
+         for part in ("neighbour_encoder", "decoder", "maneuver_net", "target_encoder",
+                      "social_pooling", "whole_forward"))
+     + f"; {_f(f.get('predictor.forward_mflop'))} MFLOP, single-thread sgemm "
+       f"{_f(max((v for k, v in f.items() if k.startswith('predictor.sgemm_')), default=None))}"
+       f" GFLOP/s: the products alone take at least "
+       f"{_f(f.get('predictor.forward_product_floor_ms'))} ms",
+     "", lambda f: None, "bench predictor --frames 200"),
     ("sfrs", "SFRS psrs-5beta, 1 vehicle, median",
      lambda f: f"{_f(f.get('sfrs.one_vehicle_median_ms'))} ms (p90 "
                f"{_f(f.get('sfrs.one_vehicle_p90_ms'))})",

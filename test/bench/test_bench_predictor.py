@@ -27,6 +27,13 @@ def test_bench_runs_and_predicts_all_vehicles(tmp_path: Path) -> None:
     ):
         assert figures[key] > 0.0
     assert figures["reference_max_abs_diff"] < 1e-4  # fast and reference paths agree
+    # where the fused forward's time goes: every part timed, the same run's sgemm rate
+    for part in ("target_encoder", "neighbour_encoder", "social_pooling", "decoder",
+                 "maneuver_net", "whole_forward"):
+        assert figures[f"forward_part_{part}_cpu_ms"] > 0.0
+        assert figures[f"forward_part_{part}_gflops"] > 0.0
+    assert figures["forward_mflop"] > 0.0
+    assert figures["forward_product_floor_ms"] > 0.0
 
 
 def test_compare_sizes_times_a_smaller_network_in_the_same_frames(tmp_path: Path) -> None:

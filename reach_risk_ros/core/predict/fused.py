@@ -359,6 +359,7 @@ class FusedForward:
         if not 1 <= steps <= cfg.horizon_steps:
             raise PredictError(f"steps {steps} outside 1..{cfg.horizon_steps}")
         self.steps = steps
+        self._history_points = cfg.history_points
         self.rows, self.cols = cfg.grid_rows, cfg.grid_cols
         motion = model.motion_net
         pos_scale = _np(motion.pos_scale)
@@ -398,6 +399,43 @@ class FusedForward:
             self.s1_head_b = _np(stage1.head.bias)
         elif self.joint_w_t is None:
             raise PredictError("a joint model needs its maneuver head")
+
+    def multiply_adds(self, batch: int, pairs: int) -> dict[str, int]:
+        """Multiply-adds of one :meth:`raw` call per part, for ``batch`` targets and ``pairs``
+        occupied (target, neighbour cell) pairs: the products of each layer (embeddings, LSTM
+        input and recurrent products, heads, convolutions); elementwise work is not counted.
+        A FLOP count is twice these."""
+
+        def encoder(enc: _Encoder, rows: int, steps: int) -> int:
+            d, emb = enc.w_emb_t.shape
+            hid = enc.lstm.w_hh_t.shape[0]
+            return int(rows * steps * (d * emb + emb * 4 * hid)
+                       + rows * (steps - 1) * hid * 4 * hid)
+
+        def decoder(rows: int, w_hh_t: F32, w_head_t: F32) -> int:
+            hid = w_hh_t.shape[0]
+            return int(rows * ((self.steps - 1) * hid * 4 * hid
+                               + self.steps * hid * w_head_t.shape[1]))
+
+        steps_in = self._history_points
+        c1, c2 = self.b1.shape[0], self.b2.shape[0]
+        out2 = self.rows - 4
+        enc_size, four_h = self.dec_w_enc_t.shape
+        parts = {
+            "target_encoder": encoder(self.target, batch, steps_in)
+            + batch * self.dyn_w_t.shape[0] * self.dyn_w_t.shape[1],
+            "neighbour_encoder": encoder(self.neighbour, pairs, steps_in),
+            "social_pooling": pairs * self.w1_cols.shape[1] * 3 * c1 + batch * out2 * 3 * c1 * c2,
+            "decoder": batch * enc_size * four_h
+            + decoder(batch * MANEUVERS, self.dec_w_hh_t, self.head_w_t),
+        }
+        if self.stage1 is not None:
+            fc_in, fc_out = self.fc_w_t.shape
+            parts["maneuver_net"] = (
+                encoder(self.stage1, batch, steps_in) + batch * fc_in * fc_out
+                + batch * self.s1_w_ih_t.shape[0] * self.s1_w_ih_t.shape[1]
+                + decoder(batch, self.s1_w_hh_t, self.s1_head_w_t))
+        return parts
 
     def raw(
         self,
