@@ -11,8 +11,12 @@ step timed at a time (no DDS, no executor, one process, so no two nodes share th
 * predictor_node: ``tracks_from_msg``, ``predictor_features`` (histories and features,
   ``OnlinePredictor.features`` on a twin predictor fed the same frames), ``predictor_update``
   (the whole ``update``: features, forward pass, AccelPrediction build), ``predictor_forward``
-  (update minus features, the same frame: forward pass and result build), ``predictions_to_msg``;
-* sfrs_node: ``predictions_from_msg`` + ``sfrs_add_predictions`` (validation, tensors, beliefs),
+  (update minus features, the same frame: forward pass and result build), ``predictions_encode``
+  (ros/prediction_cdr.py: the CDR bytes it publishes since issue 14; ``predictions_to_msg`` +
+  ``predictions_serialize`` are rclpy's path before, timed on the same frame for comparison);
+* sfrs_node: ``predictions_decode`` (the CDR bytes read straight into the core types; before:
+  ``predictions_deserialize`` + ``predictions_from_msg``, timed too) + ``sfrs_add_predictions``
+  (validation, tensors, beliefs),
   ``gate_from_msg`` + ``sfrs_add_gate``, ``sfrs_add_tracks`` (the call that computes the frame:
   beliefs, SFRS of every vehicle that needs one, P_col), of which ``sfrs_compute`` is the
   monitor's own ``compute_ms``, ``risk_to_msg``.
@@ -61,6 +65,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from reach_risk_ros.core.sfrs.monitor import RiskMonitor, monitor_config_from
     from reach_risk_ros.core.types import RoadGeometry
     from reach_risk_ros.ros import conversions as conv
+    from reach_risk_ros.ros.prediction_cdr import decode_predictions, encode_predictions
 
     torch.set_num_threads(1)  # as the nodes (torch_threads 1; sfrs_node sets 1)
     table = load_table(default_table_path())
@@ -105,7 +110,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 times["predictor_update"][-1] - times["predictor_features"][-1])
         pred_msg = timed("predictions_to_msg",
                          rec, conv.prediction_frame_to_msg, result.predictions)
-        pred_raw = timed("predictions_serialize", rec, serialize_message, pred_msg)
+        timed("predictions_serialize", rec, serialize_message, pred_msg)  # before issue 14
+        pred_raw = timed("predictions_encode", rec, encode_predictions, result.predictions)
         # sfrs_node: inputs in the order they come live (plan, gate, predictions, then the
         # frame itself was fed first: /tracks is the first to arrive)
         outputs = []
@@ -115,9 +121,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         gate_core = timed("gate_from_msg", rec, conv.gate_frame_from_msg, gate_in)
         outputs += timed("sfrs_add_gate", rec, monitor.add_gate, gate_core)
         pred_in = timed("predictions_deserialize", rec, deserialize_message, pred_raw,
-                        AccelPredictionArray)
-        pred_core = timed("predictions_from_msg",
-                          rec, conv.prediction_frame_from_msg, pred_in)
+                        AccelPredictionArray)  # rclpy's path before issue 14, for comparison
+        timed("predictions_from_msg", rec, conv.prediction_frame_from_msg, pred_in)
+        pred_core = timed("predictions_decode", rec, decode_predictions, pred_raw)
         outputs += timed("sfrs_add_predictions",
                          rec, monitor.add_predictions, pred_core)
         outputs += monitor.flush()
@@ -143,9 +149,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "brs_gate": ("tracks_deserialize", "tracks_from_msg", "gate_compute", "gate_to_msg",
                      "gate_serialize"),
         "predictor": ("tracks_deserialize", "tracks_from_msg", "predictor_update",
-                      "predictions_to_msg", "predictions_serialize"),
+                      "predictions_encode"),
         "sfrs": ("tracks_deserialize", "tracks_from_msg", "gate_deserialize", "gate_from_msg",
-                 "predictions_deserialize", "predictions_from_msg", "sfrs_add_tracks",
+                 "predictions_decode", "sfrs_add_tracks",
                  "sfrs_add_gate", "sfrs_add_predictions", "risk_to_msg", "risk_serialize"),
     }
     for node, steps in node_steps.items():

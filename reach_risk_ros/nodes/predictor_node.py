@@ -76,6 +76,7 @@ from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_l
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.parameters import DEVICE, EXPECTED_FRAME_ID, Param, declare_table
+from reach_risk_ros.ros.prediction_cdr import CdrError, encode_predictions
 from reach_risk_ros.ros.qos import create_output_publisher, watched_input
 from reach_risk_ros.ros.writable import WarnThrottle
 
@@ -269,8 +270,7 @@ class PredictorNode(Node):
             self._wrong_frame_in_period += 1
             self._warn.warn("frame_id", f"/tracks frame_id {frame.frame_id!r}, expected "
                             f"{self._expected_frame!r} (expected_frame_id): not predicted")
-            self._publisher.publish(prediction_frame_to_msg(
-                PredictionFrame(frame.stamp_ns, frame.frame_id)))
+            self._publish(PredictionFrame(frame.stamp_ns, frame.frame_id))
             return
         result = self.predictor.update(frame)
         self._predicted += len(result.predictions.predictions)
@@ -295,7 +295,17 @@ class PredictorNode(Node):
             self._warn.warn(
                 "duplicates",
                 f"duplicate object ids {list(result.duplicate_ids)}: first occurrence used")
-        self._publisher.publish(prediction_frame_to_msg(result.predictions))
+        self._publish(result.predictions)
+
+    def _publish(self, predictions: PredictionFrame) -> None:
+        """/predictions as CDR bytes (ros/prediction_cdr.py: rclpy's message objects and
+        serialisation cost 1.3 ms per 30-vehicle frame, this 0.25; issue 14)."""
+        try:
+            data = encode_predictions(predictions)
+        except CdrError:  # not representable in the message (the message path says why)
+            self._publisher.publish(prediction_frame_to_msg(predictions))
+            return
+        self._publisher.publish(data)
 
 
 def main(args: list[str] | None = None) -> int:

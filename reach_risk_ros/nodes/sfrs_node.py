@@ -98,7 +98,6 @@ from reach_risk_ros.ros.conversions import (
     frame_from_msg,
     gate_frame_from_msg,
     heartbeat_msg,
-    prediction_frame_from_msg,
     risk_cells_to_markers,
     risk_frame_to_msg,
 )
@@ -117,6 +116,7 @@ from reach_risk_ros.ros.parameters import (
     declare_table,
     topic_params,
 )
+from reach_risk_ros.ros.prediction_cdr import decode_predictions
 from reach_risk_ros.ros.qos import STREAM_DEPTH, create_output_publisher, watched_input
 from reach_risk_ros.ros.sfrs_parameters import declare_settings
 from reach_risk_ros.ros.sfrs_report import DEGRADED, SfrsCounters, SfrsReport
@@ -129,7 +129,10 @@ _ROLES = {"tracks": Role.REQUIRED, "predictions": Role.SECONDARY, "brs_gate": Ro
           "ego_plan": Role.OPTIONAL}
 _TYPES = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
           "brs_gate": BrsGateArray, "ego_plan": Path}
-_FROM_MSG = {"tracks": frame_from_msg, "predictions": prediction_frame_from_msg,
+#: /predictions arrives as CDR bytes (raw subscription) read by ros/prediction_cdr.py: rclpy's
+#: message objects and the conversion cost 2.3 ms per 30-vehicle frame, this 0.6 (issue 14)
+_RAW = {"predictions"}
+_FROM_MSG = {"tracks": frame_from_msg, "predictions": decode_predictions,
              "brs_gate": gate_frame_from_msg, "ego_plan": ego_plan_from_msg}
 HEARTBEAT_PERIOD_S = 0.2
 #: GIL switch interval of the node's process [s] (CPython's default is 0.005)
@@ -221,8 +224,8 @@ class SfrsNode(Node):
         self._inbox = Inbox(STREAM_DEPTH)  # per input, as each DDS queue was
         self._subs = {name: watched_input(self, _TYPES[name], topics[name],
                                           self._callback(name), f"/{name}",
-                                          watch=self._watch[name],
-                                          warn=self._warn.warn).subscription
+                                          watch=self._watch[name], warn=self._warn.warn,
+                                          raw=name in _RAW).subscription
                       for name in _INPUTS}
         self._last_output_at = time.monotonic()
         # the worker computes with propagators of its own (per thread): built before the

@@ -129,10 +129,11 @@ class IncompatiblePublishers:
 def create_input_subscription(node: Node, msg_type: Any, topic: str,
                               callback: Callable[..., None], qos_topic: str, *,
                               incompatible: IncompatiblePublishers | None = None,
-                              depth: int | None = None) -> Subscription:
+                              depth: int | None = None, raw: bool = False) -> Subscription:
     """An input subscription with the package's QoS for ``qos_topic``, overridable by the
     ``qos_overrides.<topic>.subscription.*`` parameters; ``incompatible`` counts mismatches;
-    ``depth`` replaces the profile's KEEP_LAST depth (the default of the override parameter).
+    ``depth`` replaces the profile's KEEP_LAST depth (the default of the override parameter);
+    ``raw``: the callback gets the message's CDR bytes, not a message object.
 
     The profile is copied: rclpy writes the overrides into the profile it is given, which
     would otherwise change the shared module-level profiles for every later publisher.
@@ -145,7 +146,7 @@ def create_input_subscription(node: Node, msg_type: Any, topic: str,
         profile.depth = depth
     return node.create_subscription(
         msg_type, topic, callback, profile,
-        event_callbacks=events,
+        event_callbacks=events, raw=raw,
         qos_overriding_options=QoSOverridingOptions.with_default_policies())
 
 
@@ -194,12 +195,13 @@ class WatchedInput:
 
 def watched_input(node: Node, msg_type: Any, topic: str, callback: Callable[..., None],
                   qos_topic: str, *, watch: InputWatch, warn: Callable[[str, str], bool],
-                  depth: int | None = None) -> WatchedInput:
+                  depth: int | None = None, raw: bool = False) -> WatchedInput:
     """The subscription of :func:`create_input_subscription` plus what every node keeps per
     input: QoS mismatches counted (and warned about through ``warn``) and shown in ``watch``'s
     /diagnostics status as ``incompatible_publishers``."""
     incompatible = IncompatiblePublishers(node, topic, warn)
     watch.details = lambda: {"incompatible_publishers": incompatible.count}
     subscription = create_input_subscription(node, msg_type, topic, callback, qos_topic,
-                                             incompatible=incompatible, depth=depth)
+                                             incompatible=incompatible, depth=depth,
+                                             raw=raw)
     return WatchedInput(watch, incompatible, subscription)
