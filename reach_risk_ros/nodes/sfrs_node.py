@@ -98,6 +98,7 @@ from reach_risk_ros.ros.conversions import (
     frame_from_msg,
     gate_frame_from_msg,
     heartbeat_msg,
+    prediction_frame_from_cdr,
     risk_cells_to_markers,
     risk_frame_to_msg,
 )
@@ -116,7 +117,6 @@ from reach_risk_ros.ros.parameters import (
     declare_table,
     topic_params,
 )
-from reach_risk_ros.ros.prediction_cdr import decode_predictions
 from reach_risk_ros.ros.qos import STREAM_DEPTH, create_output_publisher, watched_input
 from reach_risk_ros.ros.sfrs_parameters import declare_settings
 from reach_risk_ros.ros.sfrs_report import DEGRADED, SfrsCounters, SfrsReport
@@ -132,7 +132,7 @@ _TYPES = {"tracks": ObjectTrackArray, "predictions": AccelPredictionArray,
 #: /predictions arrives as CDR bytes (raw subscription) read by ros/prediction_cdr.py: rclpy's
 #: message objects and the conversion cost 2.3 ms per 30-vehicle frame, this 0.6 (issue 14)
 _RAW = {"predictions"}
-_FROM_MSG = {"tracks": frame_from_msg, "predictions": decode_predictions,
+_FROM_MSG = {"tracks": frame_from_msg, "predictions": prediction_frame_from_cdr,
              "brs_gate": gate_frame_from_msg, "ego_plan": ego_plan_from_msg}
 HEARTBEAT_PERIOD_S = 0.2
 #: GIL switch interval of the node's process [s] (CPython's default is 0.005)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
+from rclpy.serialization import deserialize_message
 from reach_risk_msgs import msg as rr
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
@@ -35,6 +36,11 @@ from reach_risk_ros.core.types import (
     RiskStatus,
     RoadGeometry,
     Track,
+)
+from reach_risk_ros.ros.prediction_cdr import (
+    CdrError,
+    UnsupportedEncodingError,
+    decode_predictions,
 )
 
 if TYPE_CHECKING:
@@ -196,6 +202,23 @@ def prediction_frame_from_msg(msg: rr.AccelPredictionArray) -> PredictionFrame:
         stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=str(msg.header.frame_id),
         predictions=tuple(prediction_from_msg(p) for p in msg.predictions),
     )
+
+
+def prediction_frame_from_cdr(data: bytes) -> PredictionFrame:
+    """Serialized ``AccelPredictionArray`` (a raw subscription's bytes) -> ``PredictionFrame``:
+    little-endian classic CDR (what the middleware writes here) by ``prediction_cdr``, any
+    other encapsulation by rclpy's deserialisation and :func:`prediction_frame_from_msg`.
+    Raises ``CdrError`` (a ValueError) for bytes neither can read (rclpy returns part of a
+    truncated message of another encapsulation, with a line on stderr; DDS delivers whole
+    samples)."""
+    try:
+        return decode_predictions(data)
+    except UnsupportedEncodingError:
+        try:
+            msg = deserialize_message(data, rr.AccelPredictionArray)
+        except Exception as err:  # rclpy raises its own error types for unreadable bytes
+            raise CdrError(f"unreadable AccelPredictionArray: {err}") from None
+        return prediction_frame_from_msg(msg)
 
 
 def prediction_frame_to_msg(frame: PredictionFrame) -> rr.AccelPredictionArray:

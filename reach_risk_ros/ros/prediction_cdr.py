@@ -23,8 +23,10 @@ count, then its elements. Field order as in the .msg files:
     ManeuverAccel:        uint8 maneuver, float64[] probability, mu_ax, mu_ay, sigma_ax,
                           sigma_ay, rho
 
-Anything else (another encapsulation, a truncated or inconsistent buffer, an unknown maneuver)
-raises :class:`CdrError` (a ValueError: the node counts and logs the message as bad input);
+Another encapsulation raises :class:`UnsupportedEncodingError` (sfrs_node then lets rclpy read the
+bytes: ``conversions.prediction_frame_from_cdr``); anything else wrong (a truncated or
+inconsistent buffer, an unknown maneuver) raises :class:`CdrError` (a ValueError: the node
+counts and logs the message as bad input);
 :func:`decode_predictions` never reads past the buffer and never allocates more than the
 buffer could hold. Trailing bytes after the last field are allowed (rclpy's own buffers carry
 some). Checked against rclpy's ``serialize_message`` / ``deserialize_message`` in
@@ -55,6 +57,11 @@ class CdrError(ReachRiskError, ValueError):
     """Bytes that are not a little-endian CDR ``AccelPredictionArray`` of this layout."""
 
 
+class UnsupportedEncodingError(CdrError):
+    """Another encapsulation than little-endian classic CDR (big-endian, XCDR2): not read
+    here; ``conversions.prediction_frame_from_cdr`` hands such bytes to rclpy."""
+
+
 def _doubles(count: int) -> struct.Struct:
     """The (cached) little-endian struct of ``count`` float64."""
     codec = _DOUBLES.get(count)
@@ -69,7 +76,7 @@ def decode_predictions(data: bytes | bytearray | memoryview) -> PredictionFrame:
     message. Raises :class:`CdrError` (module docstring)."""
     view = memoryview(data)
     if view.nbytes < 4 or bytes(view[:2]) != CDR_LE_HEADER[:2]:
-        raise CdrError("not little-endian CDR (encapsulation header is not 00 01)")
+        raise UnsupportedEncodingError("not little-endian CDR (encapsulation header is not 00 01)")
     buf = view[4:]
     end = buf.nbytes
     try:

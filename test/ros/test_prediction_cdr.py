@@ -18,8 +18,18 @@ from rclpy.serialization import deserialize_message, serialize_message
 from reach_risk_msgs.msg import AccelPredictionArray
 
 from reach_risk_ros.core.types import AccelPrediction, Maneuver, ManeuverAccel, PredictionFrame
-from reach_risk_ros.ros.conversions import prediction_frame_from_msg, prediction_frame_to_msg
-from reach_risk_ros.ros.prediction_cdr import CdrError, decode_predictions, encode_predictions
+from reach_risk_ros.offline.bagio.msgdefs import build_typestore
+from reach_risk_ros.ros.conversions import (
+    prediction_frame_from_cdr,
+    prediction_frame_from_msg,
+    prediction_frame_to_msg,
+)
+from reach_risk_ros.ros.prediction_cdr import (
+    CdrError,
+    UnsupportedEncodingError,
+    decode_predictions,
+    encode_predictions,
+)
 
 _SPECIAL = (math.nan, math.inf, -math.inf, -0.0, 5e-324, 1.7976931348623157e308)
 _NAMES = ("road", "", "map", "r\u00f6ad/\u8def", "x" * 37)
@@ -79,7 +89,7 @@ def test_every_truncation_and_bad_header_raise_cdr_error() -> None:
     for cut in range(len(data)):
         with pytest.raises(CdrError):
             decode_predictions(data[:cut])
-    with pytest.raises(CdrError, match="little-endian"):
+    with pytest.raises(UnsupportedEncodingError, match="little-endian"):
         decode_predictions(b"\x00\x00\x00\x00" + data[4:])  # big-endian CDR
     # absurd counts are refused before anything is allocated for them
     count_at = 4 + 12 + ((len(frame.frame_id.encode()) + 1 + 3) & ~3)
@@ -112,3 +122,23 @@ def test_values_outside_the_message_types_are_refused_when_writing() -> None:
         encode_predictions(PredictionFrame(0, "road", (AccelPrediction(2**32, 0.4, (mode,)),)))
     with pytest.raises(CdrError):
         encode_predictions(PredictionFrame(2**31 * 10**9, "road"))
+
+
+def test_another_encapsulation_is_read_by_rclpy() -> None:
+    """Big-endian CDR (written by rosbags, an independent implementation) is not read here but
+    handed to rclpy by the function sfrs_node uses. (A truncated big-endian message is
+    rclpy's to judge: it printed "sequence size exceeds remaining buffer" and returned part of
+    the message, here and in the node alike; DDS delivers whole samples.)"""
+    typestore = build_typestore()
+    name = "reach_risk_msgs/msg/AccelPredictionArray"
+    frame = _frame(random.Random(3))
+    while not frame.predictions:
+        frame = _frame(random.Random(len(frame.frame_id) + 4))
+    little = encode_predictions(frame)
+    message = typestore.deserialize_cdr(little, name)
+    big = bytes(typestore.serialize_cdr(message, name, little_endian=False))
+    assert big[:2] == b"\x00\x00"
+    with pytest.raises(UnsupportedEncodingError):
+        decode_predictions(big)
+    assert _bits(prediction_frame_from_cdr(big)) == _bits(frame)
+    assert _bits(prediction_frame_from_cdr(little)) == _bits(frame)
