@@ -18,12 +18,12 @@ predictor's forward pass on the same feature batch. Budget: <= 5 ms per frame fo
 (issue 8).
 
 Where the fused forward's time goes (``forward_part_*``, issue 14): each part of the numba
-forward timed alone on the last timed frame's batch (CPU ms and GFLOP/s, from
-:meth:`~reach_risk_ros.core.predict.fused.FusedForward.multiply_adds`), and the same run's
-single-thread sgemm rate of the same BLAS on the two largest product shapes
+forward timed alone on the last feature batch collected (every tenth timed frame; CPU ms and
+GFLOP/s, from :meth:`~reach_risk_ros.core.predict.fused.FusedForward.multiply_adds`), and the
+same run's single-thread sgemm rate of the same BLAS on the two largest product shapes
 (``sgemm_*_gflops``). ``forward_product_floor_ms`` is the forward's FLOPs at the better of those
-rates: no forward of this network on this machine and thread can take less, whatever the code
-around the products.
+two rates: what the products alone take at the best rate this BLAS reached on those shapes, an
+estimate of the floor (not a proof: other shapes may run somewhat faster).
 """
 
 from __future__ import annotations

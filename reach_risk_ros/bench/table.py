@@ -148,7 +148,7 @@ ROWS: list[Row] = [
                       "social_pooling", "whole_forward"))
      + f"; {_f(f.get('predictor.forward_mflop'))} MFLOP, single-thread sgemm "
        f"{_f(max((v for k, v in f.items() if k.startswith('predictor.sgemm_')), default=None))}"
-       f" GFLOP/s: the products alone take at least "
+       f" GFLOP/s: the products alone take about "
        f"{_f(f.get('predictor.forward_product_floor_ms'))} ms",
      "", lambda f: None, "bench predictor --frames 200"),
     ("sfrs", "SFRS psrs-5beta, 1 vehicle, median",

@@ -66,6 +66,8 @@ def _doubles(count: int) -> struct.Struct:
     """The (cached) little-endian struct of ``count`` float64."""
     codec = _DOUBLES.get(count)
     if codec is None:
+        if len(_DOUBLES) > 256:  # counts come from the wire: never grow unbounded
+            _DOUBLES.clear()
         codec = _DOUBLES[count] = struct.Struct(f"<{count}d")
     return codec
 
@@ -205,15 +207,15 @@ _LAYOUTS: dict[tuple[int, tuple[tuple[int, ...], ...]], struct.Struct] = {}
 def encode_predictions(frame: PredictionFrame) -> bytes:
     """The core ``PredictionFrame`` -> CDR bytes of the ``AccelPredictionArray`` that
     ``conversions.prediction_frame_to_msg`` builds (encapsulation header first, zero padding).
-    Raises :class:`CdrError` for a stamp, id or maneuver outside the message's field types."""
+    Raises :class:`CdrError` for a stamp, id, maneuver or frame id the message cannot carry."""
     sec, nanosec = divmod(int(frame.stamp_ns), _NS_PER_S)
     if not -(2**31) <= sec < 2**31:
         raise CdrError(f"stamp {frame.stamp_ns} ns does not fit builtin_interfaces/Time")
-    name = frame.frame_id.encode("utf-8") + b"\x00"
     out = bytearray(CDR_LE_HEADER)
-    out += _HEADER.pack(sec, nanosec, len(name))
-    out += name
     try:
+        name = frame.frame_id.encode("utf-8") + b"\x00"
+        out += _HEADER.pack(sec, nanosec, len(name))
+        out += name
         _pad(out, 4)
         out += _U32.pack(len(frame.predictions))
         for p in frame.predictions:
@@ -223,12 +225,17 @@ def encode_predictions(frame: PredictionFrame) -> bytes:
             for m in p.modes:
                 fields = (m.probability, m.mu_ax, m.mu_ay, m.sigma_ax, m.sigma_ay, m.rho)
                 lengths.append(tuple(map(len, fields)))
-                args.append(int(m.maneuver))
+                code = int(m.maneuver)
+                if not 0 <= code < len(_MANEUVERS):  # what decode_predictions would refuse
+                    raise CdrError(f"unknown maneuver {code}")
+                args.append(code)
                 for values in fields:
                     args.append(len(values))
                     args.extend(values)
             out += _prediction_layout((len(out) - 4) % 8, tuple(lengths)).pack(*args)
-    except (struct.error, ValueError, OverflowError) as err:
+    except CdrError:
+        raise
+    except (struct.error, ValueError, OverflowError) as err:  # UnicodeEncodeError included
         raise CdrError(f"prediction frame does not fit AccelPredictionArray: {err}") from None
     return bytes(out)
 

@@ -122,6 +122,11 @@ def test_values_outside_the_message_types_are_refused_when_writing() -> None:
         encode_predictions(PredictionFrame(0, "road", (AccelPrediction(2**32, 0.4, (mode,)),)))
     with pytest.raises(CdrError):
         encode_predictions(PredictionFrame(2**31 * 10**9, "road"))
+    with pytest.raises(CdrError):
+        encode_predictions(PredictionFrame(0, "\udc80"))  # a lone surrogate: not UTF-8
+    odd = ManeuverAccel(7, (1.0,), (0.0,), (0.0,), (1.0,), (1.0,), (0.0,))  # type: ignore[arg-type]
+    with pytest.raises(CdrError, match="maneuver 7"):
+        encode_predictions(PredictionFrame(0, "road", (AccelPrediction(1, 0.4, (odd,)),)))
 
 
 def test_another_encapsulation_is_read_by_rclpy() -> None:

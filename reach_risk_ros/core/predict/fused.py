@@ -435,6 +435,8 @@ class FusedForward:
                 encoder(self.stage1, batch, steps_in) + batch * fc_in * fc_out
                 + batch * self.s1_w_ih_t.shape[0] * self.s1_w_ih_t.shape[1]
                 + decoder(batch, self.s1_w_hh_t, self.s1_head_w_t))
+        elif self.joint_w_t is not None:  # a joint model's maneuver head on the encoding
+            parts["maneuver_net"] = batch * self.joint_w_t.shape[0] * self.joint_w_t.shape[1]
         return parts
 
     def raw(
