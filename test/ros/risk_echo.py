@@ -21,6 +21,7 @@ import os
 import sys
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from reach_risk_msgs.msg import CollisionRisk, CollisionRiskArray, ObjectTrackArray
@@ -67,6 +68,10 @@ def main() -> int:
         publisher.publish(out)
         answered[0] += 1
         if answered[0] == exit_after:
+            # the last answer reaches the replay before the peer leaves (without this wait
+            # the replay of one CI run counted 4 answers of 5: the reliable sample died with
+            # the process before it was delivered)
+            publisher.wait_for_all_acked(Duration(seconds=5))
             raise SystemExit(1)
 
     node.create_subscription(Clock, "/clock", on_clock, qos_for("/clock"))
