@@ -15,9 +15,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 import torch
+from numba import njit
+from numpy.typing import NDArray
 
 from reach_risk_ros.core.sfrs.bvn import rectangle_probabilities
 from reach_risk_ros.core.sfrs.errors import PredictionError
@@ -32,6 +35,50 @@ from reach_risk_ros.core.types import AccelPrediction
 ADMISSIBLE_MASS_FLOOR = 1e-12
 
 _FIELDS = ("probability", "mu_ax", "mu_ay", "sigma_ax", "sigma_ay", "rho")
+
+
+#: PredictionError messages by ``_validation_code`` (0: valid), in the order they are checked
+_PROBLEMS = ("", "prediction for object {object_id} is not finite",
+             "negative maneuver probability or sigma in prediction",
+             "correlation |rho| > 1 in prediction",
+             "maneuver probabilities of a step sum to 0",
+             "maneuver probabilities of a step sum to infinity")
+
+
+@njit(cache=True, nogil=True)  # type: ignore[untyped-decorator]
+def _validation_code(t: NDArray[np.float64], total: NDArray[np.float64]) -> int:
+    """First problem of prediction parameters t [6, modes, steps] (``_PROBLEMS`` index): a
+    non-finite value, a negative probability or sigma, |rho| > 1, a step whose probabilities
+    sum to <= 0, one whose sum overflows. ``total`` [steps] receives the per-step sums of the
+    probabilities, added mode after mode as numpy's ``t[0].sum(axis=0)`` adds them (the same
+    bits, ``test_inputs.py``)."""
+    fields, modes, steps = t.shape
+    for f in range(fields):
+        for m in range(modes):
+            for k in range(steps):
+                if not math.isfinite(t[f, m, k]):
+                    return 1
+    for f in (0, 3, 4):
+        for m in range(modes):
+            for k in range(steps):
+                if t[f, m, k] < 0.0:
+                    return 2
+    for m in range(modes):
+        for k in range(steps):
+            if abs(t[5, m, k]) > 1.0:
+                return 3
+    zero = False
+    overflow = False
+    for k in range(steps):
+        step_total = t[0, 0, k]
+        for m in range(1, modes):
+            step_total += t[0, m, k]
+        total[k] = step_total
+        zero = zero or step_total <= 0.0
+        overflow = overflow or not math.isfinite(step_total)
+    if zero:
+        return 4
+    return 5 if overflow else 0
 
 
 def prediction_tensor(
@@ -60,23 +107,19 @@ def prediction_tensor(
             f"prediction for object {prediction.object_id} has fewer than {steps} steps"
         )
     keep = shortest if keep_extra else steps
-    if max(lengths) != keep:  # (only then) cut every field to the kept steps
+    if max(lengths) == keep:  # every field as long as kept (the predictor's messages)
+        flat = np.fromiter(chain.from_iterable(chain.from_iterable(values)), np.float64,
+                           len(lengths) * keep)
+        t = np.ascontiguousarray(flat.reshape(len(values), len(_FIELDS), keep).transpose(1, 0, 2))
+    else:  # cut every field to the kept steps; [modes, 6, keep] -> [6, modes, keep]
         values = [[v[:keep] for v in row] for row in values]
-    # numpy for the checks (a few hundred values; torch's per-operation cost dominated);
-    # [modes, 6, keep] -> [6, modes, keep]
-    t = np.ascontiguousarray(np.array(values, dtype=np.float64).transpose(1, 0, 2))
-    if not bool(np.isfinite(t).all()):
-        raise PredictionError(f"prediction for object {prediction.object_id} is not finite")
-    if float(t[0].min()) < 0 or float(t[3:5].min()) < 0:
-        raise PredictionError("negative maneuver probability or sigma in prediction")
-    if float(np.abs(t[5]).max()) > 1.0:
-        raise PredictionError("correlation |rho| > 1 in prediction")
-    with np.errstate(over="ignore"):  # an overflow is refused just below, not warned of
-        total = t[0].sum(axis=0)
-    if float(total.min()) <= 0:
-        raise PredictionError("maneuver probabilities of a step sum to 0")
-    if not bool(np.isfinite(total).all()):  # finite values whose sum overflows (1e308 + 1e308)
-        raise PredictionError("maneuver probabilities of a step sum to infinity")
+        t = np.ascontiguousarray(np.array(values, dtype=np.float64).transpose(1, 0, 2))
+    # the checks in one compiled pass (seven numpy reductions and an errstate cost about
+    # 25 us per vehicle, issue 14); the same conditions in the same order
+    total = np.empty(keep)
+    problem = _PROBLEMS[_validation_code(t, total)]
+    if problem:
+        raise PredictionError(problem.format(object_id=prediction.object_id))
     t[0] = t[0] / total
     tensor = torch.from_numpy(t)
     return tensor if device.type == "cpu" else tensor.to(device)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -18,7 +19,7 @@ from reach_risk_ros.core.sfrs.inputs import (
     normalised_input_table,
     prediction_tensor,
 )
-from reach_risk_ros.core.types import Maneuver
+from reach_risk_ros.core.types import AccelPrediction, Maneuver, ManeuverAccel
 
 from .conftest import make_prediction
 
@@ -180,3 +181,70 @@ def test_per_beta_mixture_compiled_equals_torch(paper_grid: SfrsGrid) -> None:
     torch.testing.assert_close(fast, ref, rtol=0, atol=1e-14)
     torch.testing.assert_close(fast.sum(-1), torch.ones(2, 5, dtype=torch.float64), rtol=0,
                                atol=1e-12)
+
+
+def _reference_tensor(prediction: AccelPrediction, steps: int, keep_extra: bool) -> np.ndarray:
+    """prediction_tensor as it was before its checks were compiled (issue 14): numpy
+    reductions, the same messages; the reference of the test below."""
+    fields = ("probability", "mu_ax", "mu_ay", "sigma_ax", "sigma_ay", "rho")
+    values = [[getattr(mode, f) for f in fields] for mode in prediction.modes]
+    lengths = [len(v) for row in values for v in row]
+    if min(lengths) < steps:
+        raise PredictionError("fewer than steps")
+    keep = min(lengths) if keep_extra else steps
+    values = [[v[:keep] for v in row] for row in values]
+    t = np.ascontiguousarray(np.array(values, dtype=np.float64).transpose(1, 0, 2))
+    if not bool(np.isfinite(t).all()):
+        raise PredictionError(f"prediction for object {prediction.object_id} is not finite")
+    if float(t[0].min()) < 0 or float(t[3:5].min()) < 0:
+        raise PredictionError("negative maneuver probability or sigma in prediction")
+    if float(np.abs(t[5]).max()) > 1.0:
+        raise PredictionError("correlation |rho| > 1 in prediction")
+    with np.errstate(over="ignore"):
+        total = t[0].sum(axis=0)
+    if float(total.min()) <= 0:
+        raise PredictionError("maneuver probabilities of a step sum to 0")
+    if not bool(np.isfinite(total).all()):
+        raise PredictionError("maneuver probabilities of a step sum to infinity")
+    t[0] = t[0] / total
+    return t
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_validation_gives_the_numpy_checks_bits_and_messages(seed: int) -> None:
+    """Seeded predictions, many of them broken in one or several ways at once (NaN, inf,
+    negative, |rho| > 1, zero or overflowing probability sums, uneven lengths, -0.0,
+    subnormals, huge weights): the same tensor bit for bit, or the same first message."""
+    rng = np.random.default_rng(seed)
+    special = (math.nan, math.inf, -math.inf, -0.0, 0.0, 5e-324, 1e308, -1e-300, 1.0000001)
+    outcomes = {"same tensor": 0, "same error": 0}
+    for _ in range(400):
+        modes = []
+        for m in range(int(rng.integers(1, 7))):
+            fields = []
+            for f in range(6):
+                n = int(rng.choice((5, 5, 5, 6, 8, 4)))
+                v = rng.uniform(0.0, 2.0, n) if f in (0, 3, 4) else rng.uniform(-1.0, 1.0, n)
+                if f == 0 and rng.random() < 0.3:
+                    v = v * float(rng.choice((1e300, 1e-320, 0.0)))
+                if rng.random() < 0.04:
+                    v[int(rng.integers(n))] = float(rng.choice(special))
+                fields.append(tuple(float(x) for x in v))
+            modes.append(ManeuverAccel(Maneuver(m % 3), *fields))
+        prediction = AccelPrediction(int(rng.integers(100)), 0.4, tuple(modes))
+        keep_extra = bool(rng.random() < 0.5)
+        expected: np.ndarray | str
+        try:
+            expected = _reference_tensor(prediction, 4, keep_extra)
+        except PredictionError as err:
+            expected = str(err)
+        if isinstance(expected, str):
+            with pytest.raises(PredictionError) as got:
+                prediction_tensor(prediction, 4, 0.4, torch.device("cpu"), keep_extra=keep_extra)
+            assert str(got.value) == expected or "fewer than" in str(got.value)
+            outcomes["same error"] += 1
+            continue
+        actual = prediction_tensor(prediction, 4, 0.4, torch.device("cpu"), keep_extra=keep_extra)
+        assert actual.numpy().tobytes() == expected.tobytes()
+        outcomes["same tensor"] += 1
+    assert min(outcomes.values()) > 40, outcomes
