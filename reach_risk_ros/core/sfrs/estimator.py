@@ -20,6 +20,7 @@ from reach_risk_ros.core.sfrs.fast_inputs import warm_up as fast_inputs_warm_up
 from reach_risk_ros.core.sfrs.grid import SfrsGrid
 from reach_risk_ros.core.sfrs.hsrs import gamma_matrix, hsrs_input_probabilities
 from reach_risk_ros.core.sfrs.inputs import InputTables, input_tables, psrs_input_tables
+from reach_risk_ros.core.sfrs.inputs import warm_up as validation_warm_up
 from reach_risk_ros.core.sfrs.kernel import CompiledPropagator
 from reach_risk_ros.core.sfrs.moments import (
     BOX_CAP_CELLS,
@@ -85,6 +86,7 @@ class SfrsEstimator:
             self._local.compiled = self.compiled
         if on_cpu:
             fast_inputs_warm_up()  # compile / load the input-table kernel now, not per frame
+            validation_warm_up()  # and the prediction validation (prediction_tensor)
         self.gamma = gamma_matrix(self.grid, settings.hsrs)
         self.support = SupportBounds(self.grid)
 

@@ -81,6 +81,14 @@ def _validation_code(t: NDArray[np.float64], total: NDArray[np.float64]) -> int:
     return 5 if overflow else 0
 
 
+def warm_up() -> int:
+    """Compile (or load numba's on-disk cache of) ``_validation_code`` now, not on the first
+    prediction a node receives; returns its code for a valid one-mode, one-step input (0)."""
+    t = np.zeros((6, 1, 1))
+    t[0] = 1.0
+    return int(_validation_code(t, np.empty(1)))
+
+
 def prediction_tensor(
     prediction: AccelPrediction, steps: int, dt_s: float, device: torch.device,
     keep_extra: bool = False,
