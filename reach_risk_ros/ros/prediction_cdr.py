@@ -153,6 +153,19 @@ _Uniform = tuple[struct.Struct, Callable[[tuple[Any, ...]], Any], Callable[[tupl
 _UNIFORM: dict[tuple[int, int], _Uniform] = {}
 
 
+def _append_sequences(fmt: list[str], offset: int, lengths: tuple[int, ...]) -> int:
+    """Append to the struct format ``fmt`` the float64 sequences of ``lengths`` starting at
+    ``offset`` (after the header): per sequence pad to 4, uint32 count, pad to 8 and the values
+    (none for an empty one); returns the offset after them."""
+    for n in lengths:
+        fmt.append(f"{-offset % 4}xI")
+        offset += -offset % 4 + 4
+        if n:
+            fmt.append(f"{-offset % 8}x{n}d")
+            offset += -offset % 8 + 8 * n
+    return offset
+
+
 def _uniform_mode(phase: int, n: int) -> _Uniform:
     """For a ManeuverAccel whose six sequences hold ``n`` float64 each, starting at an offset
     = ``phase`` (mod 8): its struct (uint8, then per sequence pad, count, pad, values) and two
@@ -160,13 +173,8 @@ def _uniform_mode(phase: int, n: int) -> _Uniform:
     key = (phase, n)
     uniform = _UNIFORM.get(key)
     if uniform is None:
-        fmt, offset = ["<B"], phase + 1
-        for _ in _FIELDS:
-            fmt.append(f"{-offset % 4}xI")
-            offset += -offset % 4 + 4
-            if n:
-                fmt.append(f"{-offset % 8}x{n}d")
-                offset += -offset % 8 + 8 * n
+        fmt = ["<B"]
+        _append_sequences(fmt, phase + 1, (n,) * len(_FIELDS))
         step = n + 1  # a count, then its n values
         counts = itemgetter(*(1 + i * step for i in range(6)))
         sequences = itemgetter(*(slice(2 + i * step, 1 + (i + 1) * step) for i in range(6)))
@@ -188,13 +196,7 @@ def _prediction_layout(phase: int, lengths: tuple[tuple[int, ...], ...]) -> stru
         offset += -offset % 8 + 12
         for mode in lengths:
             fmt.append("B")
-            offset += 1
-            for n in mode:
-                fmt.append(f"{-offset % 4}xI")
-                offset += -offset % 4 + 4
-                if n:
-                    fmt.append(f"{-offset % 8}x{n}d")
-                    offset += -offset % 8 + 8 * n
+            offset = _append_sequences(fmt, offset + 1, mode)
         if len(_LAYOUTS) > 256:  # shapes a predictor publishes are few; never grow unbounded
             _LAYOUTS.clear()
         layout = _LAYOUTS[key] = struct.Struct("".join(fmt))
