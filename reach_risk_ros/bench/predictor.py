@@ -33,6 +33,7 @@ import copy
 import tempfile
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -282,38 +283,19 @@ def _forward_parts(model: object, steps: int, batch: object) -> dict[str, float]
     b = batch  # type: ignore[assignment]
     tp, ta = b.target_pos.numpy(), b.target_acc.numpy()  # type: ignore[attr-defined]
     mf, gp = b.maneuver_features.numpy(), b.grid_pos.numpy()  # type: ignore[attr-defined]
-    tgt, cell = np.nonzero(b.grid_mask.numpy())  # type: ignore[attr-defined]
+    gm = b.grid_mask.numpy()  # type: ignore[attr-defined]
     n = tp.shape[0]
-    target_in = np.ascontiguousarray(np.concatenate([tp, ta], -1) if ff.uses_acc else tp,
-                                     np.float32)
-    pairs_in = np.ascontiguousarray(gp[tgt, cell], np.float32)
-    row, col = cell // ff.cols, cell % ff.cols
-    enc_n = ff.neighbour(pairs_in)
-    dyn = fused._leaky_fc(ff.target(target_in), ff.dyn_w_t, ff.dyn_b)
-    pooled = fused._social(enc_n, tgt, row, col, n, ff.rows, ff.w1_cols, ff.b1, ff.w2, ff.b2)
-    enc = np.concatenate([dyn, pooled], axis=1)
-    zero = np.zeros(ff.dec_w_enc_t.shape[1], np.float32)
-
-    def decoder() -> object:
-        gates = fused._affine(enc, ff.dec_w_enc_t, zero)[:, None, :] + ff.dec_mode
-        return fused._decode(gates.reshape(n * MANEUVERS, -1), ff.dec_w_hh_t, ff.head_w_t,
-                             ff.head_b, steps)
-
-    calls = {
-        "target_encoder": lambda: fused._leaky_fc(ff.target(target_in), ff.dyn_w_t, ff.dyn_b),
-        "neighbour_encoder": lambda: ff.neighbour(pairs_in),
-        "social_pooling": lambda: fused._social(enc_n, tgt, row, col, n, ff.rows, ff.w1_cols,
-                                                ff.b1, ff.w2, ff.b2),
-        "decoder": decoder,
+    # the parts of FusedForward.raw, each on the outputs of the ones before it
+    enc_n, tgt, cell = ff.neighbours(gp, gm)
+    enc = np.concatenate([ff.dynamics(tp, ta), ff.pooled(enc_n, tgt, cell, n)], axis=1)
+    calls: dict[str, Callable[[], object]] = {
+        "target_encoder": lambda: ff.dynamics(tp, ta),
+        "neighbour_encoder": lambda: ff.neighbours(gp, gm),
+        "social_pooling": lambda: ff.pooled(enc_n, tgt, cell, n),
+        "decoder": lambda: ff.decoded(enc),
+        "maneuver_net": lambda: ff.maneuver_log_probabilities(mf, enc),
+        "whole_forward": lambda: ff.raw(tp, ta, mf, gp, gm),
     }
-    mf32 = np.ascontiguousarray(mf, np.float32)
-    if ff.stage1 is not None:
-        def maneuver_net() -> object:
-            fc = fused._leaky_fc(ff.stage1(mf32), ff.fc_w_t, ff.fc_b)  # type: ignore[misc]
-            gx = fused._affine(fc, ff.s1_w_ih_t, ff.s1_bias)
-            return fused._decode(gx, ff.s1_w_hh_t, ff.s1_head_w_t, ff.s1_head_b, steps)
-        calls["maneuver_net"] = maneuver_net
-    calls["whole_forward"] = lambda: ff._raw(tp, ta, mf, gp, b.grid_mask.numpy())  # type: ignore[attr-defined]
     macs = ff.multiply_adds(n, int(tgt.size))
     macs["whole_forward"] = sum(macs.values())
 

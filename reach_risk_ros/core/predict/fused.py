@@ -472,46 +472,65 @@ class FusedForward:
         grid_pos: F32,
         grid_mask: NDArray[np.bool_],
     ) -> tuple[F32, F32]:
-        """Raw stage-2 outputs (B, M, K, 5) and log P(m) (B, M, K), float32."""
-        b = target_pos.shape[0]
-        k = self.steps
+        """Raw stage-2 outputs (B, M, K, 5) and log P(m) (B, M, K), float32: the parts below
+        in turn (``reach-risk bench predictor`` times each)."""
+        dyn = self.dynamics(target_pos, target_acc)
+        neighbours, tgt, cell = self.neighbours(grid_pos, grid_mask)
+        enc = np.concatenate([dyn, self.pooled(neighbours, tgt, cell, dyn.shape[0])], axis=1)
+        return self.decoded(enc), self.maneuver_log_probabilities(maneuver_features, enc)
+
+    def dynamics(self, target_pos: F32, target_acc: F32) -> F32:
+        """Target history (B, T, 2) (and accelerations where the model reads them) -> the
+        encoder's dynamics features LeakyReLU(dyn(h)), (B, dyn)."""
         target_in = (
             np.concatenate([target_pos, target_acc], axis=-1) if self.uses_acc else (target_pos)
         )
-        dyn = _leaky_fc(
+        return _leaky_fc(  # type: ignore[no-any-return]
             self.target(np.ascontiguousarray(target_in, np.float32)), self.dyn_w_t, self.dyn_b
         )
+
+    def neighbours(
+        self, grid_pos: F32, grid_mask: NDArray[np.bool_]
+    ) -> tuple[F32, NDArray[np.intp], NDArray[np.intp]]:
+        """Encodings (N, E) of the N occupied (target, cell) pairs of the grids (B, C, T, 2),
+        with their target and cell indices."""
         tgt, cell = np.nonzero(grid_mask)
         if tgt.size:
             neighbours = self.neighbour(np.ascontiguousarray(grid_pos[tgt, cell], np.float32))
         else:
             neighbours = np.zeros((0, self.dec_w_enc_t.shape[0]), np.float32)
-        pooled = _social(
-            neighbours,
-            tgt,
-            cell // self.cols,
-            cell % self.cols,
-            b,
-            self.rows,
-            self.w1_cols,
-            self.b1,
-            self.w2,
-            self.b2,
+        return neighbours, tgt, cell
+
+    def pooled(
+        self, neighbours: F32, tgt: NDArray[np.intp], cell: NDArray[np.intp], batch: int
+    ) -> F32:
+        """Social pooling of the neighbour encodings (module docstring) -> (batch, pooled)."""
+        return _social(  # type: ignore[no-any-return]
+            neighbours, tgt, cell // self.cols, cell % self.cols, batch, self.rows,
+            self.w1_cols, self.b1, self.w2, self.b2,
         )
-        enc = np.concatenate([dyn, pooled], axis=1)  # (B, E)
+
+    def decoded(self, enc: F32) -> F32:
+        """Stage-2 decoder of each maneuver over the encoding (B, E) -> raw (B, M, K, 5)."""
+        b, k = enc.shape[0], self.steps
         zero = np.zeros(self.dec_w_enc_t.shape[1], np.float32)
         gates = _affine(enc, self.dec_w_enc_t, zero)[:, None, :] + self.dec_mode  # (B, M, 4H)
-        raw = _decode(
+        return _decode(  # type: ignore[no-any-return]
             gates.reshape(b * MANEUVERS, -1), self.dec_w_hh_t, self.head_w_t, self.head_b, k
         ).reshape(b, MANEUVERS, k, 5)
+
+    def maneuver_log_probabilities(self, maneuver_features: F32, enc: F32) -> F32:
+        """log P(m) (B, M, K): the stage-1 maneuver net on its features, or a joint model's
+        maneuver head on the encoding (B, E)."""
+        b, k = enc.shape[0], self.steps
         if self.stage1 is not None:
             s1_enc = self.stage1(np.ascontiguousarray(maneuver_features, np.float32))
             fc = _leaky_fc(s1_enc, self.fc_w_t, self.fc_b)
             gx = _affine(fc, self.s1_w_ih_t, self.s1_bias)
             logits = _decode(gx, self.s1_w_hh_t, self.s1_head_w_t, self.s1_head_b, k)
             log_m = _log_softmax_rows(logits.reshape(b * k, MANEUVERS)).reshape(b, k, MANEUVERS)
-            return raw, np.ascontiguousarray(log_m.transpose(0, 2, 1))
+            return np.ascontiguousarray(log_m.transpose(0, 2, 1))
         if self.joint_w_t is None or self.joint_b is None:
             raise PredictError("a joint model needs its maneuver head")
         log_p = _log_softmax_rows(_affine(enc, self.joint_w_t, self.joint_b))
-        return raw, np.ascontiguousarray(np.broadcast_to(log_p[:, :, None], (b, MANEUVERS, k)))
+        return np.ascontiguousarray(np.broadcast_to(log_p[:, :, None], (b, MANEUVERS, k)))
