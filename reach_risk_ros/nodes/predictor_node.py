@@ -71,12 +71,12 @@ from reach_risk_ros.core.predict.smoothing import (
 )
 from reach_risk_ros.core.sfrs.monitor import SequenceGaps
 from reach_risk_ros.core.types import PredictionFrame
-from reach_risk_ros.ros.conversions import frame_from_msg, prediction_frame_to_msg, road_from_msg
+from reach_risk_ros.ros.conversions import frame_from_msg, road_from_msg
 from reach_risk_ros.ros.diagnostics import DiagnosticsPublisher, declare_input_limits
 from reach_risk_ros.ros.input_watch import InputWatch, Role
 from reach_risk_ros.ros.node_main import run_node
 from reach_risk_ros.ros.parameters import DEVICE, EXPECTED_FRAME_ID, Param, declare_table
-from reach_risk_ros.ros.prediction_cdr import CdrError, encode_predictions
+from reach_risk_ros.ros.prediction_cdr import encode_predictions
 from reach_risk_ros.ros.qos import create_output_publisher, watched_input
 from reach_risk_ros.ros.writable import WarnThrottle
 
@@ -299,13 +299,9 @@ class PredictorNode(Node):
 
     def _publish(self, predictions: PredictionFrame) -> None:
         """/predictions as CDR bytes (ros/prediction_cdr.py: rclpy's message objects and
-        serialisation cost 1.3 ms per 30-vehicle frame, this 0.25; issue 14)."""
-        try:
-            data = encode_predictions(predictions)
-        except CdrError:  # not representable in the message (the message path says why)
-            self._publisher.publish(prediction_frame_to_msg(predictions))
-            return
-        self._publisher.publish(data)
+        serialisation cost 1.3 ms per 30-vehicle frame, this 0.25; issue 14). What the message
+        cannot carry raises CdrError, as the message path raised before."""
+        self._publisher.publish(encode_predictions(predictions))
 
 
 def main(args: list[str] | None = None) -> int:

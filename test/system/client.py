@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from typing import Any
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -122,6 +123,18 @@ class PipelineClient:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+ClientT = TypeVar("ClientT", bound=PipelineClient)
+
+
+def connected(factory: Callable[[], ClientT]) -> Iterator[ClientT]:
+    """A fixture's client: ``factory()`` connected to the pipeline (``/road`` published),
+    yielded, and closed after."""
+    client = factory()
+    client.wait_for_pipeline()
+    yield client
+    client.close()
 
 
 def cv_plan(stamp_ns: int, ego: Track) -> EgoPlan:

@@ -73,26 +73,20 @@ def smoothed_slstma_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator
     docs/predict/README.md)."""
     from reach_risk_ros.core import resources
 
-    from .client import PipelineClient
+    from .client import PipelineClient, connected
 
     args = {"predictor_node": ["-p", f"model_path:={resources.model_path('slstma')}",
                                "-p", "history_smoothing_window:=7"]}
     for _ in _pipeline(tmp_path_factory, use_sim_time=False, extra_args=args):
-        c = PipelineClient()
-        c.wait_for_pipeline()
-        yield c
-        c.close()
+        yield from connected(PipelineClient)
 
 
 @pytest.fixture(scope="module")
 def client(live_pipeline: NodeProcesses) -> Iterator[Any]:
     """A ``PipelineClient`` of the wall-clock pipeline, connected (``/road`` published)."""
-    from .client import PipelineClient
+    from .client import PipelineClient, connected
 
-    c = PipelineClient()
-    c.wait_for_pipeline()
-    yield c
-    c.close()
+    yield from connected(PipelineClient)
 
 
 def wait_until(predicate: Any, timeout_s: float, step_s: float = 0.05) -> bool:

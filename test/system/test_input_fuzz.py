@@ -88,7 +88,7 @@ from reach_risk_ros.ros import conversions as conv
 from reach_risk_ros.ros.launcher import NodeProcesses
 from reach_risk_ros.ros.qos import qos_for
 
-from .client import PipelineClient, cv_plan
+from .client import PipelineClient, connected, cv_plan
 from .test_reliability import _cut_in, _ego
 
 SEED = 20261222
@@ -167,10 +167,7 @@ class FuzzClient(PipelineClient):  # type: ignore[misc]  # rclpy is untyped
 
 @pytest.fixture(scope="module")
 def fuzz_client(live_pipeline: NodeProcesses) -> Iterator[FuzzClient]:
-    c = FuzzClient()
-    c.wait_for_pipeline()
-    yield c
-    c.close()
+    yield from connected(FuzzClient)
 
 
 class Sender:
