@@ -106,7 +106,14 @@ def register(subparsers: Any) -> None:
                       help="the ego's acceleration: V's optimal one from grad V (default), fixed "
                       "full braking / acceleration, or lookahead (brake / 0 / accelerate, "
                       "whichever keeps the worst V after --lookahead-s highest, decided every "
-                      "0.05 s); steering stays V's. Tells a controller's miss from a value error")
+                      "0.05 s). Tells a controller's miss from a value error")
+    loop.add_argument("--ego-steer", default="value", choices=("value", "straight", "away"),
+                      help="the ego's steering: V's optimal one (default), none, or the largest "
+                      "slip angle away from the surrounding's side")
+    loop.add_argument("--ego-portfolio", action="store_true",
+                      help="also try every --ego-accel x --ego-steer policy on the starts the "
+                      "chosen ego loses: a start counts as lost only if every policy loses it "
+                      "against some strategy (an ego strategy exists, tested over this set)")
     loop.add_argument("--lookahead-s", type=float, default=0.2,
                       help="look-ahead of --ego-accel lookahead [s] (default 0.2)")
     loop.add_argument("--face-m", type=float, default=2.0,
@@ -301,6 +308,7 @@ def _closed_loop(args: argparse.Namespace) -> int:
     from reach_risk_ros.core.brs.table import ValueTable
     from reach_risk_ros.offline.brs.bounds import InputBounds
     from reach_risk_ros.offline.brs.closed_loop import (
+        EGO_PORTFOLIO,
         FIXED_STRATEGIES,
         InterpolantSnapshots,
         closed_loop_study,
@@ -351,7 +359,8 @@ def _closed_loop(args: argparse.Namespace) -> int:
         strategies=strategies, length_m=float(dyn["vehicle_length_m"]),
         width_m=float(dyn["vehicle_width_m"]), psi_on_nodes=args.psi_on_nodes,
         list_hits_above_m=args.list_hits_above, face_m=args.face_m, ego_accel=args.ego_accel,
-        lookahead_s=args.lookahead_s,
+        ego_steer=args.ego_steer, lookahead_s=args.lookahead_s,
+        ego_portfolio=EGO_PORTFOLIO if args.ego_portfolio else (),
     )
     result["table"] = str(table.path)
     result["controller"] = controller
@@ -362,13 +371,23 @@ def _closed_loop(args: argparse.Namespace) -> int:
         print_json(result)
     else:
         print(f"{args.starts} starts with V in ({args.band[0]:g}, {args.band[1]:g}] m, "
-              f"seed {args.seed}, control from {controller}, ego acceleration {args.ego_accel}")
+              f"seed {args.seed}, control from {controller}, ego acceleration {args.ego_accel}"
+              f", steering {args.ego_steer}")
         for name, row in [*result["strategies"].items(), ("all", result["all_strategies"])]:
             hits = ", ".join(
                 f"{r['hits']}/{r['starts']} @{m}" for m, r in row["by_margin"].items()
             )
             print(f"{name:17s} hits (of starts with V > margin): {hits}; "
                   f"margin with no hit {row['margin_with_no_hit_m']:.3f} m")
+        portfolio = result.get("portfolio")
+        if portfolio is not None:
+            lost = ", ".join(
+                f"{r['hits']}/{r['starts']} @{m}" for m, r in portfolio["by_margin"].items()
+            )
+            print(f"ego portfolio ({len(portfolio['policies'])} policies) on the "
+                  f"{portfolio['lost_by_primary']} starts lost: saved by {portfolio['saved_by']}"
+                  f"; still lost: {lost}; margin with none lost "
+                  f"{portfolio['margin_with_no_hit_m']:.3f} m")
         listed = result.get("hits_above")
         if listed is not None:
             print(f"{listed['starts']} distinct hit starts with V > {listed['above_m']:g} m; "

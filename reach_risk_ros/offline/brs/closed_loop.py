@@ -163,12 +163,16 @@ def worst_case_disturbance(
 
 
 def random_disturbance(
-    bounds: InputBounds, rng: np.random.Generator, n: int, hold_s: float, horizon_s: float
+    bounds: InputBounds, rng: np.random.Generator, n: int, hold_s: float, horizon_s: float,
+    columns: NDArray[np.intp] | None = None,
 ) -> Disturbance:
-    """Piecewise-constant uniform random (omega, a_sur) per trajectory, new every ``hold_s``."""
+    """Piecewise-constant uniform random (omega, a_sur) per trajectory, new every ``hold_s``.
+    ``columns``: only these of the ``n`` trajectories (the same draws as for all ``n``)."""
     segments = int(np.ceil(horizon_s / hold_s)) + 1
     u_omega = rng.uniform(-1.0, 1.0, size=(segments, n))
     a_sur = rng.uniform(bounds.a_sur_min, bounds.a_sur_max, size=(segments, n))
+    if columns is not None:
+        u_omega, a_sur = u_omega[:, columns], a_sur[:, columns]
 
     def policy(
         states: FloatArray, grad: FloatArray, t: FloatArray
@@ -221,6 +225,26 @@ FIXED_STRATEGIES: tuple[str, ...] = (
     "brake_straight", "brake_cut_in", "close_gap_cut_in", "cut_in_hold"
 )
 EGO_ACCELS: tuple[str, ...] = ("value", "brake", "accelerate", "lookahead")
+EGO_STEERS: tuple[str, ...] = ("value", "straight", "away")
+EGO_PORTFOLIO: tuple[tuple[str, str], ...] = tuple(
+    (accel, steer) for steer in EGO_STEERS for accel in EGO_ACCELS
+)
+
+
+def ego_steering(state: FloatArray, beta_value: FloatArray, bounds: InputBounds,
+                 ego_steer: str) -> FloatArray:
+    """The ego's slip angle (N,) [rad] by ``ego_steer``: V's optimal one ("value"), none
+    ("straight"), or the largest one away from the surrounding's side ("away": -sign(y_rel)
+    beta_max(v_ego), a swerve that is one fixed feedback, no use of V)."""
+    if ego_steer == "value":
+        return beta_value
+    if ego_steer == "straight":
+        return np.zeros_like(beta_value)
+    if ego_steer == "away":
+        ve = state[:, 3]
+        beta_max = np.arcsin(np.minimum(1.0, bounds.a_lat_max * bounds.l_r / ve**2))
+        return np.asarray(-np.sign(state[:, 1]) * beta_max, dtype=np.float64)
+    raise ValueError(f"unknown ego_steer {ego_steer!r} (known: {EGO_STEERS})")
 
 
 def simulate(
@@ -237,6 +261,7 @@ def simulate(
     speed_hi: float,
     sur_speed: tuple[float, float] | None = None,
     ego_accel: str = "value",
+    ego_steer: str = "value",
     lookahead_s: float = 0.2,
     decision_hold_s: float = 0.05,
 ) -> FloatArray:
@@ -247,10 +272,13 @@ def simulate(
     ``ego_accel``: the ego's acceleration from V ("value", the optimal control), fixed
     ("brake": a_ego_min, "accelerate": a_ego_max) or "lookahead" (``lookahead_accel`` over
     ``lookahead_s`` [s], decided every ``decision_hold_s`` [s] and held; needs
-    ``InterpolantSnapshots``); its steering is always V's optimal one.
+    ``InterpolantSnapshots``); ``ego_steer``: its steering (``ego_steering``: V's optimal one
+    by default).
     """
     if ego_accel not in EGO_ACCELS:
         raise ValueError(f"unknown ego_accel {ego_accel!r} (known: {EGO_ACCELS})")
+    if ego_steer not in EGO_STEERS:
+        raise ValueError(f"unknown ego_steer {ego_steer!r} (known: {EGO_STEERS})")
     if ego_accel == "lookahead" and not isinstance(snapshots, InterpolantSnapshots):
         raise ValueError("ego_accel 'lookahead' needs InterpolantSnapshots (values, not grads)")
     hold_steps = max(1, round(decision_hold_s / dt_s))
@@ -265,6 +293,7 @@ def simulate(
         beta, a_ego, _, _ = optimal_inputs(
             state, grad, bounds, speed_lo, speed_hi, sur_speed=(sur_lo, sur_hi)
         )
+        beta = ego_steering(state, beta, bounds, ego_steer)
         if ego_accel == "lookahead":
             if k % hold_steps == 0:
                 assert isinstance(snapshots, InterpolantSnapshots)
@@ -375,7 +404,9 @@ def closed_loop_study(
     list_hits_above_m: float | None = None,
     face_m: float = 2.0,
     ego_accel: str = "value",
+    ego_steer: str = "value",
     lookahead_s: float = 0.2,
+    ego_portfolio: Sequence[tuple[str, str]] = (),
 ) -> dict[str, Any]:
     """Closed loop from ``starts`` sampled states with V in ``band_m`` (fixed ``seed``) against
     each strategy (the same starts for every one). Returns per strategy and in total the hits
@@ -383,8 +414,9 @@ def closed_loop_study(
     start V of a hit; 0 if none), and the worst hits' start states. ``psi_on_nodes``: starts
     with psi_rel on a grid node (``sample_starts``). ``list_hits_above_m``: also every distinct
     hit start with V above it [m] and where it lies (``classify_hits``, faces within
-    ``face_m`` [m]). ``ego_accel``, ``lookahead_s``: the ego's acceleration
-    (``simulate``)."""
+    ``face_m`` [m]). ``ego_accel``, ``ego_steer``, ``lookahead_s``: the ego's policy
+    (``simulate``). ``ego_portfolio``: (accel, steer) policies tried on the starts that this
+    ego loses (``_portfolio``)."""
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
     initial, start_values = sample_starts(table, starts, rng, *band_m, psi_on_nodes=psi_on_nodes)
@@ -393,25 +425,33 @@ def closed_loop_study(
     result: dict[str, Any] = {
         "starts": int(starts), "seed": int(seed), "band_m": list(band_m), "dt_s": dt_s,
         "horizon_s": horizon_s, "sur_speed_mps": list(sur_speed), "psi_on_nodes": psi_on_nodes,
-        "ego_speed_mps": [ego_lo, ego_hi], "ego_accel": ego_accel, "strategies": {},
+        "ego_speed_mps": [ego_lo, ego_hi], "ego_accel": ego_accel, "ego_steer": ego_steer,
+        "strategies": {},
         "lookahead_s": lookahead_s if ego_accel == "lookahead" else None,
     }
     all_hits: list[tuple[float, str, list[float]]] = []
     min_l_all = np.full(starts, np.inf)
-    for name in strategies:
+
+    def policy_for(name: str, columns: NDArray[np.intp] | None = None) -> Disturbance:
         if name == "worst_case":
-            policy = worst_case_disturbance(bounds, ego_lo, ego_hi, sur_speed=sur_speed)
-        elif name == "random":
-            policy = random_disturbance(bounds, np.random.default_rng(seed + 1), starts, 0.2,
-                                        horizon_s)
-        else:
-            policy = fixed_disturbance(bounds, name)
-        t0 = time.perf_counter()
-        smallest = simulate(
-            snapshots, bounds, initial, horizon_s=horizon_s, dt_s=dt_s, disturbance=policy,
-            length_m=length_m, width_m=width_m, speed_lo=ego_lo, speed_hi=ego_hi,
-            sur_speed=sur_speed, ego_accel=ego_accel, lookahead_s=lookahead_s,
+            return worst_case_disturbance(bounds, ego_lo, ego_hi, sur_speed=sur_speed)
+        if name == "random":
+            return random_disturbance(bounds, np.random.default_rng(seed + 1), starts, 0.2,
+                                      horizon_s, columns=columns)
+        return fixed_disturbance(bounds, name)
+
+    def run(name: str, rows: NDArray[np.intp] | None, accel: str, steer: str) -> FloatArray:
+        states = initial if rows is None else initial[rows]
+        return simulate(
+            snapshots, bounds, states, horizon_s=horizon_s, dt_s=dt_s,
+            disturbance=policy_for(name, rows), length_m=length_m, width_m=width_m,
+            speed_lo=ego_lo, speed_hi=ego_hi, sur_speed=sur_speed, ego_accel=accel,
+            ego_steer=steer, lookahead_s=lookahead_s,
         )
+
+    for name in strategies:
+        t0 = time.perf_counter()
+        smallest = run(name, None, ego_accel, ego_steer)
         min_l_all = np.minimum(min_l_all, smallest)
         hit = smallest <= 0.0
         for i in np.flatnonzero(hit):
@@ -427,6 +467,11 @@ def closed_loop_study(
         "by_margin": hits_by_margin(start_values, min_l_all, margins),
         "margin_with_no_hit_m": float(start_values[any_hit].max()) if any_hit.any() else 0.0,
     }
+    if ego_portfolio:
+        result["portfolio"] = _portfolio(
+            np.flatnonzero(any_hit), start_values, initial, ego_portfolio, strategies, run,
+            margins, primary=(ego_accel, ego_steer),
+        )
     all_hits.sort(reverse=True)
     if list_hits_above_m is not None:
         result["hits_above"] = classify_hits(grid, all_hits, list_hits_above_m, face_m)
@@ -435,3 +480,41 @@ def closed_loop_study(
     ]
     result["seconds"] = time.perf_counter() - started
     return result
+
+
+def _portfolio(
+    lost: NDArray[np.intp], start_values: FloatArray, initial: FloatArray,
+    policies: Sequence[tuple[str, str]], strategies: Sequence[str],
+    run: Callable[[str, NDArray[np.intp], str, str], FloatArray], margins: Sequence[float],
+    *, primary: tuple[str, str],
+) -> dict[str, Any]:
+    """The starts ``lost`` by the primary ego policy, tried with each (accel, steer) policy in
+    turn against every strategy. A start is saved when one policy keeps l > 0 against all
+    strategies (one policy per start, fixed before the surrounding is known: the claim
+    "V > margin: an ego strategy exists" tested over this finite set). Returns the starts
+    still lost by margin, the smallest margin with none lost, and which policy saved how many
+    (the first one in ``policies`` that did)."""
+    started = time.perf_counter()
+    remaining = np.asarray(lost, dtype=np.intp)
+    saved: dict[str, int] = {}
+    for accel, steer in policies:
+        if (accel, steer) == primary or remaining.size == 0:
+            continue
+        worst = np.full(remaining.size, np.inf)
+        for name in strategies:
+            worst = np.minimum(worst, run(name, remaining, accel, steer))
+        ok = worst > 0.0
+        saved[f"{accel}/{steer}"] = int(ok.sum())
+        remaining = remaining[~ok]
+    still = np.full(start_values.shape[0], np.inf)
+    still[remaining] = 0.0
+    order = remaining[np.argsort(-start_values[remaining])]
+    return {
+        "policies": [f"{a}/{s}" for a, s in policies], "primary": "/".join(primary),
+        "lost_by_primary": int(np.asarray(lost).size), "saved_by": saved,
+        "by_margin": hits_by_margin(start_values, still, margins),
+        "margin_with_no_hit_m": float(start_values[remaining].max()) if remaining.size else 0.0,
+        "worst_lost": [{"start_value_m": float(start_values[i]),
+                        "state": [float(v) for v in initial[i]]} for i in order[:10]],
+        "seconds": time.perf_counter() - started,
+    }

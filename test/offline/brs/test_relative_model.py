@@ -283,3 +283,48 @@ def test_fixed_ego_acceleration_changes_the_outcome_against_the_same_pursuer(
                                           coarse_solution.snapshots)
     with pytest.raises(ValueError, match="needs InterpolantSnapshots"):
         simulate(gradients_only, BOUNDS, start, ego_accel="lookahead", **common)
+
+
+def test_ego_steering_options() -> None:
+    from reach_risk_ros.offline.brs.closed_loop import ego_steering
+
+    states = np.array([[10.0, 1.5, 0.0, 30.0, 28.0], [10.0, -2.0, 0.0, 25.0, 28.0]])
+    value_beta = np.array([0.003, -0.001])
+    assert np.array_equal(ego_steering(states, value_beta, BOUNDS, "value"), value_beta)
+    assert np.array_equal(ego_steering(states, value_beta, BOUNDS, "straight"), np.zeros(2))
+    away = ego_steering(states, value_beta, BOUNDS, "away")
+    assert away[0] == pytest.approx(-BOUNDS.beta_max(30.0))  # surrounding on the left: right
+    assert away[1] == pytest.approx(BOUNDS.beta_max(25.0))
+    with pytest.raises(ValueError, match="unknown ego_steer"):
+        ego_steering(states, value_beta, BOUNDS, "zigzag")
+
+
+def test_ego_portfolio_saves_what_another_ego_avoids_and_not_what_none_can(
+    coarse_solution: SolveResult,
+) -> None:
+    """An ego that always accelerates runs into braking cars ahead; the portfolio (V's own
+    policy among others) saves every such start with V > 1 m, so what it leaves lost is what
+    V's ego loses as well. On a table shifted up by 2 m (starts inside the tube) most starts
+    stay lost against the worst case whatever the ego does: the portfolio cannot hide a false
+    value."""
+    from reach_risk_ros.core.brs.table import ValueTable
+    from reach_risk_ros.offline.brs.closed_loop import EGO_PORTFOLIO
+
+    tables = tuple(ValueTable(v, COARSE, {}, "<snapshot>") for v in coarse_solution.snapshots)
+    source = InterpolantSnapshots(tuple(coarse_solution.snapshot_taus), tables)
+    final = ValueTable(coarse_solution.values, COARSE, {}, "<final>")
+    common = {"horizon_s": HORIZON, "sur_speed": (V_LO, V_HI), "starts": 120, "seed": 5,
+              "band_m": (0.3, 1.8), "dt_s": 0.01, "margins": (0.3, 1.0),
+              "ego_portfolio": EGO_PORTFOLIO}
+    reckless = closed_loop_study(final, source, BOUNDS, strategies=("brake_straight",),
+                                 ego_accel="accelerate", **common)
+    assert reckless["all_strategies"]["by_margin"]["1"]["hits"] > 5
+    portfolio = reckless["portfolio"]
+    assert portfolio["lost_by_primary"] == reckless["all_strategies"]["by_margin"]["0.3"]["hits"]
+    assert portfolio["by_margin"]["1"]["hits"] == 0
+    assert sum(portfolio["saved_by"].values()) > 5
+    assert "accelerate/value" not in portfolio["saved_by"]  # the primary is not tried again
+    shifted = ValueTable(coarse_solution.values + 2.0, COARSE, {}, "<optimistic>")
+    lying = closed_loop_study(shifted, source, BOUNDS, strategies=("worst_case",), **common)
+    assert lying["portfolio"]["by_margin"]["1"]["hits"] > 20
+    assert lying["portfolio"]["margin_with_no_hit_m"] > 1.0
