@@ -164,7 +164,7 @@ def worst_case_disturbance(
 
 def random_disturbance(
     bounds: InputBounds, rng: np.random.Generator, n: int, hold_s: float, horizon_s: float,
-    columns: NDArray[np.intp] | None = None,
+    *, columns: NDArray[np.intp] | None = None,
 ) -> Disturbance:
     """Piecewise-constant uniform random (omega, a_sur) per trajectory, new every ``hold_s``.
     ``columns``: only these of the ``n`` trajectories (the same draws as for all ``n``)."""
@@ -469,8 +469,8 @@ def closed_loop_study(
     }
     if ego_portfolio:
         result["portfolio"] = _portfolio(
-            np.flatnonzero(any_hit), start_values, initial, ego_portfolio, strategies, run,
-            margins, primary=(ego_accel, ego_steer),
+            np.flatnonzero(any_hit), start_values, initial, policies=ego_portfolio,
+            strategies=strategies, run=run, margins=margins, primary=(ego_accel, ego_steer),
         )
     all_hits.sort(reverse=True)
     if list_hits_above_m is not None:
@@ -484,9 +484,9 @@ def closed_loop_study(
 
 def _portfolio(
     lost: NDArray[np.intp], start_values: FloatArray, initial: FloatArray,
-    policies: Sequence[tuple[str, str]], strategies: Sequence[str],
+    *, policies: Sequence[tuple[str, str]], strategies: Sequence[str],
     run: Callable[[str, NDArray[np.intp], str, str], FloatArray], margins: Sequence[float],
-    *, primary: tuple[str, str],
+    primary: tuple[str, str],
 ) -> dict[str, Any]:
     """The starts ``lost`` by the primary ego policy, tried with each (accel, steer) policy in
     turn against every strategy. A start is saved when one policy keeps l > 0 against all
