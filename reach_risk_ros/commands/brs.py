@@ -116,6 +116,9 @@ def register(subparsers: Any) -> None:
                       "against some strategy (an ego strategy exists, tested over this set)")
     loop.add_argument("--lookahead-s", type=float, default=0.2,
                       help="look-ahead of --ego-accel lookahead [s] (default 0.2)")
+    loop.add_argument("--margins", default=None,
+                      help="comma-separated margins [m] to count hits above (default 0, 0.25, "
+                      "0.5, 0.75, 1, 1.5, 2.5 and the shipped margin_m)")
     loop.add_argument("--face-m", type=float, default=2.0,
                       help="a listed hit within this distance [m] of an x/y face counts for "
                       "that face (default 2)")
@@ -360,6 +363,7 @@ def _closed_loop(args: argparse.Namespace) -> int:
         width_m=float(dyn["vehicle_width_m"]), psi_on_nodes=args.psi_on_nodes,
         list_hits_above_m=args.list_hits_above, face_m=args.face_m, ego_accel=args.ego_accel,
         ego_steer=args.ego_steer, lookahead_s=args.lookahead_s,
+        margins=_margins(args.margins, (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.5)),
         ego_portfolio=EGO_PORTFOLIO if args.ego_portfolio else (),
     )
     result["table"] = str(table.path)

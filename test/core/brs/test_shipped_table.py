@@ -117,6 +117,11 @@ def test_accuracy_on_the_exact_aligned_following_slice(table: ValueTable) -> Non
     assert figures["false_safe_fraction"] < FALSE_SAFE_FRACTION_BOUND
     assert figures[f"false_safe_fraction_margin_{SAFE_MARGIN_M:g}m"] == 0.0
     assert figures["margin_needed_m"] < SAFE_MARGIN_M
+    # The slice behind the ego (a faster car closing from behind; measured: 4851 nodes, margin
+    # needed 0.459 m, 40 false safe at V > 0 and none at 0.5 m, mostly at the x = -10 m face)
+    assert figures["behind_nodes"] > 4_000
+    assert figures["behind_margin_needed_m"] < SAFE_MARGIN_M
+    assert figures["behind_false_safe_nodes_margin_0.5m"] == 0
 
 
 def test_shipped_table_uses_the_issue_16_scheme(table: ValueTable) -> None:

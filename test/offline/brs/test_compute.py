@@ -134,10 +134,18 @@ def test_cli_compute_query_plot(tmp_path: Path, capsys: pytest.CaptureFixture[st
     np.testing.assert_allclose(snap_values[-1], load_table(out).values, rtol=1e-3, atol=2e-3)
     assert main(["brs", "closed-loop", "--table", str(out), "--snapshots", str(snaps),
                  "--starts", "20", "--dt", "0.05", "--strategies", "worst_case,brake_cut_in",
+                 "--ego-portfolio", "--ego-steer", "straight", "--margins", "0,0.4",
                  "--json"]) == 0
     loop = json.loads(capsys.readouterr().out)
     assert loop["all_strategies"]["by_margin"]["0"]["starts"] == 20
+    assert set(loop["all_strategies"]["by_margin"]) == {"0", "0.4"}
     assert set(loop["strategies"]) == {"worst_case", "brake_cut_in"}
+    assert loop["ego_steer"] == "straight"
+    assert loop["portfolio"]["primary"] == "value/straight"
+    lost = loop["portfolio"]["by_margin"]["0"]["hits"]
+    assert lost <= loop["all_strategies"]["by_margin"]["0"]["hits"]
+    saved = sum(loop["portfolio"]["saved_by"].values())
+    assert loop["portfolio"]["lost_by_primary"] - lost == saved
     assert main(["brs", "closed-loop", "--table", str(out), "--strategies", "nope"]) == 1
     assert computed["states"] == TINY.size
     assert computed["seconds"] > 0

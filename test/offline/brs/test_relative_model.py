@@ -328,3 +328,15 @@ def test_ego_portfolio_saves_what_another_ego_avoids_and_not_what_none_can(
     lying = closed_loop_study(shifted, source, BOUNDS, strategies=("worst_case",), **common)
     assert lying["portfolio"]["by_margin"]["1"]["hits"] > 20
     assert lying["portfolio"]["margin_with_no_hit_m"] > 1.0
+
+
+def test_aligned_behind_value_matches_closed_forms() -> None:
+    """A car 10 m behind closing at 3 m/s while both accelerate stays at closing speed 3 m/s:
+    the boxes touch at 2 s (V = 0). An ego already at its top speed cannot flee: from 40 m/s
+    against 38 m/s the gap first opens, then closes to 8 m at 2 s (V = 4 m)."""
+    from reach_risk_ros.offline.brs.longitudinal import aligned_behind_value
+
+    got = aligned_behind_value(np.array([-10.0, -10.0]), np.array([30.0, 40.0]),
+                               np.array([33.0, 38.0]), horizon_s=2.0, accel_mps2=3.0,
+                               v_ego_top=40.0, v_sur_top=46.0)
+    np.testing.assert_allclose(got, [0.0, 4.0], atol=1e-9)
