@@ -11,19 +11,20 @@ brs_gate_node:
     gate_topic: /brs_gate
     # Minimum seconds between two warnings about bad tracks
     warn_throttle_s: 5.0
-    # Verified safe needs V > margin_m [m]. The paper's rule is V > 0. 1.3 m is the table's
-    # measured error (docs/brs/shipped_table.md): `reach-risk brs closed-loop` against the
-    # table's worst case and 5 fixed strategies from sampled off-node starts reaches the target
-    # from starts up to V = 1.00 m (14000 starts with 0 < V <= 3 m, seed 0) and 1.30 m (10500
-    # with 1 < V <= 3 m, seed 1: one start, 8 m behind the ego near the x = -10 m face,
-    # overtaking and cutting in); from 10500 starts with 1.3 < V <= 3 m none does (seed 2).
-    # Was 2.25 m for the table with 9 deg psi_rel nodes, which the same closed loop showed
-    # needing 2.24 m (the lookup between its psi nodes). The aligned slice alone (`brs
-    # accuracy`) would need 0.23 m. 0.0 = the paper's rule (not safe). Read-only.
+    # Verified safe needs V > margin_m [m]. The paper's rule is V > 0. 1.05 m is the table's
+    # measured error (docs/brs/shipped_table.md, "Ego portfolio"): `reach-risk brs closed-loop
+    # --ego-portfolio` against the table's worst case and 5 fixed strategies from sampled
+    # off-node starts, a start counting as lost only when none of 12 ego policies (V's control,
+    # braking, accelerating, a look-ahead; V's steering, none, away) avoids all 6 pursuers:
+    # lost starts up to V = 1.005 m (seed 2: a car 9.7 m behind at the x = -10 m face) and
+    # 0.85 / 0.82 m in the interior (14000 starts each, seeds 0 and 3); none of 10500 starts with
+    # 1.05 < V <= 3 m (seed 4). Was 1.3 m, set by one start that V's own control loses but full
+    # braking saves (a controller miss). The aligned slices alone (`brs accuracy`) would need
+    # 0.23 m (car ahead) and 0.46 m (car behind). 0.0 = the paper's rule (not safe). Read-only.
     # Vehicles larger than the table's 4 m x 2 m boxes need more: the gate requires
     # V > margin_m + their size excess (core/brs/relative.py size_excess_m; 0.27 m for a
     # 4.5 m x 2 m car beside a 4 m ego, 7.9 m for an 18 m truck).
-    margin_m: 1.3
+    margin_m: 1.05
     # Input staleness ("no data" is never "no risk"): /tracks older than input_warn_after_s is
     # late (/diagnostics WARN), older than input_stale_after_s stale (/diagnostics ERROR, the
     # input's status STALE). Ages by the wall clock at arrival, also under use_sim_time

@@ -9,7 +9,7 @@ message names the file and the fix); a bad track is reported as INVALID_INPUT an
 Parameters (config/brs.yaml, section brs_gate_node):
   table_path (string, read-only): value table; empty = the table shipped with the package
   tracks_topic, gate_topic (string, read-only): topic names
-  margin_m (double, read-only): verified safe needs V > margin_m [m] (default 1.3, the
+  margin_m (double, read-only): verified safe needs V > margin_m [m] (default 1.05, the
     table's measured error; 0 is the paper's rule)
   relative_frame (string, read-only): ego_body | road (core/brs/relative.py)
   warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
@@ -44,9 +44,9 @@ PARAMETERS = (
     Param("table_path", "", "value table (.npz); empty = the shipped table"),
     Param("tracks_topic", "/tracks", "input topic"),
     Param("gate_topic", "/brs_gate", "output topic"),
-    Param("margin_m", 1.3, "verified safe needs V > margin_m [m] (1.3: the shipped table's "
-          "measured error, `brs closed-loop`, docs/brs/shipped_table.md; 0: the paper's V > 0, "
-          "not safe)", range=(0.0, 10.0)),
+    Param("margin_m", 1.05, "verified safe needs V > margin_m [m] (1.05: the shipped table's "
+          "measured error, `brs closed-loop --ego-portfolio`, docs/brs/shipped_table.md; 0: the "
+          "paper's V > 0, not safe)", range=(0.0, 10.0)),
     Param("relative_frame", "ego_body", "relative-state frame", choices=FRAMES),
 )
 
