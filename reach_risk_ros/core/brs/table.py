@@ -35,6 +35,15 @@ from reach_risk_ros.core.types import GateStatus
 FORMAT_NAME = "reach_risk_ros.brs_value_table"
 FORMAT_VERSION = 1
 DOMAIN_TOLERANCE = 1e-9  # relative to one cell: states this close to a face count as inside
+#: How the gate's lookup treats psi_rel between two nodes: "min", the smaller of the values
+#: interpolated (multilinearly in the other four axes) on the cell's two psi_rel faces that the
+#: state touches, or "linear", the plain multilinear value. V falls steeply within a few degrees
+#: of psi_rel (a lateral closing speed v_sur sin(psi)), so the linear value between nodes is
+#: optimistic; "min" is what the shipped margin was measured with (docs/brs/shipped_table.md).
+PSI_LOOKUPS: tuple[str, ...] = ("min", "linear")
+#: "min": a state within this fraction of a cell of a psi_rel node counts as on the node (one
+#: face), so that psi_rel = 0 computed with rounding gets V(0), not min(V(-3 deg), V(0))
+PSI_NODE_SNAP = 1e-6
 FloatArray = NDArray[np.float64]
 
 
@@ -117,11 +126,17 @@ DEFAULT_BOX_M = (4.0, 2.0)
 
 
 class ValueTable:
-    """A loaded value table with vectorised multilinear interpolation."""
+    """A loaded value table with vectorised multilinear interpolation (``interpolate``) and the
+    gate's lookup (``lookup``, ``lookup_one``: psi_rel by ``psi_lookup``, see PSI_LOOKUPS)."""
 
-    def __init__(self, values: NDArray[Any], grid: Grid, metadata: dict[str, Any], path: str):
+    def __init__(self, values: NDArray[Any], grid: Grid, metadata: dict[str, Any], path: str,
+                 *, psi_lookup: str = "min"):
         if values.ndim != 5 or tuple(values.shape) != grid.shape:
             raise ValueTableError(f"value table {path}: shape {values.shape} != grid {grid.n}")
+        if psi_lookup not in PSI_LOOKUPS:
+            raise ValueTableError(f"psi_lookup must be one of {PSI_LOOKUPS}, got {psi_lookup!r}")
+        #: the gate lookup's treatment of psi_rel between nodes (PSI_LOOKUPS)
+        self.psi_lookup = psi_lookup
         self.grid = grid
         self.metadata = metadata
         self.path = path
@@ -161,6 +176,18 @@ class ValueTable:
         weights are built as successive outer products (axis 0 is the most significant bit of
         the corner index, as in ``_corner_offsets``).
         """
+        return self._values_at(states, psi_min=False)
+
+    def gate_values(self, states: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """The gate's V at ``states`` (N, 5) [m] (psi_rel by ``psi_lookup``) and the in-domain
+        mask, as ``interpolate``. With "min", a state between two psi_rel nodes gets the
+        smaller of the two face values (each multilinear in x, y, v_ego, v_sur); on a node,
+        that node's value: never more than the multilinear value."""
+        return self._values_at(states, psi_min=self.psi_lookup == "min")
+
+    def _values_at(
+        self, states: FloatArray, *, psi_min: bool
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
         states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
         u = (states - self._lo) * self._inv_step
         inside = ((u >= -DOMAIN_TOLERANCE) & (u <= self._upper + DOMAIN_TOLERANCE)).all(axis=1)
@@ -170,14 +197,30 @@ class ValueTable:
         np.clip(cell, 0, self._last_cell, out=cell)
         frac = u - cell
         np.clip(frac, 0.0, 1.0, out=frac)
+        corners = self._flat[(cell @ self._strides)[:, None] + self._corner_offsets]  # (N, 32)
         pairs = np.stack((1.0 - frac, frac), axis=2)  # (N, 5, 2)
-        n = states.shape[0]
+        if not psi_min:
+            value = (corners * self._weights(pairs)).sum(axis=1)
+            return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
+        psi_frac = frac[:, 2]
+        faces = []
+        for side, used in ((0, psi_frac < 1.0 - PSI_NODE_SNAP), (1, psi_frac > PSI_NODE_SNAP)):
+            on_face = pairs.copy()
+            on_face[:, 2, side], on_face[:, 2, 1 - side] = 1.0, 0.0
+            face = (corners * self._weights(on_face)).sum(axis=1)
+            faces.append(np.where(used, face, np.inf))
+        value = np.minimum(faces[0], faces[1])
+        return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
+
+    @staticmethod
+    def _weights(pairs: FloatArray) -> FloatArray:
+        """Corner weights (N, 32) from per-axis (1 - f, f) ``pairs`` (N, 5, 2): successive outer
+        products, axis 0 the most significant bit of the corner index."""
+        n = pairs.shape[0]
         weights = pairs[:, 0]
         for axis in range(1, 5):
             weights = (weights[:, :, None] * pairs[:, axis, None, :]).reshape(n, -1)
-        corners = self._flat[(cell @ self._strides)[:, None] + self._corner_offsets]  # (N, 32)
-        value = (corners * weights).sum(axis=1)
-        return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
+        return weights
 
     def gradient(self, states: FloatArray) -> FloatArray:
         """grad of the multilinear interpolant at ``states`` (N, 5), (N, 5) [m per unit].
@@ -216,7 +259,7 @@ class ValueTable:
         Same arithmetic as ``lookup`` in plain Python floats plus one numpy gather.
         """
         base = 0
-        fracs = []
+        fracs: list[float] = []
         for i in range(5):
             coordinate = float(state[i])
             if not math.isfinite(coordinate):
@@ -230,19 +273,23 @@ class ValueTable:
             k = min(max(int(u), 0), self._last_list[i])
             fracs.append(min(max(u - k, 0.0), 1.0))
             base += k * self._stride_list[i]
-        weights = [1.0]
-        for f in reversed(fracs):  # axis 0 last: most significant bit
-            g = 1.0 - f
-            weights = [w * g for w in weights] + [w * f for w in weights]
         corners = self._flat[self._corner_offsets + base].tolist()
-        value = math.fsum(c * w for c, w in zip(corners, weights, strict=True))
+        if self.psi_lookup == "min":
+            psi_frac = fracs[2]
+            value = math.inf
+            for side, used in ((0.0, psi_frac < 1.0 - PSI_NODE_SNAP),
+                               (1.0, psi_frac > PSI_NODE_SNAP)):
+                if used:
+                    value = min(value, _corner_sum(corners, [*fracs[:2], side, *fracs[3:]]))
+        else:
+            value = _corner_sum(corners, fracs)
         return value, int(GateStatus.IN_DOMAIN), value > margin_m
 
     def lookup(self, states: FloatArray, margin_m: float | FloatArray = 0.0) -> LookupResult:
         """Gate lookup of ``states`` (N, 5): value, status and verified_safe (V > margin;
         ``margin_m`` one value or one per state)."""
         states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
-        value, inside = self.interpolate(states)
+        value, inside = self.gate_values(states)
         if inside.all():
             status = np.zeros(states.shape[0], dtype=np.uint8)
             return LookupResult(value, status, value > margin_m)
@@ -256,8 +303,20 @@ class ValueTable:
         return LookupResult(value, status, inside & (np.nan_to_num(value, nan=-1.0) > margin_m))
 
 
-def load_table(path: Path | str, expect: dict[str, Any] | None = None) -> ValueTable:
-    """Load and verify a table (module doc); ``expect``: nested metadata that must match."""
+def _corner_sum(corners: list[float], fracs: list[float]) -> float:
+    """sum_c w_c V_c over the 32 ``corners`` with per-axis fractions ``fracs`` (5 floats)."""
+    weights = [1.0]
+    for f in reversed(fracs):  # axis 0 last: most significant bit
+        g = 1.0 - f
+        weights = [w * g for w in weights] + [w * f for w in weights]
+    return math.fsum(c * w for c, w in zip(corners, weights, strict=True))
+
+
+def load_table(
+    path: Path | str, expect: dict[str, Any] | None = None, *, psi_lookup: str = "min"
+) -> ValueTable:
+    """Load and verify a table (module doc); ``expect``: nested metadata that must match;
+    ``psi_lookup``: the gate lookup's psi_rel treatment (PSI_LOOKUPS)."""
     path = Path(path)
     if not path.is_file():
         raise ValueTableError(
@@ -305,4 +364,4 @@ def load_table(path: Path | str, expect: dict[str, Any] | None = None) -> ValueT
         raise ValueTableError(f"value table {path}: values contain NaN or inf")
     if expect:
         _check_expected(path, meta, expect)
-    return ValueTable(values, grid, meta, str(path))
+    return ValueTable(values, grid, meta, str(path), psi_lookup=psi_lookup)

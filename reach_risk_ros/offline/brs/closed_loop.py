@@ -319,7 +319,8 @@ def sample_starts(
     table: ValueTable, count: int, rng: np.random.Generator, v_min: float, v_max: float,
     *, psi_on_nodes: bool = False,
 ) -> tuple[FloatArray, FloatArray]:
-    """``count`` uniform random states of the table's domain with v_min < V <= v_max [m]
+    """``count`` uniform random states of the table's domain with v_min < V <= v_max [m], V the
+    gate's value (``ValueTable.gate_values``: psi_rel by the table's ``psi_lookup``)
     (rejection sampling; continuous coordinates, so off-node): (states (count, 5), V (count,)).
     ``psi_on_nodes``: psi_rel of each candidate is moved to its nearest grid node (the other four
     coordinates stay off-node), which separates the lookup error between psi nodes."""
@@ -333,7 +334,7 @@ def sample_starts(
         if psi_on_nodes:
             step = grid.step(2)
             candidate[:, 2] = grid.lo[2] + np.round((candidate[:, 2] - grid.lo[2]) / step) * step
-        value, _ = table.interpolate(candidate)
+        value, _ = table.gate_values(candidate)
         keep = (value > v_min) & (value <= v_max)
         kept.append(candidate[keep])
         values.append(value[keep])
@@ -428,6 +429,7 @@ def closed_loop_study(
         "ego_speed_mps": [ego_lo, ego_hi], "ego_accel": ego_accel, "ego_steer": ego_steer,
         "strategies": {},
         "lookahead_s": lookahead_s if ego_accel == "lookahead" else None,
+        "psi_lookup": table.psi_lookup,
     }
     all_hits: list[tuple[float, str, list[float]]] = []
     min_l_all = np.full(starts, np.inf)
