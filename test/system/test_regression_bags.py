@@ -69,9 +69,10 @@ def test_risky_cut_in_30_25(pipeline: NodeProcesses) -> None:
     first_alert = next(t for t, _, _, a in rows if a)
     crash = _crash_time(result)
     # SAFE_BY_BRS first (paper: until t = 2.0 s), then estimated, alert >= 1.5 s before the crash.
-    # With the 3 deg psi_rel table and its 1.05 m margin the first estimated frame (2.80 s)
-    # already alerts (1.3 m: 2.64 s; 9 deg table, 2.25 m: estimated from 2.20 s, alert at
-    # 2.56-2.60 s)
+    # With the 3 deg psi_rel table, the psi-conservative lookup and its 0.8 m margin the gate
+    # releases the car at 1.80 s (HSRS until the predictor has 2 s of history), the first
+    # alert comes at 2.60 s (multilinear lookup, 1.3 m: released and alerting at 2.64 s;
+    # 9 deg table, 2.25 m: estimated from 2.20 s, alert at 2.56-2.60 s)
     assert 1.0 < first_unverified <= first_estimated <= first_alert
     assert crash - first_alert >= 1.5, (first_estimated, first_alert, crash)
     # DEGRADED (HSRS) only while the predictor lacks its 2 s of history; never after
