@@ -203,22 +203,22 @@ class ValueTable:
             value = (corners * self._weights(pairs)).sum(axis=1)
             return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
         psi_frac = frac[:, 2]
-        faces = []
-        for side, used in ((0, psi_frac < 1.0 - PSI_NODE_SNAP), (1, psi_frac > PSI_NODE_SNAP)):
-            on_face = pairs.copy()
-            on_face[:, 2, side], on_face[:, 2, 1 - side] = 1.0, 0.0
-            face = (corners * self._weights(on_face)).sum(axis=1)
-            faces.append(np.where(used, face, np.inf))
-        value = np.minimum(faces[0], faces[1])
+        n = states.shape[0]
+        xy = (pairs[:, 0, :, None] * pairs[:, 1, None, :]).reshape(n, 4)
+        speeds = (pairs[:, 3, :, None] * pairs[:, 4, None, :]).reshape(n, 4)
+        # corners as (x y bits, psi bit, v_ego v_sur bits): each psi face's multilinear value
+        faces = np.einsum("nasb,na,nb->ns", corners.reshape(n, 4, 2, 4), xy, speeds)
+        value = np.minimum(np.where(psi_frac < 1.0 - PSI_NODE_SNAP, faces[:, 0], np.inf),
+                           np.where(psi_frac > PSI_NODE_SNAP, faces[:, 1], np.inf))
         return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
 
     @staticmethod
     def _weights(pairs: FloatArray) -> FloatArray:
-        """Corner weights (N, 32) from per-axis (1 - f, f) ``pairs`` (N, 5, 2): successive outer
-        products, axis 0 the most significant bit of the corner index."""
+        """Corner weights (N, 2^k) from per-axis (1 - f, f) ``pairs`` (N, k, 2): successive outer
+        products, the first axis the most significant bit of the corner index."""
         n = pairs.shape[0]
         weights = pairs[:, 0]
-        for axis in range(1, 5):
+        for axis in range(1, pairs.shape[1]):
             weights = (weights[:, :, None] * pairs[:, axis, None, :]).reshape(n, -1)
         return weights
 
@@ -276,13 +276,16 @@ class ValueTable:
         corners = self._flat[self._corner_offsets + base].tolist()
         if self.psi_lookup == "min":
             psi_frac = fracs[2]
+            weights = _corner_weights([*fracs[:2], *fracs[3:]])
             value = math.inf
-            for side, used in ((0.0, psi_frac < 1.0 - PSI_NODE_SNAP),
-                               (1.0, psi_frac > PSI_NODE_SNAP)):
+            for face, used in ((_PSI_FACE_CORNERS[0], psi_frac < 1.0 - PSI_NODE_SNAP),
+                               (_PSI_FACE_CORNERS[1], psi_frac > PSI_NODE_SNAP)):
                 if used:
-                    value = min(value, _corner_sum(corners, [*fracs[:2], side, *fracs[3:]]))
+                    value = min(value, math.fsum(
+                        corners[i] * w for i, w in zip(face, weights, strict=True)))
         else:
-            value = _corner_sum(corners, fracs)
+            value = math.fsum(
+                c * w for c, w in zip(corners, _corner_weights(fracs), strict=True))
         return value, int(GateStatus.IN_DOMAIN), value > margin_m
 
     def lookup(self, states: FloatArray, margin_m: float | FloatArray = 0.0) -> LookupResult:
@@ -303,13 +306,21 @@ class ValueTable:
         return LookupResult(value, status, inside & (np.nan_to_num(value, nan=-1.0) > margin_m))
 
 
-def _corner_sum(corners: list[float], fracs: list[float]) -> float:
-    """sum_c w_c V_c over the 32 ``corners`` with per-axis fractions ``fracs`` (5 floats)."""
+def _corner_weights(fracs: list[float]) -> list[float]:
+    """Corner weights (2^k) from per-axis fractions ``fracs`` (k floats), the first axis the
+    most significant bit of the corner index."""
     weights = [1.0]
-    for f in reversed(fracs):  # axis 0 last: most significant bit
+    for f in reversed(fracs):  # the first axis last: most significant bit
         g = 1.0 - f
         weights = [w * g for w in weights] + [w * f for w in weights]
-    return math.fsum(c * w for c, w in zip(corners, weights, strict=True))
+    return weights
+
+
+#: indices into a cell's 32 corners (axis 0 the most significant bit) of its lower and upper
+#: psi_rel face, in the order of the 16 weights of the other four axes
+_PSI_FACE_CORNERS = tuple(
+    tuple(i for i in range(32) if (i >> 2) & 1 == side) for side in (0, 1)
+)
 
 
 def load_table(
