@@ -39,17 +39,11 @@ def aligned_following_value(
 ) -> NDArray[np.float64]:
     """V at (x0, 0, 0, v_ego, v_sur) by exact-in-the-limit integration (dt_s steps, analytic
     position update per step since the accelerations are piecewise constant)."""
-    x = np.array(x0, dtype=np.float64)
-    ve = np.array(v_ego, dtype=np.float64)
-    vs = np.array(v_sur, dtype=np.float64)
-    best = np.maximum(np.abs(x) - length_m, -width_m)
-    for _ in range(round(horizon_s / dt_s)):
-        ve_next = np.maximum(ve - brake_mps2 * dt_s, v_ego_floor)
-        vs_next = np.maximum(vs - brake_mps2 * dt_s, v_sur_floor)
-        x = x + 0.5 * ((vs + vs_next) - (ve + ve_next)) * dt_s
-        ve, vs = ve_next, vs_next
-        best = np.minimum(best, np.maximum(np.abs(x) - length_m, -width_m))
-    return best
+    return _closest_approach(
+        x0, v_ego, v_sur, horizon_s=horizon_s, accel_mps2=-brake_mps2,
+        ego_range=(v_ego_floor, np.inf), sur_range=(v_sur_floor, np.inf),
+        length_m=length_m, width_m=width_m, dt_s=dt_s,
+    )
 
 
 def aligned_behind_value(
@@ -67,13 +61,27 @@ def aligned_behind_value(
 ) -> NDArray[np.float64]:
     """V at (x0 < 0, 0, 0, v_ego, v_sur) [m]: both accelerate at ``accel_mps2`` [m/s^2] up to
     their top speeds [m/s] (module doc); the same integration as ``aligned_following_value``."""
+    return _closest_approach(
+        x0, v_ego, v_sur, horizon_s=horizon_s, accel_mps2=accel_mps2,
+        ego_range=(-np.inf, v_ego_top), sur_range=(-np.inf, v_sur_top),
+        length_m=length_m, width_m=width_m, dt_s=dt_s,
+    )
+
+
+def _closest_approach(
+    x0: NDArray[np.float64], v_ego: NDArray[np.float64], v_sur: NDArray[np.float64], *,
+    horizon_s: float, accel_mps2: float, ego_range: tuple[float, float],
+    sur_range: tuple[float, float], length_m: float, width_m: float, dt_s: float,
+) -> NDArray[np.float64]:
+    """min over t in [0, horizon_s] of l = max(|x| - L, -W) [m] with both vehicles at the same
+    ``accel_mps2`` [m/s^2], each speed clipped to its range [m/s]."""
     x = np.array(x0, dtype=np.float64)
     ve = np.array(v_ego, dtype=np.float64)
     vs = np.array(v_sur, dtype=np.float64)
     best = np.maximum(np.abs(x) - length_m, -width_m)
     for _ in range(round(horizon_s / dt_s)):
-        ve_next = np.minimum(ve + accel_mps2 * dt_s, v_ego_top)
-        vs_next = np.minimum(vs + accel_mps2 * dt_s, v_sur_top)
+        ve_next = np.clip(ve + accel_mps2 * dt_s, *ego_range)
+        vs_next = np.clip(vs + accel_mps2 * dt_s, *sur_range)
         x = x + 0.5 * ((vs + vs_next) - (ve + ve_next)) * dt_s
         ve, vs = ve_next, vs_next
         best = np.minimum(best, np.maximum(np.abs(x) - length_m, -width_m))
