@@ -392,8 +392,11 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     reported: dict[int, tuple[int, int]] = {}  # stamp -> (frames_skipped, frames_lost)
     used: dict[int, int | None] = {}  # stamp -> the prediction stamp its SFRS used
 
-    # what the vehicles got: SAFE_BY_BRS, SFRS not built (out of reach), SFRS built, other
+    # what the vehicles got: SAFE_BY_BRS, SFRS not built (out of reach), SFRS built, other;
+    # counted over the measured frames only (not the warm-up), like the latencies and like
+    # `brs safe-share` (until 2026-12-22 the warm-up was counted too: 41.8 % instead of 43.1 %)
     outcomes = {"safe_by_brs": 0, "not_built": 0, "built": 0, "other": 0}
+    measured: set[int] = set()  # stamps of the frames after the warm-up
 
     def on_risk(msg: CollisionRiskArray, info: Any) -> None:
         if int(getattr(msg, "monitor_status", 0)) != 0:
@@ -402,6 +405,8 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         risk.note(stamp, info)
         reported[stamp] = (int(msg.frames_skipped), int(msg.frames_lost))
         used[stamp] = prediction_used(msg.risks, stamp)
+        if stamp not in measured:
+            return
         for r in msg.risks:
             if r.status == RiskStatus.SAFE_BY_BRS:
                 outcomes["safe_by_brs"] += 1
@@ -470,6 +475,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
             reported.clear()
             used.clear()
             outcomes.update(dict.fromkeys(outcomes, 0))
+            measured.clear()
             for table in stages.values():
                 table.clear()
             sent: dict[int, float] = {}
@@ -493,6 +499,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 msg = conv.frame_to_msg(frame)
                 published.append(frame.stamp_ns)
                 if index >= warm:
+                    measured.add(frame.stamp_ns)
                     sent[frame.stamp_ns] = time.perf_counter()
                     sent_ns[frame.stamp_ns] = time.time_ns()
                 tracks.publish(msg)
