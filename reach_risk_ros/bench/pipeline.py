@@ -264,6 +264,44 @@ def _info_ns(info: Any) -> tuple[int | None, int | None]:
     return (source or None), (received or None)
 
 
+@dataclass
+class Outcomes:
+    """What the vehicles of the measured frames got: SAFE_BY_BRS, SFRS not built (out of
+    reach), SFRS built, other. Only frames whose stamp is in ``measured`` count (the frames
+    after the warm-up, as for the latencies and `brs safe-share`; until 2026-12-22 the warm-up
+    frames were counted too: 41.8 % verified safe instead of 43.1 %)."""
+
+    measured: set[int] = field(default_factory=set)
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
+        ("safe_by_brs", "not_built", "built", "other"), 0))
+
+    def note(self, stamp: int, risks: Any) -> None:
+        """Count the risks (CollisionRisk messages or RiskResults) of the frame ``stamp``."""
+        from reach_risk_ros.core.sfrs.monitor import OUT_OF_REACH_NOTE  # (heavy: torch)
+
+        if stamp not in self.measured:
+            return
+        for r in risks:
+            if r.status == RiskStatus.SAFE_BY_BRS:
+                self.counts["safe_by_brs"] += 1
+            elif r.status not in (RiskStatus.ESTIMATED, RiskStatus.DEGRADED):
+                self.counts["other"] += 1
+            elif OUT_OF_REACH_NOTE in r.detail:
+                self.counts["not_built"] += 1
+            else:
+                self.counts["built"] += 1
+
+    def shares(self) -> dict[str, float]:
+        """``share_<outcome>``: each count over all counted risks (0 when none)."""
+        total = max(sum(self.counts.values()), 1)
+        return {f"share_{k}": v / total for k, v in self.counts.items()}
+
+    def clear(self) -> None:
+        """Forget the counts and the measured stamps (a new vehicle count)."""
+        self.measured.clear()
+        self.counts = dict.fromkeys(self.counts, 0)
+
+
 def prediction_used(risks: Any, stamp: int) -> int | None:
     """The /predictions stamp the frame's SFRS used: an older one named in a risk's detail
     (the newest such), else ``stamp`` when some risk is a PSRS with the frame's own
@@ -352,7 +390,6 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     from rclpy.node import Node
     from reach_risk_msgs.msg import CollisionRiskArray, ObjectTrackArray
 
-    from reach_risk_ros.core.sfrs.monitor import OUT_OF_REACH_NOTE
     from reach_risk_ros.ros import conversions as conv
     from reach_risk_ros.ros.launcher import NodeProcesses, isolated_env, stop_process
     from reach_risk_ros.ros.qos import qos_for
@@ -392,11 +429,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
     reported: dict[int, tuple[int, int]] = {}  # stamp -> (frames_skipped, frames_lost)
     used: dict[int, int | None] = {}  # stamp -> the prediction stamp its SFRS used
 
-    # what the vehicles got: SAFE_BY_BRS, SFRS not built (out of reach), SFRS built, other;
-    # counted over the measured frames only (not the warm-up), like the latencies and like
-    # `brs safe-share` (until 2026-12-22 the warm-up was counted too: 41.8 % instead of 43.1 %)
-    outcomes = {"safe_by_brs": 0, "not_built": 0, "built": 0, "other": 0}
-    measured: set[int] = set()  # stamps of the frames after the warm-up
+    outcomes = Outcomes()
 
     def on_risk(msg: CollisionRiskArray, info: Any) -> None:
         if int(getattr(msg, "monitor_status", 0)) != 0:
@@ -405,17 +438,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
         risk.note(stamp, info)
         reported[stamp] = (int(msg.frames_skipped), int(msg.frames_lost))
         used[stamp] = prediction_used(msg.risks, stamp)
-        if stamp not in measured:
-            return
-        for r in msg.risks:
-            if r.status == RiskStatus.SAFE_BY_BRS:
-                outcomes["safe_by_brs"] += 1
-            elif r.status not in (RiskStatus.ESTIMATED, RiskStatus.DEGRADED):
-                outcomes["other"] += 1
-            elif OUT_OF_REACH_NOTE in r.detail:
-                outcomes["not_built"] += 1
-            else:
-                outcomes["built"] += 1
+        outcomes.note(stamp, msg.risks)
 
     # on_risk takes (msg, MessageInfo), which rclpy supports; its type hints say one argument
     node.create_subscription(CollisionRiskArray, "/collision_risk", on_risk,  # type: ignore[arg-type]
@@ -474,8 +497,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
             risk.clear()
             reported.clear()
             used.clear()
-            outcomes.update(dict.fromkeys(outcomes, 0))
-            measured.clear()
+            outcomes.clear()
             for table in stages.values():
                 table.clear()
             sent: dict[int, float] = {}
@@ -499,7 +521,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 msg = conv.frame_to_msg(frame)
                 published.append(frame.stamp_ns)
                 if index >= warm:
-                    measured.add(frame.stamp_ns)
+                    outcomes.measured.add(frame.stamp_ns)
                     sent[frame.stamp_ns] = time.perf_counter()
                     sent_ns[frame.stamp_ns] = time.time_ns()
                 tracks.publish(msg)
@@ -544,7 +566,7 @@ def _measure(executable: list[str] | None, counts: list[int], args: argparse.Nam
                 "lost_reported": float(lost),
                 "dropped": float(account.dropped),
                 "frames": float(len(sent)),
-                **{f"share_{k}": v / max(sum(outcomes.values()), 1) for k, v in outcomes.items()},
+                **outcomes.shares(),
             }
     finally:
         executor.shutdown(timeout_sec=1.0)

@@ -34,7 +34,8 @@ class GateStatus(enum.IntEnum):
 class RiskStatus(enum.IntEnum):
     """How a collision risk was obtained (``CollisionRisk.status``).
 
-    SAFE_BY_BRS: the BRS value function proves the interaction safe now; probability 0.
+    SAFE_BY_BRS: the BRS value function verifies the interaction safe now, up to the table's
+    measured error (V > margin_m + the size excess; docs/brs/shipped_table.md); probability 0.
     ESTIMATED: the prediction-based SFRS estimated the probability.
     DEGRADED: no fresh prediction; the heuristic HSRS fallback estimated the probability.
     INVALID_INPUT: the object's (or the ego's) fields were not finite or not physical.

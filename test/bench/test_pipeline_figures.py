@@ -8,6 +8,7 @@ import time
 import pytest
 
 from reach_risk_ros.bench.pipeline import (
+    Outcomes,
     _Arrivals,
     burners,
     prediction_used,
@@ -157,3 +158,23 @@ def test_a_frame_that_ran_without_a_prediction_counts_from_its_gate() -> None:
     assert figures["sfrs_after_inputs_p50_ms"] == pytest.approx(200.0)
     assert figures["sfrs_after_inputs_negative_frames"] == 0.0
     assert figures["sfrs_waited_for_prediction_p50_ms"] == 0.0
+
+
+def test_outcomes_count_only_the_measured_frames() -> None:
+    """The warm-up frames' answers do not enter the shares (they did: the DDS bench's
+    verified-safe share was 41.8 % where the measured frames' is 43.1 %)."""
+    from reach_risk_ros.core.sfrs.monitor import OUT_OF_REACH_NOTE
+
+    outcomes = Outcomes()
+    outcomes.measured.update({3, 4})
+    safe = _risk("verified safe", RiskStatus.SAFE_BY_BRS)
+    far = _risk(f"x; {OUT_OF_REACH_NOTE}")
+    built = _risk("ego: plan")
+    outcomes.note(1, [safe, safe, safe])  # warm-up: not counted
+    outcomes.note(3, [safe, far])
+    outcomes.note(4, [built, _risk("", RiskStatus.INVALID_INPUT)])
+    assert outcomes.shares() == {"share_safe_by_brs": 0.25, "share_not_built": 0.25,
+                                 "share_built": 0.25, "share_other": 0.25}
+    outcomes.clear()
+    outcomes.note(3, [safe])
+    assert outcomes.shares()["share_safe_by_brs"] == 0.0  # 3 is no longer measured
