@@ -25,7 +25,7 @@ brs_gate_node:
     # Vehicles larger than the table's 4 m x 2 m boxes need more: the gate requires
     # V > margin_m + their size excess (core/brs/relative.py size_excess_m; 0.27 m for a
     # 4.5 m x 2 m car beside a 4 m ego, 7.9 m for an 18 m truck).
-    margin_m: 0.8
+    margin_m: 0.45
     # Input staleness ("no data" is never "no risk"): /tracks older than input_warn_after_s is
     # late (/diagnostics WARN), older than input_stale_after_s stale (/diagnostics ERROR, the
     # input's status STALE). Ages by the wall clock at arrival, also under use_sim_time

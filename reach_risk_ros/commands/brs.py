@@ -116,9 +116,11 @@ def register(subparsers: Any) -> None:
                       "against some strategy (an ego strategy exists, tested over this set)")
     loop.add_argument("--lookahead-s", type=float, default=0.2,
                       help="look-ahead of --ego-accel lookahead [s] (default 0.2)")
-    loop.add_argument("--psi-lookup", default="min", choices=("min", "linear"),
-                      help="the gate's lookup between psi_rel nodes for the start values: min "
-                      "(the shipped gate's) or linear (plain multilinear, before 2026-12-22)")
+    loop.add_argument("--lookup", default="min_psi_vsur",
+                      choices=("min_psi_vsur", "min_psi", "linear"),
+                      help="the gate's lookup for the start values: conservative along psi_rel "
+                      "and v_sur (the shipped gate's), along psi_rel only, or plain "
+                      "multilinear (before 2026-12-22); core/brs/table.py LOOKUPS")
     loop.add_argument("--margins", default=None,
                       help="comma-separated margins [m] to count hits above (default 0, 0.25, "
                       "0.5, 0.75, 1, 1.5, 2.5 and the shipped margin_m)")
@@ -321,7 +323,7 @@ def _closed_loop(args: argparse.Namespace) -> int:
     )
     from reach_risk_ros.offline.brs.compute import load_snapshots
 
-    table = _load(args.table, args.psi_lookup)
+    table = _load(args.table, args.lookup)
     meta = table.metadata
     known = ("worst_case", "random", *FIXED_STRATEGIES)
     strategies = [v for v in args.strategies.split(",") if v]
@@ -613,11 +615,10 @@ def _compute(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load(table: Path | None, psi_lookup: str = "min") -> Any:
+def _load(table: Path | None, lookup: str = "min_psi_vsur") -> Any:
     from reach_risk_ros.core.brs.table import default_table_path, load_table
 
-    return load_table(table if table is not None else default_table_path(),
-                      psi_lookup=psi_lookup)
+    return load_table(table if table is not None else default_table_path(), lookup=lookup)
 
 
 def _query(args: argparse.Namespace) -> int:

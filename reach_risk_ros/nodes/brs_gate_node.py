@@ -9,7 +9,7 @@ message names the file and the fix); a bad track is reported as INVALID_INPUT an
 Parameters (config/brs.yaml, section brs_gate_node):
   table_path (string, read-only): value table; empty = the table shipped with the package
   tracks_topic, gate_topic (string, read-only): topic names
-  margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0.8, the
+  margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0.45, the
     table's measured error with the gate's lookup, which takes the smaller of the two psi_rel
     faces' values between nodes, core/brs/table.py PSI_LOOKUPS; 0 is the paper's rule)
   relative_frame (string, read-only): ego_body | road (core/brs/relative.py)
@@ -45,7 +45,7 @@ PARAMETERS = (
     Param("table_path", "", "value table (.npz); empty = the shipped table"),
     Param("tracks_topic", "/tracks", "input topic"),
     Param("gate_topic", "/brs_gate", "output topic"),
-    Param("margin_m", 0.8, "verified safe needs V > margin_m [m] (0.8: the shipped table's "
+    Param("margin_m", 0.45, "verified safe needs V > margin_m [m] (0.45: the shipped table's "
           "measured error, `brs closed-loop --ego-portfolio`, docs/brs/shipped_table.md; 0: the "
           "paper's V > 0, not safe)", range=(0.0, 10.0)),
     Param("relative_frame", "ego_body", "relative-state frame", choices=FRAMES),

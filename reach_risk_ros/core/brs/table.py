@@ -35,15 +35,18 @@ from reach_risk_ros.core.types import GateStatus
 FORMAT_NAME = "reach_risk_ros.brs_value_table"
 FORMAT_VERSION = 1
 DOMAIN_TOLERANCE = 1e-9  # relative to one cell: states this close to a face count as inside
-#: How the gate's lookup treats psi_rel between two nodes: "min", the smaller of the values
-#: interpolated (multilinearly in the other four axes) on the cell's two psi_rel faces that the
-#: state touches, or "linear", the plain multilinear value. V falls steeply within a few degrees
-#: of psi_rel (a lateral closing speed v_sur sin(psi)), so the linear value between nodes is
-#: optimistic; "min" is what the shipped margin was measured with (docs/brs/shipped_table.md).
-PSI_LOOKUPS: tuple[str, ...] = ("min", "linear")
-#: "min": a state within this fraction of a cell of a psi_rel node counts as on the node (one
-#: face), so that psi_rel = 0 computed with rounding gets V(0), not min(V(-3 deg), V(0))
-PSI_NODE_SNAP = 1e-6
+#: The gate's lookups, by name: the axes along which it is conservative. Along such an axis a
+#: state between two nodes gets the smaller of the values on the cell's two faces that it
+#: touches; along the others V is interpolated multilinearly. "linear" is the plain multilinear
+#: value. V falls steeply within a few degrees of psi_rel (a lateral closing speed
+#: v_sur sin(psi)) and by about 2 m per m/s of v_sur, so the linear value between nodes can be
+#: optimistic. "min_psi_vsur" is what the shipped margin was measured with
+#: (docs/brs/shipped_table.md, "Conservative lookup").
+LOOKUPS: dict[str, tuple[int, ...]] = {"min_psi_vsur": (2, 4), "min_psi": (2,), "linear": ()}
+DEFAULT_LOOKUP = "min_psi_vsur"
+#: along a conservative axis a state within this fraction of a cell of a node counts as on the
+#: node (one face), so that psi_rel = 0 computed with rounding gets V(0), not min(V(-3), V(0))
+NODE_SNAP = 1e-6
 FloatArray = NDArray[np.float64]
 
 
@@ -127,16 +130,33 @@ DEFAULT_BOX_M = (4.0, 2.0)
 
 class ValueTable:
     """A loaded value table with vectorised multilinear interpolation (``interpolate``) and the
-    gate's lookup (``lookup``, ``lookup_one``: psi_rel by ``psi_lookup``, see PSI_LOOKUPS)."""
+    gate's lookup (``lookup``, ``lookup_one``: conservative along the axes of ``lookup_mode``,
+    see LOOKUPS)."""
 
     def __init__(self, values: NDArray[Any], grid: Grid, metadata: dict[str, Any], path: str,
-                 *, psi_lookup: str = "min"):
+                 *, lookup: str = DEFAULT_LOOKUP):
         if values.ndim != 5 or tuple(values.shape) != grid.shape:
             raise ValueTableError(f"value table {path}: shape {values.shape} != grid {grid.n}")
-        if psi_lookup not in PSI_LOOKUPS:
-            raise ValueTableError(f"psi_lookup must be one of {PSI_LOOKUPS}, got {psi_lookup!r}")
-        #: the gate lookup's treatment of psi_rel between nodes (PSI_LOOKUPS)
-        self.psi_lookup = psi_lookup
+        if lookup not in LOOKUPS:
+            raise ValueTableError(f"lookup must be one of {sorted(LOOKUPS)}, got {lookup!r}")
+        #: the gate's lookup (a key of LOOKUPS)
+        self.lookup_mode = lookup
+        self._conservative = LOOKUPS[lookup]
+        self._others = tuple(a for a in range(5) if a not in self._conservative)
+        # corner order (axis 0 the most significant bit) regrouped as (face of the conservative
+        # axes, corner of the other axes): _face_corners[f][j] is a corner index
+        self._face_corners = tuple(
+            tuple(sum(((f >> (len(self._conservative) - 1 - ci)) & 1) << (4 - c)
+                      for ci, c in enumerate(self._conservative))
+                  + sum(((j >> (len(self._others) - 1 - oi)) & 1) << (4 - o)
+                        for oi, o in enumerate(self._others))
+                  for j in range(2 ** len(self._others)))
+            for f in range(2 ** len(self._conservative)))
+        self._face_index = np.asarray(self._face_corners, dtype=np.int64)  # (faces, others)
+        self._face_bits = np.asarray(  # (faces, conservative axes): 0 lower, 1 upper face
+            [[(f >> (len(self._conservative) - 1 - ci)) & 1
+              for ci in range(len(self._conservative))]
+             for f in range(2 ** len(self._conservative))], dtype=bool)
         self.grid = grid
         self.metadata = metadata
         self.path = path
@@ -176,17 +196,17 @@ class ValueTable:
         weights are built as successive outer products (axis 0 is the most significant bit of
         the corner index, as in ``_corner_offsets``).
         """
-        return self._values_at(states, psi_min=False)
+        return self._values_at(states, conservative=False)
 
     def gate_values(self, states: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """The gate's V at ``states`` (N, 5) [m] (psi_rel by ``psi_lookup``) and the in-domain
-        mask, as ``interpolate``. With "min", a state between two psi_rel nodes gets the
-        smaller of the two face values (each multilinear in x, y, v_ego, v_sur); on a node,
-        that node's value: never more than the multilinear value."""
-        return self._values_at(states, psi_min=self.psi_lookup == "min")
+        """The gate's V at ``states`` (N, 5) [m] and the in-domain mask, as ``interpolate``.
+        Along each conservative axis of ``lookup_mode`` a state between two nodes takes the
+        smaller face (each face multilinear in the other axes), on a node that node's value:
+        never more than the multilinear value."""
+        return self._values_at(states, conservative=bool(self._conservative))
 
     def _values_at(
-        self, states: FloatArray, *, psi_min: bool
+        self, states: FloatArray, *, conservative: bool
     ) -> tuple[FloatArray, NDArray[np.bool_]]:
         states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
         u = (states - self._lo) * self._inv_step
@@ -199,17 +219,16 @@ class ValueTable:
         np.clip(frac, 0.0, 1.0, out=frac)
         corners = self._flat[(cell @ self._strides)[:, None] + self._corner_offsets]  # (N, 32)
         pairs = np.stack((1.0 - frac, frac), axis=2)  # (N, 5, 2)
-        if not psi_min:
+        if not conservative:
             value = (corners * self._weights(pairs)).sum(axis=1)
             return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
-        psi_frac = frac[:, 2]
-        n = states.shape[0]
-        xy = (pairs[:, 0, :, None] * pairs[:, 1, None, :]).reshape(n, 4)
-        speeds = (pairs[:, 3, :, None] * pairs[:, 4, None, :]).reshape(n, 4)
-        # corners as (x y bits, psi bit, v_ego v_sur bits): each psi face's multilinear value
-        faces = np.einsum("nasb,na,nb->ns", corners.reshape(n, 4, 2, 4), xy, speeds)
-        value = np.minimum(np.where(psi_frac < 1.0 - PSI_NODE_SNAP, faces[:, 0], np.inf),
-                           np.where(psi_frac > PSI_NODE_SNAP, faces[:, 1], np.inf))
+        weights = self._weights(pairs[:, list(self._others)])  # (N, 2^others)
+        # each face of the conservative axes, multilinear in the other axes: (N, faces)
+        faces = np.einsum("nfj,nj->nf", corners[:, self._face_index], weights)
+        along = frac[:, list(self._conservative)]  # (N, conservative axes)
+        touched = np.where(self._face_bits[None], along[:, None, :] > NODE_SNAP,
+                           along[:, None, :] < 1.0 - NODE_SNAP).all(axis=2)  # (N, faces)
+        value = np.where(touched, faces, np.inf).min(axis=1)
         return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
 
     @staticmethod
@@ -274,13 +293,13 @@ class ValueTable:
             fracs.append(min(max(u - k, 0.0), 1.0))
             base += k * self._stride_list[i]
         corners = self._flat[self._corner_offsets + base].tolist()
-        if self.psi_lookup == "min":
-            psi_frac = fracs[2]
-            weights = _corner_weights([*fracs[:2], *fracs[3:]])
+        if self._conservative:
+            weights = _corner_weights([fracs[a] for a in self._others])
+            along = [fracs[a] for a in self._conservative]
             value = math.inf
-            for face, used in ((_PSI_FACE_CORNERS[0], psi_frac < 1.0 - PSI_NODE_SNAP),
-                               (_PSI_FACE_CORNERS[1], psi_frac > PSI_NODE_SNAP)):
-                if used:
+            for face, bits in zip(self._face_corners, self._face_bits.tolist(), strict=True):
+                if all(f > NODE_SNAP if upper else f < 1.0 - NODE_SNAP
+                       for f, upper in zip(along, bits, strict=True)):
                     value = min(value, math.fsum(
                         corners[i] * w for i, w in zip(face, weights, strict=True)))
         else:
@@ -316,18 +335,12 @@ def _corner_weights(fracs: list[float]) -> list[float]:
     return weights
 
 
-#: indices into a cell's 32 corners (axis 0 the most significant bit) of its lower and upper
-#: psi_rel face, in the order of the 16 weights of the other four axes
-_PSI_FACE_CORNERS = tuple(
-    tuple(i for i in range(32) if (i >> 2) & 1 == side) for side in (0, 1)
-)
-
 
 def load_table(
-    path: Path | str, expect: dict[str, Any] | None = None, *, psi_lookup: str = "min"
+    path: Path | str, expect: dict[str, Any] | None = None, *, lookup: str = DEFAULT_LOOKUP
 ) -> ValueTable:
     """Load and verify a table (module doc); ``expect``: nested metadata that must match;
-    ``psi_lookup``: the gate lookup's psi_rel treatment (PSI_LOOKUPS)."""
+    ``lookup``: the gate's lookup (LOOKUPS)."""
     path = Path(path)
     if not path.is_file():
         raise ValueTableError(
@@ -375,4 +388,4 @@ def load_table(
         raise ValueTableError(f"value table {path}: values contain NaN or inf")
     if expect:
         _check_expected(path, meta, expect)
-    return ValueTable(values, grid, meta, str(path), psi_lookup=psi_lookup)
+    return ValueTable(values, grid, meta, str(path), lookup=lookup)

@@ -320,7 +320,7 @@ def sample_starts(
     *, psi_on_nodes: bool = False,
 ) -> tuple[FloatArray, FloatArray]:
     """``count`` uniform random states of the table's domain with v_min < V <= v_max [m], V the
-    gate's value (``ValueTable.gate_values``: psi_rel by the table's ``psi_lookup``)
+    gate's value (``ValueTable.gate_values``: the table's ``lookup_mode``)
     (rejection sampling; continuous coordinates, so off-node): (states (count, 5), V (count,)).
     ``psi_on_nodes``: psi_rel of each candidate is moved to its nearest grid node (the other four
     coordinates stay off-node), which separates the lookup error between psi nodes."""
@@ -429,7 +429,7 @@ def closed_loop_study(
         "ego_speed_mps": [ego_lo, ego_hi], "ego_accel": ego_accel, "ego_steer": ego_steer,
         "strategies": {},
         "lookahead_s": lookahead_s if ego_accel == "lookahead" else None,
-        "psi_lookup": table.psi_lookup,
+        "lookup": table.lookup_mode,
     }
     all_hits: list[tuple[float, str, list[float]]] = []
     min_l_all = np.full(starts, np.inf)

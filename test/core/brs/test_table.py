@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import warnings
@@ -13,7 +14,7 @@ from scipy.interpolate import RegularGridInterpolator
 
 from reach_risk_ros.core.brs.errors import ValueTableError
 from reach_risk_ros.core.brs.grid import Grid
-from reach_risk_ros.core.brs.table import ValueTable, load_table, save_table
+from reach_risk_ros.core.brs.table import LOOKUPS, ValueTable, load_table, save_table
 from reach_risk_ros.core.types import GateStatus
 
 GRID = Grid.from_steps((-10.0, -4.0, -0.4, 20.0, 20.0), (40.0, 4.0, 0.4, 40.0, 40.0),
@@ -101,7 +102,7 @@ def test_non_npz_file_is_refused(tmp_path: Path) -> None:
 
 def test_multilinear_lookup_matches_scipy_reference() -> None:
     values = _values(1)
-    table = ValueTable(values, GRID, {}, "<memory>", psi_lookup="linear")
+    table = ValueTable(values, GRID, {}, "<memory>", lookup="linear")
     rng = np.random.default_rng(2)
     lo, hi = np.array(GRID.lo), np.array(GRID.hi)
     states = lo + rng.uniform(size=(500, 5)) * (hi - lo)
@@ -119,39 +120,55 @@ def test_multilinear_lookup_matches_scipy_reference() -> None:
     assert table.lookup(node).values[0] == pytest.approx(float(values[2, 2, 2, 2, 2]), abs=1e-6)
 
 
-def test_psi_min_lookup_is_the_smaller_psi_face_of_a_scipy_reference() -> None:
-    """The gate's default lookup: between two psi_rel nodes the smaller of the multilinear
-    values on the cell's two psi faces; on a node that node's value (not its neighbour's);
-    never above the multilinear value; the single-query path agrees."""
+@pytest.mark.parametrize("lookup", ["min_psi_vsur", "min_psi"])
+def test_conservative_lookup_is_the_smallest_touched_face_of_a_scipy_reference(
+    lookup: str,
+) -> None:
+    """The gate's lookups: along each conservative axis (psi_rel; v_sur too for the default)
+    a state between two nodes takes the smaller face, the other axes multilinear; on a node
+    that node's value (not its neighbour's); never above the multilinear value; the
+    single-query path agrees."""
     values = _values(5)
-    table = ValueTable(values, GRID, {}, "<memory>")
-    assert table.psi_lookup == "min"
+    table = ValueTable(values, GRID, {}, "<memory>", lookup=lookup)
+    axes = LOOKUPS[lookup]
     reference = RegularGridInterpolator(
         [GRID.axis(i) for i in range(5)], values.astype(np.float64), method="linear"
     )
     rng = np.random.default_rng(6)
     lo, hi = np.array(GRID.lo), np.array(GRID.hi)
     states = lo + rng.uniform(size=(400, 5)) * (hi - lo)
-    psi_nodes = GRID.axis(2)
-    states[:50, 2] = rng.choice(psi_nodes, size=50)  # psi on a node, the rest off-node
+    for axis in axes:  # some states on a node of each conservative axis, the rest off-node
+        rows = rng.choice(400, size=60, replace=False)
+        states[rows, axis] = rng.choice(GRID.axis(axis), size=60)
     expected = []
     for state in states:
-        k = min(int((state[2] - GRID.lo[2]) // GRID.step(2)), len(psi_nodes) - 2)
-        f = (state[2] - psi_nodes[k]) / GRID.step(2)
-        nodes = [k] if f < 1e-6 else [k + 1] if f > 1 - 1e-6 else [k, k + 1]
-        expected.append(min(float(reference([[*state[:2], psi_nodes[node], *state[3:]]])[0])
-                            for node in nodes))
+        choices = []
+        for axis in axes:
+            nodes = GRID.axis(axis)
+            k = min(int((state[axis] - GRID.lo[axis]) // GRID.step(axis)), len(nodes) - 2)
+            f = (state[axis] - nodes[k]) / GRID.step(axis)
+            choices.append([nodes[k]] if f < 1e-6 else [nodes[k + 1]] if f > 1 - 1e-6
+                           else [nodes[k], nodes[k + 1]])
+        faces = []
+        for combo in itertools.product(*choices):
+            point = state.copy()
+            point[list(axes)] = combo
+            faces.append(float(reference([point])[0]))
+        expected.append(min(faces))
     result = table.lookup(states)
     np.testing.assert_allclose(result.values, expected, rtol=1e-6, atol=1e-6)
     linear, _ = table.interpolate(states)
     assert np.all(result.values <= linear + 1e-9)
     assert np.mean(result.values < linear - 1e-6) > 0.5  # off-node it is usually lower
-    np.testing.assert_allclose(result.values[:50], linear[:50], atol=1e-6)  # on psi nodes
     for row in range(0, 400, 7):
         value, _, _ = table.lookup_one(list(states[row]))
         assert value == pytest.approx(result.values[row], abs=1e-9)
-    with pytest.raises(ValueTableError, match="psi_lookup"):
-        ValueTable(values, GRID, {}, "<memory>", psi_lookup="max")
+    on_nodes = np.array([[GRID.axis(i)[1] + (0.3 * GRID.step(i) if i not in axes else 0.0)
+                          for i in range(5)]])
+    np.testing.assert_allclose(table.lookup(on_nodes).values, table.interpolate(on_nodes)[0],
+                               atol=1e-9)  # on the conservative axes' nodes: multilinear
+    with pytest.raises(ValueTableError, match="lookup"):
+        ValueTable(values, GRID, {}, "<memory>", lookup="max")
 
 
 def test_outside_domain_and_non_finite_states() -> None:
@@ -194,9 +211,9 @@ def test_huge_finite_coordinates_are_out_of_domain_without_a_numpy_warning() -> 
     assert not result.verified_safe.any()
 
 
-@pytest.mark.parametrize("psi_lookup", ["min", "linear"])
-def test_single_query_fast_path_agrees_with_batch(psi_lookup: str) -> None:
-    table = ValueTable(_values(3), GRID, {}, "<memory>", psi_lookup=psi_lookup)
+@pytest.mark.parametrize("lookup", ["min_psi_vsur", "min_psi", "linear"])
+def test_single_query_fast_path_agrees_with_batch(lookup: str) -> None:
+    table = ValueTable(_values(3), GRID, {}, "<memory>", lookup=lookup)
     rng = np.random.default_rng(4)
     lo, hi = np.array(GRID.lo), np.array(GRID.hi)
     states = lo - 0.1 * (hi - lo) + rng.uniform(size=(300, 5)) * 1.2 * (hi - lo)
