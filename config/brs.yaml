@@ -11,17 +11,18 @@ brs_gate_node:
     gate_topic: /brs_gate
     # Minimum seconds between two warnings about bad tracks
     warn_throttle_s: 5.0
-    # Verified safe needs V > margin_m [m]. The paper's rule is V > 0. 0.8 m is the table's
-    # measured error with the gate's lookup, which between two psi_rel nodes takes the smaller
-    # of the two psi faces' values (core/brs/table.py PSI_LOOKUPS "min"; docs/brs/shipped_table.md
-    # "psi-conservative lookup"): `reach-risk brs closed-loop --ego-portfolio` against the
-    # table's worst case and 5 fixed strategies from sampled off-node starts, a start counting as
-    # lost only when none of 12 ego policies avoids all 6 pursuers, loses starts up to
-    # V = 0.60 m in 3 x 14000 starts (seeds 0, 3, 5) and one at 0.77 m in 10500 with
-    # 0.6 < V <= 3 m (seed 6); 21000 starts with 0.8 < V <= 3 m (seeds 7, 8) lose none, not even
-    # with V's own control. With the plain multilinear lookup it needed 1.05 m (1.3 m with V's
-    # own control as the only ego). The aligned slices alone (`brs accuracy`) would need 0.23 m
-    # (car ahead) and 0.46 m (car behind). 0.0 = the paper's rule (not safe). Read-only.
+    # Verified safe needs V > margin_m [m]. The paper's rule is V > 0. 0.45 m is the table's
+    # measured error with the gate's lookup, which between two nodes of psi_rel or v_sur takes
+    # the smaller of the two faces' values (core/brs/table.py LOOKUPS "min_psi_vsur";
+    # docs/brs/shipped_table.md "Conservative lookup"): `reach-risk brs closed-loop
+    # --ego-portfolio` against the table's worst case and 5 fixed strategies from sampled
+    # off-node starts, a start counting as lost only when none of 12 ego policies avoids all 6
+    # pursuers, loses starts up to V = 0.35 m in 3 x 14000 starts (seeds 0, 3, 5) and one at
+    # 0.411 m in 10500 with 0.35 < V <= 3 m (seed 6); 21000 starts with 0.45 < V <= 3 m
+    # (seeds 7, 8) lose none. With the lookup conservative along psi_rel only it needed 0.8 m,
+    # with the plain multilinear one 1.05 m (1.3 m with V's own control as the only ego). The
+    # aligned slices alone (`brs accuracy`) would need 0.23 m (car ahead) and 0.46 m (car
+    # behind). 0.0 = the paper's rule (not safe). Read-only.
     # Vehicles larger than the table's 4 m x 2 m boxes need more: the gate requires
     # V > margin_m + their size excess (core/brs/relative.py size_excess_m; 0.27 m for a
     # 4.5 m x 2 m car beside a 4 m ego, 7.9 m for an 18 m truck).

@@ -10,8 +10,9 @@ Parameters (config/brs.yaml, section brs_gate_node):
   table_path (string, read-only): value table; empty = the table shipped with the package
   tracks_topic, gate_topic (string, read-only): topic names
   margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0.45, the
-    table's measured error with the gate's lookup, which takes the smaller of the two psi_rel
-    faces' values between nodes, core/brs/table.py PSI_LOOKUPS; 0 is the paper's rule)
+    table's measured error with the gate's lookup, which takes the smaller of the two faces'
+    values between nodes of psi_rel and of v_sur, core/brs/table.py LOOKUPS; 0 is the paper's
+    rule)
   relative_frame (string, read-only): ego_body | road (core/brs/relative.py)
   warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
     bad-input warnings; every other parameter is read-only (a set is refused)
