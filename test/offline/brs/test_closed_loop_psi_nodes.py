@@ -16,7 +16,10 @@ def test_psi_on_nodes_snaps_only_psi_and_keeps_the_band() -> None:
     k = (states[:, 2] - grid.lo[2]) / grid.step(2)
     assert np.allclose(k, np.round(k), atol=1e-9)
     assert ((values > 0.0) & (values <= 3.0)).all()
-    assert np.allclose(table.interpolate(states)[0], values)
+    # the start values are the gate's (its lookup, conservative along psi_rel and v_sur):
+    # never above the multilinear value
+    assert np.allclose(table.gate_values(states)[0], values)
+    assert np.all(values <= table.interpolate(states)[0] + 1e-9)
     # the other coordinates stay off-node (continuous samples)
     off = (states[:, 0] - grid.lo[0]) / grid.step(0)
     assert np.mean(np.abs(off - np.round(off)) > 1e-6) > 0.99
