@@ -17,6 +17,7 @@ mismatch, a values array that does not match the metadata's grid, non-finite val
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
 import zipfile
@@ -143,20 +144,15 @@ class ValueTable:
         self.lookup_mode = lookup
         self._conservative = LOOKUPS[lookup]
         self._others = tuple(a for a in range(5) if a not in self._conservative)
-        # corner order (axis 0 the most significant bit) regrouped as (face of the conservative
-        # axes, corner of the other axes): _face_corners[f][j] is a corner index
-        self._face_corners = tuple(
-            tuple(sum(((f >> (len(self._conservative) - 1 - ci)) & 1) << (4 - c)
-                      for ci, c in enumerate(self._conservative))
-                  + sum(((j >> (len(self._others) - 1 - oi)) & 1) << (4 - o)
-                        for oi, o in enumerate(self._others))
-                  for j in range(2 ** len(self._others)))
-            for f in range(2 ** len(self._conservative)))
-        self._face_index = np.asarray(self._face_corners, dtype=np.int64)  # (faces, others)
-        self._face_bits = np.asarray(  # (faces, conservative axes): 0 lower, 1 upper face
-            [[(f >> (len(self._conservative) - 1 - ci)) & 1
-              for ci in range(len(self._conservative))]
-             for f in range(2 ** len(self._conservative))], dtype=bool)
+        # the 32 corner indices (axis 0 the most significant bit) as a (2,)*5 cube, its axes
+        # reordered to (conservative, others): row f is one face of the conservative axes,
+        # column j a corner of the other axes in the order of their weights
+        cube = np.arange(32).reshape((2,) * 5).transpose(*self._conservative, *self._others)
+        self._face_index = cube.reshape(2 ** len(self._conservative), -1)  # (faces, others)
+        self._face_corners = self._face_index.tolist()
+        self._face_bits = np.array(  # (faces, conservative axes): 0 lower, 1 upper face
+            list(itertools.product((0, 1), repeat=len(self._conservative))), dtype=bool
+        ).reshape(len(self._face_corners), len(self._conservative))
         self.grid = grid
         self.metadata = metadata
         self.path = path
@@ -333,7 +329,6 @@ def _corner_weights(fracs: list[float]) -> list[float]:
         g = 1.0 - f
         weights = [w * g for w in weights] + [w * f for w in weights]
     return weights
-
 
 
 def load_table(

@@ -28,6 +28,7 @@ from reach_risk_ros.offline.brs.dynamics import (
     box_overlap_distance,
     optimal_inputs,
     relative_dynamics,
+    slip_angle_bound,
 )
 
 FloatArray = NDArray[np.float64]
@@ -241,9 +242,7 @@ def ego_steering(state: FloatArray, beta_value: FloatArray, bounds: InputBounds,
     if ego_steer == "straight":
         return np.zeros_like(beta_value)
     if ego_steer == "away":
-        ve = state[:, 3]
-        beta_max = np.arcsin(np.minimum(1.0, bounds.a_lat_max * bounds.l_r / ve**2))
-        return np.asarray(-np.sign(state[:, 1]) * beta_max, dtype=np.float64)
+        return -np.sign(state[:, 1]) * slip_angle_bound(bounds, state[:, 3])
     raise ValueError(f"unknown ego_steer {ego_steer!r} (known: {EGO_STEERS})")
 
 

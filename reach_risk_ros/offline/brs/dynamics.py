@@ -257,6 +257,13 @@ def target_values(grid: Grid, length_m: float, width_m: float) -> FloatArray:
     return np.ascontiguousarray(np.broadcast_to(l3[:, :, :, None, None], grid.shape))
 
 
+def slip_angle_bound(bounds: InputBounds, v_ego: FloatArray) -> FloatArray:
+    """``bounds.beta_max`` for an array of ego speeds (N,) [m/s]: asin(a_lat_max l_r / v^2)
+    [rad]."""
+    return np.asarray(np.arcsin(np.minimum(1.0, bounds.a_lat_max * bounds.l_r / v_ego**2)),
+                      dtype=np.float64)
+
+
 def optimal_inputs(
     state: FloatArray, grad: FloatArray, bounds: InputBounds, speed_lo: float, speed_hi: float,
     *, sur_speed: tuple[float, float] | None = None,
@@ -271,8 +278,7 @@ def optimal_inputs(
     x, y, ve, vs = state[:, 0], state[:, 1], state[:, 3], state[:, 4]
     p1, p2, p3, p4, p5 = (grad[:, i] for i in range(5))
     a_coef = (p1 * y - p2 * x - p3) / bounds.l_r - p2
-    beta_max = np.arcsin(np.minimum(1.0, bounds.a_lat_max * bounds.l_r / ve**2))
-    beta = argmax_over_beta(a_coef, -p1, beta_max)
+    beta = argmax_over_beta(a_coef, -p1, slip_angle_bound(bounds, ve))
     a_ego = np.where(p4 >= 0, bounds.a_ego_max, bounds.a_ego_min)
     a_ego = np.where((ve >= speed_hi) & (a_ego > 0), 0.0, a_ego)
     a_ego = np.where((ve <= speed_lo) & (a_ego < 0), 0.0, a_ego)
