@@ -9,6 +9,7 @@ paper-grid time recorded in the shipped table's metadata when it was computed.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import tempfile
 import time
@@ -31,6 +32,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also run `brs compute` on this config and time it (config/brs.yaml: minutes)",
     )
     parser.add_argument("--threads", type=int, default=1, help="torch threads for the solve")
+    parser.add_argument(
+        "--compare-lookups", default="",
+        help="comma-separated other lookups (core/brs/table.py LOOKUPS) timed in the same run "
+        "after the gate's: keys lookup_batch32_us_per_query__NAME, lookup_single_us__NAME",
+    )
 
 
 def _time_per_call(call: Callable[[], object], repeats: int) -> tuple[float, float]:
@@ -52,7 +58,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     import torch
     from scipy.interpolate import RegularGridInterpolator
 
-    from reach_risk_ros.core.brs.table import default_table_path, load_table
+    from reach_risk_ros.core.brs.table import ValueTable, default_table_path, load_table
 
     torch.set_num_threads(args.threads)
     table = load_table(args.table or default_table_path())
@@ -74,6 +80,12 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     figures["lookup_single_wall_us"] = one_wall * 1e6
     row_s, _ = _time_per_call(lambda: table.lookup(one_row), args.repeats)
     figures["lookup_single_via_batch_path_us"] = row_s * 1e6
+    for name in [n.strip() for n in args.compare_lookups.split(",") if n.strip()]:
+        other = ValueTable(table.values, grid, table.metadata, table.path, lookup=name)
+        other_s, _ = _time_per_call(functools.partial(other.lookup, batch), args.repeats)
+        figures[f"lookup_batch32_us_per_query__{name}"] = other_s / 32 * 1e6
+        other_s, _ = _time_per_call(functools.partial(other.lookup_one, one), args.repeats)
+        figures[f"lookup_single_us__{name}"] = other_s * 1e6
     ref_s, _ = _time_per_call(lambda: reference(batch), max(50, args.repeats // 10))
     figures["scipy_reference_batch32_us_per_query"] = ref_s / 32 * 1e6
     figures["lookup_batch32_speedup_vs_scipy_ratio"] = ref_s / batch_s

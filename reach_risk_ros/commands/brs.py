@@ -117,7 +117,7 @@ def register(subparsers: Any) -> None:
     loop.add_argument("--lookahead-s", type=float, default=0.2,
                       help="look-ahead of --ego-accel lookahead [s] (default 0.2)")
     loop.add_argument("--lookup", default="min_psi_vsur",
-                      choices=("min_psi_vsur", "min_psi", "linear"),
+                      choices=("min_psi_curv_vsur", "min_psi_vsur", "min_psi", "linear"),
                       help="the gate's lookup for the start values: conservative along psi_rel "
                       "and v_sur (the shipped gate's), along psi_rel only, or plain "
                       "multilinear (before 2026-12-22); core/brs/table.py LOOKUPS")

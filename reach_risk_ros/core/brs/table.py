@@ -36,14 +36,41 @@ from reach_risk_ros.core.types import GateStatus
 FORMAT_NAME = "reach_risk_ros.brs_value_table"
 FORMAT_VERSION = 1
 DOMAIN_TOLERANCE = 1e-9  # relative to one cell: states this close to a face count as inside
-#: The gate's lookups, by name: the axes along which it is conservative. Along such an axis a
-#: state between two nodes gets the smaller of the values on the cell's two faces that it
-#: touches; along the others V is interpolated multilinearly. "linear" is the plain multilinear
-#: value. V falls steeply within a few degrees of psi_rel (a lateral closing speed
-#: v_sur sin(psi)) and by about 2 m per m/s of v_sur, so the linear value between nodes can be
-#: optimistic. "min_psi_vsur" is what the shipped margin was measured with
-#: (docs/brs/shipped_table.md, "Conservative lookup").
-LOOKUPS: dict[str, tuple[int, ...]] = {"min_psi_vsur": (2, 4), "min_psi": (2,), "linear": ()}
+
+
+@dataclass(frozen=True)
+class LookupRule:
+    """How the gate's lookup treats each axis (0 x, 1 y, 2 psi_rel, 3 v_ego, 4 v_sur).
+
+    ``smallest_face``: a state between two nodes gets the smaller of the values on the cell's
+    two faces that it touches. ``curvature_bounded`` (at most one axis): the linear value
+    between the faces minus the largest error a linear interpolant can have there given the
+    second differences of the face values, t (1 - t) (max(0, d_k) + max(0, d_k+1)) with
+    d_k = V[k-1] - 2 V[k] + V[k+1] and t the fraction in the cell; in the first and last cell
+    (no second difference on one side) the smaller face. Every other axis is multilinear.
+    Why that bound: a kink of slope change D at s in [0, 1] of the cell gives d_k + d_k+1 = D
+    and a linear error D min(t (1 - s), s (1 - t)) <= D t (1 - t); a parabola of second
+    derivative f'' (cells of 1) gives d = f'' and an error t (1 - t) f'' / 2. A dip narrower
+    than a cell that no node sees is not bounded by either rule: the closed loop measures
+    that (docs/brs/shipped_table.md).
+    """
+
+    smallest_face: tuple[int, ...] = ()
+    curvature_bounded: tuple[int, ...] = ()
+
+
+#: The gate's lookups, by name. V falls steeply within a few degrees of psi_rel (a lateral
+#: closing speed v_sur sin(psi)), so the linear value between two psi nodes can be
+#: optimistic; along v_sur V changes by about 2 m per m/s, mostly smoothly, where the smaller
+#: face loses up to the whole difference of the two nodes and the curvature bound only what
+#: the second differences show. "linear" is the plain multilinear value. The shipped margin
+#: was measured with DEFAULT_LOOKUP (docs/brs/shipped_table.md, "Conservative lookup").
+LOOKUPS: dict[str, LookupRule] = {
+    "min_psi_curv_vsur": LookupRule(smallest_face=(2,), curvature_bounded=(4,)),
+    "min_psi_vsur": LookupRule(smallest_face=(2, 4)),
+    "min_psi": LookupRule(smallest_face=(2,)),
+    "linear": LookupRule(),
+}
 DEFAULT_LOOKUP = "min_psi_vsur"
 #: along a conservative axis a state within this fraction of a cell of a node counts as on the
 #: node (one face), so that psi_rel = 0 computed with rounding gets V(0), not min(V(-3), V(0))
@@ -142,12 +169,22 @@ class ValueTable:
             raise ValueTableError(f"lookup must be one of {sorted(LOOKUPS)}, got {lookup!r}")
         #: the gate's lookup (a key of LOOKUPS)
         self.lookup_mode = lookup
-        self._conservative = LOOKUPS[lookup]
-        self._others = tuple(a for a in range(5) if a not in self._conservative)
-        # the 32 corner indices (axis 0 the most significant bit) as a (2,)*5 cube, its axes
-        # reordered to (conservative, others): row f is one face of the conservative axes,
-        # column j a corner of the other axes in the order of their weights
-        cube = np.arange(32).reshape((2,) * 5).transpose(*self._conservative, *self._others)
+        rule = LOOKUPS[lookup]
+        if len(rule.curvature_bounded) > 1 or set(rule.curvature_bounded) & set(
+                rule.smallest_face):
+            raise ValueTableError(f"lookup {lookup!r}: at most one curvature-bounded axis, "
+                                  "not also a smallest-face one")
+        self._conservative = rule.smallest_face
+        self._curvature = rule.curvature_bounded
+        self._others = tuple(a for a in range(5)
+                             if a not in self._conservative and a not in self._curvature)
+        # the corner indices of the axes other than the curvature one (axis 0 the most
+        # significant bit) as a (2,)*k cube, its axes reordered to (conservative, others):
+        # row f is one face of the conservative axes, column j a corner of the other axes in
+        # the order of their weights
+        sub_axes = tuple(a for a in range(5) if a not in self._curvature)
+        cube = np.arange(2 ** len(sub_axes)).reshape((2,) * len(sub_axes)).transpose(
+            *[sub_axes.index(a) for a in (*self._conservative, *self._others)])
         self._face_index = cube.reshape(2 ** len(self._conservative), -1)  # (faces, others)
         self._face_corners = self._face_index.tolist()
         self._face_bits = np.array(  # (faces, conservative axes): 0 lower, 1 upper face
@@ -178,6 +215,10 @@ class ValueTable:
         self._upper_list = [float(v) for v in self._upper]
         self._last_list = [int(v) for v in self._last_cell]
         self._stride_list = [int(v) for v in strides]
+        if self._curvature:  # offsets of the corners of the other four axes, (faces, others)
+            sub_bits = ((np.arange(16)[:, None] >> np.arange(3, -1, -1)[None, :]) & 1)
+            sub_offsets = (sub_bits * strides[list(sub_axes)][None, :]).sum(axis=1)
+            self._curv_offsets = sub_offsets[self._face_index]
 
     @property
     def values(self) -> NDArray[np.float32]:
@@ -196,10 +237,11 @@ class ValueTable:
 
     def gate_values(self, states: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
         """The gate's V at ``states`` (N, 5) [m] and the in-domain mask, as ``interpolate``.
-        Along each conservative axis of ``lookup_mode`` a state between two nodes takes the
-        smaller face (each face multilinear in the other axes), on a node that node's value:
-        never more than the multilinear value."""
-        return self._values_at(states, conservative=bool(self._conservative))
+        Along each smallest-face axis of ``lookup_mode`` a state between two nodes takes the
+        smaller face (each face multilinear in the other axes), along a curvature-bounded one
+        the linear value less the second-difference bound (LookupRule); on a node that node's
+        value: never more than the multilinear value."""
+        return self._values_at(states, conservative=bool(self._conservative or self._curvature))
 
     def _values_at(
         self, states: FloatArray, *, conservative: bool
@@ -213,19 +255,47 @@ class ValueTable:
         np.clip(cell, 0, self._last_cell, out=cell)
         frac = u - cell
         np.clip(frac, 0.0, 1.0, out=frac)
-        corners = self._flat[(cell @ self._strides)[:, None] + self._corner_offsets]  # (N, 32)
         pairs = np.stack((1.0 - frac, frac), axis=2)  # (N, 5, 2)
-        if not conservative:
-            value = (corners * self._weights(pairs)).sum(axis=1)
-            return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
-        weights = self._weights(pairs[:, list(self._others)])  # (N, 2^others)
-        # each face of the conservative axes, multilinear in the other axes: (N, faces)
-        faces = np.einsum("nfj,nj->nf", corners[:, self._face_index], weights)
+        if conservative and self._curvature:
+            faces = self._curvature_faces(cell, frac, pairs)
+        else:
+            corners = self._flat[(cell @ self._strides)[:, None] + self._corner_offsets]
+            if not conservative:  # corners (N, 32)
+                value = (corners * self._weights(pairs)).sum(axis=1)
+                return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
+            weights = self._weights(pairs[:, list(self._others)])  # (N, 2^others)
+            # each face of the conservative axes, multilinear in the other axes: (N, faces)
+            faces = np.einsum("nfj,nj->nf", corners[:, self._face_index], weights)
         along = frac[:, list(self._conservative)]  # (N, conservative axes)
         touched = np.where(self._face_bits[None], along[:, None, :] > NODE_SNAP,
                            along[:, None, :] < 1.0 - NODE_SNAP).all(axis=2)  # (N, faces)
         value = np.where(touched, faces, np.inf).min(axis=1)
         return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
+
+    def _curvature_faces(self, cell: NDArray[np.int64], frac: FloatArray,
+                         pairs: FloatArray) -> FloatArray:
+        """(N, faces) values of the smallest-face axes' faces, each curvature-bounded along
+        the curvature axis c (LookupRule) and multilinear in the others: the four nodes
+        k-1..k+2 along c (clipped at the faces), the other axes reduced first."""
+        c = self._curvature[0]
+        n_c = self.grid.n[c]
+        k = cell[:, c]
+        stencil = np.clip(k[:, None] + np.arange(-1, 3), 0, n_c - 1) * self._strides[c]
+        base = cell @ self._strides - k * self._strides[c]  # (N,)
+        index = (base[:, None, None, None] + self._curv_offsets[None, :, :, None]
+                 + stencil[:, None, None, :])  # (N, faces, others, 4)
+        weights = self._weights(pairs[:, list(self._others)])  # (N, 2^others)
+        line = np.einsum("nfjs,nj->nfs", self._flat[index], weights)  # (N, faces, 4)
+        below, lower, upper, above = line[..., 0], line[..., 1], line[..., 2], line[..., 3]
+        t = frac[:, c, None]
+        bound = ((1.0 - t) * lower + t * upper - t * (1.0 - t) * (
+            np.maximum(below - 2.0 * lower + upper, 0.0)
+            + np.maximum(lower - 2.0 * upper + above, 0.0)))
+        edge = ((k == 0) | (k == n_c - 2))[:, None]
+        bound = np.where(edge, np.minimum(lower, upper), bound)
+        faces: FloatArray = np.where(t <= NODE_SNAP, lower,
+                                     np.where(t >= 1.0 - NODE_SNAP, upper, bound))
+        return faces
 
     @staticmethod
     def _weights(pairs: FloatArray) -> FloatArray:
@@ -288,6 +358,9 @@ class ValueTable:
             k = min(max(int(u), 0), self._last_list[i])
             fracs.append(min(max(u - k, 0.0), 1.0))
             base += k * self._stride_list[i]
+        if self._curvature:
+            value = self._curvature_one(base, fracs)
+            return value, int(GateStatus.IN_DOMAIN), value > margin_m
         corners = self._flat[self._corner_offsets + base].tolist()
         if self._conservative:
             weights = _corner_weights([fracs[a] for a in self._others])
@@ -302,6 +375,37 @@ class ValueTable:
             value = math.fsum(
                 c * w for c, w in zip(corners, _corner_weights(fracs), strict=True))
         return value, int(GateStatus.IN_DOMAIN), value > margin_m
+
+    def _curvature_one(self, base: int, fracs: list[float]) -> float:
+        """``_curvature_faces`` and the smallest touched face for one state in plain floats:
+        ``base`` the flat index of its cell's lower corner, ``fracs`` its 5 fractions."""
+        c = self._curvature[0]
+        stride, n_c = self._stride_list[c], self.grid.n[c]
+        k = (base // stride) % n_c
+        rows = np.array([min(max(k + j, 0), n_c - 1) * stride - k * stride + base
+                         for j in (-1, 0, 1, 2)])
+        weights = np.array(_corner_weights([fracs[a] for a in self._others]))
+        # (faces, 4): the face values at the v_sur nodes k-1..k+2
+        lines = (weights @ self._flat[self._curv_offsets[:, :, None] + rows]).tolist()
+        along = [fracs[a] for a in self._conservative]
+        t = fracs[c]
+        value = math.inf
+        for (below, lower, upper, above), bits in zip(lines, self._face_bits.tolist(),
+                                                     strict=True):
+            if not all(g > NODE_SNAP if upper_face else g < 1.0 - NODE_SNAP
+                       for g, upper_face in zip(along, bits, strict=True)):
+                continue
+            if t <= NODE_SNAP:
+                face = lower
+            elif t >= 1.0 - NODE_SNAP:
+                face = upper
+            elif k == 0 or k == n_c - 2:
+                face = min(lower, upper)
+            else:
+                face = ((1.0 - t) * lower + t * upper - t * (1.0 - t) * (
+                    max(below - 2.0 * lower + upper, 0.0) + max(lower - 2.0 * upper + above, 0.0)))
+            value = min(value, face)
+        return value
 
     def lookup(self, states: FloatArray, margin_m: float | FloatArray = 0.0) -> LookupResult:
         """Gate lookup of ``states`` (N, 5): value, status and verified_safe (V > margin;

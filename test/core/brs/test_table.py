@@ -130,7 +130,7 @@ def test_conservative_lookup_is_the_smallest_touched_face_of_a_scipy_reference(
     single-query path agrees."""
     values = _values(5)
     table = ValueTable(values, GRID, {}, "<memory>", lookup=lookup)
-    axes = LOOKUPS[lookup]
+    axes = LOOKUPS[lookup].smallest_face
     reference = RegularGridInterpolator(
         [GRID.axis(i) for i in range(5)], values.astype(np.float64), method="linear"
     )
@@ -169,6 +169,105 @@ def test_conservative_lookup_is_the_smallest_touched_face_of_a_scipy_reference(
                                atol=1e-9)  # on the conservative axes' nodes: multilinear
     with pytest.raises(ValueTableError, match="lookup"):
         ValueTable(values, GRID, {}, "<memory>", lookup="max")
+
+
+def _curvature_reference(values: np.ndarray, states: np.ndarray) -> list[float]:
+    """min_psi_curv_vsur written out with scipy: per touched psi face, the multilinear values
+    at the v_sur nodes k-1..k+2 (the other coordinates the state's), then LookupRule's bound."""
+    reference = RegularGridInterpolator(
+        [GRID.axis(i) for i in range(5)], values.astype(np.float64), method="linear")
+    psi_nodes, v_nodes = GRID.axis(2), GRID.axis(4)
+    expected = []
+    for state in states:
+        def cell(axis: int, nodes: np.ndarray, coordinate: float) -> tuple[int, float]:
+            k = min(int((coordinate - GRID.lo[axis]) // GRID.step(axis)), len(nodes) - 2)
+            return k, (coordinate - nodes[k]) / GRID.step(axis)
+        kp, fp = cell(2, psi_nodes, state[2])
+        faces = ([psi_nodes[kp]] if fp < 1e-6 else [psi_nodes[kp + 1]] if fp > 1 - 1e-6
+                 else [psi_nodes[kp], psi_nodes[kp + 1]])
+        k, t = cell(4, v_nodes, state[4])
+        values_at = []
+        for psi in faces:
+            line = []
+            for j in (k - 1, k, k + 1, k + 2):
+                point = state.copy()
+                point[2], point[4] = psi, v_nodes[min(max(j, 0), len(v_nodes) - 1)]
+                line.append(float(reference([point])[0]))
+            below, lower, upper, above = line
+            if t < 1e-6:
+                values_at.append(lower)
+            elif t > 1 - 1e-6:
+                values_at.append(upper)
+            elif k == 0 or k == len(v_nodes) - 2:
+                values_at.append(min(lower, upper))
+            else:
+                values_at.append((1 - t) * lower + t * upper - t * (1 - t) * (
+                    max(below - 2 * lower + upper, 0) + max(lower - 2 * upper + above, 0)))
+        expected.append(min(values_at))
+    return expected
+
+
+def test_curvature_bounded_lookup_matches_a_scipy_reference() -> None:
+    """The default lookup: smallest psi face, along v_sur the linear value less the
+    second-difference bound (the smaller face in the first and last v_sur cell, the node's
+    value on a node); batch and single-query paths; never above the multilinear value."""
+    values = _values(8)
+    table = ValueTable(values, GRID, {}, "<memory>", lookup="min_psi_curv_vsur")
+    rng = np.random.default_rng(9)
+    lo, hi = np.array(GRID.lo), np.array(GRID.hi)
+    states = lo + rng.uniform(size=(400, 5)) * (hi - lo)
+    for axis in (2, 4):  # some states on a node of psi and of v_sur
+        rows = rng.choice(400, size=60, replace=False)
+        states[rows, axis] = rng.choice(GRID.axis(axis), size=60)
+    expected = _curvature_reference(values, states)
+    result = table.lookup(states)
+    np.testing.assert_allclose(result.values, expected, rtol=1e-6, atol=1e-6)
+    for row in range(0, 400, 3):
+        value, _, _ = table.lookup_one(list(states[row]))
+        assert value == pytest.approx(result.values[row], abs=1e-9)
+    linear, _ = table.interpolate(states)
+    assert np.all(result.values <= linear + 1e-9)
+    interior = (states[:, 4] > 25.0 + 1e-3) & (states[:, 4] < 35.0 - 1e-3)
+    interior &= np.abs((states[:, 4] - 20.0) / 5.0 % 1.0 - 0.5) < 0.49  # off v_sur nodes
+    assert interior.sum() > 50
+    smallest = ValueTable(values, GRID, {}, "<memory>", lookup="min_psi_vsur").lookup(states)
+    # on random values the bound is often below even the smaller face: both are tested
+    assert np.any(result.values[interior] < smallest.values[interior] - 1e-6)
+    assert np.any(result.values[interior] > smallest.values[interior] + 1e-6)
+
+
+def _field_along_v_sur(profile: np.ndarray) -> np.ndarray:
+    """A table whose V depends on v_sur only (one value per v_sur node)."""
+    return np.broadcast_to(profile.astype(np.float32), GRID.shape).copy()
+
+
+def test_curvature_bound_is_exact_on_a_line_and_never_above_a_kink_or_a_parabola() -> None:
+    """What the rule is for (LookupRule): along v_sur a linear V costs nothing (the smaller
+    face loses up to a whole node difference), and a convex kink or parabola between nodes,
+    where the multilinear value is optimistic, is never overestimated."""
+    v = GRID.axis(4)  # 20, 25, ..., 40
+    probe = np.linspace(25.0, 35.0, 201)  # the interior cells (25..30, 30..35)
+    states = np.zeros((probe.size, 5))
+    states[:, 3], states[:, 4] = 30.0, probe
+
+    def gate(profile: np.ndarray, lookup: str = "min_psi_curv_vsur") -> np.ndarray:
+        table = ValueTable(_field_along_v_sur(profile), GRID, {}, "<memory>", lookup=lookup)
+        return table.lookup(states).values
+
+    slope = 0.4  # m per m/s: 2 m per node
+    line = gate(slope * (v - 20.0))
+    np.testing.assert_allclose(line, slope * (probe - 20.0), atol=1e-5)
+    smaller = gate(slope * (v - 20.0), "min_psi_vsur")
+    assert (slope * (probe - 20.0) - smaller).max() == pytest.approx(2.0, abs=0.03)
+    for kink in (26.0, 27.5, 29.0, 31.0, 33.3):
+        true = 1.0 + 0.4 * np.abs(probe - kink)
+        value = gate(1.0 + 0.4 * np.abs(v - kink))
+        assert np.all(value <= true + 1e-5), kink
+        linear = ValueTable(_field_along_v_sur(1.0 + 0.4 * np.abs(v - kink)), GRID, {},
+                            "<memory>", lookup="linear").lookup(states).values
+        assert np.any(linear > true + 0.1)  # the multilinear value is optimistic there
+    true = 0.02 * (probe - 29.0) ** 2
+    assert np.all(gate(0.02 * (v - 29.0) ** 2) <= true + 1e-5)
 
 
 def test_outside_domain_and_non_finite_states() -> None:
@@ -211,7 +310,7 @@ def test_huge_finite_coordinates_are_out_of_domain_without_a_numpy_warning() -> 
     assert not result.verified_safe.any()
 
 
-@pytest.mark.parametrize("lookup", ["min_psi_vsur", "min_psi", "linear"])
+@pytest.mark.parametrize("lookup", ["min_psi_curv_vsur", "min_psi_vsur", "min_psi", "linear"])
 def test_single_query_fast_path_agrees_with_batch(lookup: str) -> None:
     table = ValueTable(_values(3), GRID, {}, "<memory>", lookup=lookup)
     rng = np.random.default_rng(4)
