@@ -11,22 +11,22 @@ brs_gate_node:
     gate_topic: /brs_gate
     # Minimum seconds between two warnings about bad tracks
     warn_throttle_s: 5.0
-    # Verified safe needs V > margin_m [m]. The paper's rule is V > 0. 0.45 m is the table's
-    # measured error with the gate's lookup, which between two nodes of psi_rel or v_sur takes
-    # the smaller of the two faces' values (core/brs/table.py LOOKUPS "min_psi_vsur";
-    # docs/brs/shipped_table.md "Conservative lookup"): `reach-risk brs closed-loop
-    # --ego-portfolio` against the table's worst case and 5 fixed strategies from sampled
-    # off-node starts, a start counting as lost only when none of 12 ego policies avoids all 6
-    # pursuers, loses starts up to V = 0.35 m in 3 x 14000 starts (seeds 0, 3, 5) and one at
-    # 0.411 m in 10500 with 0.35 < V <= 3 m (seed 6); 21000 starts with 0.45 < V <= 3 m
-    # (seeds 7, 8) lose none. With the lookup conservative along psi_rel only it needed 0.8 m,
-    # with the plain multilinear one 1.05 m (1.3 m with V's own control as the only ego). The
-    # aligned slices alone (`brs accuracy`) would need 0.23 m (car ahead) and 0.46 m (car
-    # behind). 0.0 = the paper's rule (not safe). Read-only.
+    # Verified safe needs V > margin_m [m]. The paper's rule is V > 0 (not safe). 0.5 m lies
+    # above every measured error of the table with the gate's lookup (core/brs/table.py
+    # DEFAULT_LOOKUP "min_psi_curv_ahead": between two psi_rel nodes the smaller face; along
+    # v_sur the linear value less a second-difference bound for a car ahead, the smaller face
+    # for a car behind; docs/brs/shipped_table.md "Curvature-bounded lookup ahead"):
+    # `reach-risk brs closed-loop --ego-portfolio` (the table's worst case and 5 fixed
+    # strategies against 12 ego policies, from sampled off-node starts) loses starts up to
+    # V = 0.459 m (4 x 14000 starts and 2 x 10500 with 0.4 < V <= 3 m, seeds 0, 3, 5, 9, 6,
+    # 12) and none of 42000 with 0.46 < V <= 3 m (seeds 7, 8, 10, 11); the exact slice of a
+    # car behind (`brs accuracy`) needs 0.459 m, the car ahead 0.23 m, the crossing case
+    # 0.19 m. Before (2026-12-22): 0.45 m with the smaller face along v_sur too (below the
+    # behind slice's 0.459 m: a mistake), 0.8 m, 1.05 m, 1.3 m. Read-only.
     # Vehicles larger than the table's 4 m x 2 m boxes need more: the gate requires
     # V > margin_m + their size excess (core/brs/relative.py size_excess_m; 0.27 m for a
     # 4.5 m x 2 m car beside a 4 m ego, 7.9 m for an 18 m truck).
-    margin_m: 0.45
+    margin_m: 0.5
     # Input staleness ("no data" is never "no risk"): /tracks older than input_warn_after_s is
     # late (/diagnostics WARN), older than input_stale_after_s stale (/diagnostics ERROR, the
     # input's status STALE). Ages by the wall clock at arrival, also under use_sim_time

@@ -9,10 +9,9 @@ message names the file and the fix); a bad track is reported as INVALID_INPUT an
 Parameters (config/brs.yaml, section brs_gate_node):
   table_path (string, read-only): value table; empty = the table shipped with the package
   tracks_topic, gate_topic (string, read-only): topic names
-  margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0.45, the
-    table's measured error with the gate's lookup, which takes the smaller of the two faces'
-    values between nodes of psi_rel and of v_sur, core/brs/table.py LOOKUPS; 0 is the paper's
-    rule)
+  margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0.5, above
+    the table's measured error with the gate's lookup, core/brs/table.py DEFAULT_LOOKUP:
+    0.459 m in the closed loop and on the exact slice behind the ego; 0 is the paper's rule)
   relative_frame (string, read-only): ego_body | road (core/brs/relative.py)
   warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
     bad-input warnings; every other parameter is read-only (a set is refused)
@@ -46,9 +45,10 @@ PARAMETERS = (
     Param("table_path", "", "value table (.npz); empty = the shipped table"),
     Param("tracks_topic", "/tracks", "input topic"),
     Param("gate_topic", "/brs_gate", "output topic"),
-    Param("margin_m", 0.45, "verified safe needs V > margin_m [m] (0.45: the shipped table's "
-          "measured error, `brs closed-loop --ego-portfolio`, docs/brs/shipped_table.md; 0: the "
-          "paper's V > 0, not safe)", range=(0.0, 10.0)),
+    Param("margin_m", 0.5, "verified safe needs V > margin_m [m] (0.5: above the shipped "
+          "table's measured error, 0.459 m, `brs closed-loop --ego-portfolio` and `brs "
+          "accuracy`, docs/brs/shipped_table.md; 0: the paper's V > 0, not safe)",
+          range=(0.0, 10.0)),
     Param("relative_frame", "ego_body", "relative-state frame", choices=FRAMES),
 )
 

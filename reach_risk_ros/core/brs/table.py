@@ -57,21 +57,29 @@ class LookupRule:
 
     smallest_face: tuple[int, ...] = ()
     curvature_bounded: tuple[int, ...] = ()
+    #: the curvature bound only for a surrounding ahead of the ego's centre (x_rel >= 0);
+    #: behind it the smaller face along that axis too
+    curvature_ahead_only: bool = False
 
 
 #: The gate's lookups, by name. V falls steeply within a few degrees of psi_rel (a lateral
 #: closing speed v_sur sin(psi)), so the linear value between two psi nodes can be
 #: optimistic; along v_sur V changes by about 2 m per m/s, mostly smoothly, where the smaller
 #: face loses up to the whole difference of the two nodes and the curvature bound only what
-#: the second differences show. "linear" is the plain multilinear value. The shipped margin
-#: was measured with DEFAULT_LOOKUP (docs/brs/shipped_table.md, "Conservative lookup").
+#: the second differences show. Behind the ego the table's nodes are less accurate (a car
+#: closing from behind: `brs accuracy` needs 0.46 m there against 0.23 m ahead) and the
+#: smaller v_sur face hides that; the curvature bound alone needed 0.58 m in the closed loop.
+#: "linear" is the plain multilinear value. The shipped margin was measured with
+#: DEFAULT_LOOKUP (docs/brs/shipped_table.md, "Curvature-bounded lookup ahead").
 LOOKUPS: dict[str, LookupRule] = {
+    "min_psi_curv_ahead": LookupRule(smallest_face=(2,), curvature_bounded=(4,),
+                                     curvature_ahead_only=True),
     "min_psi_curv_vsur": LookupRule(smallest_face=(2,), curvature_bounded=(4,)),
     "min_psi_vsur": LookupRule(smallest_face=(2, 4)),
     "min_psi": LookupRule(smallest_face=(2,)),
     "linear": LookupRule(),
 }
-DEFAULT_LOOKUP = "min_psi_vsur"
+DEFAULT_LOOKUP = "min_psi_curv_ahead"
 #: along a conservative axis a state within this fraction of a cell of a node counts as on the
 #: node (one face), so that psi_rel = 0 computed with rounding gets V(0), not min(V(-3), V(0))
 NODE_SNAP = 1e-6
@@ -176,6 +184,7 @@ class ValueTable:
                                   "not also a smallest-face one")
         self._conservative = rule.smallest_face
         self._curvature = rule.curvature_bounded
+        self._curvature_ahead_only = rule.curvature_ahead_only
         self._others = tuple(a for a in range(5)
                              if a not in self._conservative and a not in self._curvature)
         # the corner indices of the axes other than the curvature one (axis 0 the most
@@ -219,6 +228,9 @@ class ValueTable:
             sub_bits = ((np.arange(16)[:, None] >> np.arange(3, -1, -1)[None, :]) & 1)
             sub_offsets = (sub_bits * strides[list(sub_axes)][None, :]).sum(axis=1)
             self._curv_offsets = sub_offsets[self._face_index]
+            c = self._curvature[0]
+            self._curv_stencil = (self._curv_offsets[:, :, None]
+                                  + np.arange(-1, 3)[None, None, :] * strides[c])
 
     @property
     def values(self) -> NDArray[np.float32]:
@@ -257,7 +269,7 @@ class ValueTable:
         np.clip(frac, 0.0, 1.0, out=frac)
         pairs = np.stack((1.0 - frac, frac), axis=2)  # (N, 5, 2)
         if conservative and self._curvature:
-            faces = self._curvature_faces(cell, frac, pairs)
+            faces = self._curvature_faces(cell, frac, pairs, states[:, 0] < 0.0)
         else:
             corners = self._flat[(cell @ self._strides)[:, None] + self._corner_offsets]
             if not conservative:  # corners (N, 32)
@@ -272,26 +284,28 @@ class ValueTable:
         value = np.where(touched, faces, np.inf).min(axis=1)
         return np.asarray(value, dtype=np.float64), np.asarray(inside, dtype=np.bool_)
 
-    def _curvature_faces(self, cell: NDArray[np.int64], frac: FloatArray,
-                         pairs: FloatArray) -> FloatArray:
+    def _curvature_faces(self, cell: NDArray[np.int64], frac: FloatArray, pairs: FloatArray,
+                         behind: NDArray[np.bool_]) -> FloatArray:
         """(N, faces) values of the smallest-face axes' faces, each curvature-bounded along
         the curvature axis c (LookupRule) and multilinear in the others: the four nodes
         k-1..k+2 along c (clipped at the faces), the other axes reduced first."""
         c = self._curvature[0]
         n_c = self.grid.n[c]
         k = cell[:, c]
-        stencil = np.clip(k[:, None] + np.arange(-1, 3), 0, n_c - 1) * self._strides[c]
-        base = cell @ self._strides - k * self._strides[c]  # (N,)
-        index = (base[:, None, None, None] + self._curv_offsets[None, :, :, None]
-                 + stencil[:, None, None, :])  # (N, faces, others, 4)
+        # (N, faces, others, 4); in the first and last cell along c one of the outer nodes
+        # lies beyond the face: its index is clipped into the table and its value unused
+        index = (cell @ self._strides)[:, None, None, None] + self._curv_stencil[None]
         weights = self._weights(pairs[:, list(self._others)])  # (N, 2^others)
-        line = np.einsum("nfjs,nj->nfs", self._flat[index], weights)  # (N, faces, 4)
+        line = np.einsum("nfjs,nj->nfs", self._flat.take(index, mode="clip"), weights)
         below, lower, upper, above = line[..., 0], line[..., 1], line[..., 2], line[..., 3]
         t = frac[:, c, None]
         bound = ((1.0 - t) * lower + t * upper - t * (1.0 - t) * (
             np.maximum(below - 2.0 * lower + upper, 0.0)
             + np.maximum(lower - 2.0 * upper + above, 0.0)))
-        edge = ((k == 0) | (k == n_c - 2))[:, None]
+        edge = (k == 0) | (k == n_c - 2)
+        if self._curvature_ahead_only:
+            edge |= behind
+        edge = edge[:, None]
         bound = np.where(edge, np.minimum(lower, upper), bound)
         faces: FloatArray = np.where(t <= NODE_SNAP, lower,
                                      np.where(t >= 1.0 - NODE_SNAP, upper, bound))
@@ -359,7 +373,7 @@ class ValueTable:
             fracs.append(min(max(u - k, 0.0), 1.0))
             base += k * self._stride_list[i]
         if self._curvature:
-            value = self._curvature_one(base, fracs)
+            value = self._curvature_one(base, fracs, float(state[0]) < 0.0)
             return value, int(GateStatus.IN_DOMAIN), value > margin_m
         corners = self._flat[self._corner_offsets + base].tolist()
         if self._conservative:
@@ -376,7 +390,7 @@ class ValueTable:
                 c * w for c, w in zip(corners, _corner_weights(fracs), strict=True))
         return value, int(GateStatus.IN_DOMAIN), value > margin_m
 
-    def _curvature_one(self, base: int, fracs: list[float]) -> float:
+    def _curvature_one(self, base: int, fracs: list[float], behind: bool) -> float:
         """``_curvature_faces`` and the smallest touched face for one state in plain floats:
         ``base`` the flat index of its cell's lower corner, ``fracs`` its 5 fractions."""
         c = self._curvature[0]
@@ -399,7 +413,7 @@ class ValueTable:
                 face = lower
             elif t >= 1.0 - NODE_SNAP:
                 face = upper
-            elif k == 0 or k == n_c - 2:
+            elif k == 0 or k == n_c - 2 or (behind and self._curvature_ahead_only):
                 face = min(lower, upper)
             else:
                 face = ((1.0 - t) * lower + t * upper - t * (1.0 - t) * (

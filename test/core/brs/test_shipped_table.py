@@ -59,10 +59,10 @@ def test_a_truck_overlapping_the_ego_is_never_verified_safe(table: ValueTable) -
     truck = Track(id=1, x=9.0, y=0.0, vx=30.0, vy=0.0, length=18.0, width=2.5)
     far_truck = Track(id=2, x=30.0, y=0.0, vx=30.0, vy=0.0, length=18.0, width=2.5)
     car = Track(id=3, x=9.0, y=0.0, vx=30.0, vy=0.0)
-    gate = gate_frame(table, Frame(0, "road", ego, (truck, far_truck, car)), margin_m=0.45)
+    gate = gate_frame(table, Frame(0, "road", ego, (truck, far_truck, car)), margin_m=0.5)
     values = [r.value for r in gate.results]
-    assert values[0] > 0.45 + 2.0  # the table alone would verify it
-    assert [r.verified_safe for r in gate.results] == [False, True, values[2] > 0.45]
+    assert values[0] > 0.5 + 2.0  # the table alone would verify it
+    assert [r.verified_safe for r in gate.results] == [False, True, values[2] > 0.5]
     assert all(r.status == GateStatus.IN_DOMAIN for r in gate.results)
 
 

@@ -171,9 +171,11 @@ def test_conservative_lookup_is_the_smallest_touched_face_of_a_scipy_reference(
         ValueTable(values, GRID, {}, "<memory>", lookup="max")
 
 
-def _curvature_reference(values: np.ndarray, states: np.ndarray) -> list[float]:
-    """min_psi_curv_vsur written out with scipy: per touched psi face, the multilinear values
-    at the v_sur nodes k-1..k+2 (the other coordinates the state's), then LookupRule's bound."""
+def _curvature_reference(values: np.ndarray, states: np.ndarray,
+                         ahead_only: bool) -> list[float]:
+    """min_psi_curv_vsur (``ahead_only``: min_psi_curv_ahead) written out with scipy: per
+    touched psi face, the multilinear values at the v_sur nodes k-1..k+2 (the other
+    coordinates the state's), then LookupRule's bound."""
     reference = RegularGridInterpolator(
         [GRID.axis(i) for i in range(5)], values.astype(np.float64), method="linear")
     psi_nodes, v_nodes = GRID.axis(2), GRID.axis(4)
@@ -198,7 +200,7 @@ def _curvature_reference(values: np.ndarray, states: np.ndarray) -> list[float]:
                 values_at.append(lower)
             elif t > 1 - 1e-6:
                 values_at.append(upper)
-            elif k == 0 or k == len(v_nodes) - 2:
+            elif k == 0 or k == len(v_nodes) - 2 or (ahead_only and state[0] < 0):
                 values_at.append(min(lower, upper))
             else:
                 values_at.append((1 - t) * lower + t * upper - t * (1 - t) * (
@@ -207,19 +209,22 @@ def _curvature_reference(values: np.ndarray, states: np.ndarray) -> list[float]:
     return expected
 
 
-def test_curvature_bounded_lookup_matches_a_scipy_reference() -> None:
-    """The default lookup: smallest psi face, along v_sur the linear value less the
-    second-difference bound (the smaller face in the first and last v_sur cell, the node's
-    value on a node); batch and single-query paths; never above the multilinear value."""
+@pytest.mark.parametrize("lookup", ["min_psi_curv_ahead", "min_psi_curv_vsur"])
+def test_curvature_bounded_lookup_matches_a_scipy_reference(lookup: str) -> None:
+    """Smallest psi face, along v_sur the linear value less the second-difference bound (the
+    smaller face in the first and last v_sur cell, and for min_psi_curv_ahead behind the
+    ego's centre; the node's value on a node); batch and single-query paths; never above the
+    multilinear value."""
     values = _values(8)
-    table = ValueTable(values, GRID, {}, "<memory>", lookup="min_psi_curv_vsur")
+    table = ValueTable(values, GRID, {}, "<memory>", lookup=lookup)
     rng = np.random.default_rng(9)
     lo, hi = np.array(GRID.lo), np.array(GRID.hi)
     states = lo + rng.uniform(size=(400, 5)) * (hi - lo)
     for axis in (2, 4):  # some states on a node of psi and of v_sur
         rows = rng.choice(400, size=60, replace=False)
         states[rows, axis] = rng.choice(GRID.axis(axis), size=60)
-    expected = _curvature_reference(values, states)
+    ahead_only = LOOKUPS[lookup].curvature_ahead_only
+    expected = _curvature_reference(values, states, ahead_only)
     result = table.lookup(states)
     np.testing.assert_allclose(result.values, expected, rtol=1e-6, atol=1e-6)
     for row in range(0, 400, 3):
@@ -229,11 +234,18 @@ def test_curvature_bounded_lookup_matches_a_scipy_reference() -> None:
     assert np.all(result.values <= linear + 1e-9)
     interior = (states[:, 4] > 25.0 + 1e-3) & (states[:, 4] < 35.0 - 1e-3)
     interior &= np.abs((states[:, 4] - 20.0) / 5.0 % 1.0 - 0.5) < 0.49  # off v_sur nodes
-    assert interior.sum() > 50
+    ahead = interior & (states[:, 0] >= 0.0)
+    assert ahead.sum() > 50
     smallest = ValueTable(values, GRID, {}, "<memory>", lookup="min_psi_vsur").lookup(states)
     # on random values the bound is often below even the smaller face: both are tested
-    assert np.any(result.values[interior] < smallest.values[interior] - 1e-6)
-    assert np.any(result.values[interior] > smallest.values[interior] + 1e-6)
+    assert np.any(result.values[ahead] < smallest.values[ahead] - 1e-6)
+    assert np.any(result.values[ahead] > smallest.values[ahead] + 1e-6)
+    behind = states[:, 0] < 0.0
+    assert behind.sum() > 20
+    if ahead_only:
+        np.testing.assert_allclose(result.values[behind], smallest.values[behind], atol=1e-9)
+    else:
+        assert np.any(np.abs(result.values[behind] - smallest.values[behind]) > 1e-6)
 
 
 def _field_along_v_sur(profile: np.ndarray) -> np.ndarray:
@@ -310,7 +322,8 @@ def test_huge_finite_coordinates_are_out_of_domain_without_a_numpy_warning() -> 
     assert not result.verified_safe.any()
 
 
-@pytest.mark.parametrize("lookup", ["min_psi_curv_vsur", "min_psi_vsur", "min_psi", "linear"])
+@pytest.mark.parametrize("lookup", ["min_psi_curv_ahead", "min_psi_curv_vsur", "min_psi_vsur",
+                                    "min_psi", "linear"])
 def test_single_query_fast_path_agrees_with_batch(lookup: str) -> None:
     table = ValueTable(_values(3), GRID, {}, "<memory>", lookup=lookup)
     rng = np.random.default_rng(4)
