@@ -18,11 +18,12 @@ brs_gate_node:
     # for a car behind; docs/brs/shipped_table.md "Curvature-bounded lookup ahead"):
     # `reach-risk brs closed-loop --ego-portfolio` (the table's worst case and 5 fixed
     # strategies against 12 ego policies, from sampled off-node starts) loses starts up to
-    # V = 0.459 m (4 x 14000 starts and 2 x 10500 with 0.4 < V <= 3 m, seeds 0, 3, 5, 9, 6,
-    # 12) and none of 42000 with 0.46 < V <= 3 m (seeds 7, 8, 10, 11); the exact slice of a
-    # car behind (`brs accuracy`) needs 0.459 m, the car ahead 0.23 m, the crossing case
-    # 0.19 m. Before (2026-12-22): 0.45 m with the smaller face along v_sur too (below the
-    # behind slice's 0.459 m: a mistake), 0.8 m, 1.05 m, 1.3 m. Read-only.
+    # V = 0.49 m (seed 9; 0.37-0.46 m in the other runs) and none of the 138215 starts with
+    # V > 0.5 m in 13 runs (5 x 14000 with 0 < V <= 3 m, 8 x 10500 with V above 0.4, 0.46 or
+    # 0.5 m; docs/brs/closed_loop/psi3_curvahead_*); the exact slice of a car behind (`brs
+    # accuracy`) needs 0.459 m, the car ahead 0.23 m, the crossing case 0.19 m. Before
+    # (2026-12-22): 0.45 m with the smaller face along v_sur too (below the behind slice's
+    # 0.459 m: a mistake), 0.8 m, 1.05 m, 1.3 m. Read-only.
     # Vehicles larger than the table's 4 m x 2 m boxes need more: the gate requires
     # V > margin_m + their size excess (core/brs/relative.py size_excess_m; 0.27 m for a
     # 4.5 m x 2 m car beside a 4 m ego, 7.9 m for an 18 m truck).
