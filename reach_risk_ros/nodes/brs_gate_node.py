@@ -67,7 +67,8 @@ class BrsGateNode(Node):
         self.table: ValueTable = load_table(path)
         self.get_logger().info(
             f"value table {path}: grid {self.table.grid.n}, horizon "
-            f"{self.table.metadata.get('horizon_s')} s"
+            f"{self.table.metadata.get('horizon_s')} s, lookup {self.table.lookup_mode}, "
+            f"margin {self._margin_m} m"
         )
         self._publisher = create_output_publisher(self, BrsGateArray, str(p["gate_topic"]),
                                                   "/brs_gate")
@@ -91,6 +92,7 @@ class BrsGateNode(Node):
         message = f"{bad} objects INVALID_INPUT or OUT_OF_DOMAIN in the last period" if bad \
             else "ok"
         values: dict[str, object] = {"table": self._table_path, "margin_m": self._margin_m,
+                                     "lookup": self.table.lookup_mode,
                                      "frames": self._frames, "verified_safe": self._verified}
         values.update({f"status_{k}": v for k, v in self._counts.items()})
         return level, message, values
