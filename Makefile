@@ -73,6 +73,8 @@ $(STAMPS)/package: $(PKG_SOURCES) $(STAMPS)/messages
 	$(VPY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	@echo ">>> compiling the SFRS kernel (numba cache, once)"
 	$(VPY) -c 'from reach_risk_ros.core.sfrs.estimator import SfrsEstimator as E; from reach_risk_ros.core.sfrs.config import load_sfrs_config as s; E(s())'
+	@echo ">>> compiling the BRS gate's lookup (numba cache, once; else at the node's first start)"
+	$(VPY) -c 'from reach_risk_ros.core.brs.table import load_table, default_table_path as d; load_table(d()).lookup_one((10.0, 0.0, 0.0, 30.0, 30.0))'
 	@echo ">>> compiling the predictor's fused forward and features (numba cache, once; about 15 s, else at the node's first start)"
 	$(VPY) -c 'from reach_risk_ros.core.predict.online import OnlinePredictor as O; from reach_risk_ros.core.predict.checkpoint import load_checkpoint as L; from reach_risk_ros.core import resources as r; O(L(r.model_path("tlstma"), kind=None).model)'
 	@mkdir -p $(STAMPS) && touch $@

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from reach_risk_ros import __version__
 from reach_risk_ros.core.brs.errors import ValueTableError
 from reach_risk_ros.core.brs.grid import Grid
+from reach_risk_ros.core.brs.lookup_kernel import table_values
 from reach_risk_ros.core.types import GateStatus
 
 FORMAT_NAME = "reach_risk_ros.brs_value_table"
@@ -195,10 +196,9 @@ class ValueTable:
         cube = np.arange(2 ** len(sub_axes)).reshape((2,) * len(sub_axes)).transpose(
             *[sub_axes.index(a) for a in (*self._conservative, *self._others)])
         self._face_index = cube.reshape(2 ** len(self._conservative), -1)  # (faces, others)
-        self._face_corners = self._face_index.tolist()
         self._face_bits = np.array(  # (faces, conservative axes): 0 lower, 1 upper face
             list(itertools.product((0, 1), repeat=len(self._conservative))), dtype=bool
-        ).reshape(len(self._face_corners), len(self._conservative))
+        ).reshape(len(self._face_index), len(self._conservative))
         self.grid = grid
         self.metadata = metadata
         self.path = path
@@ -217,13 +217,15 @@ class ValueTable:
         strides = np.cumprod((1, *grid.n[::-1][:-1]))[::-1].astype(np.int64)
         self._strides = strides
         bits = ((np.arange(32)[:, None] >> np.arange(4, -1, -1)[None, :]) & 1).astype(bool)
-        self._corner_bits = bits  # (32, 5)
         self._corner_offsets = (bits.astype(np.int64) * strides[None, :]).sum(axis=1)  # (32,)
-        self._lo_list = [float(v) for v in self._lo]
-        self._inv_list = [float(v) for v in self._inv_step]
-        self._upper_list = [float(v) for v in self._upper]
-        self._last_list = [int(v) for v in self._last_cell]
-        self._stride_list = [int(v) for v in strides]
+        self._n = np.asarray(grid.n, dtype=np.int64)
+        axes = np.asarray  # (linear axes, smallest-face axes, curvature axis, ahead only)
+        self._kernel_linear = (axes(range(5), dtype=np.int64), axes([], dtype=np.int64), -1,
+                               False)
+        self._kernel_rule = (axes(self._others, dtype=np.int64),
+                             axes(self._conservative, dtype=np.int64),
+                             self._curvature[0] if self._curvature else -1,
+                             bool(self._curvature_ahead_only))
         if self._curvature:  # offsets of the corners of the other four axes, (faces, others)
             sub_bits = ((np.arange(16)[:, None] >> np.arange(3, -1, -1)[None, :]) & 1)
             sub_offsets = (sub_bits * strides[list(sub_axes)][None, :]).sum(axis=1)
@@ -258,6 +260,20 @@ class ValueTable:
     def _values_at(
         self, states: FloatArray, *, conservative: bool
     ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """The compiled path (core/brs/lookup_kernel.py; ``_values_numpy`` is its reference)."""
+        states = np.ascontiguousarray(states, dtype=np.float64).reshape(-1, 5)
+        values = np.empty(states.shape[0], dtype=np.float64)
+        inside = np.empty(states.shape[0], dtype=np.bool_)
+        rule = self._kernel_rule if conservative else self._kernel_linear
+        table_values(self._flat, self._lo, self._inv_step, self._n, self._strides, states,
+                     *rule, NODE_SNAP, DOMAIN_TOLERANCE, values, inside)
+        return values, inside
+
+    def _values_numpy(
+        self, states: FloatArray, *, conservative: bool
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """``_values_at`` in numpy operations over all states (the reference of the compiled
+        path; the tests compare the two)."""
         states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
         u = (states - self._lo) * self._inv_step
         inside = ((u >= -DOMAIN_TOLERANCE) & (u <= self._upper + DOMAIN_TOLERANCE)).all(axis=1)
@@ -355,71 +371,18 @@ class ValueTable:
     ) -> tuple[float, int, bool]:
         """Fast path for one state (5 floats): (value [m] or NaN, GateStatus code, V > margin).
 
-        Same arithmetic as ``lookup`` in plain Python floats plus one numpy gather.
+        The compiled lookup of one row, without ``lookup``'s array bookkeeping.
         """
-        base = 0
-        fracs: list[float] = []
-        for i in range(5):
-            coordinate = float(state[i])
-            if not math.isfinite(coordinate):
-                return math.nan, int(GateStatus.INVALID_INPUT), False
-            u = (coordinate - self._lo_list[i]) * self._inv_list[i]
-            if u < -DOMAIN_TOLERANCE or u > self._upper_list[i] + DOMAIN_TOLERANCE:
-                for rest in state[i + 1 :]:
-                    if not math.isfinite(float(rest)):
-                        return math.nan, int(GateStatus.INVALID_INPUT), False
-                return math.nan, int(GateStatus.OUT_OF_DOMAIN), False
-            k = min(max(int(u), 0), self._last_list[i])
-            fracs.append(min(max(u - k, 0.0), 1.0))
-            base += k * self._stride_list[i]
-        if self._curvature:
-            value = self._curvature_one(base, fracs, float(state[0]) < 0.0)
-            return value, int(GateStatus.IN_DOMAIN), value > margin_m
-        corners = self._flat[self._corner_offsets + base].tolist()
-        if self._conservative:
-            weights = _corner_weights([fracs[a] for a in self._others])
-            along = [fracs[a] for a in self._conservative]
-            value = math.inf
-            for face, bits in zip(self._face_corners, self._face_bits.tolist(), strict=True):
-                if all(f > NODE_SNAP if upper else f < 1.0 - NODE_SNAP
-                       for f, upper in zip(along, bits, strict=True)):
-                    value = min(value, math.fsum(
-                        corners[i] * w for i, w in zip(face, weights, strict=True)))
-        else:
-            value = math.fsum(
-                c * w for c, w in zip(corners, _corner_weights(fracs), strict=True))
-        return value, int(GateStatus.IN_DOMAIN), value > margin_m
-
-    def _curvature_one(self, base: int, fracs: list[float], behind: bool) -> float:
-        """``_curvature_faces`` and the smallest touched face for one state in plain floats:
-        ``base`` the flat index of its cell's lower corner, ``fracs`` its 5 fractions."""
-        c = self._curvature[0]
-        stride, n_c = self._stride_list[c], self.grid.n[c]
-        k = (base // stride) % n_c
-        rows = np.array([min(max(k + j, 0), n_c - 1) * stride - k * stride + base
-                         for j in (-1, 0, 1, 2)])
-        weights = np.array(_corner_weights([fracs[a] for a in self._others]))
-        # (faces, 4): the face values at the v_sur nodes k-1..k+2
-        lines = (weights @ self._flat[self._curv_offsets[:, :, None] + rows]).tolist()
-        along = [fracs[a] for a in self._conservative]
-        t = fracs[c]
-        value = math.inf
-        for (below, lower, upper, above), bits in zip(lines, self._face_bits.tolist(),
-                                                     strict=True):
-            if not all(g > NODE_SNAP if upper_face else g < 1.0 - NODE_SNAP
-                       for g, upper_face in zip(along, bits, strict=True)):
-                continue
-            if t <= NODE_SNAP:
-                face = lower
-            elif t >= 1.0 - NODE_SNAP:
-                face = upper
-            elif k == 0 or k == n_c - 2 or (behind and self._curvature_ahead_only):
-                face = min(lower, upper)
-            else:
-                face = ((1.0 - t) * lower + t * upper - t * (1.0 - t) * (
-                    max(below - 2.0 * lower + upper, 0.0) + max(lower - 2.0 * upper + above, 0.0)))
-            value = min(value, face)
-        return value
+        row = np.array(state, dtype=np.float64).reshape(1, 5)
+        value, inside = np.empty(1, dtype=np.float64), np.empty(1, dtype=np.bool_)
+        table_values(self._flat, self._lo, self._inv_step, self._n, self._strides, row,
+                     *self._kernel_rule, NODE_SNAP, DOMAIN_TOLERANCE, value, inside)
+        if not inside[0]:
+            finite = all(math.isfinite(float(v)) for v in state)
+            status = GateStatus.OUT_OF_DOMAIN if finite else GateStatus.INVALID_INPUT
+            return math.nan, int(status), False
+        gate = float(value[0])
+        return gate, int(GateStatus.IN_DOMAIN), gate > margin_m
 
     def lookup(self, states: FloatArray, margin_m: float | FloatArray = 0.0) -> LookupResult:
         """Gate lookup of ``states`` (N, 5): value, status and verified_safe (V > margin;
@@ -437,16 +400,6 @@ class ValueTable:
         ).astype(np.uint8)
         value = np.where(inside, value, np.nan)
         return LookupResult(value, status, inside & (np.nan_to_num(value, nan=-1.0) > margin_m))
-
-
-def _corner_weights(fracs: list[float]) -> list[float]:
-    """Corner weights (2^k) from per-axis fractions ``fracs`` (k floats), the first axis the
-    most significant bit of the corner index."""
-    weights = [1.0]
-    for f in reversed(fracs):  # the first axis last: most significant bit
-        g = 1.0 - f
-        weights = [w * g for w in weights] + [w * f for w in weights]
-    return weights
 
 
 def load_table(

@@ -342,6 +342,29 @@ def test_single_query_fast_path_agrees_with_batch(lookup: str) -> None:
             assert math.isnan(value)
 
 
+@pytest.mark.parametrize("lookup", sorted(LOOKUPS))
+def test_compiled_lookup_equals_the_numpy_reference(lookup: str) -> None:
+    """core/brs/lookup_kernel.py against ValueTable._values_numpy: gate and multilinear
+    values, inside masks, states on nodes, outside the domain (extrapolated) and non-finite."""
+    values = _values(11)
+    table = ValueTable(values, GRID, {}, "<memory>", lookup=lookup)
+    rng = np.random.default_rng(12)
+    lo, hi = np.array(GRID.lo), np.array(GRID.hi)
+    states = lo - 0.2 * (hi - lo) + rng.uniform(size=(3000, 5)) * 1.4 * (hi - lo)
+    for axis in range(5):  # a tenth of the states on a node of each axis
+        rows = rng.choice(3000, size=300, replace=False)
+        states[rows, axis] = rng.choice(GRID.axis(axis), size=300)
+    states[::101, 3] = math.nan
+    states[::211, 0] = -math.inf
+    for conservative in (True, False):
+        fast, inside = table._values_at(states, conservative=conservative)
+        slow, inside_slow = table._values_numpy(states, conservative=conservative)
+        np.testing.assert_array_equal(inside, inside_slow)
+        finite = np.isfinite(states).all(axis=1)
+        assert inside.sum() > 500 and (~inside & finite).sum() > 500
+        np.testing.assert_allclose(fast[finite], slow[finite], rtol=0, atol=1e-9)
+
+
 def test_interpolant_gradient_matches_finite_differences_and_linear_fields() -> None:
     table = ValueTable(_values(3), GRID, {}, "<memory>")
     rng = np.random.default_rng(4)
