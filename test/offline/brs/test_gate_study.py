@@ -97,3 +97,31 @@ def test_safe_share_command_matches_the_gate_on_the_bench_traffic(
         assert out["vehicles"]["10"]["verified_safe_share"][f"{m:g}"] == pytest.approx(
             sum(safe) / len(safe))
     assert out["vehicles"]["10"]["object_frames"] == 10 * len(frames)
+
+
+@pytest.mark.parametrize(("bag", "verified_until_s"), [("cutin_30_25", 1.76),
+                                                        ("cutin_30_25.2", 1.96)])
+def test_shipped_gate_releases_the_cut_in_car_once_before_it_closes_in(
+        bag: str, verified_until_s: float) -> None:
+    """What a planner sees of the shipped gate (lookup and margin of config/brs.yaml) on the
+    two cut-ins that come close: SAFE_BY_BRS until the car is released, then never again
+    while it closes in (no flicker between verified and not). On 30/25 the release comes
+    before the paper's 2.0 s and 3 s before the crash at 4.84 s; the near miss is verified
+    again only once it has passed (5.04 s)."""
+    from reach_risk_ros.commands.sfrs_reference import read_topics
+
+    margin = shipped_margin(resources.config_path("brs.yaml"))
+    frames = read_topics(resources.bag_dir(bag), ("/tracks",))["/tracks"]
+    table = load_table(default_table_path())
+    t0 = frames[0].stamp_ns
+    series = [((f.stamp_ns - t0) / 1e9, next(r for r in gate_frame(table, f, margin).results
+                                             if r.object_id == 2).verified_safe)
+              for f in frames]
+    released = next(t for t, safe in series if not safe)
+    assert released == pytest.approx(verified_until_s, abs=1e-6)
+    again = [t for t, safe in series if safe and t > released]
+    if bag == "cutin_30_25":
+        assert released < 2.0 and again == []
+    else:
+        assert again and min(again) > 5.0
+        assert all(not safe for t, safe in series if released <= t <= 5.0)
