@@ -361,7 +361,8 @@ def test_compiled_lookup_equals_the_numpy_reference(lookup: str) -> None:
         slow, inside_slow = table._values_numpy(states, conservative=conservative)
         np.testing.assert_array_equal(inside, inside_slow)
         finite = np.isfinite(states).all(axis=1)
-        assert inside.sum() > 500 and (~inside & finite).sum() > 500
+        assert inside.sum() > 500
+        assert (~inside & finite).sum() > 500
         np.testing.assert_allclose(fast[finite], slow[finite], rtol=0, atol=1e-9)
 
 

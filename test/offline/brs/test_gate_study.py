@@ -121,7 +121,9 @@ def test_shipped_gate_releases_the_cut_in_car_once_before_it_closes_in(
     assert released == pytest.approx(verified_until_s, abs=1e-6)
     again = [t for t, safe in series if safe and t > released]
     if bag == "cutin_30_25":
-        assert released < 2.0 and again == []
+        assert released < 2.0
+        assert again == []
     else:
-        assert again and min(again) > 5.0
+        assert again
+        assert min(again) > 5.0
         assert all(not safe for t, safe in series if released <= t <= 5.0)
