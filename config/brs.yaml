@@ -13,17 +13,16 @@ brs_gate_node:
     warn_throttle_s: 5.0
     # Verified safe needs V > margin_m [m]. The paper's rule is V > 0 (not safe). 0.5 m lies
     # above every measured error of the table with the gate's lookup (core/brs/table.py
-    # DEFAULT_LOOKUP "min_psi_curv_ahead": between two psi_rel nodes the smaller face; along
-    # v_sur the linear value less a second-difference bound for a car ahead, the smaller face
-    # for a car behind; docs/brs/shipped_table.md "Curvature-bounded lookup ahead"):
-    # `reach-risk brs closed-loop --ego-portfolio` (the table's worst case and 5 fixed
-    # strategies against 12 ego policies, from sampled off-node starts) loses starts up to
-    # V = 0.49 m (seed 9; 0.37-0.46 m in the other runs) and none of the 138215 starts with
-    # V > 0.5 m in 13 runs (5 x 14000 with 0 < V <= 3 m, 8 x 10500 with V above 0.4, 0.46 or
-    # 0.5 m; docs/brs/closed_loop/psi3_curvahead_*); the exact slice of a car behind (`brs
-    # accuracy`) needs 0.459 m, the car ahead 0.23 m, the crossing case 0.19 m. Before
-    # (2026-12-22): 0.45 m with the smaller face along v_sur too (below the behind slice's
-    # 0.459 m: a mistake), 0.8 m, 1.05 m, 1.3 m. Read-only.
+    # DEFAULT_LOOKUP "min_psi_vsur": between two nodes of psi_rel or of v_sur the smaller of
+    # the touched faces; docs/brs/shipped_table.md): the exact slice of a car behind (`brs
+    # accuracy`) needs 0.459 m, the car ahead 0.23 m, the crossing case 0.19 m; `reach-risk
+    # brs closed-loop --ego-portfolio` (the table's worst case and 5 fixed strategies against
+    # 12 ego policies, from sampled off-node starts) loses starts up to V = 0.411 m, and none
+    # of 136,500 starts in 13 runs with 0.45 < V <= 3 m (seeds 7, 8, 30-40;
+    # docs/brs/closed_loop/psi3_psivsur*). Before (2026-12-22):
+    # 0.45 m (below the behind slice's 0.459 m: a mistake), 0.8 m, 1.05 m, 1.3 m. A lookup
+    # that is linear less a curvature bound along v_sur would verify 1 point more traffic but
+    # lost starts up to 0.64 m: not shipped. Read-only.
     # Vehicles larger than the table's 4 m x 2 m boxes need more: the gate requires
     # V > margin_m + their size excess (core/brs/relative.py size_excess_m; 0.27 m for a
     # 4.5 m x 2 m car beside a 4 m ego, 7.9 m for an 18 m truck).

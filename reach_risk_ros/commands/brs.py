@@ -116,14 +116,14 @@ def register(subparsers: Any) -> None:
                       "against some strategy (an ego strategy exists, tested over this set)")
     loop.add_argument("--lookahead-s", type=float, default=0.2,
                       help="look-ahead of --ego-accel lookahead [s] (default 0.2)")
-    loop.add_argument("--lookup", default="min_psi_curv_ahead",
+    loop.add_argument("--lookup", default="min_psi_vsur",
                       choices=("min_psi_curv_ahead", "min_psi_curv_vsur", "min_psi_vsur",
                                "min_psi", "linear"),
                       help="the gate's lookup for the start values (core/brs/table.py LOOKUPS): "
-                      "the shipped gate's (smallest psi_rel face; along v_sur the "
-                      "curvature bound ahead of the ego, the smallest face behind), the "
-                      "curvature bound everywhere, the smallest face of psi_rel and v_sur "
-                      "(shipped 2026-12-22 with 0.45 m), of psi_rel only, or plain "
+                      "smallest psi_rel face with, along v_sur, the curvature bound ahead "
+                      "of the ego and the smallest face behind, or the curvature bound "
+                      "everywhere (both tried, not shipped); the smallest face of psi_rel "
+                      "and v_sur (the shipped gate's, default); of psi_rel only; or plain "
                       "multilinear (before 2026-12-22)")
     loop.add_argument("--margins", default=None,
                       help="comma-separated margins [m] to count hits above (default 0, 0.25, "
@@ -619,7 +619,7 @@ def _compute(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load(table: Path | None, lookup: str = "min_psi_curv_ahead") -> Any:
+def _load(table: Path | None, lookup: str = "min_psi_vsur") -> Any:
     from reach_risk_ros.core.brs.table import default_table_path, load_table
 
     return load_table(table if table is not None else default_table_path(), lookup=lookup)

@@ -11,7 +11,7 @@ Parameters (config/brs.yaml, section brs_gate_node):
   tracks_topic, gate_topic (string, read-only): topic names
   margin_m (double, read-only): verified safe needs V > margin_m [m] (default 0.5, above
     the table's measured error with the gate's lookup, core/brs/table.py DEFAULT_LOOKUP:
-    0.49 m in the closed loop, 0.459 m on the exact slice behind the ego; 0 is the paper's
+    0.459 m on the exact slice behind the ego, 0.41 m in the closed loop; 0 is the paper's
     rule)
   relative_frame (string, read-only): ego_body | road (core/brs/relative.py)
   warn_throttle_s (double, writable: takes effect at once): minimum seconds between two
@@ -47,8 +47,8 @@ PARAMETERS = (
     Param("tracks_topic", "/tracks", "input topic"),
     Param("gate_topic", "/brs_gate", "output topic"),
     Param("margin_m", 0.5, "verified safe needs V > margin_m [m] (0.5: above the shipped "
-          "table's measured error, 0.49 m in `brs closed-loop --ego-portfolio`, 0.459 m in `brs "
-          "accuracy`, docs/brs/shipped_table.md; 0: the paper's V > 0, not safe)",
+          "table's measured error, 0.459 m in `brs accuracy`, 0.41 m in `brs closed-loop "
+          "--ego-portfolio`, docs/brs/shipped_table.md; 0: the paper's V > 0, not safe)",
           range=(0.0, 10.0)),
     Param("relative_frame", "ego_body", "relative-state frame", choices=FRAMES),
 )

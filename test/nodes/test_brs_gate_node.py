@@ -107,7 +107,7 @@ def test_node_gates_each_object_with_the_input_stamp(
         node_process.terminate()
         node_process.wait(timeout=10)
     # the start-up line names the gate's lookup and margin (the margin was measured with it)
-    assert "lookup min_psi_curv_ahead, margin 0.5 m" in node_process.communicate()[1]
+    assert "lookup min_psi_vsur, margin 0.5 m" in node_process.communicate()[1]
 
 
 @pytest.mark.parametrize("kind", ["missing", "corrupt"])

@@ -67,11 +67,13 @@ class LookupRule:
 #: closing speed v_sur sin(psi)), so the linear value between two psi nodes can be
 #: optimistic; along v_sur V changes by about 2 m per m/s, mostly smoothly, where the smaller
 #: face loses up to the whole difference of the two nodes and the curvature bound only what
-#: the second differences show. Behind the ego the table's nodes are less accurate (a car
-#: closing from behind: `brs accuracy` needs 0.46 m there against 0.23 m ahead) and the
-#: smaller v_sur face hides that; the curvature bound alone needed 0.58 m in the closed loop.
-#: "linear" is the plain multilinear value. The shipped margin was measured with
-#: DEFAULT_LOOKUP (docs/brs/shipped_table.md, "Curvature-bounded lookup ahead").
+#: the second differences show. But off the exact slices some of the table's nodes are
+#: optimistic by more than 0.5 m (a car closing from behind, a fast-closing car ahead near a
+#: y face), and the smaller v_sur face hides that, reading the car as up to 1 m/s faster: the
+#: curvature bound lost starts up to 0.579 m on both sides and 0.639 m ahead only, so the gate
+#: keeps the smaller face ("min_psi_vsur"). "linear" is the plain multilinear value. The
+#: shipped margin was measured with DEFAULT_LOOKUP (docs/brs/shipped_table.md, "Curvature-
+#: bounded lookups: tried, not shipped").
 LOOKUPS: dict[str, LookupRule] = {
     "min_psi_curv_ahead": LookupRule(smallest_face=(2,), curvature_bounded=(4,),
                                      curvature_ahead_only=True),
@@ -80,7 +82,7 @@ LOOKUPS: dict[str, LookupRule] = {
     "min_psi": LookupRule(smallest_face=(2,)),
     "linear": LookupRule(),
 }
-DEFAULT_LOOKUP = "min_psi_curv_ahead"
+DEFAULT_LOOKUP = "min_psi_vsur"
 #: along a conservative axis a state within this fraction of a cell of a node counts as on the
 #: node (one face), so that psi_rel = 0 computed with rounding gets V(0), not min(V(-3), V(0))
 NODE_SNAP = 1e-6
