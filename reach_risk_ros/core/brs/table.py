@@ -68,12 +68,12 @@ class LookupRule:
 #: optimistic; along v_sur V changes by about 2 m per m/s, mostly smoothly, where the smaller
 #: face loses up to the whole difference of the two nodes and the curvature bound only what
 #: the second differences show. But off the exact slices some of the table's nodes are
-#: optimistic by more than 0.5 m (a car closing from behind, a fast-closing car ahead near a
-#: y face), and the smaller v_sur face hides that, reading the car as up to 1 m/s faster: the
-#: curvature bound lost starts up to 0.579 m on both sides and 0.639 m ahead only, so the gate
-#: keeps the smaller face ("min_psi_vsur"). "linear" is the plain multilinear value. The
-#: shipped margin was measured with DEFAULT_LOOKUP (docs/brs/shipped_table.md, "Curvature-
-#: bounded lookups: tried, not shipped").
+#: optimistic by more than 0.5 m (a car closing from behind, a fast-closing car ahead; not an
+#: effect of the y faces), and the smaller v_sur face hides that by reading the car as up to
+#: 1 m/s faster: the curvature bound lost starts up to 0.579 m on both sides and 0.639 m ahead
+#: only, so the gate keeps the smaller face ("min_psi_vsur"). "linear" is the plain
+#: multilinear value. The shipped margin was measured with DEFAULT_LOOKUP
+#: (docs/brs/shipped_table.md, "Margin 0.45 -> 0.5 m; curvature-bounded lookups tried").
 LOOKUPS: dict[str, LookupRule] = {
     "min_psi_curv_ahead": LookupRule(smallest_face=(2,), curvature_bounded=(4,),
                                      curvature_ahead_only=True),
