@@ -231,10 +231,8 @@ class ValueTable:
         if self._curvature:  # offsets of the corners of the other four axes, (faces, others)
             sub_bits = ((np.arange(16)[:, None] >> np.arange(3, -1, -1)[None, :]) & 1)
             sub_offsets = (sub_bits * strides[list(sub_axes)][None, :]).sum(axis=1)
-            self._curv_offsets = sub_offsets[self._face_index]
-            c = self._curvature[0]
-            self._curv_stencil = (self._curv_offsets[:, :, None]
-                                  + np.arange(-1, 3)[None, None, :] * strides[c])
+            self._curv_stencil = (sub_offsets[self._face_index][:, :, None]
+                                  + np.arange(-1, 3)[None, None, :] * strides[self._curvature[0]])
 
     @property
     def values(self) -> NDArray[np.float32]:
@@ -264,9 +262,15 @@ class ValueTable:
     ) -> tuple[FloatArray, NDArray[np.bool_]]:
         """The compiled path (core/brs/lookup_kernel.py; ``_values_numpy`` is its reference)."""
         states = np.ascontiguousarray(states, dtype=np.float64).reshape(-1, 5)
+        return self._compiled(states, self._kernel_rule if conservative else self._kernel_linear)
+
+    def _compiled(self, states: FloatArray,
+                  rule: tuple[NDArray[np.int64], NDArray[np.int64], int, bool]
+                  ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """``lookup_kernel.table_values`` of C-contiguous ``states`` (N, 5) under ``rule``
+        (``_kernel_rule`` or ``_kernel_linear``): (values (N,) [m], inside (N,))."""
         values = np.empty(states.shape[0], dtype=np.float64)
         inside = np.empty(states.shape[0], dtype=np.bool_)
-        rule = self._kernel_rule if conservative else self._kernel_linear
         table_values(self._flat, self._lo, self._inv_step, self._n, self._strides, states,
                      *rule, NODE_SNAP, DOMAIN_TOLERANCE, values, inside)
         return values, inside
@@ -375,10 +379,8 @@ class ValueTable:
 
         The compiled lookup of one row, without ``lookup``'s array bookkeeping.
         """
-        row = np.array(state, dtype=np.float64).reshape(1, 5)
-        value, inside = np.empty(1, dtype=np.float64), np.empty(1, dtype=np.bool_)
-        table_values(self._flat, self._lo, self._inv_step, self._n, self._strides, row,
-                     *self._kernel_rule, NODE_SNAP, DOMAIN_TOLERANCE, value, inside)
+        value, inside = self._compiled(np.array(state, dtype=np.float64).reshape(1, 5),
+                                       self._kernel_rule)
         if not inside[0]:
             finite = all(math.isfinite(float(v)) for v in state)
             status = GateStatus.OUT_OF_DOMAIN if finite else GateStatus.INVALID_INPUT
